@@ -1,0 +1,133 @@
+"""A PyBullet world mirroring the robot (its URDF geometry, not our spheres) and the obstacles.
+
+It is the independent collision oracle: the tests check our conservative occupancy against it,
+and playback uses it as a safety monitor.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+
+import numpy as np
+import pybullet as pb
+
+from .chain import PlanningChain
+from .obstacles import Obstacle, parse_obstacle
+
+PLANE_EXTENT = 50.0  # metres: a half-space is a box this deep behind its plane
+
+
+class BulletWorld:
+    def __init__(self, chain: PlanningChain):
+        self.chain = chain
+        self.client = pb.connect(pb.DIRECT)
+        fd, path = tempfile.mkstemp(suffix=".urdf")
+        with os.fdopen(fd, "w") as f:
+            f.write(chain.robot.urdf)
+        try:
+            self.robot = pb.loadURDF(path, useFixedBase=True, physicsClientId=self.client,
+                                     )
+        finally:
+            os.unlink(path)
+        names = [pb.getJointInfo(self.robot, i, physicsClientId=self.client)[1].decode()
+                 for i in range(pb.getNumJoints(self.robot, physicsClientId=self.client))]
+        self.joint_index = {n: i for i, n in enumerate(names)}
+        self.movable = [self.joint_index[j.name] for j in chain.robot.movable_joints]
+        self.bodies: dict[str, list[int]] = {}
+
+    def close(self) -> None:
+        if self.client is not None:
+            pb.disconnect(self.client)
+            self.client = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def _body(self, shape: int, position, orientation=(0, 0, 0, 1), **kw) -> int:
+        col = pb.createCollisionShape(shape, physicsClientId=self.client, **kw)
+        return pb.createMultiBody(0, col, -1, list(position), list(orientation),
+                                  physicsClientId=self.client)
+
+    def put(self, obstacle_id: str, obstacle: Obstacle | dict) -> None:
+        if not isinstance(obstacle, Obstacle):
+            obstacle = parse_obstacle(obstacle)
+        self.remove(obstacle_id)
+        m = obstacle.message
+        bodies = []
+        if m["shape"] == "box":
+            bodies.append(self._body(pb.GEOM_BOX, m["center"], m["quat"],
+                                     halfExtents=m["half_extents"]))
+        elif m["shape"] == "sphere":
+            bodies.append(self._body(pb.GEOM_SPHERE, m["center"], radius=m["radius"]))
+        elif m["shape"] == "points":
+            bodies += [self._body(pb.GEOM_SPHERE, p, radius=m["radius"]) for p in m["points"]]
+        elif m["shape"] == "capsule":
+            p0, p1 = np.array(m["p0"]), np.array(m["p1"])
+            axis = p1 - p0
+            length = float(np.linalg.norm(axis))
+            if length < 1e-9:
+                bodies.append(self._body(pb.GEOM_SPHERE, p0, radius=m["radius"]))
+            else:
+                quat = _quat_from_z(axis / length)
+                bodies.append(self._body(pb.GEOM_CAPSULE, (p0 + p1) / 2, quat,
+                                         radius=m["radius"], height=length))
+        elif m["shape"] == "plane":
+            n = np.array(m["normal"])
+            centre = np.array(m["point"]) - n * PLANE_EXTENT
+            bodies.append(self._body(pb.GEOM_BOX, centre, _quat_from_z(n),
+                                     halfExtents=[PLANE_EXTENT] * 3))
+        self.bodies[obstacle_id] = bodies
+
+    def remove(self, obstacle_id: str) -> None:
+        for b in self.bodies.pop(obstacle_id, []):
+            pb.removeBody(b, physicsClientId=self.client)
+
+    def set_configuration(self, q: np.ndarray) -> None:
+        full = self.chain.full_configuration(q)
+        for idx, v in zip(self.movable, full, strict=True):
+            pb.resetJointState(self.robot, idx, float(v), physicsClientId=self.client)
+
+    def link_poses(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """World position and quaternion (x, y, z, w) of each link's frame."""
+        out = {}
+        base = pb.getBasePositionAndOrientation(self.robot, physicsClientId=self.client)
+        out[self.chain.robot.root] = (np.array(base[0]), np.array(base[1]))
+        for name, i in self.joint_index.items():
+            st = pb.getLinkState(self.robot, i, computeForwardKinematics=True,
+                                 physicsClientId=self.client)
+            child = next(j.child for j in self.chain.robot.joints if j.name == name)
+            out[child] = (np.array(st[4]), np.array(st[5]))
+        return out
+
+    def contacts(self, q: np.ndarray) -> list[tuple[str, float]]:
+        """(obstacle id, penetration depth) for every obstacle the arm touches at q."""
+        self.set_configuration(q)
+        hits = []
+        for oid, bodies in self.bodies.items():
+            for b in bodies:
+                pts = pb.getClosestPoints(self.robot, b, 0.0, physicsClientId=self.client)
+                depth = min((p[8] for p in pts if p[8] < 0), default=None)
+                if depth is not None:
+                    hits.append((oid, float(depth)))
+                    break
+        return hits
+
+    def in_collision(self, q: np.ndarray) -> bool:
+        return bool(self.contacts(q))
+
+
+def _quat_from_z(z: np.ndarray) -> tuple[float, float, float, float]:
+    """A quaternion (x, y, z, w) rotating the z axis onto the unit vector z."""
+    z = np.asarray(z, dtype=float)
+    ref = np.array([0.0, 0.0, 1.0])
+    v = np.cross(ref, z)
+    c = float(ref @ z)
+    if np.linalg.norm(v) < 1e-12:
+        return (0.0, 0.0, 0.0, 1.0) if c > 0 else (1.0, 0.0, 0.0, 0.0)
+    q = np.array([v[0], v[1], v[2], 1.0 + c])
+    q /= np.linalg.norm(q)
+    return tuple(float(x) for x in q)

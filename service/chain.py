@@ -1,0 +1,130 @@
+"""The robot reduced to what the configuration-space kernels need.
+
+Only the K planned joints stay free; every other joint is folded, at its held value, into a fixed
+transform. The result is one rigid "segment" per planned joint, plus segment 0 fixed to the world,
+and spheres attached to segments. Each sphere also carries lever arms rho_j: bounds on its centre's
+distance from joint j's axis over *every* configuration, which is what makes the cell inflation of
+design.md section 2 conservative.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .geometry import axis_rotation
+from .robot import Robot
+from .spheres import cover_collisions
+
+DEFAULT_SPHERE_MARGIN = 0.01  # metres of clearance the planner keeps
+
+
+@dataclass(frozen=True)
+class PlanningChain:
+    robot: Robot
+    planned: tuple[str, ...]
+    held: dict[str, float]
+    origins: np.ndarray  # (K, 4, 4): segment j-1 frame -> joint j frame, before its rotation
+    axes: np.ndarray  # (K, 3) joint axes in their own frames
+    link_segment: dict[str, tuple[int, np.ndarray]]  # link -> (segment, pose in segment frame)
+    sphere_segment: np.ndarray  # (S,) int, sorted ascending
+    sphere_center: np.ndarray  # (S, 3) in the segment frame
+    sphere_radius: np.ndarray  # (S,)
+    sphere_lever: np.ndarray  # (S, K) lever-arm bounds; 0 for joints that do not move the sphere
+    lower: np.ndarray  # (K,) radians
+    upper: np.ndarray
+
+    @property
+    def dof(self) -> int:
+        return len(self.planned)
+
+    def segment_frames(self, q: np.ndarray) -> np.ndarray:
+        """(K+1, 4, 4) world poses of the segments for planned joint values q."""
+        frames = np.empty((self.dof + 1, 4, 4))
+        frames[0] = np.eye(4)
+        for j in range(self.dof):
+            frames[j + 1] = frames[j] @ self.origins[j] @ axis_rotation(self.axes[j], q[j])
+        return frames
+
+    def sphere_centers(self, q: np.ndarray) -> np.ndarray:
+        """(S, 3) world centres of the collision spheres."""
+        frames = self.segment_frames(np.asarray(q, dtype=float))
+        F = frames[self.sphere_segment]
+        return np.einsum("sij,sj->si", F[:, :3, :3], self.sphere_center) + F[:, :3, 3]
+
+    def full_configuration(self, q: np.ndarray) -> np.ndarray:
+        """Values of all the robot's movable joints: q for the planned ones, held values else."""
+        values = dict(self.held)
+        values.update(zip(self.planned, np.asarray(q, dtype=float), strict=True))
+        return np.array([values[j.name] for j in self.robot.movable_joints])
+
+    def link_frames(self, q: np.ndarray) -> dict[str, np.ndarray]:
+        return self.robot.link_frames(self.full_configuration(q))
+
+
+def _perpendicular(axis: np.ndarray, p: np.ndarray) -> float:
+    return float(np.linalg.norm(p - np.dot(p, axis) * axis))
+
+
+def build_chain(robot: Robot, dof: int | None = None, planned: list[str] | None = None,
+                held: dict[str, float] | None = None,
+                sphere_margin: float = DEFAULT_SPHERE_MARGIN) -> PlanningChain:
+    movable = robot.movable_joints
+    if planned is None:
+        k = dof if dof is not None else min(3, len(movable))
+        planned = [j.name for j in movable[:k]]
+    names = [j.name for j in movable]
+    unknown = [p for p in planned if p not in names]
+    if unknown:
+        raise ValueError(f"planned joints {unknown} are not movable joints of {robot.name}")
+    held_values = {n: 0.0 for n in names if n not in planned}
+    held_values.update(held or {})
+
+    origins, axes, lower, upper = [], [], [], []
+    link_segment: dict[str, tuple[int, np.ndarray]] = {robot.root: (0, np.eye(4))}
+    segment = 0
+    for joint in robot.joints:
+        seg, T_parent = link_segment[joint.parent]
+        T = T_parent @ joint.origin
+        if joint.name in planned:
+            if seg != segment:
+                raise ValueError("planned joints must be in chain order")
+            origins.append(T)
+            axes.append(joint.axis)
+            lower.append(joint.lower)
+            upper.append(joint.upper)
+            segment += 1
+            link_segment[joint.child] = (segment, np.eye(4))
+        else:
+            if joint.movable:
+                T = T @ axis_rotation(joint.axis, held_values[joint.name])
+            link_segment[joint.child] = (seg, T)
+    K = len(origins)
+    origins_arr = np.array(origins).reshape(K, 4, 4)
+
+    seg_list, centres, radii = [], [], []
+    for sph in cover_collisions(robot.collisions, sphere_margin):
+        seg, T = link_segment[sph.link]
+        seg_list.append(seg)
+        centres.append(T[:3, :3] @ sph.center + T[:3, 3])
+        radii.append(sph.radius)
+    order = np.argsort(seg_list, kind="stable")
+    seg_arr = np.array(seg_list, dtype=np.int32)[order]
+    centre_arr = np.array(centres).reshape(-1, 3)[order]
+    radius_arr = np.array(radii)[order]
+
+    # Lever arms: joint j (1-based segment j) rotates every sphere on segments >= j.
+    lever = np.zeros((len(seg_arr), K))
+    hop = [float(np.linalg.norm(origins_arr[k][:3, 3])) for k in range(K)]  # joint k-1 -> k
+    for s, (seg, c) in enumerate(zip(seg_arr, centre_arr, strict=True)):
+        for j in range(1, seg + 1):
+            axis = axes[j - 1]
+            if seg == j:
+                lever[s, j - 1] = _perpendicular(axis, c)
+            else:
+                first = _perpendicular(axis, origins_arr[j][:3, 3])
+                lever[s, j - 1] = first + sum(hop[j + 1: seg]) + float(np.linalg.norm(c))
+    return PlanningChain(robot, tuple(planned), held_values, origins_arr, np.array(axes),
+                         link_segment, seg_arr, centre_arr, radius_arr, lever,
+                         np.array(lower), np.array(upper))

@@ -1,0 +1,110 @@
+"""The configuration space: obstacles by id and the occupancy grid they make.
+
+Each obstacle is rasterized on its own and remembered as the set of cells it occupies, with a
+per-cell count of obstacles. Putting, moving or removing one obstacle then touches only the cells
+of that obstacle, and the grid equals a rasterization from scratch (tested). Every change reports
+which cells became occupied and which became free: the warm start needs exactly that.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .chain import PlanningChain
+from .grid import Grid
+from .obstacles import Obstacle, parse_obstacle
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class CSpaceChange:
+    """Flat cell indices whose occupancy flipped in one change."""
+
+    occupied: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
+    freed: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
+    seconds: float = 0.0
+
+    @property
+    def empty(self) -> bool:
+        return self.occupied.size == 0 and self.freed.size == 0
+
+
+class CSpace:
+    def __init__(self, chain: PlanningChain, grid: Grid, block: int = 4):
+        from neuroplan.kernels import runtime
+        from neuroplan.kernels.occupancy import OccupancyRaster
+
+        runtime.init()
+        self.chain = chain
+        self.grid = grid
+        self.raster = OccupancyRaster(grid.lower, grid.widths, grid.cells, chain.origins,
+                                      chain.axes, chain.sphere_segment, chain.sphere_center,
+                                      chain.sphere_radius, chain.sphere_lever, block=block)
+        self.count = np.zeros(grid.size, dtype=np.int32)
+        self.obstacles: dict[str, Obstacle] = {}
+        self._cells: dict[str, np.ndarray] = {}
+
+    @property
+    def occupied(self) -> np.ndarray:
+        """Boolean occupancy, shape grid.cells, C order."""
+        return (self.count > 0).reshape(self.grid.cells)
+
+    def _apply(self, add: np.ndarray, remove: np.ndarray) -> CSpaceChange:
+        before_add = self.count[add] == 0
+        self.count[add] += 1
+        self.count[remove] -= 1
+        became_occupied = add[before_add]
+        became_free = remove[self.count[remove] == 0]
+        both = np.intersect1d(became_occupied, became_free)
+        return CSpaceChange(np.setdiff1d(became_occupied, both), np.setdiff1d(became_free, both))
+
+    def put(self, obstacle_id: str, obstacle: Obstacle | dict) -> CSpaceChange:
+        """Add or replace one obstacle; only its old and new cells are touched."""
+        if not isinstance(obstacle, Obstacle):
+            obstacle = parse_obstacle(obstacle)
+        t0 = time.perf_counter()
+        new = self.raster.rasterize(obstacle.primitives)
+        old = self._cells.get(obstacle_id, np.empty(0, dtype=np.int64))
+        change = self._apply(np.setdiff1d(new, old, assume_unique=True),
+                             np.setdiff1d(old, new, assume_unique=True))
+        self.obstacles[obstacle_id] = obstacle
+        self._cells[obstacle_id] = new
+        change.seconds = time.perf_counter() - t0
+        log.debug("obstacle %s: %d cells, +%d -%d in %.1f ms", obstacle_id, new.size,
+                  change.occupied.size, change.freed.size, change.seconds * 1e3)
+        return change
+
+    def remove(self, obstacle_id: str) -> CSpaceChange:
+        if obstacle_id not in self.obstacles:
+            raise KeyError(obstacle_id)
+        t0 = time.perf_counter()
+        old = self._cells.pop(obstacle_id)
+        del self.obstacles[obstacle_id]
+        change = self._apply(np.empty(0, dtype=np.int64), old)
+        change.seconds = time.perf_counter() - t0
+        return change
+
+    def replace_all(self, obstacles: dict[str, Obstacle | dict]) -> CSpaceChange:
+        """Replace the whole world: parse everything first, so a bad entry changes nothing."""
+        parsed = {k: o if isinstance(o, Obstacle) else parse_obstacle(o)
+                  for k, o in obstacles.items()}
+        t0 = time.perf_counter()
+        before = self.count > 0
+        self.count[:] = 0
+        self.obstacles, self._cells = {}, {}
+        for k, o in parsed.items():
+            cells = self.raster.rasterize(o.primitives)
+            self.count[cells] += 1
+            self.obstacles[k] = o
+            self._cells[k] = cells
+        after = self.count > 0
+        return CSpaceChange(np.flatnonzero(after & ~before), np.flatnonzero(before & ~after),
+                            time.perf_counter() - t0)
+
+    def cells_of(self, obstacle_id: str) -> np.ndarray:
+        return self._cells[obstacle_id]

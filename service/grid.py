@@ -1,0 +1,80 @@
+"""The joint-space grid: one neuron per cell (design.md section 1)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+class OutOfRangeError(ValueError):
+    """A configuration lies outside the grid's joint ranges."""
+
+
+@dataclass(frozen=True)
+class Grid:
+    lower: np.ndarray  # radians, (K,)
+    upper: np.ndarray
+    cells: tuple[int, ...]
+
+    def __post_init__(self):
+        lower = np.asarray(self.lower, dtype=float)
+        upper = np.asarray(self.upper, dtype=float)
+        if lower.shape != upper.shape or lower.shape != (len(self.cells),):
+            raise ValueError("lower, upper and cells must have one entry per joint")
+        if not np.all(upper > lower):
+            raise ValueError("every joint range must have upper > lower")
+        if any(int(g) < 2 for g in self.cells):
+            raise ValueError("every joint needs at least 2 cells")
+        object.__setattr__(self, "lower", lower)
+        object.__setattr__(self, "upper", upper)
+        object.__setattr__(self, "cells", tuple(int(g) for g in self.cells))
+
+    @property
+    def dof(self) -> int:
+        return len(self.cells)
+
+    @property
+    def widths(self) -> np.ndarray:
+        return (self.upper - self.lower) / np.array(self.cells)
+
+    @property
+    def size(self) -> int:
+        return int(np.prod(self.cells))
+
+    def centre(self, index) -> np.ndarray:
+        return self.lower + (np.asarray(index, dtype=float) + 0.5) * self.widths
+
+    def centres(self) -> np.ndarray:
+        """(*cells, K) centres of every cell, C order."""
+        axes = [self.lower[k] + (np.arange(g) + 0.5) * self.widths[k]
+                for k, g in enumerate(self.cells)]
+        return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)
+
+    def contains(self, q) -> bool:
+        q = np.asarray(q, dtype=float)
+        return bool(np.all(q >= self.lower) and np.all(q <= self.upper))
+
+    def cell_of(self, q) -> tuple[int, ...]:
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self.dof,) or not np.all(np.isfinite(q)):
+            raise OutOfRangeError(f"expected {self.dof} finite joint values, got {q.tolist()}")
+        if not self.contains(q):
+            raise OutOfRangeError(
+                f"configuration {np.round(q, 4).tolist()} rad is outside the joint ranges "
+                f"{np.round(self.lower, 4).tolist()} .. {np.round(self.upper, 4).tolist()}")
+        idx = np.floor((q - self.lower) / self.widths).astype(int)
+        return tuple(int(v) for v in np.minimum(idx, np.array(self.cells) - 1))
+
+    def flat(self, index) -> int:
+        return int(np.ravel_multi_index(tuple(index), self.cells))
+
+    def unflat(self, flat: int) -> tuple[int, ...]:
+        return tuple(int(v) for v in np.unravel_index(flat, self.cells))
+
+    @classmethod
+    def for_chain(cls, chain, cells: int | tuple[int, ...] = 64) -> Grid:
+        """The grid over a chain's planned joint limits (the URDF's)."""
+        if isinstance(cells, int):
+            cells = (cells,) * chain.dof
+        return cls(chain.lower.copy(), chain.upper.copy(), tuple(cells))

@@ -1,0 +1,164 @@
+"""Obstacles of the world, as the wire protocol describes them (design.md section 3).
+
+Parsing validates everything a message can get wrong and names the field, so that a bad message
+is rejected before it can touch the planner's state.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .geometry import quat_matrix
+
+SHAPES = ("box", "sphere", "capsule", "plane", "points")
+
+# Primitive codes shared with kernels/occupancy.py (one row of PRIMITIVE_WIDTH floats each).
+PRIM_SPHERE, PRIM_CAPSULE, PRIM_BOX, PRIM_PLANE = 1, 2, 3, 4
+PRIMITIVE_WIDTH = 16
+DEFAULT_MAX_POINTS = 20_000
+
+
+class ObstacleError(ValueError):
+    """An obstacle message is malformed; ``field`` names the offending part."""
+
+    def __init__(self, field: str, detail: str):
+        super().__init__(f"{field}: {detail}")
+        self.field = field
+        self.detail = detail
+
+
+def _vector(msg: dict, key: str, n: int = 3) -> np.ndarray:
+    if key not in msg:
+        raise ObstacleError(key, "missing")
+    value = msg[key]
+    if not isinstance(value, (list, tuple)) or len(value) != n:
+        raise ObstacleError(key, f"expected a list of {n} numbers")
+    out = []
+    for v in value:
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ObstacleError(key, f"expected numbers, got {type(v).__name__}")
+        if not math.isfinite(v):
+            raise ObstacleError(key, "values must be finite")
+        out.append(float(v))
+    return np.array(out)
+
+
+def _positive(msg: dict, key: str) -> float:
+    if key not in msg:
+        raise ObstacleError(key, "missing")
+    v = msg[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ObstacleError(key, "expected a finite number")
+    if v <= 0:
+        raise ObstacleError(key, "must be > 0")
+    return float(v)
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """One obstacle: its wire form and the primitives the rasterizer tests."""
+
+    shape: str
+    message: dict
+    primitives: np.ndarray  # (P, PRIMITIVE_WIDTH)
+
+    def to_message(self) -> dict:
+        return dict(self.message)
+
+
+def _row(code: int, *values: float) -> np.ndarray:
+    row = np.zeros(PRIMITIVE_WIDTH)
+    row[0] = code
+    row[1: 1 + len(values)] = values
+    return row
+
+
+def parse_obstacle(msg: object, max_points: int = DEFAULT_MAX_POINTS) -> Obstacle:
+    """Validate one obstacle message and build its primitives."""
+    if not isinstance(msg, dict):
+        raise ObstacleError("obstacle", f"expected a JSON object, got {type(msg).__name__}")
+    shape = msg.get("shape")
+    if shape not in SHAPES:
+        raise ObstacleError("shape",
+                            f"unknown shape {shape!r}; expected one of {', '.join(SHAPES)}")
+    if shape == "box":
+        centre = _vector(msg, "center")
+        half = _vector(msg, "half_extents")
+        if np.any(half <= 0):
+            raise ObstacleError("half_extents", "every half extent must be > 0")
+        quat = _vector(msg, "quat", 4) if "quat" in msg else np.array([0.0, 0.0, 0.0, 1.0])
+        norm = np.linalg.norm(quat)
+        if norm < 1e-9:
+            raise ObstacleError("quat", "zero quaternion")
+        quat = quat / norm
+        R = quat_matrix(quat)
+        clean = {"shape": "box", "center": centre.tolist(), "half_extents": half.tolist(),
+                 "quat": quat.tolist()}
+        prims = _row(PRIM_BOX, *centre, *R.ravel(), *half)[None]
+    elif shape == "sphere":
+        centre = _vector(msg, "center")
+        r = _positive(msg, "radius")
+        clean = {"shape": "sphere", "center": centre.tolist(), "radius": r}
+        prims = _row(PRIM_SPHERE, *centre, r)[None]
+    elif shape == "capsule":
+        p0, p1 = _vector(msg, "p0"), _vector(msg, "p1")
+        r = _positive(msg, "radius")
+        clean = {"shape": "capsule", "p0": p0.tolist(), "p1": p1.tolist(), "radius": r}
+        prims = _row(PRIM_CAPSULE, *p0, *p1, r)[None]
+    elif shape == "plane":
+        point = _vector(msg, "point")
+        normal = _vector(msg, "normal")
+        norm = np.linalg.norm(normal)
+        if norm < 1e-9:
+            raise ObstacleError("normal", "zero normal")
+        normal = normal / norm
+        clean = {"shape": "plane", "point": point.tolist(), "normal": normal.tolist()}
+        prims = _row(PRIM_PLANE, *point, *normal)[None]
+    else:  # points
+        r = _positive(msg, "radius")
+        pts = msg.get("points")
+        if not isinstance(pts, list) or not pts:
+            raise ObstacleError("points", "expected a non-empty list of [x, y, z]")
+        if len(pts) > max_points:
+            raise ObstacleError("points", f"{len(pts)} points exceed the limit of {max_points}")
+        arr = np.empty((len(pts), 3))
+        for i, p in enumerate(pts):
+            arr[i] = _vector({f"points[{i}]": p}, f"points[{i}]")
+        clean = {"shape": "points", "points": arr.tolist(), "radius": r}
+        prims = np.zeros((len(arr), PRIMITIVE_WIDTH))
+        prims[:, 0] = PRIM_SPHERE
+        prims[:, 1:4] = arr
+        prims[:, 4] = r
+    unknown = sorted(set(msg) - set(clean) - {"shape"})
+    if unknown:
+        raise ObstacleError(unknown[0], f"unknown field for a {shape}")
+    return Obstacle(shape, clean, prims)
+
+
+def primitive_sdf(prims: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Signed distance from points p (..., 3) to the union of primitives (NumPy reference)."""
+    p = np.asarray(p, dtype=float)
+    best = np.full(p.shape[:-1], np.inf)
+    for row in prims:
+        code = int(row[0])
+        if code == PRIM_SPHERE:
+            d = np.linalg.norm(p - row[1:4], axis=-1) - row[4]
+        elif code == PRIM_CAPSULE:
+            a, b, r = row[1:4], row[4:7], row[7]
+            ba = b - a
+            denom = float(ba @ ba)
+            h = np.zeros(p.shape[:-1]) if denom == 0 else np.clip(((p - a) @ ba) / denom, 0, 1)
+            d = np.linalg.norm(p - a - h[..., None] * ba, axis=-1) - r
+        elif code == PRIM_BOX:
+            R = row[4:13].reshape(3, 3)
+            q = (p - row[1:4]) @ R
+            e = np.abs(q) - row[13:16]
+            d = (np.linalg.norm(np.maximum(e, 0), axis=-1)
+                 + np.minimum(e.max(axis=-1), 0))
+        else:
+            d = (p - row[1:4]) @ row[4:7]
+        best = np.minimum(best, d)
+    return best

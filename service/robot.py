@@ -1,0 +1,189 @@
+"""Serial-chain robots read from URDF, and their forward kinematics in NumPy.
+
+The kernels never see a robot by name: everything robot-specific is read here from the URDF and
+reduced (``PlanningChain``) to a handful of arrays the Taichi code consumes.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from .geometry import Box, Capsule, Collision, Cylinder, Sphere, axis_rotation, transform
+
+
+class RobotModelError(ValueError):
+    """The URDF cannot be used as a serial chain (names the offending element)."""
+
+
+@dataclass(frozen=True)
+class Joint:
+    name: str
+    kind: str  # "revolute", "continuous" or "fixed"
+    parent: str
+    child: str
+    origin: np.ndarray
+    axis: np.ndarray
+    lower: float
+    upper: float
+
+    @property
+    def movable(self) -> bool:
+        return self.kind != "fixed"
+
+
+@dataclass
+class Robot:
+    """A serial chain: ``joints`` in order from the root link to the tip."""
+
+    name: str
+    root: str
+    joints: list[Joint]
+    collisions: list[Collision]
+    urdf: str
+    links: list[str] = field(default_factory=list)
+
+    @property
+    def movable_joints(self) -> list[Joint]:
+        return [j for j in self.joints if j.movable]
+
+    def link_frames(self, q: np.ndarray) -> dict[str, np.ndarray]:
+        """World pose of every link for values of all movable joints, in chain order."""
+        movable = self.movable_joints
+        q = np.asarray(q, dtype=float)
+        if q.shape != (len(movable),):
+            raise ValueError(f"expected {len(movable)} joint values, got shape {q.shape}")
+        values = {j.name: v for j, v in zip(movable, q, strict=True)}
+        frames = {self.root: np.eye(4)}
+        for j in self.joints:
+            T = frames[j.parent] @ j.origin
+            if j.movable:
+                T = T @ axis_rotation(j.axis, values[j.name])
+            frames[j.child] = T
+        return frames
+
+
+def _floats(text: str | None, n: int, default: float, where: str) -> np.ndarray:
+    if text is None:
+        return np.full(n, default)
+    try:
+        values = np.array([float(v) for v in text.split()])
+    except ValueError as exc:
+        raise RobotModelError(f"{where}: not numbers: {text!r}") from exc
+    if values.shape != (n,):
+        raise RobotModelError(f"{where}: expected {n} numbers, got {text!r}")
+    return values
+
+
+def _origin(el: ET.Element | None, where: str) -> np.ndarray:
+    if el is None:
+        return np.eye(4)
+    xyz = _floats(el.get("xyz"), 3, 0.0, f"{where} origin xyz")
+    rpy = _floats(el.get("rpy"), 3, 0.0, f"{where} origin rpy")
+    return transform(xyz, rpy)
+
+
+def _shape(geom: ET.Element, where: str):
+    child = next(iter(geom), None)
+    if child is None:
+        raise RobotModelError(f"{where}: empty <geometry>")
+    tag = child.tag
+    try:
+        if tag == "cylinder":
+            return Cylinder(float(child.get("radius")), float(child.get("length")))
+        if tag == "capsule":
+            return Capsule(float(child.get("radius")), float(child.get("length")))
+        if tag == "sphere":
+            return Sphere(float(child.get("radius")))
+        if tag == "box":
+            size = _floats(child.get("size"), 3, 0.0, f"{where} box size")
+            return Box(tuple(float(s) for s in size))
+    except TypeError as exc:
+        raise RobotModelError(f"{where}: <{tag}> lacks a size attribute") from exc
+    raise RobotModelError(f"{where}: geometry <{tag}> is not supported (use cylinder, capsule, "
+                          "sphere or box)")
+
+
+def parse_urdf(text: str) -> Robot:
+    """Read a serial-chain URDF: joint origins, axes, limits and collision geometry."""
+    try:
+        root_el = ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise RobotModelError(f"URDF is not valid XML: {exc}") from exc
+    if root_el.tag != "robot":
+        raise RobotModelError("URDF root element must be <robot>")
+    links = [el.get("name") for el in root_el.findall("link")]
+    collisions: list[Collision] = []
+    for el in root_el.findall("link"):
+        name = el.get("name")
+        for i, col in enumerate(el.findall("collision")):
+            where = f"link {name!r} collision {i}"
+            geom = col.find("geometry")
+            if geom is None:
+                raise RobotModelError(f"{where}: missing <geometry>")
+            origin = _origin(col.find("origin"), where)
+            collisions.append(Collision(name, origin, _shape(geom, where)))
+
+    by_parent: dict[str, Joint] = {}
+    children: set[str] = set()
+    for el in root_el.findall("joint"):
+        name = el.get("name")
+        kind = el.get("type")
+        where = f"joint {name!r}"
+        if kind not in ("revolute", "continuous", "fixed"):
+            raise RobotModelError(f"{where}: type {kind!r} is not supported (revolute, continuous, "
+                                  "fixed)")
+        parent = el.find("parent").get("link")
+        child = el.find("child").get("link")
+        axis = _floats(el.find("axis").get("xyz") if el.find("axis") is not None else None, 3, 0.0,
+                       f"{where} axis")
+        if el.find("axis") is None:
+            axis = np.array([1.0, 0.0, 0.0])
+        norm = np.linalg.norm(axis)
+        if kind != "fixed" and norm == 0:
+            raise RobotModelError(f"{where}: zero axis")
+        limit = el.find("limit")
+        lower, upper = -np.pi, np.pi
+        if limit is not None and kind == "revolute":
+            lower = float(limit.get("lower", -np.pi))
+            upper = float(limit.get("upper", np.pi))
+        if parent in by_parent:
+            raise RobotModelError(f"{where}: link {parent!r} has two child joints; only serial "
+                                  "chains are supported")
+        by_parent[parent] = Joint(name, kind, parent, child, _origin(el.find("origin"), where),
+                                  axis / (norm if norm else 1.0), lower, upper)
+        children.add(child)
+
+    roots = [n for n in links if n not in children]
+    if len(roots) != 1:
+        raise RobotModelError(f"URDF must have exactly one root link, found {roots}")
+    chain: list[Joint] = []
+    link = roots[0]
+    while link in by_parent:
+        chain.append(by_parent[link])
+        link = by_parent[link].child
+    return Robot(root_el.get("name", "robot"), roots[0], chain, collisions, text, links)
+
+
+BUILTIN_ROBOTS = ("puma560", "planar2")
+
+
+def builtin_urdf(robot_id: str) -> str:
+    if robot_id not in BUILTIN_ROBOTS:
+        raise RobotModelError(f"unknown robot {robot_id!r}; built in: {', '.join(BUILTIN_ROBOTS)}")
+    return resources.files("neuroplan.service").joinpath(f"robots/{robot_id}.urdf").read_text()
+
+
+def load_robot(robot: str | Path) -> Robot:
+    """A built-in robot id (``puma560``, ``planar2``) or a path to a URDF file."""
+    if isinstance(robot, str) and robot in BUILTIN_ROBOTS:
+        return parse_urdf(builtin_urdf(robot))
+    path = Path(robot)
+    if not path.is_file():
+        raise RobotModelError(f"robot {robot!r} is neither built in ({', '.join(BUILTIN_ROBOTS)}) "
+                              "nor a URDF file")
+    return parse_urdf(path.read_text())

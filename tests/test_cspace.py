@@ -1,0 +1,139 @@
+import numpy as np
+import pytest
+from neuroplan.service.bullet import BulletWorld
+from neuroplan.service.cspace import CSpace
+from neuroplan.service.grid import Grid, OutOfRangeError
+from neuroplan.service.obstacles import ObstacleError, parse_obstacle
+
+from .conftest import brute_force_occupancy, random_world
+
+SHAPES = [
+    {"shape": "box", "center": [0.5, 0.3, 0.5], "half_extents": [0.1, 0.15, 0.2],
+     "quat": [0, 0, 0.3826834, 0.9238795]},
+    {"shape": "sphere", "center": [0.0, -0.6, 0.9], "radius": 0.12},
+    {"shape": "capsule", "p0": [0.4, -0.4, 0.2], "p1": [0.4, -0.4, 1.2], "radius": 0.05},
+    {"shape": "plane", "point": [-0.55, 0, 0], "normal": [1, 0, 0]},
+    {"shape": "points", "points": [[0.6, 0.0, 0.9], [0.62, 0.05, 0.95], [0.7, -0.1, 1.0]],
+     "radius": 0.04},
+]
+
+
+@pytest.mark.parametrize("obstacle", SHAPES, ids=[s["shape"] for s in SHAPES])
+def test_rasterizer_equals_brute_force_puma(puma, obstacle):
+    grid = Grid.for_chain(puma, (10, 9, 7))
+    cs = CSpace(puma, grid)
+    prims = parse_obstacle(obstacle).primitives
+    want = np.flatnonzero(brute_force_occupancy(puma, grid, prims))
+    got = cs.raster.rasterize(prims)
+    assert 0 < want.size < grid.size
+    np.testing.assert_array_equal(got, want)
+
+
+def test_rasterizer_equals_brute_force_planar(planar):
+    grid = Grid.for_chain(planar, (24, 20))
+    cs = CSpace(planar, grid)
+    world = random_world(np.random.default_rng(2), 5, planar=True)
+    for obstacle in world.values():
+        prims = parse_obstacle(obstacle).primitives
+        want = np.flatnonzero(brute_force_occupancy(planar, grid, prims))
+        np.testing.assert_array_equal(cs.raster.rasterize(prims), want)
+
+
+def test_incremental_equals_from_scratch(puma):
+    grid = Grid.for_chain(puma, 24)
+    rng = np.random.default_rng(4)
+    world = random_world(rng, 6)
+    live = CSpace(puma, grid)
+    live.replace_all(world)
+    for step in range(12):
+        before = live.occupied.copy()
+        key = f"o{rng.integers(0, 8)}"
+        if key in world and rng.uniform() < 0.3:
+            del world[key]
+            change = live.remove(key)
+        else:
+            world[key] = random_world(rng, 1)["o0"]
+            change = live.put(key, world[key])
+        scratch = CSpace(puma, grid)
+        scratch.replace_all(world)
+        np.testing.assert_array_equal(live.occupied, scratch.occupied, err_msg=f"step {step}")
+        after = live.occupied.reshape(-1)
+        np.testing.assert_array_equal(np.sort(change.occupied),
+                                      np.flatnonzero(after & ~before.reshape(-1)))
+        np.testing.assert_array_equal(np.sort(change.freed),
+                                      np.flatnonzero(before.reshape(-1) & ~after))
+
+
+def _conservative_worlds():
+    rng = np.random.default_rng(21)
+    worlds = [dict(enumerate(SHAPES))]
+    worlds += [random_world(rng, 8) for _ in range(3)]
+    return worlds
+
+
+@pytest.mark.parametrize("world_index", range(4))
+def test_free_cells_are_collision_free_in_pybullet(puma, world_index):
+    """20,000 configurations anywhere inside free cells: PyBullet finds no contact."""
+    world = {str(k): v for k, v in _conservative_worlds()[world_index].items()}
+    grid = Grid.for_chain(puma, 64)
+    cs = CSpace(puma, grid)
+    cs.replace_all(world)
+    free = np.flatnonzero(~cs.occupied.reshape(-1))
+    assert free.size > 1000
+    rng = np.random.default_rng(world_index)
+    cells = np.array(np.unravel_index(rng.choice(free, 20_000), grid.cells)).T
+    qs = grid.lower + (cells + rng.uniform(0, 1, cells.shape)) * grid.widths
+    with BulletWorld(puma) as bullet:
+        for k, v in world.items():
+            bullet.put(k, v)
+        colliding = [q for q in qs if bullet.in_collision(q)]
+    assert colliding == []
+
+
+def test_occupied_cells_really_collide_somewhere_near(puma):
+    """Not vacuous: most occupied cells have a colliding configuration close by."""
+    grid = Grid.for_chain(puma, 32)
+    cs = CSpace(puma, grid)
+    cs.put("b", SHAPES[0])
+    occ = np.flatnonzero(cs.occupied.reshape(-1))
+    rng = np.random.default_rng(0)
+    with BulletWorld(puma) as bullet:
+        bullet.put("b", SHAPES[0])
+        hits = sum(bullet.in_collision(grid.centre(grid.unflat(c)))
+                   for c in rng.choice(occ, 300))
+    assert hits > 30
+
+
+@pytest.mark.parametrize("msg, field", [
+    ({"shape": "box", "center": [0, 0, float("nan")], "half_extents": [1, 1, 1]}, "center"),
+    ({"shape": "box", "center": [0, 0, 0], "half_extents": [1, -1, 1]}, "half_extents"),
+    ({"shape": "sphere", "center": [0, 0], "radius": 1}, "center"),
+    ({"shape": "sphere", "center": [0, 0, 0], "radius": 0}, "radius"),
+    ({"shape": "plane", "point": [0, 0, 0], "normal": [0, 0, 0]}, "normal"),
+    ({"shape": "torus"}, "shape"),
+    ({"shape": "capsule", "p0": [0, 0, 0], "p1": [0, 0, "x"], "radius": 1}, "p1"),
+    ({"shape": "points", "points": [[0, 0, 0], [1, 2]], "radius": 0.1}, "points[1]"),
+    ({"shape": "points", "points": [], "radius": 0.1}, "points"),
+    ({"shape": "sphere", "center": [0, 0, 0], "radius": 1, "colour": "red"}, "colour"),
+    ([1, 2, 3], "obstacle"),
+])
+def test_malformed_obstacles_name_the_field_and_change_nothing(puma, msg, field):
+    cs = CSpace(puma, Grid.for_chain(puma, 8))
+    cs.put("keep", SHAPES[1])
+    before = cs.occupied.copy()
+    with pytest.raises(ObstacleError) as err:
+        cs.put("bad", msg)
+    assert err.value.field == field
+    with pytest.raises(ObstacleError):
+        cs.replace_all({"a": SHAPES[0], "bad": msg})
+    np.testing.assert_array_equal(cs.occupied, before)
+    assert set(cs.obstacles) == {"keep"}
+
+
+def test_seed_preset_grid(puma):
+    grid = Grid.for_chain(puma, 64)
+    np.testing.assert_allclose(np.degrees(grid.widths), [5, 3.90625, 3.28125])
+    for q in ([0, 0, 0], [170, -45, 80]):
+        grid.cell_of(np.radians(q))
+    with pytest.raises(OutOfRangeError, match="outside"):
+        grid.cell_of(np.radians([179, 0, 150]))

@@ -33,7 +33,7 @@ def init(arch: str = "cpu", threads: int | None = None, debug: bool = False) -> 
     cache = default_cache_dir()
     cache.mkdir(parents=True, exist_ok=True)
     ti.init(arch=arch_obj, default_fp=ti.f64, default_ip=ti.i32, offline_cache=True,
-            offline_cache_file_path=str(cache), debug=debug, log_level=ti.WARN, **kwargs)
+            offline_cache_file_path=str(cache), debug=debug, log_level=ti.ERROR, **kwargs)
     _started = arch
     return arch
 

@@ -1,0 +1,49 @@
+"""Reusable scenarios, as protocol messages (no planner imports)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    robot: str
+    start: list[float]  # radians
+    goal: list[float]
+    obstacles: dict[str, dict] = field(default_factory=dict)
+
+
+def open_box(centre, size, wall: float, open_axis: int = 0) -> dict[str, dict]:
+    """A box open on the two faces normal to ``open_axis``: four walls as four boxes."""
+    out = {}
+    for axis in range(3):
+        if axis == open_axis:
+            continue
+        for sign, side in ((-1, "lo"), (1, "hi")):
+            c = list(centre)
+            c[axis] += sign * (size[axis] / 2 - wall / 2)
+            half = [s / 2 for s in size]
+            half[axis] = wall / 2
+            out[f"open_box_{'xyz'[axis]}{side}"] = {"shape": "box", "center": c,
+                                                    "half_extents": half,
+                                                    "quat": [0.0, 0.0, 0.0, 1.0]}
+    return out
+
+
+def seed_scenario(with_obstacles: bool = True) -> Scenario:
+    """The seed's experiment: PUMA 560 from [0, 0, 0] to [170, -45, 80] degrees.
+
+    The seed gives no obstacle coordinates. Ours: a box open on its two x faces, straddling the
+    elbow's sweep half way along the obstacle-free path (the wall at low y cuts that path), and a
+    half-space just behind the robot (x < -0.45 m), close enough to forbid the tight backward
+    swings the detour would otherwise take.
+    """
+    obstacles: dict[str, dict] = {}
+    if with_obstacles:
+        obstacles.update(open_box((0.15, 0.45, 0.42), (0.36, 0.34, 0.36), wall=0.03))
+        obstacles["plane"] = {"shape": "plane", "point": [-0.45, 0.0, 0.0],
+                              "normal": [1.0, 0.0, 0.0]}
+    return Scenario("seed" if with_obstacles else "seed-free", "puma560", [0.0, 0.0, 0.0],
+                    [math.radians(170), math.radians(-45), math.radians(80)], obstacles)

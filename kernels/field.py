@@ -1,0 +1,350 @@
+"""The shunting activity field (design.md section 1) in Taichi fields, dense or sparse.
+
+Encoding. Activity decays by ~0.06 per cell, so plain floats underflow after a few dozen cells
+(float32) or a few hundred (float64). Each cell therefore stores one float64 ``s``:
+
+* ``s > 0`` encodes positive activity in log form, ``x = exp(s + floor)``;
+* ``s <= 0`` is the activity itself (only obstacle cells are ever negative; 0 is "no activity",
+  which is also what an inactive sparse block reads as).
+
+The encoding is monotone in x, so greedy ascent compares ``s`` directly. ``floor`` is chosen per
+grid below the smallest positive activity any cell can reach: every update gives a cell at least
+``mu*b*w*x_j`` of a positive neighbour j, so along any chain of N cells activity stays above
+``x_target * (mu_min*b*w_min)^N`` (see ``log_floor``). Free cells update in the log domain; the
+target and obstacle cells, whose activity is O(1), update linearly. No value is ever subnormal:
+every exp() whose result could be is skipped.
+
+Layout. Cells are stored with a one-cell halo (index = cell + 1) so the 26-neighbour loop needs
+no bounds checks. The sparse layout is pointer blocks of block^K cells; a block is activated
+when activity reaches its face, so early iterations touch only the region the wave has reached.
+"""
+
+import itertools
+import math
+
+import numpy as np
+import taichi as ti
+
+LOG_GUARD = -50.0  # exp() of anything below is < 2e-22: dropped instead of computed
+
+
+def neighbour_offsets(K: int) -> list[tuple[int, ...]]:
+    return [o for o in itertools.product((-1, 0, 1), repeat=K) if any(o)]
+
+
+def log_floor(cells, widths_unit, a, b, E, mu_min) -> float:
+    """A log-activity below anything reachable on this grid (module docstring)."""
+    n = int(np.prod(cells))
+    w_min = 1.0 / float(np.linalg.norm(widths_unit))
+    hop = -math.log(mu_min * b * w_min) if mu_min * b * w_min < 1 else 1.0
+    start = abs(math.log(min(b, mu_min * b * E))) + abs(math.log(b)) + 10.0
+    return -(n + 2) * (hop + 1.0) - start
+
+
+@ti.data_oriented
+class ActivityField:
+    def __init__(self, cells, layout: str = "sparse", block: int = 4):
+        if layout not in ("sparse", "dense"):
+            raise ValueError("layout must be 'sparse' or 'dense'")
+        self.K = K = len(cells)
+        self.cells = tuple(int(c) for c in cells)
+        self.layout = layout
+        self.block = block
+        blocks = [-(-(c + 2) // block) for c in self.cells]
+        if layout == "sparse":
+            # Taichi 1.7.4 (CPU) skips cells in struct-fors over pointer arrays of some
+            # non-power-of-two sizes (3 or 5 blocks per axis, measured); powers of two are safe.
+            blocks = [1 << max(1, (n - 1).bit_length()) for n in blocks]
+        padded = tuple(n * block for n in blocks)
+        self.padded = padded
+        axes = ti.axes(*range(K))
+        self.offsets = neighbour_offsets(K)
+        self.buffers = []
+        self.block_snodes = []
+        for _ in range(2):
+            f = ti.field(ti.f64)
+            if layout == "sparse":
+                blk = ti.root.pointer(axes, tuple(p // block for p in padded))
+                blk.dense(axes, block).place(f)
+                self.block_snodes.append(blk)
+            else:
+                ti.root.dense(axes, padded).place(f)
+            self.buffers.append(f)
+        self.occ = ti.field(ti.u8, shape=padded)
+        self.lnw = ti.field(ti.f64, shape=len(self.offsets))
+        self.par = ti.field(ti.f64, shape=5)  # a, b, c, E, floor
+        self.target = ti.Vector.field(K, ti.i32, shape=())
+        self.has_target = ti.field(ti.i32, shape=())
+        self.delta = ti.field(ti.f64, shape=())
+        self.max_path = int(np.prod(self.cells)) + 1
+        self.path = ti.Vector.field(K, ti.i32, shape=self.max_path)
+        self._head = np.zeros(K + 1, dtype=np.int32)
+        self.wanted = ti.field(ti.u8, shape=tuple(p // block for p in padded))
+        self.current = 0
+
+    # ------------------------------------------------------------------ set-up
+    def configure(self, widths_unit, a, b, c, E, floor) -> None:
+        """Weights 1/|d_ij| from the cell widths in the weight unit (degrees by default)."""
+        w = np.asarray(widths_unit, dtype=float)
+        lnw = [-math.log(float(np.linalg.norm(np.array(o) * w))) for o in self.offsets]
+        self.lnw.from_numpy(np.array(lnw))
+        self.par.from_numpy(np.array([a, b, c, E, floor], dtype=float))
+
+    def set_target(self, cell) -> None:
+        if cell is None:
+            self.has_target[None] = 0
+        else:
+            self.target[None] = [int(v) + 1 for v in cell]
+            self.has_target[None] = 1
+
+    def set_occupancy(self, occupied: np.ndarray) -> None:
+        padded = np.zeros(self.padded, dtype=np.uint8)
+        padded[tuple(slice(1, c + 1) for c in self.cells)] = occupied.astype(np.uint8)
+        self.occ.from_numpy(padded)
+
+    def set_cells(self, flat: np.ndarray, value: int) -> None:
+        """Mark flat cell indices occupied (1) or free (0)."""
+        if flat.size:
+            idx = np.stack(np.unravel_index(flat, self.cells), axis=1).astype(np.int32) + 1
+            _set_occ(self.occ, idx, value, self.K)
+
+    def reset(self) -> None:
+        """Cold start: x = 0 everywhere."""
+        for i, f in enumerate(self.buffers):
+            if self.layout == "sparse":
+                self.block_snodes[i].deactivate_all()
+            else:
+                f.fill(0.0)
+        self.current = 0
+        if self.has_target[None]:
+            _seed_target(self.buffers[0], self.target)
+
+    # ------------------------------------------------------------------ kernels
+    @ti.func
+    def _interior(self, I):
+        ok = True
+        for k in ti.static(range(self.K)):
+            if I[k] < 1 or I[k] > self.cells[k]:
+                ok = False
+        return ok
+
+    @ti.func
+    def _gather(self, src: ti.template(), I):
+        """log-sum-exp of ln w_j + s_j over positive neighbours; 0 flags 'none'."""
+        m = -1e300
+        for j in ti.static(range(len(self.offsets))):
+            v = src[I + ti.Vector(self.offsets[j])]
+            if v > 0:
+                m = ti.max(m, v + self.lnw[j])
+        sigma = 0.0
+        found = 0
+        if m > -1e299:
+            acc = 0.0
+            for j in ti.static(range(len(self.offsets))):
+                v = src[I + ti.Vector(self.offsets[j])]
+                if v > 0:
+                    d = v + self.lnw[j] - m
+                    if d > LOG_GUARD:
+                        acc += ti.exp(d)
+            sigma = m + ti.log(acc)
+            found = 1
+        return sigma, found
+
+    @ti.func
+    def _decode(self, s, floor):
+        x = 0.0
+        if s > 0:
+            if s + floor > LOG_GUARD:
+                x = ti.exp(s + floor)
+        else:
+            x = s
+        return x
+
+    @ti.kernel
+    def _step(self, src: ti.template(), dst: ti.template(), mu: ti.f64) -> ti.f64:
+        self.delta[None] = 0.0
+        a, b, c, E, floor = self.par[0], self.par[1], self.par[2], self.par[3], self.par[4]
+        top = ti.log(b) - floor
+        for I in ti.grouped(src):
+            if self._interior(I):
+                s0 = src[I]
+                sigma, found = self._gather(src, I)
+                S = 0.0
+                if found and sigma + floor > LOG_GUARD:
+                    S = ti.exp(sigma + floor)
+                is_target = self.has_target[None] == 1 and (self.target[None] == I).all()
+                s1 = 0.0
+                if self.occ[I] == 0 and not is_target:
+                    # free cell, log domain: x' = x (1 - mu (a + S)) + mu b S
+                    if found:
+                        src_term = ti.log(mu * b) + sigma
+                        if s0 > 0:
+                            p = s0 + ti.log(1.0 - mu * (a + S))
+                            hi = ti.max(p, src_term)
+                            lo = ti.min(p, src_term)
+                            s1 = hi
+                            if lo - hi > LOG_GUARD:
+                                s1 = hi + ti.log(1.0 + ti.exp(lo - hi))
+                        else:
+                            s1 = src_term
+                    elif s0 > 0:
+                        s1 = s0 + ti.log(1.0 - mu * a)
+                    s1 = ti.min(s1, top)
+                else:
+                    x0 = self._decode(s0, floor)
+                    Ip = E if is_target else 0.0
+                    In = E if self.occ[I] != 0 else 0.0
+                    x1 = x0 + mu * (-a * x0 + (b - x0) * (Ip + S) - (c + x0) * In)
+                    x1 = ti.math.clamp(x1, -c, b)
+                    s1 = x1
+                    if x1 > 0:
+                        s1 = ti.log(x1) - floor
+                # Change over two iterations (dst still holds the state before src): with the seed's
+                # parameters the clamped target cell settles into a 2-cycle, never a fixed point.
+                s_prev = dst[I]
+                change = ti.abs(s1 - s_prev)
+                if (s_prev > 0) != (s1 > 0):
+                    change = 1e30
+                ti.atomic_max(self.delta[None], change)
+                dst[I] = s1
+                if ti.static(self.layout == "sparse"):
+                    if s1 > 0:
+                        self._want_around(I)
+        return self.delta[None]
+
+    @ti.func
+    def _want_around(self, I):
+        """Flag the blocks next to a positive face cell; activated after the step, since a
+        struct-for must not race with structural changes of the tree it writes."""
+        on_face = False
+        for k in ti.static(range(self.K)):
+            r = I[k] % self.block
+            if r == 0 or r == self.block - 1:
+                on_face = True
+        if on_face:
+            B = I // self.block
+            for j in ti.static(range(len(self.offsets))):
+                J = (I + ti.Vector(self.offsets[j])) // self.block
+                if (J != B).any():
+                    self.wanted[J] = ti.u8(1)
+
+    @ti.kernel
+    def _activate_wanted(self, dst: ti.template()):
+        for B in ti.grouped(self.wanted):
+            if self.wanted[B] != 0:
+                ti.activate(dst.parent().parent(), B)
+                self.wanted[B] = ti.u8(0)
+
+    @ti.kernel
+    def _ascend(self, src: ti.template(), start: ti.types.ndarray(), max_steps: ti.i32,
+                out: ti.types.ndarray()):
+        cur = ti.Vector([0] * self.K)
+        for k in ti.static(range(self.K)):
+            cur[k] = start[k] + 1
+        self.path[0] = cur
+        n = 1
+        while n < max_steps:
+            if self.has_target[None] == 1 and (cur == self.target[None]).all():
+                break
+            best = src[cur]
+            nxt = cur
+            for j in ti.static(range(len(self.offsets))):
+                J = cur + ti.Vector(self.offsets[j])
+                if self._interior(J) and self.occ[J] == 0:
+                    v = src[J]
+                    if v > best:
+                        best = v
+                        nxt = J
+            if (nxt == cur).all():
+                break
+            cur = nxt
+            self.path[n] = cur
+            n += 1
+        out[0] = n
+        for k in ti.static(range(self.K)):
+            out[k + 1] = cur[k] - 1
+
+    @ti.kernel
+    def _copy_path(self, n: ti.i32, out: ti.types.ndarray()):
+        for i in range(n):
+            for k in ti.static(range(self.K)):
+                out[i, k] = self.path[i][k] - 1
+
+    @ti.kernel
+    def _count_positive(self, src: ti.template()) -> ti.i32:
+        n = 0
+        for I in ti.grouped(src):
+            if src[I] > 0 and self._interior(I):
+                n += 1
+        return n
+
+    # ------------------------------------------------------------------ API
+    @property
+    def src(self):
+        return self.buffers[self.current]
+
+    def step(self, mu: float) -> float:
+        """One Jacobi iteration; returns the largest change of any cell over the last two
+        iterations (log units; 1e30 where a cell changed sign)."""
+        dst = self.buffers[1 - self.current]
+        delta = self._step(self.buffers[self.current], dst, mu)
+        if self.layout == "sparse":
+            self._activate_wanted(dst)
+        self.current = 1 - self.current
+        return float(delta)
+
+    def ascend_head(self, start_cell) -> tuple[int, np.ndarray]:
+        """Greedy ascent (seed equation (2)) from a cell: its length and last cell."""
+        self._ascend(self.src, np.asarray(start_cell, dtype=np.int32), self.max_path, self._head)
+        return int(self._head[0]), self._head[1:].copy()
+
+    def ascend(self, start_cell) -> np.ndarray:
+        """The whole ascent path: (n, K) cell indices, starting at start_cell."""
+        n, _ = self.ascend_head(start_cell)
+        out = np.zeros((n, self.K), dtype=np.int32)
+        self._copy_path(n, out)
+        return out
+
+    def positive_cells(self) -> int:
+        return int(self._count_positive(self.src))
+
+    def active_blocks(self) -> int:
+        if self.layout == "dense":
+            return int(np.prod([p // self.block for p in self.padded]))
+        return int(_count_cells(self.src)) // self.block**self.K
+
+    def encoded(self) -> np.ndarray:
+        """The encoded state s of every cell (shape cells), for tests and views."""
+        full = self.src.to_numpy()
+        return full[tuple(slice(1, c + 1) for c in self.cells)]
+
+    def load_encoded(self, s: np.ndarray) -> None:
+        """Write a state (shape cells) into the current buffer."""
+        padded = np.zeros(self.padded)
+        padded[tuple(slice(1, c + 1) for c in self.cells)] = s
+        if self.layout == "sparse":
+            for blk in self.block_snodes:
+                blk.deactivate_all()
+        self.src.from_numpy(padded)
+
+
+@ti.kernel
+def _set_occ(occ: ti.template(), idx: ti.types.ndarray(), value: ti.u8, K: ti.template()):
+    for n in range(idx.shape[0]):
+        cell = ti.Vector([0] * K)
+        for k in ti.static(range(K)):
+            cell[k] = idx[n, k]
+        occ[cell] = value
+
+
+@ti.kernel
+def _seed_target(f: ti.template(), target: ti.template()):
+    f[target[None]] = 0.0  # touching the cell activates its block
+
+
+@ti.kernel
+def _count_cells(f: ti.template()) -> ti.i32:
+    n = 0
+    for _ in ti.grouped(f):
+        n += 1
+    return n

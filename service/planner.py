@@ -1,0 +1,329 @@
+"""The planner library: a robot, a grid, obstacles, a goal, and the live activity field.
+
+This is the pure core the service wraps: no transport, no viewer. Joint values are radians.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+from scipy import ndimage
+
+from .chain import DEFAULT_SPHERE_MARGIN, PlanningChain, build_chain
+from .cspace import CSpace, CSpaceChange
+from .grid import Grid, OutOfRangeError
+from .robot import load_robot
+
+log = logging.getLogger(__name__)
+
+
+class PlanningError(Exception):
+    """A request the planner cannot serve; ``code`` is the protocol's error code."""
+
+    code = "invalid"
+
+    def __init__(self, detail: str):
+        super().__init__(detail)
+        self.detail = detail
+
+
+class StartInCollision(PlanningError):
+    code = "start_in_collision"
+
+
+class GoalInCollision(PlanningError):
+    code = "goal_in_collision"
+
+
+class Unreachable(PlanningError):
+    code = "unreachable"
+
+
+class NoGoal(PlanningError):
+    code = "no_goal"
+
+
+class OutOfRange(PlanningError):
+    code = "out_of_range"
+
+
+@dataclass(frozen=True)
+class FieldParams:
+    """Model parameters (seed defaults) and how the field is held."""
+
+    a: float = 10.0
+    b: float = 1.0
+    c: float = 1.0
+    E: float = 100.0
+    mu1: float = 0.03
+    d_mu: float = 0.001
+    unit: str = "deg"  # unit of the distances in the weights 1/|d_ij|: "deg" or "rad"
+    layout: str = "auto"  # "sparse", "dense" or "auto" (by grid size, see AUTO_SPARSE_CELLS)
+    block: int = 4
+    converge_tol: float = 1e-7  # largest change of log-activity per iteration at convergence
+
+    def __post_init__(self):
+        for name in ("a", "b", "c", "E", "mu1", "d_mu"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+        if self.unit not in ("deg", "rad"):
+            raise ValueError("unit must be 'deg' or 'rad'")
+        if self.layout not in ("auto", "sparse", "dense"):
+            raise ValueError("layout must be 'auto', 'sparse' or 'dense'")
+
+
+AUTO_SPARSE_CELLS = 48**3  # measured in benchmarks/bench_field.py: sparse pays off from here
+
+
+@dataclass
+class PlanResult:
+    waypoints: np.ndarray  # (n, K) radians: exact start, cell centres, exact goal
+    cells: np.ndarray  # (m, K) the cells of the ascent
+    reached: bool
+    length: float  # joint-space length of the waypoint polyline, radians
+    iterations: int  # field iterations since the field last started from zero
+    iterations_to_valid: int | None
+    converged: bool
+    mu: float
+    world_version: int
+    goal: np.ndarray
+    timings: dict[str, float] = field(default_factory=dict)  # seconds
+
+    def summary(self) -> dict:
+        d = asdict(self)
+        d["waypoints"] = self.waypoints.tolist()
+        d["cells"] = self.cells.tolist()
+        d["goal"] = self.goal.tolist()
+        return d
+
+
+def polyline_length(points: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum()) if len(points) > 1 else 0.0
+
+
+_POOL: dict[tuple, list] = {}
+
+
+def _take_field(cells, layout, block):
+    """Reuse a released field of the same shape: each new Taichi field compiles its kernels."""
+    from neuroplan.kernels.field import ActivityField
+
+    key = (tuple(cells), layout, block)
+    free = _POOL.get(key)
+    if free:
+        return free.pop()
+    return ActivityField(cells, layout=layout, block=block)
+
+
+class Planner:
+    def __init__(self, robot: str = "puma560", cells: int | tuple[int, ...] = 64,
+                 params: FieldParams | None = None, arch: str = "cpu",
+                 chain: PlanningChain | None = None, grid: Grid | None = None,
+                 sphere_margin: float = DEFAULT_SPHERE_MARGIN):
+        from neuroplan.kernels import runtime
+        from neuroplan.kernels.field import log_floor
+
+        runtime.init(arch)
+        self.params = params or FieldParams()
+        self.chain = chain or build_chain(load_robot(robot), sphere_margin=sphere_margin)
+        self.grid = grid or Grid.for_chain(self.chain, cells)
+        self.cspace = CSpace(self.chain, self.grid)
+        p = self.params
+        layout = p.layout
+        if layout == "auto":
+            layout = "sparse" if self.grid.size >= AUTO_SPARSE_CELLS else "dense"
+        self.layout = layout
+        self.field = _take_field(self.grid.cells, layout, p.block)
+        self.widths_unit = (np.degrees(self.grid.widths) if p.unit == "deg"
+                            else self.grid.widths.copy())
+        weight_sum = sum(1.0 / np.linalg.norm(np.array(o) * self.widths_unit)
+                         for o in _offsets(self.grid.dof))
+        # Explicit Euler keeps free cells positive and contracting while mu (a + b sum w) <= 1.
+        self.mu_max = 1.0 / (p.a + p.b * weight_sum)
+        if p.mu1 > self.mu_max:
+            raise ValueError(f"mu1 = {p.mu1} exceeds the stability bound {self.mu_max:.4f}")
+        self.floor = log_floor(self.grid.cells, self.widths_unit, p.a, p.b, p.E, p.d_mu)
+        self.field.configure(self.widths_unit, p.a, p.b, p.c, p.E, self.floor)
+        self.field.set_occupancy(self.cspace.occupied)
+        self.world_version = 0
+        self.goal: np.ndarray | None = None
+        self.goal_cell: tuple[int, ...] | None = None
+        self.mu = p.mu1
+        self.iterations = 0
+        self.last_delta = math.inf
+        self._labels: np.ndarray | None = None
+        self.field.set_target(None)
+        self.field.reset()
+
+    def close(self) -> None:
+        """Give the field back for reuse by a later planner of the same grid."""
+        if self.field is not None:
+            key = (self.grid.cells, self.layout, self.params.block)
+            _POOL.setdefault(key, []).append(self.field)
+            self.field = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # ------------------------------------------------------------------ world
+    def _world_changed(self, change: CSpaceChange) -> CSpaceChange:
+        self.field.set_cells(change.occupied, 1)
+        self.field.set_cells(change.freed, 0)
+        self.world_version += 1
+        self._labels = None
+        if not change.empty:
+            self._restart()
+        return change
+
+    def put_obstacle(self, obstacle_id: str, obstacle) -> CSpaceChange:
+        return self._world_changed(self.cspace.put(obstacle_id, obstacle))
+
+    def remove_obstacle(self, obstacle_id: str) -> CSpaceChange:
+        return self._world_changed(self.cspace.remove(obstacle_id))
+
+    def set_world(self, obstacles: dict) -> CSpaceChange:
+        return self._world_changed(self.cspace.replace_all(obstacles))
+
+    @property
+    def occupied(self) -> np.ndarray:
+        return self.cspace.occupied
+
+    # ------------------------------------------------------------------ goal
+    def _cell(self, q, what: str, error: type[PlanningError]) -> tuple[int, ...]:
+        try:
+            cell = self.grid.cell_of(q)
+        except OutOfRangeError as exc:
+            raise OutOfRange(f"{what}: {exc}") from None
+        if self.cspace.occupied[cell]:
+            raise error(f"{what} {np.round(np.asarray(q, float), 4).tolist()} rad lies in an "
+                        f"occupied cell {list(cell)}")
+        return cell
+
+    def set_goal(self, q) -> None:
+        q = np.asarray(q, dtype=float)
+        cell = self._cell(q, "goal", GoalInCollision)
+        self.goal = q
+        self.goal_cell = cell
+        self.field.set_target(cell)
+        self._restart()
+
+    def clear_goal(self) -> None:
+        self.goal = None
+        self.goal_cell = None
+        self.field.set_target(None)
+        self._restart()
+
+    def _restart(self) -> None:
+        self.field.reset()
+        self.iterations = 0
+        self.mu = self.params.mu1
+        self.last_delta = math.inf
+
+    # ------------------------------------------------------------------ evolution
+    @property
+    def converged(self) -> bool:
+        return self.last_delta < self.params.converge_tol
+
+    def step(self, n: int = 1) -> float:
+        """Run n field iterations at the current mu."""
+        for _ in range(n):
+            self.last_delta = self.field.step(self.mu)
+            self.iterations += 1
+        return self.last_delta
+
+    def component_labels(self) -> np.ndarray:
+        if self._labels is None:
+            structure = np.ones((3,) * self.grid.dof, dtype=bool)
+            self._labels, _ = ndimage.label(~self.cspace.occupied, structure=structure)
+        return self._labels
+
+    def reachable(self, start_cell) -> bool:
+        labels = self.component_labels()
+        return bool(labels[tuple(start_cell)] == labels[self.goal_cell]
+                    and labels[self.goal_cell] != 0)
+
+    def _error(self, head: np.ndarray) -> float:
+        """The seed's e: mean squared joint error of the path head to the target (weight unit)."""
+        scale = np.degrees(1.0) if self.params.unit == "deg" else 1.0
+        return float(np.mean(((self.grid.centre(head) - self.goal) * scale) ** 2))
+
+    def _adapt_mu(self, de: float) -> None:
+        """Seed equation (3). sgn(0) is taken as +1: a head that did not move is the seed's
+        stuck case, and a larger mu spreads activity faster. mu stays in [d_mu, mu_max]."""
+        sign = 1.0 if de >= 0 else -1.0
+        self.mu = float(np.clip(self.mu + sign * self.params.d_mu / (abs(de) + 1.0),
+                                self.params.d_mu, self.mu_max))
+
+    def _valid_head(self, head: np.ndarray, e: float) -> bool:
+        """Seed stopping rule: head on the target, or e < max(d_i) with the head touching it."""
+        if tuple(head) == self.goal_cell:
+            return True
+        touching = np.max(np.abs(head - np.array(self.goal_cell))) <= 1
+        return bool(touching and e < float(np.max(self.widths_unit)))
+
+    def plan(self, start, until: str = "valid", max_iterations: int | None = None) -> PlanResult:
+        """Evolve the field until the ascent from ``start`` is a valid path (``until="valid"``)
+        or the field has converged too (``until="converged"``)."""
+        if self.goal is None:
+            raise NoGoal("no goal is set")
+        if until not in ("valid", "converged"):
+            raise ValueError("until must be 'valid' or 'converged'")
+        start = np.asarray(start, dtype=float)
+        start_cell = self._cell(start, "start", StartInCollision)
+        t0 = time.perf_counter()
+        if not self.reachable(start_cell):
+            raise Unreachable(f"the goal cell {list(self.goal_cell)} is not connected to the "
+                              f"start cell {list(start_cell)} through free cells")
+        limit = max_iterations or 4 * self.grid.size + 100
+        n, head = self.field.ascend_head(start_cell)
+        e_prev = self._error(head)
+        valid = self._valid_head(head, e_prev)
+        first_valid = self.iterations if valid else None
+        evolve = 0
+        while evolve < limit:
+            if valid and (until == "valid" or self.converged):
+                break
+            self.step()
+            evolve += 1
+            n, head = self.field.ascend_head(start_cell)
+            e = self._error(head)
+            self._adapt_mu(e - e_prev)
+            e_prev = e
+            valid = self._valid_head(head, e)
+            if valid and first_valid is None:
+                first_valid = self.iterations
+        t1 = time.perf_counter()
+        result = self.path_from(start, start_cell)
+        result.iterations_to_valid = first_valid
+        result.timings.update(evolve=t1 - t0, evolve_iterations=evolve)
+        return result
+
+    def path_from(self, start, start_cell=None) -> PlanResult:
+        """The current field's ascent from ``start``, without evolving."""
+        t0 = time.perf_counter()
+        start = np.asarray(start, dtype=float)
+        if start_cell is None:
+            start_cell = self._cell(start, "start", StartInCollision)
+        cells = self.field.ascend(start_cell)
+        head = cells[-1]
+        reached = self._valid_head(head, self._error(head))
+        centres = self.grid.centre(cells) if len(cells) else np.empty((0, self.grid.dof))
+        waypoints = np.vstack([start, centres, self.goal]) if reached else \
+            np.vstack([start, centres])
+        return PlanResult(waypoints, cells, reached, polyline_length(waypoints), self.iterations,
+                          None, self.converged, self.mu, self.world_version, self.goal.copy(),
+                          {"extract": time.perf_counter() - t0})
+
+
+def _offsets(K: int):
+    from neuroplan.kernels.field import neighbour_offsets
+
+    return neighbour_offsets(K)

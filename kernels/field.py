@@ -59,9 +59,10 @@ class ActivityField:
         self.padded = padded
         axes = ti.axes(*range(K))
         self.offsets = neighbour_offsets(K)
+        self.block_offsets = list(itertools.product((-1, 0, 1), repeat=K))
         self.buffers = []
         self.block_snodes = []
-        for _ in range(2):
+        for _ in range(3):  # two state buffers and the block-scaled linear activity
             f = ti.field(ti.f64)
             if layout == "sparse":
                 blk = ti.root.pointer(axes, tuple(p // block for p in padded))
@@ -70,8 +71,15 @@ class ActivityField:
             else:
                 ti.root.dense(axes, padded).place(f)
             self.buffers.append(f)
+        self.lin = self.buffers.pop()
+        self.lin_snode = self.block_snodes.pop() if layout == "sparse" else None
+        nb = tuple(p // block for p in padded)
+        self.nb = nb
+        self.ref = ti.field(ti.f64, shape=nb)  # per block: max s of its positive cells
+        self.ref_around = ti.field(ti.f64, shape=nb)  # max of ref over the 3^K blocks around
+        self.factor = ti.field(ti.f64, shape=(*nb, 3**K))  # exp(ref[B+o] - ref_around[B])
         self.occ = ti.field(ti.u8, shape=padded)
-        self.lnw = ti.field(ti.f64, shape=len(self.offsets))
+        self.w = ti.field(ti.f64, shape=len(self.offsets))
         self.par = ti.field(ti.f64, shape=5)  # a, b, c, E, floor
         self.target = ti.Vector.field(K, ti.i32, shape=())
         self.has_target = ti.field(ti.i32, shape=())
@@ -79,15 +87,15 @@ class ActivityField:
         self.max_path = int(np.prod(self.cells)) + 1
         self.path = ti.Vector.field(K, ti.i32, shape=self.max_path)
         self._head = np.zeros(K + 1, dtype=np.int32)
-        self.wanted = ti.field(ti.u8, shape=tuple(p // block for p in padded))
+        self.wanted = ti.field(ti.u8, shape=nb)
         self.current = 0
 
     # ------------------------------------------------------------------ set-up
     def configure(self, widths_unit, a, b, c, E, floor) -> None:
         """Weights 1/|d_ij| from the cell widths in the weight unit (degrees by default)."""
         w = np.asarray(widths_unit, dtype=float)
-        lnw = [-math.log(float(np.linalg.norm(np.array(o) * w))) for o in self.offsets]
-        self.lnw.from_numpy(np.array(lnw))
+        weights = [1.0 / float(np.linalg.norm(np.array(o) * w)) for o in self.offsets]
+        self.w.from_numpy(np.array(weights))
         self.par.from_numpy(np.array([a, b, c, E, floor], dtype=float))
 
     def set_target(self, cell) -> None:
@@ -115,6 +123,8 @@ class ActivityField:
                 self.block_snodes[i].deactivate_all()
             else:
                 f.fill(0.0)
+        if self.layout == "sparse":
+            self.lin_snode.deactivate_all()
         self.current = 0
         if self.has_target[None]:
             _seed_target(self.buffers[0], self.target)
@@ -128,25 +138,75 @@ class ActivityField:
                 ok = False
         return ok
 
+    @ti.kernel
+    def _prepare(self, src: ti.template()):
+        """Block floating point: lin = exp(s - ref[block]) with ref the block's largest s, so the
+        update's neighbour sum needs one exp per cell instead of one per neighbour."""
+        for B in ti.grouped(self.ref):
+            m = -1e300
+            if self._block_active(src, B):
+                base = B * self.block
+                for L in ti.grouped(ti.ndrange(*([self.block] * self.K))):
+                    m = ti.max(m, src[base + L])
+                for L in ti.grouped(ti.ndrange(*([self.block] * self.K))):
+                    v = src[base + L]
+                    x = 0.0
+                    if v > 0 and v - m > -700.0:
+                        x = ti.exp(v - m)
+                    self.lin[base + L] = x
+                if m <= 0:
+                    m = -1e300
+            self.ref[B] = m
+        for B in ti.grouped(self.ref):
+            m = -1e300
+            for o in ti.static(self.block_offsets):
+                J = B + ti.Vector(o)
+                if self._block_in_range(J):
+                    m = ti.max(m, self.ref[J])
+            self.ref_around[B] = m
+            for o in ti.static(self.block_offsets):
+                J = B + ti.Vector(o)
+                f = 0.0
+                if self._block_in_range(J) and m > -1e299:
+                    d = self.ref[J] - m
+                    if d > -700.0:
+                        f = ti.exp(d)
+                self.factor[B, self._block_code(ti.Vector(o))] = f
+
     @ti.func
-    def _gather(self, src: ti.template(), I):
-        """log-sum-exp of ln w_j + s_j over positive neighbours; 0 flags 'none'."""
-        m = -1e300
+    def _block_active(self, src: ti.template(), B):
+        active = True
+        if ti.static(self.layout == "sparse"):
+            active = ti.is_active(src.parent().parent(), B) != 0
+        return active
+
+    @ti.func
+    def _block_in_range(self, J):
+        ok = True
+        for k in ti.static(range(self.K)):
+            if J[k] < 0 or J[k] >= self.nb[k]:
+                ok = False
+        return ok
+
+    @ti.func
+    def _block_code(self, o):
+        code = 0
+        for k in ti.static(range(self.K)):
+            code = code * 3 + (o[k] + 1)
+        return code
+
+    @ti.func
+    def _gather(self, I):
+        """ln sum_j w_j x_j - floor over the neighbours (0 and found=0 when none is positive)."""
+        B = I // self.block
+        acc = 0.0
         for j in ti.static(range(len(self.offsets))):
-            v = src[I + ti.Vector(self.offsets[j])]
-            if v > 0:
-                m = ti.max(m, v + self.lnw[j])
+            J = I + ti.Vector(self.offsets[j])
+            acc += self.w[j] * self.lin[J] * self.factor[B, self._block_code(J // self.block - B)]
         sigma = 0.0
         found = 0
-        if m > -1e299:
-            acc = 0.0
-            for j in ti.static(range(len(self.offsets))):
-                v = src[I + ti.Vector(self.offsets[j])]
-                if v > 0:
-                    d = v + self.lnw[j] - m
-                    if d > LOG_GUARD:
-                        acc += ti.exp(d)
-            sigma = m + ti.log(acc)
+        if acc > 0:
+            sigma = self.ref_around[B] + ti.log(acc)
             found = 1
         return sigma, found
 
@@ -168,7 +228,7 @@ class ActivityField:
         for I in ti.grouped(src):
             if self._interior(I):
                 s0 = src[I]
-                sigma, found = self._gather(src, I)
+                sigma, found = self._gather(I)
                 S = 0.0
                 if found and sigma + floor > LOG_GUARD:
                     S = ti.exp(sigma + floor)
@@ -207,9 +267,8 @@ class ActivityField:
                     change = 1e30
                 ti.atomic_max(self.delta[None], change)
                 dst[I] = s1
-                if ti.static(self.layout == "sparse"):
-                    if s1 > 0:
-                        self._want_around(I)
+                if ti.static(self.layout == "sparse") and s1 > 0:
+                    self._want_around(I)
         return self.delta[None]
 
     @ti.func
@@ -287,6 +346,7 @@ class ActivityField:
         """One Jacobi iteration; returns the largest change of any cell over the last two
         iterations (log units; 1e30 where a cell changed sign)."""
         dst = self.buffers[1 - self.current]
+        self._prepare(self.buffers[self.current])
         delta = self._step(self.buffers[self.current], dst, mu)
         if self.layout == "sparse":
             self._activate_wanted(dst)

@@ -106,5 +106,17 @@ class CSpace:
         return CSpaceChange(np.flatnonzero(after & ~before), np.flatnonzero(before & ~after),
                             time.perf_counter() - t0)
 
+    def load_grid(self, occupied: np.ndarray) -> CSpaceChange:
+        """Replace the world by a raw occupancy grid (synthetic worlds: mazes, benchmarks)."""
+        occupied = np.asarray(occupied, dtype=bool)
+        if occupied.shape != self.grid.cells:
+            raise ValueError(f"occupancy shape {occupied.shape} != grid {self.grid.cells}")
+        before = self.count > 0
+        after = occupied.reshape(-1)
+        self.count = after.astype(np.int32)
+        self.obstacles = {}
+        self._cells = {}
+        return CSpaceChange(np.flatnonzero(after & ~before), np.flatnonzero(before & ~after))
+
     def cells_of(self, obstacle_id: str) -> np.ndarray:
         return self._cells[obstacle_id]

@@ -192,6 +192,10 @@ class Planner:
     def set_world(self, obstacles: dict) -> CSpaceChange:
         return self._world_changed(self.cspace.replace_all(obstacles))
 
+    def load_occupancy(self, occupied: np.ndarray) -> CSpaceChange:
+        """Plan on a raw occupancy grid instead of obstacles (mazes, benchmarks, tests)."""
+        return self._world_changed(self.cspace.load_grid(occupied))
+
     @property
     def occupied(self) -> np.ndarray:
         return self.cspace.occupied
@@ -283,7 +287,7 @@ class Planner:
             raise Unreachable(f"the goal cell {list(self.goal_cell)} is not connected to the "
                               f"start cell {list(start_cell)} through free cells")
         limit = max_iterations or 4 * self.grid.size + 100
-        n, head = self.field.ascend_head(start_cell)
+        _, head = self.field.ascend_head(start_cell)
         e_prev = self._error(head)
         valid = self._valid_head(head, e_prev)
         first_valid = self.iterations if valid else None
@@ -293,7 +297,7 @@ class Planner:
                 break
             self.step()
             evolve += 1
-            n, head = self.field.ascend_head(start_cell)
+            _, head = self.field.ascend_head(start_cell)
             e = self._error(head)
             self._adapt_mu(e - e_prev)
             e_prev = e
@@ -303,7 +307,7 @@ class Planner:
         t1 = time.perf_counter()
         result = self.path_from(start, start_cell)
         result.iterations_to_valid = first_valid
-        result.timings.update(evolve=t1 - t0, evolve_iterations=evolve)
+        result.timings["evolve"] = t1 - t0
         return result
 
     def path_from(self, start, start_cell=None) -> PlanResult:
@@ -314,8 +318,18 @@ class Planner:
             start_cell = self._cell(start, "start", StartInCollision)
         cells = self.field.ascend(start_cell)
         head = cells[-1]
+        if tuple(start_cell) == self.goal_cell:  # one convex cell: the straight segment
+            waypoints = np.vstack([start, self.goal])
+            return PlanResult(waypoints, cells, True, polyline_length(waypoints),
+                              self.iterations, None, self.converged, self.mu, self.world_version,
+                              self.goal.copy(), {"extract": time.perf_counter() - t0})
         reached = self._valid_head(head, self._error(head))
-        centres = self.grid.centre(cells) if len(cells) else np.empty((0, self.grid.dof))
+        centres = self.grid.centre(cells)
+        if reached and tuple(head) != self.goal_cell:
+            # Through the goal cell's centre: a segment between centres of touching cells stays
+            # inside those two cells, one from the head to an arbitrary goal point may not.
+            centres = np.vstack([centres, self.grid.centre(self.goal_cell)])
+            cells = np.vstack([cells, np.array(self.goal_cell, dtype=cells.dtype)])
         waypoints = np.vstack([start, centres, self.goal]) if reached else \
             np.vstack([start, centres])
         return PlanResult(waypoints, cells, reached, polyline_length(waypoints), self.iterations,

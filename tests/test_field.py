@@ -1,0 +1,192 @@
+import numpy as np
+import pytest
+from neuroplan.clients.scenarios import seed_scenario
+from neuroplan.service.bullet import BulletWorld
+from neuroplan.service.planner import (
+    FieldParams,
+    GoalInCollision,
+    OutOfRange,
+    Planner,
+    StartInCollision,
+    Unreachable,
+)
+
+from .oracles import cell_path_length, dijkstra_length, path_collisions
+from .reference_field import decode, numpy_step
+
+
+def _random_cells(rng, shape, density):
+    occ = rng.uniform(size=shape) < density
+    return occ
+
+
+@pytest.mark.parametrize("layout", ["dense", "sparse"])
+@pytest.mark.parametrize("robot, cells", [("planar2", (23, 17)), ("puma560", (11, 9, 7))])
+def test_update_equals_numpy(robot, cells, layout):
+    rng = np.random.default_rng(len(cells))
+    with Planner(robot, cells=cells, params=FieldParams(layout=layout)) as p:
+        for trial in range(3):
+            occ = _random_cells(rng, cells, 0.15)
+            goal_cell = tuple(rng.integers(0, c) for c in cells)
+            occ[goal_cell] = False
+            p.load_occupancy(occ)
+            p.set_goal(p.grid.centre(goal_cell))
+            x = np.zeros(cells)
+            for it in range(12):
+                mu = 0.02 + 0.003 * ((it * 7 + trial) % 5)
+                p.mu = mu
+                p.step()
+                x = numpy_step(x, occ, goal_cell, p.widths_unit, mu)
+                got = decode(p.field.encoded(), p.floor)
+                pos = x > 0
+                assert np.array_equal(got > 0, pos), f"support differs at iteration {it}"
+                np.testing.assert_allclose(got[pos], x[pos], rtol=1e-10)
+                if layout == "dense":  # every cell, obstacles' negative activity included
+                    np.testing.assert_allclose(got, x, rtol=1e-10, atol=1e-14)
+
+
+def test_sparse_and_dense_give_the_same_field():
+    rng = np.random.default_rng(5)
+    cells = (11, 9, 7)
+    occ = _random_cells(rng, cells, 0.2)
+    occ[3, 4, 5] = False
+    occ[0, 0, 0] = False
+    fields = []
+    for layout in ("dense", "sparse"):
+        with Planner("puma560", cells=cells, params=FieldParams(layout=layout)) as p:
+            p.load_occupancy(occ)
+            p.set_goal(p.grid.centre((3, 4, 5)))
+            p.step(60)
+            fields.append(p.field.encoded())
+            if layout == "sparse":
+                assert p.field.active_blocks() > 1
+    # Positive activity is the whole state that matters ([x]+ drives neighbours and paths);
+    # obstacle cells of blocks the wave has not reached stay 0 instead of going negative.
+    dense, sparse = (np.maximum(f, 0) for f in fields)
+    assert np.count_nonzero(dense) > 300
+    np.testing.assert_allclose(sparse, dense, rtol=1e-12, atol=0)
+
+
+def test_sparse_touches_only_the_reached_region():
+    with Planner("puma560", cells=64, params=FieldParams(layout="sparse")) as p:
+        p.set_goal(p.grid.centre((32, 32, 32)))
+        p.step(3)
+        total = int(np.prod([n // p.field.block for n in p.field.padded]))
+        assert 1 < p.field.active_blocks() <= 27 < total
+
+
+def test_random_worlds_agree_with_dijkstra_and_pybullet(puma):
+    from .conftest import random_world
+
+    rng = np.random.default_rng(8)
+    found = unreachable = 0
+    with Planner(chain=puma, cells=20) as p, BulletWorld(puma) as bullet:
+        for trial in range(8):
+            world = random_world(rng, 6)
+            p.set_world(world)
+            for k in list(bullet.bodies):
+                bullet.remove(k)
+            for k, v in world.items():
+                bullet.put(k, v)
+            free = np.argwhere(~p.occupied)
+            s_cell, g_cell = free[rng.choice(len(free), 2, replace=False)]
+            start, goal = p.grid.centre(s_cell), p.grid.centre(g_cell)
+            p.set_goal(goal)
+            optimum = dijkstra_length(p.occupied, p.grid.widths, s_cell, g_cell)
+            if not np.isfinite(optimum):
+                with pytest.raises(Unreachable):
+                    p.plan(start)
+                unreachable += 1
+                continue
+            r = p.plan(start, until="converged")
+            assert r.reached and r.converged
+            assert not any(p.occupied[tuple(c)] for c in r.cells)
+            assert np.max(np.abs(np.diff(r.cells, axis=0))) == 1  # touching cells only
+            assert cell_path_length(r.cells, p.grid.widths) <= 1.10 * optimum + 1e-9
+            assert path_collisions(bullet, r.waypoints) == 0
+            found += 1
+    assert found >= 4
+
+
+def test_enclosed_goal_is_reported_unreachable(planar):
+    with Planner(chain=planar, cells=(30, 30)) as p:
+        occ = np.zeros((30, 30), dtype=bool)
+        occ[10:15, 10:15] = True
+        occ[11:14, 11:14] = False  # a hollow square around the goal
+        p.load_occupancy(occ)
+        p.set_goal(p.grid.centre((12, 12)))
+        with pytest.raises(Unreachable, match="not connected"):
+            p.plan(p.grid.centre((2, 2)))
+
+
+def test_serpentine_maze_of_over_1000_cells(planar):
+    """Activity falls ~0.06 per cell: plain float64 would underflow long before the end."""
+    n = 64
+    occ = np.zeros((n, n), dtype=bool)
+    for row in range(2, n - 1, 3):
+        occ[row, :] = True
+        occ[row, (n - 1) if (row // 3) % 2 == 0 else 0] = False  # alternate gap sides
+    with Planner(chain=planar, cells=(n, n), params=FieldParams(layout="dense")) as p:
+        p.load_occupancy(occ)
+        goal_cell, start_cell = (n - 1, 0), (0, 0)
+        p.set_goal(p.grid.centre(goal_cell))
+        r = p.plan(p.grid.centre(start_cell))
+        assert r.reached
+        assert len(r.cells) >= 1000
+        assert not any(occ[tuple(c)] for c in r.cells)
+        s = p.field.encoded()
+        on_path = s[tuple(r.cells.T)]
+        assert np.all(on_path[1:] > 0)  # the start may be one step ahead of the wave
+        # ln x at the start is far below float64's smallest subnormal (ln 5e-324 = -744)
+        assert on_path[1] + p.floor < -3000
+        optimum = dijkstra_length(occ, p.grid.widths, start_cell, goal_cell)
+        assert cell_path_length(r.cells, p.grid.widths) <= 1.05 * optimum
+
+
+def test_seed_scenario_path_is_collision_free_in_pybullet(puma):
+    sc = seed_scenario()
+    with Planner(chain=puma, cells=64) as p, BulletWorld(puma) as bullet:
+        p.set_world(sc.obstacles)
+        for k, v in sc.obstacles.items():
+            bullet.put(k, v)
+        p.set_goal(sc.goal)
+        r = p.plan(sc.start)
+        assert r.reached
+        np.testing.assert_allclose(r.waypoints[0], sc.start)
+        np.testing.assert_allclose(r.waypoints[-1], sc.goal)
+        assert path_collisions(bullet, r.waypoints) == 0
+
+
+def test_start_equals_goal_and_bad_requests(planar):
+    with Planner(chain=planar, cells=(16, 16)) as p:
+        occ = np.zeros((16, 16), dtype=bool)
+        occ[5, 5] = True
+        p.load_occupancy(occ)
+        q = p.grid.centre((8, 8)) + 0.01
+        p.set_goal(q)
+        r = p.plan(q)
+        assert r.reached and r.length == 0.0
+        r = p.plan(q - 0.005)
+        assert r.reached and r.length == pytest.approx(0.005 * np.sqrt(2))
+        assert len(r.waypoints) == 2  # start and goal share a (convex) cell
+        with pytest.raises(StartInCollision):
+            p.plan(p.grid.centre((5, 5)))
+        with pytest.raises(GoalInCollision):
+            p.set_goal(p.grid.centre((5, 5)))
+        with pytest.raises(OutOfRange):
+            p.plan([10.0, 0.0])
+        assert p.goal_cell == (8, 8)  # a rejected goal changes nothing
+
+
+def test_adaptive_mu_rule_and_bounds(planar):
+    with Planner(chain=planar, cells=(16, 16)) as p:
+        mu0 = p.mu
+        p._adapt_mu(0.0)  # sgn(0) = +1: a stuck head raises mu
+        assert p.mu == pytest.approx(mu0 + p.params.d_mu)
+        p._adapt_mu(-3.0)
+        assert p.mu == pytest.approx(mu0 + p.params.d_mu - p.params.d_mu / 4)
+        for _ in range(1000):
+            p._adapt_mu(0.0)
+        assert p.mu == pytest.approx(p.mu_max)
+        with pytest.raises(ValueError, match="stability"):
+            Planner(chain=planar, cells=(16, 16), params=FieldParams(mu1=0.5))

@@ -71,90 +71,88 @@ def segment_step(F, origins: ND(), axes: ND(), j, angle):
 
 
 @ti.func
-def unravel(flat, cells: ND(), K: ti.template()):
-    idx = ti.Vector([0] * K)
-    rest = flat
-    for k in ti.static(range(K)):
-        kk = K - 1 - k
-        idx[kk] = rest % cells[kk]
-        rest = rest // cells[kk]
-    return idx
+def sphere_distance(s, F, sph: ND(), prims: ND(), n_prims):
+    """Smallest signed distance from sphere s's centre (placed by F) to the primitives."""
+    c4 = F @ ti.Vector([sph[s, 0], sph[s, 1], sph[s, 2], 1.0])
+    c = ti.Vector([c4[0], c4[1], c4[2]])
+    d = 1e30
+    for k in range(n_prims):
+        d = ti.min(d, primitive_sdf(c, prims, k))
+    return d
 
 
 @ti.func
-def sphere_hits(s, F, half, sph: ND(), prims: ND(), n_prims, K: ti.template()):
-    """Does sphere s (rows: centre xyz, radius, K lever arms), placed by F and inflated for a
-    region of the given half-widths, reach any primitive?"""
-    c4 = F @ ti.Vector([sph[s, 0], sph[s, 1], sph[s, 2], 1.0])
-    c = ti.Vector([c4[0], c4[1], c4[2]])
-    reach = sph[s, 3] + EPS
+def sphere_inflation(s, half, sph: ND(), K: ti.template()):
+    """sum_j rho_j * half_j: how far the centre can move within the region."""
+    reach = 0.0
     for j in ti.static(range(K)):
         reach += sph[s, 4 + j] * half[j]
-    hit = 0
-    for k in range(n_prims):
-        if primitive_sdf(c, prims, k) <= reach:
-            hit = 1
-            break
-    return hit
+    return reach
 
 
 @ti.kernel
-def rasterize_blocks(K: ti.template(), lower: ND(), widths: ND(), nblocks: ND(), block: ti.i32,
-                     origins: ND(), axes: ND(), seg_start: ND(), sph: ND(), prims: ND(),
-                     n_prims: ti.i32, block_mask: ND()):
-    """Per block of block^K cells: a bit per sphere that may touch the obstacle."""
-    for b in range(block_mask.shape[0]):
-        bi = unravel(b, nblocks, K)
-        half = ti.Vector([0.0] * K)
-        q = ti.Vector([0.0] * K)
-        for k in ti.static(range(K)):
-            half[k] = widths[k] * block * 0.5
-            q[k] = lower[k] + (bi[k] * block + block * 0.5) * widths[k]
-        for w in range(block_mask.shape[1]):
-            block_mask[b, w] = ti.u32(0)
-        F = ti.Matrix.identity(ti.f64, 4)
-        for j in ti.static(range(K + 1)):
-            if ti.static(j > 0):
-                F = segment_step(F, origins, axes, j - 1, q[j - 1])
-            for s in range(seg_start[j], seg_start[j + 1]):
-                if sphere_hits(s, F, half, sph, prims, n_prims, K):
-                    block_mask[b, s // 32] |= ti.u32(1) << ti.u32(s % 32)
+def refine(K: ti.template(), lower: ND(), widths: ND(), cells: ND(), child: ti.i32,
+           ratio: ND(), origins: ND(), axes: ND(), seg_start: ND(), sph: ND(), prims: ND(),
+           n_prims: ti.i32, parent_coords: ND(), parent_mask: ND(), parent_full: ND(),
+           candidates: ND(), out_coords: ND(), out_mask: ND(), out_full: ND()):
+    """Split each candidate parent block into ratio^K children of child^K cells and test them.
 
-
-@ti.kernel
-def rasterize_cells(K: ti.template(), lower: ND(), widths: ND(), cells: ND(), nblocks: ND(),
-                    block: ti.i32, origins: ND(), axes: ND(), seg_start: ND(), sph: ND(),
-                    prims: ND(), n_prims: ti.i32, block_mask: ND(), mask: ND()) -> ti.i32:
-    """mask[cell] = 1 where some configuration in the closed cell may touch the obstacle."""
-    count = 0
-    for n in range(mask.shape[0]):
-        cell = unravel(n, cells, K)
-        b = 0
+    A child gets a bit per sphere that may touch the obstacle from somewhere in it (tested only
+    for the spheres its parent flagged), and ``full`` when every cell in it surely collides: the
+    SDF is 1-Lipschitz and a cell's sphere centre lies within (child inflation - cell
+    inflation) of the child centre's, so d + that <= r + cell inflation settles all its cells.
+    With child = 1 the bit test is exactly the conservative cell test.
+    """
+    per_parent = 1
+    for k in ti.static(range(K)):
+        per_parent *= ratio[k]
+    for slot in range(candidates.shape[0] * per_parent):
+        p = candidates[slot // per_parent]
+        rest = slot % per_parent
+        local = ti.Vector([0] * K)
         for k in ti.static(range(K)):
-            b = b * nblocks[k] + cell[k] // block
-        any_word = ti.u32(0)
-        for w in range(block_mask.shape[1]):
-            any_word |= block_mask[b, w]
-        hit = 0
-        if any_word != 0:
+            kk = K - 1 - k
+            local[kk] = rest % ratio[kk]
+            rest = rest // ratio[kk]
+        coords = ti.Vector([0] * K)
+        inside = True
+        for k in ti.static(range(K)):
+            coords[k] = parent_coords[p, k] * ratio[k] + local[k]
+            out_coords[slot, k] = coords[k]
+            if coords[k] * child >= cells[k]:
+                inside = False
+        any_parent = ti.u32(0)
+        for w in range(out_mask.shape[1]):
+            out_mask[slot, w] = ti.u32(0)
+            any_parent |= parent_mask[p, w]
+        full = 0
+        if inside:
+            full = ti.cast(parent_full[p], ti.i32)
+        if inside and full == 0 and any_parent != 0:
             half = ti.Vector([0.0] * K)
+            cell_half = ti.Vector([0.0] * K)
             q = ti.Vector([0.0] * K)
             for k in ti.static(range(K)):
-                half[k] = widths[k] * 0.5
-                q[k] = lower[k] + (cell[k] + 0.5) * widths[k]
+                half[k] = widths[k] * child * 0.5
+                cell_half[k] = widths[k] * 0.5
+                q[k] = lower[k] + (coords[k] * child + child * 0.5) * widths[k]
             F = ti.Matrix.identity(ti.f64, 4)
             for j in ti.static(range(K + 1)):
                 if ti.static(j > 0):
                     F = segment_step(F, origins, axes, j - 1, q[j - 1])
-                if hit == 0:
-                    for s in range(seg_start[j], seg_start[j + 1]):
-                        bit = (block_mask[b, s // 32] >> ti.u32(s % 32)) & ti.u32(1)
-                        if bit != 0 and sphere_hits(s, F, half, sph, prims, n_prims, K):
-                            hit = 1
-                            break
-        mask[n] = ti.u8(hit)
-        count += hit
-    return count
+                for s in range(seg_start[j], seg_start[j + 1]):
+                    if full == 1:
+                        break
+                    if (parent_mask[p, s // 32] >> ti.u32(s % 32)) & ti.u32(1) == 0:
+                        continue
+                    d = sphere_distance(s, F, sph, prims, n_prims)
+                    grow = sphere_inflation(s, half, sph, K)
+                    cell_grow = sphere_inflation(s, cell_half, sph, K)
+                    if d <= sph[s, 3] + EPS + grow:
+                        out_mask[slot, s // 32] |= ti.u32(1) << ti.u32(s % 32)
+                        if d + (grow - cell_grow) <= sph[s, 3] + cell_grow:
+                            full = 1
+        out_full[slot] = ti.u8(full)
 
 
 @ti.kernel
@@ -174,16 +172,18 @@ def sphere_centres_kernel(K: ti.template(), origins: ND(), axes: ND(), seg_start
 class OccupancyRaster:
     """Rasterizes obstacles for one planning chain on one grid.
 
-    All data travel as ndarrays, so the kernels compile once per joint count K, not once per
-    grid or robot.
+    Blocks of 8^K, then 2^K cells, then single cells: each level tests only the children of the
+    blocks the previous level flagged, and only the spheres flagged there, so the work follows
+    the obstacle's C-space surface, not the grid. All data travel as ndarrays, so the kernels
+    compile once per joint count K, not once per grid or robot.
     """
 
+    LEVELS = (8, 2, 1)  # cells per block edge at each level
+
     def __init__(self, lower, widths, cells, origins, axes, sphere_segment, sphere_center,
-                 sphere_radius, sphere_lever, block: int = 4):
+                 sphere_radius, sphere_lever):
         self.K = K = len(cells)
-        self.block = block
         self.cells = np.asarray(cells, dtype=np.int32)
-        self.nblocks = -(-self.cells // block)
         self.S = S = len(sphere_radius)
         self.lower = np.asarray(lower, dtype=np.float64)
         self.widths = np.asarray(widths, dtype=np.float64)
@@ -196,24 +196,39 @@ class OccupancyRaster:
             self.sph[:S, :3] = sphere_center
             self.sph[:S, 3] = sphere_radius
             self.sph[:S, 4:] = sphere_lever
-        words = max(1, -(-S // 32))
-        self.block_mask = np.zeros((int(np.prod(self.nblocks)), words), dtype=np.uint32)
-        self.mask = np.zeros(int(np.prod(self.cells)), dtype=np.uint8)
+        self.words = max(1, -(-S // 32))
 
     def rasterize(self, primitives: np.ndarray) -> np.ndarray:
-        """Flat C-order indices of the cells this obstacle (its primitives) makes occupied."""
+        """Sorted flat C-order indices of the cells this obstacle makes occupied."""
         prims = np.ascontiguousarray(primitives, dtype=np.float64)
         if prims.ndim != 2 or prims.shape[0] == 0:
             return np.empty(0, dtype=np.int64)
-        n = prims.shape[0]
-        rasterize_blocks(self.K, self.lower, self.widths, self.nblocks, self.block, self.origins,
-                         self.axes, self.seg_start, self.sph, prims, n, self.block_mask)
-        count = rasterize_cells(self.K, self.lower, self.widths, self.cells, self.nblocks,
-                                self.block, self.origins, self.axes, self.seg_start, self.sph,
-                                prims, n, self.block_mask, self.mask)
-        if count == 0:
+        K = self.K
+        coords = np.zeros((1, K), dtype=np.int32)
+        mask = np.full((1, self.words), 0xFFFFFFFF, dtype=np.uint32)
+        full = np.zeros(1, dtype=np.uint8)
+        candidates = np.zeros(1, dtype=np.int32)
+        parent_size = None
+        for size in self.LEVELS:
+            if parent_size is None:
+                ratio = -(-self.cells // size)
+            else:
+                ratio = np.full(K, parent_size // size, dtype=np.int32)
+            ratio = ratio.astype(np.int32)
+            n = candidates.size * int(np.prod(ratio))
+            out_coords = np.zeros((n, K), dtype=np.int32)
+            out_mask = np.zeros((n, self.words), dtype=np.uint32)
+            out_full = np.zeros(n, dtype=np.uint8)
+            if n:
+                refine(K, self.lower, self.widths, self.cells, size, ratio, self.origins,
+                       self.axes, self.seg_start, self.sph, prims, prims.shape[0], coords, mask,
+                       full, candidates, out_coords, out_mask, out_full)
+            coords, mask, full = out_coords, out_mask, out_full
+            candidates = np.flatnonzero(full | mask.any(axis=1)).astype(np.int32)
+            parent_size = size
+        if candidates.size == 0:
             return np.empty(0, dtype=np.int64)
-        return np.flatnonzero(self.mask)
+        return np.sort(np.ravel_multi_index(tuple(coords[candidates].T), tuple(self.cells)))
 
     def sphere_centres(self, q: np.ndarray) -> np.ndarray:
         """Forward kinematics in Taichi: (N, S, 3) sphere centres for N configurations."""

@@ -35,7 +35,7 @@ class CSpaceChange:
 
 
 class CSpace:
-    def __init__(self, chain: PlanningChain, grid: Grid, block: int = 4):
+    def __init__(self, chain: PlanningChain, grid: Grid):
         from neuroplan.kernels import runtime
         from neuroplan.kernels.occupancy import OccupancyRaster
 
@@ -44,7 +44,7 @@ class CSpace:
         self.grid = grid
         self.raster = OccupancyRaster(grid.lower, grid.widths, grid.cells, chain.origins,
                                       chain.axes, chain.sphere_segment, chain.sphere_center,
-                                      chain.sphere_radius, chain.sphere_lever, block=block)
+                                      chain.sphere_radius, chain.sphere_lever)
         self.count = np.zeros(grid.size, dtype=np.int32)
         self.obstacles: dict[str, Obstacle] = {}
         self._cells: dict[str, np.ndarray] = {}

@@ -40,7 +40,7 @@ def cell_path_length(cells: np.ndarray, widths: np.ndarray) -> float:
 def path_collisions(bullet, waypoints: np.ndarray, step: float = 0.01) -> int:
     """Configurations in contact along the polyline, sampled every ``step`` radians."""
     hits = 0
-    for a, b in zip(waypoints[:-1], waypoints[1:], strict=True):
+    for a, b in itertools.pairwise(waypoints):
         n = max(2, int(np.ceil(np.linalg.norm(b - a) / step)) + 1)
         hits += sum(bullet.in_collision(a + (b - a) * t) for t in np.linspace(0, 1, n))
     return hits

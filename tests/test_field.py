@@ -79,9 +79,9 @@ def test_random_worlds_agree_with_dijkstra_and_pybullet(puma):
     from .conftest import random_world
 
     rng = np.random.default_rng(8)
-    found = unreachable = 0
+    found = 0
     with Planner(chain=puma, cells=20) as p, BulletWorld(puma) as bullet:
-        for trial in range(8):
+        for _ in range(8):
             world = random_world(rng, 6)
             p.set_world(world)
             for k in list(bullet.bodies):
@@ -96,7 +96,6 @@ def test_random_worlds_agree_with_dijkstra_and_pybullet(puma):
             if not np.isfinite(optimum):
                 with pytest.raises(Unreachable):
                     p.plan(start)
-                unreachable += 1
                 continue
             r = p.plan(start, until="converged")
             assert r.reached and r.converged

@@ -1,0 +1,94 @@
+"""Rasterizing the seed preset (64^3 = 262,144 cells) against the seed obstacles, vs PyBullet.
+
+    python -m benchmarks.bench_cspace [--samples 3000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from neuroplan.clients.scenarios import seed_scenario
+from neuroplan.service.bullet import BulletWorld
+from neuroplan.service.chain import build_chain
+from neuroplan.service.cspace import CSpace
+from neuroplan.service.grid import Grid
+from neuroplan.service.robot import load_robot
+
+from .common import median_time, print_table, write_json
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--cells", type=int, default=64)
+    ap.add_argument("--samples", type=int, default=3000)
+    args = ap.parse_args()
+    chain = build_chain(load_robot("puma560"))
+    grid = Grid.for_chain(chain, args.cells)
+    world = seed_scenario().obstacles
+    cs = CSpace(chain, grid)
+
+    full = median_time(lambda: cs.replace_all(world), repeats=5)
+    wall = "open_box_yhi"
+    moved = dict(world[wall])
+    shifts = iter(np.linspace(-0.05, 0.05, 100))
+
+    def move_once():
+        m = dict(moved)
+        m["center"] = [moved["center"][0], moved["center"][1] + next(shifts), moved["center"][2]]
+        cs.put(wall, m)
+
+    move = median_time(move_once, repeats=9)
+    probe = iter(np.linspace(0.3, 0.6, 100))
+
+    def move_small():  # a 5 cm sphere, as a perception blob drifting in front of the arm
+        cs.put("blob", {"shape": "sphere", "center": [next(probe), -0.3, 0.8], "radius": 0.05})
+
+    small = median_time(move_small, repeats=9)
+    cs.remove("blob")
+    cs.replace_all(world)
+    occ = cs.occupied.reshape(-1)
+
+    rng = np.random.default_rng(0)
+    with BulletWorld(chain) as bullet:
+        for k, v in world.items():
+            bullet.put(k, v)
+        sample = rng.choice(grid.size, args.samples, replace=False)
+        t0 = time.perf_counter()
+        verdict = np.array([bullet.in_collision(grid.centre(grid.unflat(c))) for c in sample])
+        bullet_s = time.perf_counter() - t0
+        occ_cells = rng.choice(np.flatnonzero(occ), min(args.samples, int(occ.sum())),
+                               replace=False)
+        centre_free = np.array([not bullet.in_collision(grid.centre(grid.unflat(c)))
+                                for c in occ_cells])
+    bullet_rate = args.samples / bullet_s
+    bullet_full = grid.size / bullet_rate
+    missed = int(np.sum(verdict & ~occ[sample]))  # PyBullet collides at a centre we call free
+    rows = [
+        {"what": "taichi rasterize (all 5 obstacles)", "cells": grid.size,
+         "seconds": full, "configs_per_s": grid.size / full},
+        {"what": "pybullet cell centres (extrapolated)", "cells": grid.size,
+         "seconds": bullet_full, "configs_per_s": bullet_rate},
+        {"what": "taichi re-rasterize one moved wall", "cells": grid.size,
+         "seconds": move, "configs_per_s": grid.size / move},
+        {"what": "taichi re-rasterize a moved 5 cm sphere", "cells": grid.size,
+         "seconds": small, "configs_per_s": grid.size / small},
+    ]
+    print_table(f"C-space of the seed preset ({args.cells}^3) against the seed obstacles", rows)
+    summary = {
+        "speedup_per_config_vs_pybullet": bullet_full / full,
+        "moved_wall_vs_full": move / full,
+        "moved_small_sphere_vs_full": small / full,
+        "occupied_fraction": float(occ.mean()),
+        "occupied_but_centre_free_fraction": float(centre_free.mean()),
+        "pybullet_collisions_at_centres_marked_free": missed,
+    }
+    for k, v in summary.items():
+        print(f"{k}: {v:.4g}" if isinstance(v, float) else f"{k}: {v}")
+    write_json("cspace", {"rows": rows, **summary, "samples": args.samples})
+
+
+if __name__ == "__main__":
+    main()

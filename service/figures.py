@@ -1,0 +1,33 @@
+"""PNG figures (matplotlib, no display needed)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def joint_trajectories(panels: list[tuple[str, np.ndarray]], path: Path,
+                       joint_names=("θ1", "θ2", "θ3")) -> Path:
+    """The seed's Fig. 2: each joint's angle (degrees) along the path, one panel per run."""
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 4), sharey=True,
+                             squeeze=False)
+    for ax, (title, waypoints) in zip(axes[0], panels, strict=True):
+        deg = np.degrees(waypoints)
+        seg = np.linalg.norm(np.diff(waypoints, axis=0), axis=1)
+        s = np.concatenate([[0.0], np.cumsum(seg)])
+        for k in range(deg.shape[1]):
+            ax.plot(s, deg[:, k], marker=".", markersize=3, label=joint_names[k])
+        ax.set_title(title)
+        ax.set_xlabel("path length in joint space (rad)")
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("joint angle (deg)")
+    axes[0][0].legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

@@ -9,7 +9,6 @@ import argparse
 import time
 
 import numpy as np
-
 from neuroplan.clients.scenarios import seed_scenario
 from neuroplan.service.bullet import BulletWorld
 from neuroplan.service.chain import build_chain

@@ -12,16 +12,15 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy.sparse.csgraph import dijkstra
-
 from neuroplan.clients.scenarios import seed_scenario
 from neuroplan.service.planner import FieldParams, Planner
+from scipy.sparse.csgraph import dijkstra
 
 from .common import median_time, print_table, write_json
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from tests.oracles import cell_path_length, grid_graph  # noqa: E402
-from tests.reference_field import numpy_step  # noqa: E402
+from tests.oracles import cell_path_length, grid_graph
+from tests.reference_field import numpy_step
 
 
 def iteration_costs(sizes: list[int]) -> list[dict]:

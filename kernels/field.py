@@ -88,6 +88,9 @@ class ActivityField:
         self.path = ti.Vector.field(K, ti.i32, shape=self.max_path)
         self._head = np.zeros(K + 1, dtype=np.int32)
         self.wanted = ti.field(ti.u8, shape=nb)
+        self.parent = ti.field(ti.i32, shape=padded)  # ascent step of each cell (flat index)
+        self.stale = ti.field(ti.u8, shape=padded)
+        self.jumps = ti.field(ti.i32, shape=())
         self.current = 0
 
     # ------------------------------------------------------------------ set-up
@@ -328,6 +331,85 @@ class ActivityField:
         for i in range(n):
             for k in ti.static(range(self.K)):
                 out[i, k] = self.path[i][k] - 1
+
+    # ------------------------------------------------------------------ warm start
+    @ti.func
+    def _flat(self, I):
+        f = 0
+        for k in ti.static(range(self.K)):
+            f = f * self.padded[k] + I[k]
+        return f
+
+    @ti.func
+    def _unflat(self, f):
+        I = ti.Vector([0] * self.K)
+        rest = f
+        for k in ti.static(range(self.K)):
+            I[self.K - 1 - k] = rest % self.padded[self.K - 1 - k]
+            rest = rest // self.padded[self.K - 1 - k]
+        return I
+
+    @ti.kernel
+    def _mark_parents(self, src: ti.template()):
+        """parent = the cell's ascent step (itself at a peak); stale seeds from newly occupied."""
+        for I in ti.grouped(src):
+            p = I
+            if self._interior(I) and src[I] > 0:
+                best = src[I]
+                for j in ti.static(range(len(self.offsets))):
+                    J = I + ti.Vector(self.offsets[j])
+                    if self._interior(J) and src[J] > best:
+                        best = src[J]
+                        p = J
+            self.parent[I] = self._flat(p)
+
+    @ti.kernel
+    def _jump(self, src: ti.template()) -> ti.i32:
+        """One round of pointer jumping: a cell is stale if any cell up its ascent chain is.
+        Rounds double the chain length covered, so a chain of L cells needs log2(L) rounds."""
+        changed = 0
+        for I in ti.grouped(src):
+            P = self._unflat(self.parent[I])
+            if self.stale[P] != 0 and self.stale[I] == 0:
+                self.stale[I] = ti.u8(1)
+            pp = self.parent[P]
+            if pp != self.parent[I]:
+                self.parent[I] = pp
+                changed += 1
+        return changed
+
+    @ti.kernel
+    def _clear_stale(self, a: ti.template(), b: ti.template()) -> ti.i32:
+        n = 0
+        for I in ti.grouped(self.stale):
+            if self.stale[I] != 0:
+                a[I] = 0.0
+                b[I] = 0.0
+                self.stale[I] = ti.u8(0)
+                n += 1
+        return n
+
+    def invalidate(self, roots: np.ndarray) -> int:
+        """Zero the activity that reached cells only through ``roots`` (flat cell indices that
+        just became occupied, or every cell for a moved target): the parallel analogue of D*
+        Lite's RAISE wave. Returns how many cells were reset."""
+        if roots.size == 0:
+            return 0
+        src = self.src
+        self._mark_parents(src)
+        idx = np.stack(np.unravel_index(roots, self.cells), axis=1).astype(np.int32) + 1
+        _set_occ(self.stale, idx, 1, self.K)
+        for _ in range(64):
+            if self._jump(src) == 0:
+                break
+        return int(self._clear_stale(self.buffers[0], self.buffers[1]))
+
+    def zero_cells(self, flat: np.ndarray) -> None:
+        """Reset cells to x = 0 in both buffers (freed cells drop their obstacle activity)."""
+        if flat.size:
+            idx = np.stack(np.unravel_index(flat, self.cells), axis=1).astype(np.int32) + 1
+            _set_occ(self.stale, idx, 1, self.K)
+            self._clear_stale(self.buffers[0], self.buffers[1])
 
     @ti.kernel
     def _count_positive(self, src: ti.template()) -> ti.i32:

@@ -8,7 +8,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 from neuroplan.clients.scenarios import seed_scenario
 
 log = logging.getLogger(__name__)
@@ -50,7 +49,7 @@ def run_demo(out_dir: str | Path = "neuroplan-demo", cells: int = 64, arch: str 
                 "rasterize_ms": raster_s * 1e3,
                 "changed_cells": int(change.occupied.size + change.freed.size),
                 "reached": result.reached,
-                "path_cells": int(len(result.cells)),
+                "path_cells": len(result.cells),
                 "path_length_rad": result.length,
                 "iterations_to_valid": result.iterations_to_valid,
                 "iterations_to_converge": result.iterations,

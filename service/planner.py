@@ -65,6 +65,9 @@ class FieldParams:
     layout: str = "auto"  # "sparse", "dense" or "auto" (by grid size, see AUTO_SPARSE_CELLS)
     block: int = 4
     converge_tol: float = 1e-7  # largest change of log-activity per iteration at convergence
+    warm_start: bool = True  # keep the field across changes, invalidating only what went stale
+    warm_goal_cells: int = 2  # goal moves up to this many cells (Chebyshev) keep the field;
+    # farther ones restart cold (measured: benchmarks/bench_warm.py)
 
     def __post_init__(self):
         for name in ("a", "b", "c", "E", "mu1", "d_mu"):
@@ -87,7 +90,7 @@ class PlanResult:
     reached: bool
     length: float  # joint-space length of the waypoint polyline, radians
     iterations: int  # field iterations since the field last started from zero
-    iterations_to_valid: int | None
+    iterations_to_valid: int | None  # since the last change, when this plan() found it
     converged: bool
     mu: float
     world_version: int
@@ -156,6 +159,9 @@ class Planner:
         self.mu = p.mu1
         self.iterations = 0
         self.last_delta = math.inf
+        self.changed_at = 0  # iteration of the last change (world or goal)
+        self.last_invalidated = 0
+        self.last_invalidate_s = 0.0
         self._labels: np.ndarray | None = None
         self.field.set_target(None)
         self.field.reset()
@@ -180,7 +186,15 @@ class Planner:
         self.world_version += 1
         self._labels = None
         if not change.empty:
-            self._restart()
+            if self.params.warm_start:
+                t0 = time.perf_counter()
+                self.field.zero_cells(change.freed)
+                self.last_invalidated = self.field.invalidate(change.occupied)
+                self.last_invalidate_s = time.perf_counter() - t0
+                self.last_delta = math.inf
+                self.changed_at = self.iterations
+            else:
+                self._restart()
         return change
 
     def put_obstacle(self, obstacle_id: str, obstacle) -> CSpaceChange:
@@ -214,10 +228,19 @@ class Planner:
     def set_goal(self, q) -> None:
         q = np.asarray(q, dtype=float)
         cell = self._cell(q, "goal", GoalInCollision)
+        previous = self.goal_cell
         self.goal = q
         self.goal_cell = cell
         self.field.set_target(cell)
-        self._restart()
+        near = previous is not None and \
+            max(abs(a - b) for a, b in zip(previous, cell, strict=True)) <= \
+            self.params.warm_goal_cells
+        if self.params.warm_start and near:
+            # The old target now decays like any free cell; nothing else changed.
+            self.last_delta = math.inf
+            self.changed_at = self.iterations
+        else:
+            self._restart()
 
     def clear_goal(self) -> None:
         self.goal = None
@@ -228,6 +251,7 @@ class Planner:
     def _restart(self) -> None:
         self.field.reset()
         self.iterations = 0
+        self.changed_at = 0
         self.mu = self.params.mu1
         self.last_delta = math.inf
 
@@ -290,7 +314,7 @@ class Planner:
         _, head = self.field.ascend_head(start_cell)
         e_prev = self._error(head)
         valid = self._valid_head(head, e_prev)
-        first_valid = self.iterations if valid else None
+        first_valid = self.iterations - self.changed_at if valid else None
         evolve = 0
         while evolve < limit:
             if valid and (until == "valid" or self.converged):
@@ -303,12 +327,28 @@ class Planner:
             e_prev = e
             valid = self._valid_head(head, e)
             if valid and first_valid is None:
-                first_valid = self.iterations
+                first_valid = self.iterations - self.changed_at
         t1 = time.perf_counter()
         result = self.path_from(start, start_cell)
         result.iterations_to_valid = first_valid
         result.timings["evolve"] = t1 - t0
         return result
+
+    def _shortcut(self, cells: np.ndarray, _unused: int, reach: int = 3) -> int:
+        """How many leading cell centres the exact endpoint can skip.
+
+        A point of cell c0 and the centre of c_j span a box of cells; when every cell of that
+        box is free the straight segment between them is collision-free (the box is convex and
+        conservative). Skipping the own cell's centre keeps an arm that replans every step from
+        stepping back to it each time."""
+        occupied = self.cspace.occupied
+        skip = 0
+        for j in range(1, min(reach, len(cells) - 1) + 1):
+            if _box_free(occupied, cells[0], cells[j]):
+                skip = j
+            else:
+                break
+        return skip
 
     def path_from(self, start, start_cell=None) -> PlanResult:
         """The current field's ascent from ``start``, without evolving."""
@@ -330,11 +370,23 @@ class Planner:
             # inside those two cells, one from the head to an arbitrary goal point may not.
             centres = np.vstack([centres, self.grid.centre(self.goal_cell)])
             cells = np.vstack([cells, np.array(self.goal_cell, dtype=cells.dtype)])
-        waypoints = np.vstack([start, centres, self.goal]) if reached else \
-            np.vstack([start, centres])
+        first = self._shortcut(cells, 0)
+        centres = centres[first:]
+        if reached:
+            last = self._shortcut(cells[::-1], 0)
+            centres = centres[: len(centres) - last] if last else centres
+            waypoints = np.vstack([start, centres, self.goal])
+        else:
+            waypoints = np.vstack([start, centres])
         return PlanResult(waypoints, cells, reached, polyline_length(waypoints), self.iterations,
                           None, self.converged, self.mu, self.world_version, self.goal.copy(),
                           {"extract": time.perf_counter() - t0})
+
+
+def _box_free(occupied: np.ndarray, a, b) -> bool:
+    lo = np.minimum(a, b)
+    hi = np.maximum(a, b) + 1
+    return not occupied[tuple(slice(int(x), int(y)) for x, y in zip(lo, hi, strict=True))].any()
 
 
 def _offsets(K: int):

@@ -1,0 +1,127 @@
+"""A simulated arm that follows the planner's current path while the world changes.
+
+This is the seed's dynamic claim end to end: every control step the world may change, the
+planner replans from the arm's present configuration (warm), and the arm advances along the
+newest path at a fixed joint speed. PyBullet, on the URDF geometry, checks every step.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .planner import Planner, PlanningError, polyline_length
+
+
+@dataclass
+class Step:
+    t: float
+    q: np.ndarray
+    world_version: int
+    path_length: float
+    iterations: int | None
+    replan_ms: float
+    held: bool  # no valid path this step: the arm waits where it is
+    contact: bool
+
+
+@dataclass
+class FollowResult:
+    steps: list[Step] = field(default_factory=list)
+    reached: bool = False
+
+    @property
+    def collisions(self) -> int:
+        return sum(s.contact for s in self.steps)
+
+    @property
+    def trajectory(self) -> np.ndarray:
+        return np.array([s.q for s in self.steps])
+
+
+def advance(path: np.ndarray, distance: float) -> np.ndarray:
+    """The point ``distance`` (joint-space, radians) along a polyline."""
+    for a, b in zip(path[:-1], path[1:], strict=True):
+        seg = float(np.linalg.norm(b - a))
+        if distance <= seg:
+            return a + (b - a) * (distance / seg if seg > 0 else 0.0)
+        distance -= seg
+    return path[-1].copy()
+
+
+def follow(planner: Planner, start, goal, world_at: Callable[[int], dict[str, dict]],
+           bullet=None, speed: float = 0.6, dt: float = 0.1, max_steps: int = 400,
+           max_iterations: int = 2000, on_step: Callable[[Step, np.ndarray], None] | None = None
+           ) -> FollowResult:
+    """Drive the arm from start to goal; ``world_at(step)`` gives obstacles that changed."""
+    q = np.asarray(start, dtype=float)
+    planner.set_goal(goal)
+    out = FollowResult()
+    current: np.ndarray | None = None  # the path being executed, from where it was adopted
+    done = 0.0  # arc length already travelled along it
+    version = -1
+    for k in range(max_steps):
+        for oid, obstacle in world_at(k).items():
+            planner.put_obstacle(oid, obstacle)
+            if bullet is not None:
+                bullet.put(oid, obstacle)
+        t0 = time.perf_counter()
+        iterations, fresh = None, None
+        try:
+            r = planner.plan(q, max_iterations=max_iterations)
+            if r.reached:
+                iterations, fresh = r.iterations_to_valid, r
+        except PlanningError:
+            fresh = None  # start inside an inflated obstacle or no route for now
+        replan_ms = (time.perf_counter() - t0) * 1e3
+        remaining = None if current is None else _remaining(current, done)
+        # Like a controller: keep executing the path in hand unless the world changed under it
+        # or the planner found a clearly shorter one; a new path starts at the arm's q.
+        if fresh is not None and (current is None or fresh.world_version != version
+                                  or fresh.length < 0.99 * polyline_length(remaining)):
+            current, done, version = fresh.waypoints, 0.0, fresh.world_version
+        elif fresh is None and planner.world_version != version:
+            current = None  # the path in hand was planned for an older world: stop
+        held = current is None
+        if not held:
+            done += speed * dt
+            q = advance(current, done)
+        contact = bool(bullet is not None and bullet.in_collision(q))
+        length = polyline_length(_remaining(current, done)) if current is not None else 0.0
+        step = Step(k * dt, q.copy(), planner.world_version, length, iterations, replan_ms,
+                    held, contact)
+        out.steps.append(step)
+        if on_step is not None:
+            on_step(step, current if current is not None else np.array([q]))
+        if np.linalg.norm(q - np.asarray(goal)) < 1e-9:
+            out.reached = True
+            break
+    return out
+
+
+def _remaining(path: np.ndarray, done: float) -> np.ndarray:
+    """The part of a polyline after arc length ``done``."""
+    for i, (a, b) in enumerate(zip(path[:-1], path[1:], strict=True)):
+        seg = float(np.linalg.norm(b - a))
+        if done <= seg:
+            here = a + (b - a) * (done / seg if seg > 0 else 0.0)
+            return np.vstack([here, path[i + 1:]])
+        done -= seg
+    return path[-1:].copy()
+
+
+def crossing_sphere(centre_from, centre_to, radius: float, steps: int,
+                    obstacle_id: str = "crossing") -> Callable[[int], dict[str, dict]]:
+    """A sphere moving in a straight line over ``steps`` control steps, then resting."""
+    a, b = np.asarray(centre_from, float), np.asarray(centre_to, float)
+
+    def world_at(k: int) -> dict[str, dict]:
+        if k > steps:
+            return {}
+        c = a + (b - a) * min(k / steps, 1.0)
+        return {obstacle_id: {"shape": "sphere", "center": c.tolist(), "radius": radius}}
+
+    return world_at

@@ -1,0 +1,130 @@
+import numpy as np
+import pytest
+from neuroplan.clients.scenarios import seed_scenario
+from neuroplan.service.bullet import BulletWorld
+from neuroplan.service.planner import FieldParams, Planner
+from neuroplan.service.simulation import crossing_sphere, follow
+
+from .conftest import random_world
+from .oracles import cell_path_length
+
+WALL = {"shape": "box", "center": [0.12, 0.32, 0.45], "half_extents": [0.15, 0.02, 0.2],
+        "quat": [0, 0, 0, 1]}
+
+
+@pytest.fixture(scope="module")
+def seed_pair(puma):
+    warm = Planner(chain=puma, cells=64, params=FieldParams(warm_start=True))
+    cold = Planner(chain=puma, cells=64, params=FieldParams(warm_start=False))
+    yield warm, cold
+    warm.close()
+    cold.close()
+
+
+def test_wall_across_the_path_warm_beats_cold_and_converges_to_the_same_path(seed_pair):
+    sc = seed_scenario(False)
+    results = {}
+    for name, p in zip(("warm", "cold"), seed_pair, strict=True):
+        p.set_world({})
+        p.set_goal(sc.goal)
+        before = p.plan(sc.start, until="converged")
+        p.put_obstacle("wall", WALL)
+        assert any(p.occupied[tuple(c)] for c in before.cells), "the wall must cut the path"
+        first = p.plan(sc.start)
+        last = p.plan(sc.start, until="converged")
+        assert first.reached and last.reached and last.converged
+        for r in (first, last):
+            assert not any(p.occupied[tuple(c)] for c in r.cells)
+        results[name] = (first, last)
+        if name == "warm":
+            assert p.last_invalidated > 0
+    (wf, wl), (cf, cl) = results["warm"], results["cold"]
+    assert wf.iterations_to_valid < cf.iterations_to_valid
+    assert wl.length <= cl.length * 1.01
+
+
+def test_removed_wall_gives_a_path_at_once_then_the_short_one(seed_pair):
+    warm, _ = seed_pair
+    sc = seed_scenario(False)
+    warm.set_world({"wall": WALL})
+    warm.set_goal(sc.goal)
+    detour = warm.plan(sc.start, until="converged")
+    warm.remove_obstacle("wall")
+    at_once = warm.plan(sc.start)
+    assert at_once.iterations_to_valid == 0
+    final = warm.plan(sc.start, until="converged")
+    assert final.length < detour.length * 0.97
+
+
+def test_random_change_sequences_converge_like_a_cold_field(puma):
+    """Invalidation correctness: after any change the converged warm field plans as well as a
+    field started from zero on the same world."""
+    rng = np.random.default_rng(13)
+    cells = 24
+    with Planner(chain=puma, cells=cells) as warm, \
+            Planner(chain=puma, cells=cells, params=FieldParams(warm_start=False)) as cold:
+        world = random_world(rng, 5)
+        for p in (warm, cold):
+            p.set_world(world)
+        free = np.argwhere(~warm.occupied)
+        start, goal = (warm.grid.centre(c) for c in free[rng.choice(len(free), 2, replace=False)])
+        compared = 0
+        for _step in range(10):
+            key = f"o{rng.integers(0, 7)}"
+            if key in world and rng.uniform() < 0.3:
+                del world[key]
+                ops = [("remove", key)]
+            else:
+                world[key] = random_world(rng, 1)["o0"]
+                ops = [("put", key, world[key])]
+            for p in (warm, cold):
+                for op in ops:
+                    p.remove_obstacle(op[1]) if op[0] == "remove" else p.put_obstacle(*op[1:])
+            if warm.occupied[warm.grid.cell_of(start)] or warm.occupied[warm.grid.cell_of(goal)]:
+                continue
+            for p in (warm, cold):
+                p.set_goal(goal)
+            try:
+                rw = warm.plan(start, until="converged")
+            except Exception as exc:  # unreachable must agree too
+                with pytest.raises(type(exc)):
+                    cold.plan(start)
+                continue
+            rc = cold.plan(start, until="converged")
+            assert rw.world_version == rc.world_version == warm.world_version
+            lw = cell_path_length(rw.cells, warm.grid.widths)
+            lc = cell_path_length(rc.cells, cold.grid.widths)
+            assert lw <= lc * 1.01 + 1e-12
+            assert not any(warm.occupied[tuple(c)] for c in rw.cells)
+            compared += 1
+        assert compared >= 5
+
+
+def test_every_path_names_its_world_version_and_avoids_known_obstacles(puma):
+    with Planner(chain=puma, cells=24) as p:
+        sc = seed_scenario(False)
+        p.set_goal(sc.goal)
+        versions = []
+        for k in range(6):
+            p.put_obstacle("s", {"shape": "sphere", "center": [0.5 - 0.1 * k, -0.6, 1.3],
+                                 "radius": 0.04})
+            r = p.plan(sc.start)
+            assert r.world_version == p.world_version
+            assert not any(p.occupied[tuple(c)] for c in r.cells)
+            np.testing.assert_allclose(r.goal, sc.goal)
+            versions.append(r.world_version)
+        assert versions == sorted(versions) and len(set(versions)) == 6
+
+
+def test_arm_follows_replanned_paths_past_a_moving_obstacle(puma):
+    sc = seed_scenario(False)
+    track = crossing_sphere([0.1, 0.9, 0.42], [0.08, 0.33, 0.42], 0.08, steps=20)
+    with Planner(chain=puma, cells=64) as p, BulletWorld(puma) as bullet:
+        p.set_goal(sc.goal)
+        original = p.plan(sc.start, until="converged")
+        result = follow(p, sc.start, sc.goal, track, bullet=bullet, speed=0.6, dt=0.1)
+        assert result.reached
+        assert result.collisions == 0
+        # the obstacle really crossed the original way
+        assert any(p.occupied[tuple(c)] for c in original.cells)
+        assert len({s.world_version for s in result.steps}) > 10

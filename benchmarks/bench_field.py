@@ -43,7 +43,8 @@ def iteration_costs(sizes: list[int]) -> list[dict]:
         target = (n // 2,) * 3
         for _ in range(3):
             x = numpy_step(x, occ, target, widths, 0.03)
-        row["numpy_ms"] = median_time(lambda x=x: numpy_step(x, occ, target, widths, 0.03),
+        step_once = lambda x=x, o=occ, t=target, w=widths: numpy_step(x, o, t, w, 0.03)  # noqa: E731
+        row["numpy_ms"] = median_time(step_once,
                                       repeats=3) * 1e3
         best = min(row["dense_full_ms"], row["sparse_full_ms"])
         row["numpy/best_full"] = row["numpy_ms"] / best

@@ -28,11 +28,11 @@ def print_table(title: str, rows: list[dict]) -> None:
     print(f"\n## {title}")
     if not rows:
         return
-    keys = list(rows[0])
-    fmt = {k: max(len(k), *(len(_cell(r[k])) for r in rows)) for k in keys}
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    fmt = {k: max(len(k), *(len(_cell(r.get(k, ""))) for r in rows)) for k in keys}
     print("  ".join(k.rjust(fmt[k]) for k in keys))
     for r in rows:
-        print("  ".join(_cell(r[k]).rjust(fmt[k]) for k in keys))
+        print("  ".join(_cell(r.get(k, "")).rjust(fmt[k]) for k in keys))
 
 
 def _cell(v) -> str:

@@ -2,3 +2,7 @@
 
 Importing this package must not import Taichi or PyBullet.
 """
+
+from .client import PlannerClient, PlannerError, PlannerUnavailable
+
+__all__ = ["PlannerClient", "PlannerError", "PlannerUnavailable"]

@@ -1,19 +1,132 @@
-"""The ``neuroplan`` command line.
+"""The ``neuroplan`` command line: the service, the demo, and client commands.
 
-Subcommands that need the planner import it lazily, so client commands stay light.
+Joint values are radians unless ``--deg``. Client commands print human-readable text, or the
+raw protocol payload with ``--json``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import logging
+import math
 import sys
 
+EXIT_ERROR = 1
 
-def _demo(args: argparse.Namespace) -> int:
+
+def _joints(values: list[float], deg: bool) -> list[float]:
+    return [math.radians(v) for v in values] if deg else list(values)
+
+
+def _fmt(q, deg: bool) -> str:
+    vals = [math.degrees(v) for v in q] if deg else q
+    unit = "deg" if deg else "rad"
+    return "[" + ", ".join(f"{v:.3f}" for v in vals) + f"] {unit}"
+
+
+def _client(args):
+    from .client import PlannerClient
+
+    return PlannerClient(args.robot, connect=args.connect or None,
+                         zenoh_config=args.zenoh_config, timeout=args.timeout)
+
+
+def _print_path(msg: dict, args) -> None:
+    if args.json:
+        print(json.dumps(msg))
+        return
+    print(f"path seq {msg.get('seq')} world v{msg['world_version']}: {len(msg['waypoints'])} "
+          f"waypoints, length {msg['length']:.3f} rad, {msg['iterations']} iterations, "
+          f"{'converged' if msg['converged'] else 'improving'}, "
+          f"planned in {msg['planned_ms']:.1f} ms")
+    for w in msg["waypoints"]:
+        print("  " + _fmt(w, args.deg))
+
+
+def cmd_serve(args) -> int:
+    from neuroplan.service.server import ServeOptions, serve
+
+    return serve(ServeOptions(args.robot, args.listen or [], args.connect or [],
+                              args.zenoh_config, args.config, args.mode))
+
+
+def cmd_demo(args) -> int:
     from neuroplan.service.demo import run_demo
 
     return run_demo(out_dir=args.out, cells=args.cells, arch=args.arch)
+
+
+def cmd_plan(args) -> int:
+    with _client(args) as c:
+        goal = _joints(args.goal, args.deg) if args.goal else None
+        _print_path(c.plan(_joints(args.start, args.deg), goal), args)
+    return 0
+
+
+def cmd_goal(args) -> int:
+    with _client(args) as c:
+        if args.clear:
+            c.clear_goal()
+        else:
+            c.set_goal(_joints(args.q, args.deg), args.id)
+    return 0
+
+
+def cmd_state(args) -> int:
+    with _client(args) as c:
+        c.report_state(_joints(args.q, args.deg))
+    return 0
+
+
+def cmd_obstacle(args) -> int:
+    with _client(args) as c:
+        if args.action == "put":
+            c.put_obstacle(args.id, json.loads(args.json_obstacle))
+        else:
+            c.remove_obstacle(args.id)
+    return 0
+
+
+def cmd_world(args) -> int:
+    with _client(args) as c:
+        if args.file:
+            with open(args.file) as f:
+                msg = json.load(f)
+            c.set_world(msg.get("obstacles", msg))
+            return 0
+        w = c.world()
+        if args.json:
+            print(json.dumps(w))
+        else:
+            print(f"world v{w['world_version']}: {len(w['obstacles'])} obstacles")
+            for k, o in w["obstacles"].items():
+                print(f"  {k}: {o['shape']}")
+    return 0
+
+
+def cmd_watch(args) -> int:
+    import queue
+
+    with _client(args) as c:
+        q: queue.Queue = queue.Queue()
+        for stream in args.streams:
+            c.on(stream, lambda m, s=stream: q.put((s, m)))
+        seen = 0
+        try:
+            while args.count is None or seen < args.count:
+                stream, msg = q.get()
+                seen += 1
+                if stream == "path":
+                    _print_path(msg, args)
+                elif args.json:
+                    print(json.dumps({"stream": stream, **msg}))
+                else:
+                    print(f"{stream}: {json.dumps(msg)}")
+                sys.stdout.flush()
+        except KeyboardInterrupt:
+            pass
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -21,19 +134,81 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--log-level", default="INFO",
                         choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     sub = parser.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help="run the seed scenario and write figures and a summary")
-    demo.add_argument("--out", default="neuroplan-demo", help="output folder")
-    demo.add_argument("--cells", type=int, default=64, help="cells per joint")
-    demo.add_argument("--arch", default="cpu", help="Taichi arch (cpu, cuda, vulkan)")
-    demo.set_defaults(func=_demo)
+
+    def common(p, client=True):
+        p.add_argument("--robot", default="puma560")
+        p.add_argument("--connect", action="append", help="Zenoh endpoint (repeatable)")
+        p.add_argument("--zenoh-config", help="Zenoh JSON5 config (TLS, auth, routers)")
+        if client:
+            p.add_argument("--deg", action="store_true", help="joint values in degrees")
+            p.add_argument("--json", action="store_true", help="print protocol payloads")
+            p.add_argument("--timeout", type=float, default=5.0)
+        return p
+
+    s = common(sub.add_parser("serve", help="run the replanning service"), client=False)
+    s.add_argument("--listen", action="append", help="endpoint (default tcp/127.0.0.1:7447)")
+    s.add_argument("--config", help="planner settings (JSON)")
+    s.add_argument("--mode", default="peer", choices=["peer", "client", "router"])
+    s.add_argument("--rerun-save", help="not yet available in this version")
+    s.add_argument("--rerun-serve", action="store_true", help="not yet available")
+    s.add_argument("--no-playback", action="store_true")
+    s.set_defaults(func=cmd_serve)
+
+    d = sub.add_parser("demo", help="the seed scenario end to end, figures and summary")
+    d.add_argument("--out", default="neuroplan-demo", help="output folder")
+    d.add_argument("--cells", type=int, default=64, help="cells per joint")
+    d.add_argument("--arch", default="cpu", help="Taichi arch (cpu, cuda, vulkan)")
+    d.set_defaults(func=cmd_demo)
+
+    p = common(sub.add_parser("plan", help="ask for a path"))
+    p.add_argument("--start", type=float, nargs="+", required=True)
+    p.add_argument("--goal", type=float, nargs="+")
+    p.set_defaults(func=cmd_plan)
+
+    g = common(sub.add_parser("goal", help="set or clear the goal"))
+    g.add_argument("q", type=float, nargs="*")
+    g.add_argument("--id")
+    g.add_argument("--clear", action="store_true")
+    g.set_defaults(func=cmd_goal)
+
+    st = common(sub.add_parser("state", help="report the arm's configuration"))
+    st.add_argument("q", type=float, nargs="+")
+    st.set_defaults(func=cmd_state)
+
+    o = common(sub.add_parser("obstacle", help="put or remove an obstacle"))
+    o.add_argument("action", choices=["put", "rm"])
+    o.add_argument("id")
+    o.add_argument("json_obstacle", nargs="?", help="the obstacle as JSON (for put)")
+    o.set_defaults(func=cmd_obstacle)
+
+    w = common(sub.add_parser("world", help="show the world, or replace it from a file"))
+    w.add_argument("--file", help="JSON {\"obstacles\": {...}} to replace the world with")
+    w.set_defaults(func=cmd_world)
+
+    wa = common(sub.add_parser("watch", help="print paths, status and events as they come"))
+    wa.add_argument("--streams", nargs="+", default=["path", "status", "events"])
+    wa.add_argument("--count", type=int, help="stop after this many messages")
+    wa.set_defaults(func=cmd_watch)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    logging.basicConfig(level=args.log_level,
+    logging.basicConfig(level=args.log_level, stream=sys.stderr,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    return int(args.func(args) or 0)
+    if getattr(args, "rerun_save", None) or getattr(args, "rerun_serve", False):
+        print("neuroplan serve: Rerun streaming is not available in this version",
+              file=sys.stderr)
+        return 3
+    try:
+        return int(args.func(args) or 0)
+    except Exception as exc:  # client commands: a clear message, not a traceback
+        from .client import PlannerError
+
+        if isinstance(exc, PlannerError):
+            print(f"neuroplan {args.command}: {exc}", file=sys.stderr)
+            return EXIT_ERROR
+        raise
 
 
 if __name__ == "__main__":

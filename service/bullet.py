@@ -6,6 +6,7 @@ and playback uses it as a safety monitor.
 
 from __future__ import annotations
 
+import itertools
 import os
 import tempfile
 
@@ -118,6 +119,14 @@ class BulletWorld:
 
     def in_collision(self, q: np.ndarray) -> bool:
         return bool(self.contacts(q))
+
+    def path_contacts(self, waypoints: np.ndarray, step: float = 0.01) -> int:
+        """Configurations in contact along the polyline, sampled every ``step`` radians."""
+        hits = 0
+        for a, b in itertools.pairwise(np.asarray(waypoints, dtype=float)):
+            n = max(2, int(np.ceil(np.linalg.norm(b - a) / step)) + 1)
+            hits += sum(self.in_collision(a + (b - a) * t) for t in np.linspace(0, 1, n))
+        return hits
 
 
 def _quat_from_z(z: np.ndarray) -> tuple[float, float, float, float]:

@@ -41,7 +41,7 @@ def run_demo(out_dir: str | Path = "neuroplan-demo", cells: int = 64, arch: str 
                 bullet.remove(k)
             for k, v in sc.obstacles.items():
                 bullet.put(k, v)
-            contacts = _contacts_along(bullet, result.waypoints)
+            contacts = bullet.path_contacts(result.waypoints)
             run = {
                 "scenario": sc.name,
                 "obstacles": len(sc.obstacles),
@@ -76,14 +76,6 @@ def run_demo(out_dir: str | Path = "neuroplan-demo", cells: int = 64, arch: str 
     _progress(f"wrote {fig2} and {out / 'summary.json'} in {summary['seconds']:.1f} s")
     ok = all(r["reached"] and r["pybullet_contacts"] == 0 for _, _, r in runs)
     return 0 if ok else 1
-
-
-def _contacts_along(bullet, waypoints: np.ndarray, step: float = 0.01) -> int:
-    hits = 0
-    for a, b in zip(waypoints[:-1], waypoints[1:], strict=True):
-        n = max(2, int(np.ceil(np.linalg.norm(b - a) / step)) + 1)
-        hits += sum(bullet.in_collision(a + (b - a) * t) for t in np.linspace(0, 1, n))
-    return hits
 
 
 def _print_table(rows: list[dict]) -> None:

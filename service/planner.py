@@ -225,6 +225,10 @@ class Planner:
                         f"occupied cell {list(cell)}")
         return cell
 
+    def start_cell(self, q) -> tuple[int, ...]:
+        """The cell of a start configuration; OutOfRange or StartInCollision if unusable."""
+        return self._cell(np.asarray(q, dtype=float), "start", StartInCollision)
+
     def set_goal(self, q) -> None:
         q = np.asarray(q, dtype=float)
         cell = self._cell(q, "goal", GoalInCollision)

@@ -7,6 +7,7 @@ newest path at a fixed joint speed. PyBullet, on the URDF geometry, checks every
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -44,7 +45,7 @@ class FollowResult:
 
 def advance(path: np.ndarray, distance: float) -> np.ndarray:
     """The point ``distance`` (joint-space, radians) along a polyline."""
-    for a, b in zip(path[:-1], path[1:], strict=True):
+    for a, b in itertools.pairwise(path):
         seg = float(np.linalg.norm(b - a))
         if distance <= seg:
             return a + (b - a) * (distance / seg if seg > 0 else 0.0)
@@ -104,7 +105,7 @@ def follow(planner: Planner, start, goal, world_at: Callable[[int], dict[str, di
 
 def _remaining(path: np.ndarray, done: float) -> np.ndarray:
     """The part of a polyline after arc length ``done``."""
-    for i, (a, b) in enumerate(zip(path[:-1], path[1:], strict=True)):
+    for i, (a, b) in enumerate(itertools.pairwise(path)):
         seg = float(np.linalg.norm(b - a))
         if done <= seg:
             here = a + (b - a) * (done / seg if seg > 0 else 0.0)

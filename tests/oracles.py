@@ -35,12 +35,3 @@ def dijkstra_length(occupied, widths, start_cell, goal_cell) -> float:
 
 def cell_path_length(cells: np.ndarray, widths: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(cells, axis=0) * widths, axis=1).sum())
-
-
-def path_collisions(bullet, waypoints: np.ndarray, step: float = 0.01) -> int:
-    """Configurations in contact along the polyline, sampled every ``step`` radians."""
-    hits = 0
-    for a, b in itertools.pairwise(waypoints):
-        n = max(2, int(np.ceil(np.linalg.norm(b - a) / step)) + 1)
-        hits += sum(bullet.in_collision(a + (b - a) * t) for t in np.linspace(0, 1, n))
-    return hits

@@ -11,7 +11,7 @@ from neuroplan.service.planner import (
     Unreachable,
 )
 
-from .oracles import cell_path_length, dijkstra_length, path_collisions
+from .oracles import cell_path_length, dijkstra_length
 from .reference_field import decode, numpy_step
 
 
@@ -102,7 +102,7 @@ def test_random_worlds_agree_with_dijkstra_and_pybullet(puma):
             assert not any(p.occupied[tuple(c)] for c in r.cells)
             assert np.max(np.abs(np.diff(r.cells, axis=0))) == 1  # touching cells only
             assert cell_path_length(r.cells, p.grid.widths) <= 1.10 * optimum + 1e-9
-            assert path_collisions(bullet, r.waypoints) == 0
+            assert bullet.path_contacts(r.waypoints) == 0
             found += 1
     assert found >= 4
 
@@ -153,7 +153,7 @@ def test_seed_scenario_path_is_collision_free_in_pybullet(puma):
         assert r.reached
         np.testing.assert_allclose(r.waypoints[0], sc.start)
         np.testing.assert_allclose(r.waypoints[-1], sc.goal)
-        assert path_collisions(bullet, r.waypoints) == 0
+        assert bullet.path_contacts(r.waypoints) == 0
 
 
 def test_start_equals_goal_and_bad_requests(planar):

@@ -1,0 +1,172 @@
+"""Warm vs cold replanning on the dynamic suite of issue 4, in the same run.
+
+    python -m benchmarks.bench_warm [--random-moves 50]
+
+Each case starts both planners from the same converged state, applies one change, and
+measures iterations and wall time to the first valid path and to convergence, and the
+converged path length. Every returned path is checked against the occupancy it names.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+from neuroplan.clients.scenarios import seed_scenario
+from neuroplan.service.planner import FieldParams, Planner
+
+from .common import print_table, write_json
+
+WALL = {"shape": "box", "center": [0.12, 0.32, 0.45], "half_extents": [0.15, 0.02, 0.2],
+        "quat": [0, 0, 0, 1]}
+OFF_PATH = {"shape": "sphere", "center": [0.6, -0.6, 1.3], "radius": 0.05}
+
+
+class Pair:
+    def __init__(self, cells: int):
+        self.warm = Planner("puma560", cells=cells, params=FieldParams(warm_start=True))
+        self.cold = Planner("puma560", cells=cells, params=FieldParams(warm_start=False))
+        self.invalid = 0
+
+    def both(self, fn):
+        for p in (self.warm, self.cold):
+            fn(p)
+
+    def settle(self, start):
+        self.both(lambda p: p.plan(start, until="converged"))
+
+    def check(self, p: Planner, r) -> None:
+        if r.world_version != p.world_version or any(p.occupied[tuple(c)] for c in r.cells):
+            self.invalid += 1
+
+    def measure(self, name: str, start, change, converge: bool = True) -> dict:
+        row = {"case": name}
+        for label, p in (("warm", self.warm), ("cold", self.cold)):
+            t0 = time.perf_counter()
+            change(p)
+            r = p.plan(start)
+            row[f"{label}_it"] = r.iterations_to_valid
+            row[f"{label}_ms"] = (time.perf_counter() - t0) * 1e3
+            self.check(p, r)
+            if converge:
+                rc = p.plan(start, until="converged")
+                self.check(p, rc)
+                row[f"{label}_conv_it"] = rc.iterations - p.changed_at
+                row[f"{label}_len"] = rc.length
+        row["it_ratio"] = row["warm_it"] / max(row["cold_it"], 1)
+        row["ms_ratio"] = row["warm_ms"] / row["cold_ms"]
+        if converge:
+            row["len_ratio"] = row["warm_len"] / row["cold_len"]
+        return row
+
+
+def seed_cases(pair: Pair) -> list[dict]:
+    sc = seed_scenario(False)
+    start, goal = np.asarray(sc.start), np.asarray(sc.goal)
+    rows = []
+    pair.both(lambda p: (p.set_world({}), p.set_goal(goal)))
+    pair.settle(start)
+    steps = []
+    for k in range(21):  # a sphere crossing the path in 20 steps
+        c = np.array([0.1, 0.9, 0.42]) + (np.array([0.08, 0.33, 0.42]) -
+                                          np.array([0.1, 0.9, 0.42])) * k / 20
+        obstacle = {"shape": "sphere", "center": c.tolist(), "radius": 0.08}
+        steps.append(pair.measure("moving", start,
+                                  lambda p, o=obstacle: p.put_obstacle("moving", o),
+                                  converge=False))
+    rows.append(_aggregate("obstacle crossing the path (20 steps)", steps))
+    pair.both(lambda p: p.remove_obstacle("moving"))
+    pair.settle(start)
+    rows.append(pair.measure("wall appears across the path", start,
+                             lambda p: p.put_obstacle("wall", WALL)))
+    rows.append(pair.measure("that wall removed", start,
+                             lambda p: p.remove_obstacle("wall")))
+    rows.append(pair.measure("obstacle appears off the path", start,
+                             lambda p: p.put_obstacle("off", OFF_PATH)))
+    grid = pair.warm.grid
+    g = np.array(grid.cell_of(goal))
+    for label, delta in (("goal moved by 1 cell", (0, 0, -1)),
+                         ("goal moved by 10 cells", (0, 0, -10))):
+        pair.both(lambda p: p.set_goal(goal))
+        pair.settle(start)
+        target = grid.centre(g + np.array(delta))
+        rows.append(pair.measure(label, start, lambda p, t=target: p.set_goal(t)))
+    pair.both(lambda p: p.set_goal(goal))
+    pair.settle(start)
+    across = np.radians([-120.0, 150.0, -80.0])
+    rows.append(pair.measure("goal moved across the space", start,
+                             lambda p: p.set_goal(across)))
+    return rows
+
+
+def random_moves(pair: Pair, n: int) -> dict:
+    rng = np.random.default_rng(3)
+    sc = seed_scenario(False)
+    start, goal = np.asarray(sc.start), np.asarray(sc.goal)
+    grid = pair.warm.grid
+    while True:  # six spheres that leave the start and the goal free
+        centres = {f"r{i}": np.array([rng.uniform(-0.8, 0.8), rng.uniform(-0.8, 0.8),
+                                      rng.uniform(0.2, 1.4)]) for i in range(6)}
+        pair.both(lambda p, c=centres: p.set_world({k: _sphere(v) for k, v in c.items()}))
+        occ = pair.warm.occupied
+        if not (occ[grid.cell_of(start)] or occ[grid.cell_of(goal)]):
+            break
+    pair.both(lambda p: p.set_goal(goal))
+    pair.settle(start)
+    steps = []
+    for _ in range(n):
+        key = f"r{rng.integers(0, 6)}"
+        centres[key] = centres[key] + rng.normal(scale=0.03, size=3)
+        obstacle = _sphere(centres[key])
+        try:
+            steps.append(pair.measure("random", start,
+                                      lambda p, k=key, o=obstacle: p.put_obstacle(k, o),
+                                      converge=False))
+        except Exception:  # the move enclosed the start or goal: both planners agree, skip
+            continue
+    return _aggregate(f"{len(steps)} random small obstacle moves", steps)
+
+
+def _sphere(c) -> dict:
+    return {"shape": "sphere", "center": list(map(float, c)), "radius": 0.06}
+
+
+def _aggregate(name: str, steps: list[dict]) -> dict:
+    out = {"case": name}
+    for k in ("warm_it", "cold_it", "warm_ms", "cold_ms"):
+        out[k] = statistics.median(s[k] for s in steps)
+    out["it_ratio"] = statistics.median(s["it_ratio"] for s in steps)
+    out["ms_ratio"] = statistics.median(s["ms_ratio"] for s in steps)
+    out["max_ms_ratio"] = max(s["ms_ratio"] for s in steps)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--cells", type=int, default=64)
+    ap.add_argument("--random-moves", type=int, default=50)
+    args = ap.parse_args()
+    pair = Pair(args.cells)
+    sc = seed_scenario(False)
+    pair.both(lambda p: p.set_goal(sc.goal))
+    pair.both(lambda p: p.plan(sc.start, until="converged"))  # compile
+    rows = seed_cases(pair)
+    rows.append(random_moves(pair, args.random_moves))
+    print_table(f"warm vs cold, seed preset {args.cells}^3 (medians over steps where "
+                "a case has several)", rows)
+    ratios = [r["it_ratio"] for r in rows]
+    summary = {
+        "median_it_ratio": statistics.median(ratios),
+        "worst_ms_ratio": max(r.get("max_ms_ratio", r["ms_ratio"]) for r in rows),
+        "worst_len_ratio": max(r.get("len_ratio", 1.0) for r in rows),
+        "invalid_paths": pair.invalid,
+    }
+    for k, v in summary.items():
+        print(f"{k}: {v:.4g}" if isinstance(v, float) else f"{k}: {v}")
+    write_json("warm", {"rows": rows, **summary})
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,184 @@
+"""``PlannerClient``: talk to a running neuroplan service over Zenoh (no Taichi, no PyBullet)."""
+
+from __future__ import annotations
+
+import json
+import queue
+import time
+from collections.abc import Callable, Iterator
+
+import numpy as np
+import zenoh
+
+from . import protocol as proto
+
+
+class PlannerError(Exception):
+    """The service answered with an error; ``code`` is a protocol error code."""
+
+    def __init__(self, code: str, detail: str):
+        super().__init__(f"{code}: {detail}")
+        self.code = code
+        self.detail = detail
+
+
+class PlannerUnavailable(PlannerError):
+    """No neuroplan service answered (not running, or not reachable with these endpoints)."""
+
+    def __init__(self, detail: str):
+        super().__init__("unavailable", detail)
+
+
+def client_config(connect: list[str] | None, listen: list[str] | None = None,
+                  config_file: str | None = None) -> zenoh.Config:
+    conf = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
+    if not config_file:
+        conf.insert_json5("mode", '"peer"')
+        conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("connect/endpoints", json.dumps(connect or [proto.DEFAULT_ENDPOINT]))
+    if listen:
+        conf.insert_json5("listen/endpoints", json.dumps(listen))
+    return conf
+
+
+class PlannerClient:
+    def __init__(self, robot: str = proto.DEFAULT_ROBOT, connect: list[str] | None = None,
+                 listen: list[str] | None = None, zenoh_config: str | None = None,
+                 timeout: float = 5.0):
+        self.keys = proto.Keys(robot)
+        self.timeout = timeout
+        self.session = zenoh.open(client_config(connect, listen, zenoh_config))
+        self._subs: list = []
+
+    def close(self) -> None:
+        for s in self._subs:
+            s.undeclare()
+        self._subs.clear()
+        self.session.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # ------------------------------------------------------------------ inputs
+    def _put(self, key: str, payload: dict) -> None:
+        self.session.put(key, proto.encode(payload), encoding=zenoh.Encoding.APPLICATION_JSON)
+
+    def set_goal(self, q, goal_id: str | None = None) -> None:
+        msg = {"q": [float(v) for v in q]}
+        if goal_id is not None:
+            msg["id"] = goal_id
+        self._put(self.keys.goal, msg)
+
+    def clear_goal(self) -> None:
+        self.session.delete(self.keys.goal)
+
+    def report_state(self, q) -> None:
+        self._put(self.keys.state, {"q": [float(v) for v in q]})
+
+    def put_obstacle(self, obstacle_id: str, obstacle: dict) -> None:
+        self._put(self.keys.obstacle(obstacle_id), obstacle)
+
+    def remove_obstacle(self, obstacle_id: str) -> None:
+        self.session.delete(self.keys.obstacle(obstacle_id))
+
+    def set_world(self, obstacles: dict[str, dict]) -> None:
+        self._put(self.keys.world, {"obstacles": obstacles})
+
+    # ------------------------------------------------------------------ queries
+    def _get(self, key: str, payload: dict | None = None, timeout: float | None = None) -> dict:
+        timeout = self.timeout if timeout is None else timeout
+        replies = self.session.get(key, payload=None if payload is None else proto.encode(payload),
+                                   timeout=timeout)
+        for reply in replies:
+            if reply.ok is not None:
+                return json.loads(reply.ok.payload.to_bytes())
+            err = reply.err.payload.to_bytes()
+            try:
+                body = json.loads(err)
+                raise PlannerError(body.get("code", "invalid"), body.get("detail", ""))
+            except ValueError:
+                text = err.decode(errors="replace")
+                if "timeout" in text.lower():
+                    raise PlannerError("timeout", f"{key}: {text}") from None
+                raise PlannerError("invalid", text) from None
+        raise PlannerUnavailable(f"no neuroplan service answered on {key}")
+
+    def plan(self, start, goal=None, timeout: float | None = None) -> dict:
+        req = {"start": [float(v) for v in start]}
+        if goal is not None:
+            req["goal"] = [float(v) for v in goal]
+        return self._get(self.keys.plan, req, timeout)
+
+    def world(self) -> dict:
+        return self._get(self.keys.world)
+
+    def config(self) -> dict:
+        return self._get(self.keys.config)
+
+    def cspace(self) -> tuple[np.ndarray, int]:
+        """The occupancy grid (bool, C order) and the world version it is for."""
+        msg = self._get(self.keys.cspace)
+        return proto.unpack_occupancy(msg["occupied"], msg["shape"]), msg["world_version"]
+
+    def alive(self, timeout: float = 1.0) -> bool:
+        return any(r.ok is not None for r in
+                   self.session.liveliness().get(self.keys.alive, timeout=timeout))
+
+    # ------------------------------------------------------------------ outputs
+    def on(self, stream: str, callback: Callable[[dict], None]):
+        """Call ``callback(payload)`` for each message of ``path``, ``status`` or ``events``;
+        returns the subscriber (undeclared on close, or earlier with ``.undeclare()``)."""
+        if stream not in ("path", "status", "events"):
+            raise ValueError("stream must be 'path', 'status' or 'events'")
+        sub = self.session.declare_subscriber(
+            getattr(self.keys, stream), lambda s: callback(json.loads(s.payload.to_bytes())))
+        self._subs.append(sub)
+        return sub
+
+    def subscribe(self, stream: str) -> Stream:
+        """A queue of one output stream; subscribe before acting so no message is missed.
+
+        Declarations travel asynchronously; a liveliness round trip to the service after
+        declaring makes sure the service knows the subscriber before this returns."""
+        s = Stream(self, stream)
+        self.alive(timeout=1.0)
+        return s
+
+
+class Stream:
+    """Messages of one output stream, in arrival order."""
+
+    def __init__(self, client: PlannerClient, name: str):
+        self._client = client
+        self._queue: queue.Queue = queue.Queue()
+        self._sub = client.on(name, self._queue.put)
+        self.name = name
+
+    def next(self, timeout: float = 10.0) -> dict:
+        try:
+            return self._queue.get(timeout=timeout)
+        except queue.Empty:
+            raise PlannerError("timeout", f"no {self.name} message in {timeout} s") from None
+
+    def wait(self, predicate: Callable[[dict], bool], timeout: float = 10.0) -> dict:
+        """The first message satisfying ``predicate`` within ``timeout`` seconds."""
+        deadline = time.monotonic() + timeout
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise PlannerError("timeout", f"no matching {self.name} message in {timeout} s")
+            msg = self.next(left)
+            if predicate(msg):
+                return msg
+
+    def __iter__(self) -> Iterator[dict]:
+        while True:
+            yield self._queue.get()
+
+    def close(self) -> None:
+        if self._sub in self._client._subs:
+            self._sub.undeclare()
+            self._client._subs.remove(self._sub)

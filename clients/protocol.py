@@ -1,0 +1,141 @@
+"""neuroplan's Zenoh protocol v1 (design.md section 3): keys, payloads, validation, errors.
+
+Pure Python + NumPy: outside programs and our client use it without Taichi or PyBullet.
+JSON payloads, SI units, radians.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import math
+from typing import Any
+
+import numpy as np
+
+PROTOCOL_VERSION = 1
+DEFAULT_ROBOT = "puma560"
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+MAX_PAYLOAD_BYTES = 4 * 1024 * 1024
+
+ERROR_CODES = ("invalid", "out_of_range", "start_in_collision", "goal_in_collision",
+               "unreachable", "timeout", "no_goal", "unknown_obstacle", "too_large")
+STATES = ("no_goal", "planning", "converged", "unreachable")
+
+
+class ProtocolError(ValueError):
+    """A message that breaks the protocol; ``code`` is one of ERROR_CODES."""
+
+    def __init__(self, code: str, detail: str):
+        super().__init__(f"{code}: {detail}")
+        self.code = code
+        self.detail = detail
+
+
+def prefix(robot: str = DEFAULT_ROBOT) -> str:
+    return f"neuroplan/{robot}"
+
+
+class Keys:
+    """Every key expression of one robot's service."""
+
+    def __init__(self, robot: str = DEFAULT_ROBOT):
+        p = prefix(robot)
+        self.goal = f"{p}/goal"
+        self.state = f"{p}/state"
+        self.obstacles = f"{p}/obstacles"
+        self.obstacle_any = f"{p}/obstacles/**"
+        self.world = f"{p}/world"
+        self.path = f"{p}/path"
+        self.status = f"{p}/status"
+        self.events = f"{p}/events"
+        self.plan = f"{p}/plan"
+        self.config = f"{p}/config"
+        self.cspace = f"{p}/cspace"
+        self.alive = f"{p}/alive"
+
+    def obstacle(self, obstacle_id: str) -> str:
+        validate_obstacle_id(obstacle_id)
+        return f"{self.obstacles}/{obstacle_id}"
+
+
+def validate_obstacle_id(obstacle_id: str) -> str:
+    if not obstacle_id or any(c in obstacle_id for c in "*$?#") or obstacle_id.startswith("/") \
+            or obstacle_id.endswith("/") or "//" in obstacle_id:
+        raise ProtocolError("invalid", f"obstacle id {obstacle_id!r} is not a valid key chunk")
+    return obstacle_id
+
+
+def encode(payload: Any) -> bytes:
+    return json.dumps(payload, separators=(",", ":"), allow_nan=False).encode()
+
+
+def _reject_constant(name: str):
+    raise ValueError(f"{name} is not valid JSON")
+
+
+def decode(data: bytes, what: str = "payload") -> Any:
+    if len(data) > MAX_PAYLOAD_BYTES:
+        raise ProtocolError("too_large", f"{what} of {len(data)} bytes exceeds "
+                                         f"{MAX_PAYLOAD_BYTES}")
+    try:
+        return json.loads(data.decode("utf-8"), parse_constant=_reject_constant)
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise ProtocolError("invalid", f"{what} is not JSON: {exc}") from None
+
+
+def joint_vector(value: Any, field: str, dof: int | None = None) -> list[float]:
+    if not isinstance(value, list) or not value:
+        raise ProtocolError("invalid", f"{field}: expected a list of joint values (radians)")
+    out = []
+    for v in value:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ProtocolError("invalid", f"{field}: joint values must be finite numbers")
+        out.append(float(v))
+    if dof is not None and len(out) != dof:
+        raise ProtocolError("invalid", f"{field}: expected {dof} joint values, got {len(out)}")
+    return out
+
+
+def expect_object(msg: Any, what: str, allowed: set[str]) -> dict:
+    if not isinstance(msg, dict):
+        raise ProtocolError("invalid", f"{what}: expected a JSON object")
+    unknown = sorted(set(msg) - allowed)
+    if unknown:
+        raise ProtocolError("invalid", f"{what}: unknown field {unknown[0]!r}")
+    return msg
+
+
+def parse_goal(msg: Any, dof: int) -> tuple[list[float], str | None]:
+    msg = expect_object(msg, "goal", {"q", "id"})
+    if "q" not in msg:
+        raise ProtocolError("invalid", "goal: missing field 'q'")
+    goal_id = msg.get("id")
+    if goal_id is not None and not isinstance(goal_id, str):
+        raise ProtocolError("invalid", "goal: 'id' must be a string")
+    return joint_vector(msg["q"], "goal.q", dof), goal_id
+
+
+def parse_state(msg: Any, dof: int) -> list[float]:
+    msg = expect_object(msg, "state", {"q"})
+    if "q" not in msg:
+        raise ProtocolError("invalid", "state: missing field 'q'")
+    return joint_vector(msg["q"], "state.q", dof)
+
+
+def parse_plan_request(msg: Any, dof: int) -> tuple[list[float], list[float] | None]:
+    msg = expect_object(msg, "plan", {"start", "goal"})
+    if "start" not in msg:
+        raise ProtocolError("invalid", "plan: missing field 'start'")
+    goal = joint_vector(msg["goal"], "plan.goal", dof) if "goal" in msg else None
+    return joint_vector(msg["start"], "plan.start", dof), goal
+
+
+def pack_occupancy(occupied: np.ndarray) -> str:
+    return base64.b64encode(np.packbits(np.asarray(occupied, dtype=bool).reshape(-1))).decode()
+
+
+def unpack_occupancy(data: str, shape) -> np.ndarray:
+    bits = np.unpackbits(np.frombuffer(base64.b64decode(data), dtype=np.uint8))
+    n = int(np.prod(shape))
+    return bits[:n].astype(bool).reshape(shape)

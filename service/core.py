@@ -1,0 +1,250 @@
+"""The service's decisions, without any transport: messages in, publications out.
+
+One loop owns this object (and so the Taichi state); transports only decode bytes into
+``handle_*`` calls and send what ``tick`` returns. Every input is validated before it can change
+anything, so a rejected message leaves the world, its version and the goal as they were.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from neuroplan.clients import protocol as proto
+
+from .obstacles import ObstacleError, parse_obstacle
+from .planner import Planner, PlanningError, PlanResult, Unreachable
+
+log = logging.getLogger(__name__)
+
+Output = tuple[str, dict]  # ("path" | "status" | "events", payload)
+
+
+@dataclass
+class PendingPlan:
+    reply: Any  # callable(ok: bool, payload: dict)
+    start: np.ndarray
+    deadline: float
+
+
+@dataclass
+class ServiceCore:
+    planner: Planner
+    robot_id: str = proto.DEFAULT_ROBOT
+    tick_iterations: int = 25  # field iterations per tick while planning
+    plan_timeout_s: float = 5.0
+    status_period_s: float = 1.0
+    state: np.ndarray | None = None
+    goal_id: str | None = None
+    seq: int = 0
+    _changed_at: float = field(default_factory=time.perf_counter)
+    _last_path: tuple | None = None
+    _last_status: tuple | None = None
+    _last_status_t: float = 0.0
+    _unreachable: bool = False
+    _pending: list[PendingPlan] = field(default_factory=list)
+
+    # ------------------------------------------------------------------ inputs
+    def _event(self, key: str, code: str, detail: str) -> Output:
+        log.warning("rejected %s: %s: %s", key, code, detail)
+        return ("events", {"key": key, "code": code, "detail": detail})
+
+    def _changed(self) -> None:
+        self._changed_at = time.perf_counter()
+        self._unreachable = False
+
+    def handle_sample(self, key: str, payload: bytes | None) -> list[Output]:
+        """A PUT (payload) or DELETE (None) on one of the service's input keys."""
+        keys = proto.Keys(self.robot_id)
+        dof = self.planner.grid.dof
+        try:
+            msg = None if payload is None else proto.decode(payload, key)
+            if key == keys.goal:
+                if msg is None:
+                    self.planner.clear_goal()
+                    self.goal_id = None
+                else:
+                    q, goal_id = proto.parse_goal(msg, dof)
+                    self.planner.set_goal(q)
+                    self.goal_id = goal_id
+                self._changed()
+            elif key == keys.state:
+                if msg is None:
+                    self.state = None
+                else:
+                    q = np.array(proto.parse_state(msg, dof))
+                    if not self.planner.grid.contains(q):
+                        raise proto.ProtocolError("out_of_range",
+                                                  f"state {q.round(4).tolist()} rad is outside "
+                                                  "the joint ranges")
+                    self.state = q
+                    self._unreachable = False
+            elif key.startswith(keys.obstacles + "/"):
+                oid = proto.validate_obstacle_id(key[len(keys.obstacles) + 1:])
+                if msg is None:
+                    if oid not in self.planner.cspace.obstacles:
+                        raise proto.ProtocolError("unknown_obstacle", f"no obstacle {oid!r}")
+                    self.planner.remove_obstacle(oid)
+                else:
+                    self.planner.put_obstacle(oid, parse_obstacle(msg))
+                self._changed()
+            elif key == keys.world:
+                if msg is None:
+                    raise proto.ProtocolError("invalid", "world cannot be deleted; PUT "
+                                                         "{\"obstacles\": {}} to clear it")
+                msg = proto.expect_object(msg, "world", {"obstacles"})
+                obstacles = msg.get("obstacles")
+                if not isinstance(obstacles, dict):
+                    raise proto.ProtocolError("invalid", "world.obstacles: expected an object")
+                parsed = {}
+                for oid, o in obstacles.items():
+                    proto.validate_obstacle_id(oid)
+                    try:
+                        parsed[oid] = parse_obstacle(o)
+                    except ObstacleError as exc:
+                        raise ObstacleError(f"obstacles.{oid}.{exc.field}", exc.detail) from None
+                self.planner.set_world(parsed)
+                self._changed()
+            else:
+                raise proto.ProtocolError("invalid", f"not an input key: {key}")
+        except proto.ProtocolError as exc:
+            return [self._event(key, exc.code, exc.detail)]
+        except ObstacleError as exc:
+            return [self._event(key, "invalid", str(exc))]
+        except PlanningError as exc:
+            return [self._event(key, exc.code, exc.detail)]
+        return self.status_outputs(force=True)
+
+    # ------------------------------------------------------------------ queries
+    def query_config(self) -> dict:
+        p = self.planner
+        return {"robot": self.robot_id, "protocol": proto.PROTOCOL_VERSION,
+                "urdf": p.chain.robot.urdf, "joints": list(p.chain.planned),
+                "lower": p.grid.lower.tolist(), "upper": p.grid.upper.tolist(),
+                "cells": list(p.grid.cells), "params": {**p.params.__dict__}}
+
+    def query_world(self) -> dict:
+        return {"world_version": self.planner.world_version,
+                "obstacles": {k: o.to_message() for k, o in self.planner.cspace.obstacles.items()}}
+
+    def query_cspace(self) -> dict:
+        return {"shape": list(self.planner.grid.cells),
+                "world_version": self.planner.world_version,
+                "occupied": proto.pack_occupancy(self.planner.occupied)}
+
+    def query_plan(self, payload: bytes | None, reply) -> list[Output]:
+        """Answer at once from the live field, or when a valid path exists (or time out)."""
+        keys = proto.Keys(self.robot_id)
+        try:
+            msg = proto.decode(payload or b"", keys.plan)
+            start, goal = proto.parse_plan_request(msg, self.planner.grid.dof)
+            start = np.array(start)
+            self.planner.start_cell(start)  # in range and free, or a typed error
+            if goal is not None and (self.planner.goal is None
+                                     or not np.allclose(goal, self.planner.goal)):
+                self.planner.set_goal(goal)
+                self.goal_id = None
+                self._changed()
+            if self.planner.goal is None:
+                raise proto.ProtocolError("no_goal", "no goal is set and the query names none")
+            if not self.planner.reachable(self.planner.grid.cell_of(start)):
+                raise Unreachable("the goal is not connected to the start through free cells")
+        except proto.ProtocolError as exc:
+            reply(False, {"code": exc.code, "detail": exc.detail})
+            return [self._event(keys.plan, exc.code, exc.detail)]
+        except PlanningError as exc:
+            reply(False, {"code": exc.code, "detail": exc.detail})
+            return [self._event(keys.plan, exc.code, exc.detail)]
+        self._pending.append(PendingPlan(reply, start, time.perf_counter() + self.plan_timeout_s))
+        self._answer_pending()
+        return []
+
+    def _answer_pending(self) -> None:
+        now = time.perf_counter()
+        still = []
+        for q in self._pending:
+            r = self.planner.path_from(q.start)
+            if r.reached:
+                q.reply(True, self._path_payload(r, q.start))
+            elif now > q.deadline:
+                q.reply(False, {"code": "timeout", "detail": "no valid path within "
+                                                             f"{self.plan_timeout_s} s"})
+            else:
+                still.append(q)
+        self._pending = still
+
+    # ------------------------------------------------------------------ loop
+    def _path_payload(self, r: PlanResult, start) -> dict:
+        return {"seq": self.seq, "world_version": r.world_version, "goal": r.goal.tolist(),
+                "goal_id": self.goal_id, "start": list(map(float, start)),
+                "waypoints": r.waypoints.tolist(), "length": r.length,
+                "iterations": r.iterations, "converged": r.converged,
+                "planned_ms": (time.perf_counter() - self._changed_at) * 1e3}
+
+    def state_name(self) -> str:
+        if self.planner.goal is None:
+            return "no_goal"
+        if self._unreachable:
+            return "unreachable"
+        return "converged" if self.planner.converged else "planning"
+
+    def status_outputs(self, force: bool = False) -> list[Output]:
+        p = self.planner
+        key = (self.state_name(), p.world_version, len(p.cspace.obstacles))
+        now = time.perf_counter()
+        if not force and key == self._last_status and now - self._last_status_t < \
+                self.status_period_s:
+            return []
+        self._last_status, self._last_status_t = key, now
+        return [("status", {"state": key[0], "world_version": p.world_version,
+                            "iteration": p.iterations, "mu": p.mu, "obstacles": key[2]})]
+
+    @property
+    def idle(self) -> bool:
+        """Nothing to compute until the next message: the loop may block."""
+        if self._pending:
+            return False
+        if self.planner.goal is None or self._unreachable:
+            return True
+        return self.planner.converged
+
+    def tick(self) -> list[Output]:
+        out: list[Output] = []
+        p = self.planner
+        if p.goal is not None and not self._unreachable and not p.converged:
+            start = self.state
+            if start is None:
+                p.step(self.tick_iterations)
+            else:
+                try:
+                    r = p.plan(start, until="converged", max_iterations=self.tick_iterations)
+                    out += self._maybe_publish(r, start)
+                except Unreachable as exc:
+                    self._unreachable = True
+                    out.append(self._event(proto.Keys(self.robot_id).state, exc.code,
+                                           exc.detail))
+                except PlanningError as exc:
+                    self.state = None  # e.g. the arm's state is inside an obstacle
+                    out.append(self._event(proto.Keys(self.robot_id).state, exc.code,
+                                           exc.detail))
+        elif p.goal is not None and self.state is not None and not self._unreachable:
+            with contextlib.suppress(PlanningError):
+                out += self._maybe_publish(p.path_from(self.state), self.state)
+        if self._pending:
+            self._answer_pending()
+        return out + self.status_outputs()
+
+    def _maybe_publish(self, r: PlanResult, start) -> list[Output]:
+        if not r.reached:
+            return []
+        key = (r.world_version, tuple(r.goal.round(12)), tuple(np.asarray(start).round(12)),
+               r.cells.tobytes(), r.converged)
+        if key == self._last_path:
+            return []
+        self._last_path = key
+        self.seq += 1
+        return [("path", self._path_payload(r, start))]

@@ -1,0 +1,96 @@
+"""The Zenoh adapter: decodes nothing, decides nothing; it only moves bytes to the loop.
+
+Callbacks run on Zenoh's threads and just enqueue; the loop thread owns the planner.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import queue
+from dataclasses import dataclass
+
+import zenoh
+from neuroplan.clients import protocol as proto
+
+log = logging.getLogger(__name__)
+
+
+class StartupError(RuntimeError):
+    """The Zenoh session could not be opened (port taken, bad config, ...)."""
+
+
+def session_config(listen: list[str], connect: list[str], config_file: str | None = None,
+                   mode: str = "peer") -> zenoh.Config:
+    """Peer mode, multicast scouting off, explicit endpoints, unless the config file says
+    otherwise (design.md section 3)."""
+    if config_file:
+        try:
+            conf = zenoh.Config.from_file(config_file)
+        except Exception as exc:
+            raise StartupError(f"cannot read Zenoh config {config_file}: {exc}") from exc
+    else:
+        conf = zenoh.Config()
+        conf.insert_json5("mode", json.dumps(mode))
+        conf.insert_json5("scouting/multicast/enabled", "false")
+    if listen:
+        conf.insert_json5("listen/endpoints", json.dumps(listen))
+    if connect:
+        conf.insert_json5("connect/endpoints", json.dumps(connect))
+    return conf
+
+
+@dataclass
+class Inbound:
+    kind: str  # "sample" or "query"
+    key: str
+    payload: bytes | None
+    query: object | None = None
+
+
+class ZenohTransport:
+    def __init__(self, robot: str, conf: zenoh.Config, inbox: queue.Queue):
+        self.keys = proto.Keys(robot)
+        self.inbox = inbox
+        try:
+            self.session = zenoh.open(conf)
+        except Exception as exc:
+            raise StartupError(f"cannot open the Zenoh session: {exc}") from exc
+        k = self.keys
+        self._subs = [self.session.declare_subscriber(key, self._on_sample)
+                      for key in (k.goal, k.state, k.obstacle_any, k.world)]
+        self._queryables = [self.session.declare_queryable(key, self._on_query)
+                            for key in (k.plan, k.world, k.config, k.cspace)]
+        self._pubs = {name: self.session.declare_publisher(
+            getattr(k, name), encoding=zenoh.Encoding.APPLICATION_JSON)
+            for name in ("path", "status", "events")}
+        self._token = self.session.liveliness().declare_token(k.alive)
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        payload = None if sample.kind == zenoh.SampleKind.DELETE else sample.payload.to_bytes()
+        self.inbox.put(Inbound("sample", str(sample.key_expr), payload))
+
+    def _on_query(self, query: zenoh.Query) -> None:
+        payload = query.payload.to_bytes() if query.payload is not None else None
+        self.inbox.put(Inbound("query", str(query.key_expr), payload, query))
+
+    def publish(self, name: str, payload: dict) -> None:
+        self._pubs[name].put(proto.encode(payload))
+
+    def reply(self, query, ok: bool, payload: dict) -> None:
+        try:
+            if ok:
+                query.reply(query.key_expr, proto.encode(payload),
+                            encoding=zenoh.Encoding.APPLICATION_JSON)
+            else:
+                query.reply_err(proto.encode(payload), encoding=zenoh.Encoding.APPLICATION_JSON)
+        except Exception as exc:  # the querier may have gone away: not our problem
+            log.info("could not reply to %s: %s", query.key_expr, exc)
+        finally:
+            query.drop()
+
+    def close(self) -> None:
+        self._token.undeclare()
+        for e in (*self._subs, *self._queryables, *self._pubs.values()):
+            e.undeclare()
+        self.session.close()

@@ -1,0 +1,209 @@
+"""The service as a separate process, driven over real Zenoh sessions on loopback."""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import psutil
+import pytest
+from neuroplan.clients import PlannerClient, PlannerError, PlannerUnavailable
+
+PORT = 17447
+ENDPOINT = f"tcp/127.0.0.1:{PORT}"
+GOAL = [math.radians(170), math.radians(-45), math.radians(80)]
+SMALL = {"shape": "sphere", "center": [0.6, -0.6, 1.3], "radius": 0.05}
+
+
+def start_service(tmp_path, port=PORT, extra=()):
+    cfg = tmp_path / "planner.json"
+    cfg.write_text(json.dumps({"cells": 16, "plan_timeout_s": 3.0}))
+    log = open(tmp_path / f"service-{port}-{time.monotonic_ns()}.log", "w+")  # noqa: SIM115
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "neuroplan.clients.cli", "--log-level", "WARNING", "serve",
+         "--listen", f"tcp/127.0.0.1:{port}", "--config", str(cfg), *extra],
+        stdout=log, stderr=subprocess.STDOUT, text=True)
+    proc.log = log
+    return proc
+
+
+def service_output(proc) -> str:
+    proc.log.flush()
+    proc.log.seek(0)
+    return proc.log.read()
+
+
+@pytest.fixture(scope="module")
+def service(tmp_path_factory):
+    proc = start_service(tmp_path_factory.mktemp("svc"))
+    with PlannerClient(connect=[ENDPOINT]) as probe:
+        deadline = time.time() + 120
+        while not probe.alive(timeout=0.5):
+            assert proc.poll() is None, service_output(proc)
+            assert time.time() < deadline, "service did not come up"
+            time.sleep(0.3)
+    yield proc
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=30)
+
+
+@pytest.fixture
+def client(service):
+    with PlannerClient(connect=[ENDPOINT], timeout=5.0) as c:
+        c.set_world({})
+        c.clear_goal()
+        c.report_state([0.0, 0.0, 0.0])
+        time.sleep(0.2)
+        yield c
+
+
+def test_config_world_cspace_queries(client):
+    cfg = client.config()
+    assert cfg["robot"] == "puma560" and cfg["protocol"] == 1
+    assert cfg["joints"] == ["joint1", "joint2", "joint3"] and cfg["cells"] == [16, 16, 16]
+    assert "<robot" in cfg["urdf"] and len(cfg["lower"]) == 3
+    v0 = client.world()["world_version"]
+    client.put_obstacle("ball", SMALL)
+    time.sleep(0.3)
+    w = client.world()
+    assert w["world_version"] == v0 + 1 and w["obstacles"]["ball"]["shape"] == "sphere"
+    occ, version = client.cspace()
+    assert occ.shape == (16, 16, 16) and version == v0 + 1 and 0 < occ.mean() < 1
+    client.remove_obstacle("ball")  # DELETE
+    time.sleep(0.3)
+    w = client.world()
+    assert "ball" not in w["obstacles"] and w["world_version"] == v0 + 2
+    assert client.cspace()[0].sum() == 0
+
+
+def test_goal_state_path_and_status_streams(client):
+    paths, status = client.subscribe("path"), client.subscribe("status")
+    client.set_goal(GOAL, goal_id="g1")
+    p = paths.wait(lambda m: m["goal_id"] == "g1" and m["converged"], timeout=20)
+    assert p["start"] == [0.0, 0.0, 0.0]
+    np.testing.assert_allclose(p["waypoints"][0], [0, 0, 0])
+    np.testing.assert_allclose(p["waypoints"][-1], GOAL)
+    for k in ("seq", "world_version", "goal", "length", "iterations", "planned_ms"):
+        assert k in p
+    status.wait(lambda m: m["state"] == "converged", timeout=10)
+    client.clear_goal()
+    status.wait(lambda m: m["state"] == "no_goal", timeout=10)
+
+
+def test_goal_change_while_planning_ends_on_the_new_goal(client):
+    paths = client.subscribe("path")
+    other = [math.radians(-60), math.radians(60), math.radians(30)]
+    client.set_goal(GOAL, goal_id="a")
+    client.set_goal(other, goal_id="b")
+    p = paths.wait(lambda m: m["converged"] and m["goal_id"] == "b", timeout=20)
+    np.testing.assert_allclose(p["goal"], other)
+
+
+def test_plan_query_live_and_other_goal(client):
+    client.set_goal(GOAL)
+    r = client.plan([0.0, 0.0, 0.0], timeout=10)
+    np.testing.assert_allclose(r["waypoints"][-1], GOAL)
+    other = [math.radians(-60), math.radians(60), math.radians(30)]
+    r = client.plan([0.1, 0.0, 0.0], goal=other, timeout=10)
+    np.testing.assert_allclose(r["waypoints"][-1], other)
+    np.testing.assert_allclose(r["waypoints"][0], [0.1, 0.0, 0.0])
+    with pytest.raises(PlannerError) as err:
+        client.plan([9.0, 0.0, 0.0])
+    assert err.value.code == "out_of_range"
+
+
+BAD_INPUTS = [
+    ("obstacles/x", b"\x00\xffnot json"),
+    ("obstacles/x", b'{"shape": "torus"}'),
+    ("obstacles/x", b'{"shape": "sphere", "center": [0, 0, NaN], "radius": 1}'),
+    ("obstacles/x", b'{"shape": "box", "center": [0, 0, 0], "half_extents": [1, -1, 1]}'),
+    ("goal", b'{"q": [1, 2]}'),
+    ("goal", b'{"q": [100, 0, 0]}'),
+    ("state", b'{"q": "zero"}'),
+    ("world", b'{"obstacles": {"a": {"shape": "sphere", "center": [0, 0, 0]}}}'),
+    ("world", b"[]"),
+]
+
+
+@pytest.mark.parametrize("suffix, payload", BAD_INPUTS)
+def test_rejected_inputs_produce_events_and_change_nothing(client, suffix, payload):
+    import zenoh
+
+    client.put_obstacle("keep", SMALL)
+    time.sleep(0.3)
+    before = client.world()
+    events = client.subscribe("events")
+    key = f"neuroplan/puma560/{suffix}"
+    client.session.put(key, payload)
+    e = events.next(timeout=5)
+    assert e["key"] == key and e["code"] in ("invalid", "out_of_range", "too_large")
+    assert e["detail"]
+    assert client.world() == before
+    client.session.delete("neuroplan/puma560/obstacles/never-there")
+    e = events.next(timeout=5)
+    assert e["code"] == "unknown_obstacle"
+    assert client.world() == before
+    assert zenoh  # the raw session is plain Zenoh
+
+
+def test_a_plain_zenoh_program_drives_a_plan(service, tmp_path):
+    script = tmp_path / "driver.py"
+    script.write_text(f"""
+import json, math, queue, zenoh
+conf = zenoh.Config()
+conf.insert_json5("mode", '"peer"')
+conf.insert_json5("scouting/multicast/enabled", "false")
+conf.insert_json5("connect/endpoints", '["{ENDPOINT}"]')
+s = zenoh.open(conf)
+q = queue.Queue()
+sub = s.declare_subscriber("neuroplan/puma560/path", lambda x: q.put(x.payload.to_bytes()))
+s.put("neuroplan/puma560/world", json.dumps({{"obstacles": {{}}}}))
+s.put("neuroplan/puma560/state", json.dumps({{"q": [0.0, 0.0, 0.0]}}))
+s.put("neuroplan/puma560/goal", json.dumps({{"q": {GOAL}, "id": "plain"}}))
+while True:
+    m = json.loads(q.get(timeout=30))
+    if m["goal_id"] == "plain" and m["converged"]:
+        print(json.dumps(m))
+        break
+sub.undeclare()
+s.close()
+""")
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                         timeout=60, env={k: v for k, v in os.environ.items()})
+    assert out.returncode == 0, out.stderr
+    msg = json.loads(out.stdout.strip().splitlines()[-1])
+    np.testing.assert_allclose(msg["waypoints"][-1], GOAL)
+
+
+def test_idle_after_convergence_uses_almost_no_cpu(client, service):
+    status = client.subscribe("status")
+    client.set_goal(GOAL)
+    status.wait(lambda m: m["state"] == "converged", timeout=20)
+    proc = psutil.Process(service.pid)
+    proc.cpu_percent(None)
+    time.sleep(2.0)
+    assert proc.cpu_percent(None) < 10.0
+
+
+def test_port_taken_fails_with_a_distinct_code_and_sigterm_exits_zero(service, tmp_path):
+    taken = start_service(tmp_path, port=PORT)
+    assert taken.wait(timeout=120) == 2
+    assert "cannot open the Zenoh session" in service_output(taken)
+    other = start_service(tmp_path, port=PORT + 1)
+    with PlannerClient(connect=[f"tcp/127.0.0.1:{PORT + 1}"]) as c:
+        deadline = time.time() + 120
+        while not c.alive(timeout=0.5):
+            assert time.time() < deadline
+    other.send_signal(signal.SIGTERM)
+    assert other.wait(timeout=30) == 0
+
+
+def test_no_service_is_a_clear_error():
+    with PlannerClient(connect=["tcp/127.0.0.1:17999"], timeout=1.0) as c, \
+            pytest.raises(PlannerUnavailable, match="no neuroplan service"):
+        c.config()

@@ -56,12 +56,13 @@ def iteration_costs(sizes: list[int]) -> list[dict]:
 def cold_seed_plan() -> dict:
     sc = seed_scenario()
     out = {}
-    with Planner("puma560", cells=64) as p:
+    with Planner("puma560", cells=64, params=FieldParams(warm_start=False)) as p:
         p.set_world(sc.obstacles)
         p.set_goal(sc.goal)
         p.plan(sc.start)  # compile everything once
 
         def cold():
+            p.set_world({})
             t0 = time.perf_counter()
             p.set_world(sc.obstacles)
             t1 = time.perf_counter()
@@ -128,8 +129,9 @@ def main() -> None:
     ap.add_argument("--sizes", type=int, nargs="+", default=[32, 64, 128])
     ap.add_argument("--worlds", type=int, default=50)
     ap.add_argument("--world-cells", type=int, default=32)
+    ap.add_argument("--skip-iteration", action="store_true", help="skip the per-iteration table")
     args = ap.parse_args()
-    rows = iteration_costs(args.sizes)
+    rows = [] if args.skip_iteration else iteration_costs(args.sizes)
     print_table("per-iteration time (ms): dense vs sparse vs NumPy (same equation, float64)",
                 rows)
     seed = cold_seed_plan()

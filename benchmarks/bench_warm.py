@@ -116,6 +116,7 @@ def random_moves(pair: Pair, n: int) -> dict:
     pair.both(lambda p: p.set_goal(goal))
     pair.settle(start)
     steps = []
+    skipped = 0
     for _ in range(n):
         key = f"r{rng.integers(0, 6)}"
         centres[key] = centres[key] + rng.normal(scale=0.03, size=3)
@@ -124,9 +125,11 @@ def random_moves(pair: Pair, n: int) -> dict:
             steps.append(pair.measure("random", start,
                                       lambda p, k=key, o=obstacle: p.put_obstacle(k, o),
                                       converge=False))
-        except Exception:  # the move enclosed the start or goal: both planners agree, skip
+        except Exception:  # the move covered the start or the goal: both planners agree, skip
+            skipped += 1
             continue
-    return _aggregate(f"{len(steps)} random small obstacle moves", steps)
+    return _aggregate(f"{len(steps)} random small obstacle moves ({skipped} skipped: start or "
+                      "goal covered)", steps)
 
 
 def _sphere(c) -> dict:
@@ -151,7 +154,12 @@ def main() -> None:
     pair = Pair(args.cells)
     sc = seed_scenario(False)
     pair.both(lambda p: p.set_goal(sc.goal))
-    pair.both(lambda p: p.plan(sc.start, until="converged"))  # compile
+    for _ in range(2):  # compile every kernel for both buffer orders before measuring
+        pair.both(lambda p: p.plan(sc.start, until="converged"))
+        pair.both(lambda p: p.put_obstacle("warmup", WALL))
+        pair.both(lambda p: p.plan(sc.start))
+        pair.both(lambda p: p.step(1))
+        pair.both(lambda p: p.remove_obstacle("warmup"))
     rows = seed_cases(pair)
     rows.append(random_moves(pair, args.random_moves))
     print_table(f"warm vs cold, seed preset {args.cells}^3 (medians over steps where "

@@ -78,9 +78,13 @@ class ActivityField:
         self.ref = ti.field(ti.f64, shape=nb)  # per block: max s of its positive cells
         self.ref_around = ti.field(ti.f64, shape=nb)  # max of ref over the 3^K blocks around
         self.factor = ti.field(ti.f64, shape=(*nb, 3**K))  # exp(ref[B+o] - ref_around[B])
+        # Active set: a block is computed only while it or a neighbour block still changes.
+        self.block_delta = ti.field(ti.f64, shape=nb)  # largest 2-step change in the block
+        self.dirty = ti.field(ti.u8, shape=nb)  # computed this iteration
+        self.needed = ti.field(ti.u8, shape=nb)  # read this iteration (dirty or next to one)
         self.occ = ti.field(ti.u8, shape=padded)
         self.w = ti.field(ti.f64, shape=len(self.offsets))
-        self.par = ti.field(ti.f64, shape=5)  # a, b, c, E, floor
+        self.par = ti.field(ti.f64, shape=6)  # a, b, c, E, floor, quiet tolerance
         self.target = ti.Vector.field(K, ti.i32, shape=())
         self.has_target = ti.field(ti.i32, shape=())
         self.delta = ti.field(ti.f64, shape=())
@@ -94,12 +98,13 @@ class ActivityField:
         self.current = 0
 
     # ------------------------------------------------------------------ set-up
-    def configure(self, widths_unit, a, b, c, E, floor) -> None:
+    def configure(self, widths_unit, a, b, c, E, floor, quiet: float = 1e-9) -> None:
         """Weights 1/|d_ij| from the cell widths in the weight unit (degrees by default)."""
         w = np.asarray(widths_unit, dtype=float)
         weights = [1.0 / float(np.linalg.norm(np.array(o) * w)) for o in self.offsets]
         self.w.from_numpy(np.array(weights))
-        self.par.from_numpy(np.array([a, b, c, E, floor], dtype=float))
+        self.par.from_numpy(np.array([a, b, c, E, floor, quiet], dtype=float))
+        self.touch_all()
 
     def set_target(self, cell) -> None:
         if cell is None:
@@ -107,17 +112,20 @@ class ActivityField:
         else:
             self.target[None] = [int(v) + 1 for v in cell]
             self.has_target[None] = 1
+        self.touch_all()
 
     def set_occupancy(self, occupied: np.ndarray) -> None:
         padded = np.zeros(self.padded, dtype=np.uint8)
         padded[tuple(slice(1, c + 1) for c in self.cells)] = occupied.astype(np.uint8)
         self.occ.from_numpy(padded)
+        self.touch_all()
 
     def set_cells(self, flat: np.ndarray, value: int) -> None:
         """Mark flat cell indices occupied (1) or free (0)."""
         if flat.size:
             idx = np.stack(np.unravel_index(flat, self.cells), axis=1).astype(np.int32) + 1
             _set_occ(self.occ, idx, value, self.K)
+            self.touch_all()
 
     def reset(self) -> None:
         """Cold start: x = 0 everywhere."""
@@ -129,6 +137,7 @@ class ActivityField:
         if self.layout == "sparse":
             self.lin_snode.deactivate_all()
         self.current = 0
+        self.touch_all()
         if self.has_target[None]:
             _seed_target(self.buffers[0], self.target)
 
@@ -146,6 +155,8 @@ class ActivityField:
         """Block floating point: lin = exp(s - ref[block]) with ref the block's largest s, so the
         update's neighbour sum needs one exp per cell instead of one per neighbour."""
         for B in ti.grouped(self.ref):
+            if self.needed[B] == 0:
+                continue
             m = -1e300
             if self._block_active(src, B):
                 base = B * self.block
@@ -161,6 +172,8 @@ class ActivityField:
                     m = -1e300
             self.ref[B] = m
         for B in ti.grouped(self.ref):
+            if self.dirty[B] == 0:
+                continue
             m = -1e300
             for o in ti.static(self.block_offsets):
                 J = B + ti.Vector(o)
@@ -182,6 +195,32 @@ class ActivityField:
         if ti.static(self.layout == "sparse"):
             active = ti.is_active(src.parent().parent(), B) != 0
         return active
+
+    @ti.kernel
+    def _schedule(self):
+        """dirty = blocks next to one that changed by more than the quiet tolerance in the last
+        iteration (information moves one cell per iteration, so no farther); needed = dirty
+        and their neighbours, whose scaled activity the dirty ones read."""
+        quiet = self.par[5]
+        for B in ti.grouped(self.dirty):
+            d = 0
+            for o in ti.static(self.block_offsets):
+                J = B + ti.Vector(o)
+                if self._block_in_range(J) and self.block_delta[J] > quiet:
+                    d = 1
+            self.dirty[B] = ti.u8(d)
+        for B in ti.grouped(self.dirty):
+            self.block_delta[B] = 0.0
+            n = 0
+            for o in ti.static(self.block_offsets):
+                J = B + ti.Vector(o)
+                if self._block_in_range(J) and self.dirty[J] != 0:
+                    n = 1
+            self.needed[B] = ti.u8(n)
+
+    def touch_all(self) -> None:
+        """Make every block compute at the next iteration (after any change)."""
+        self.block_delta.fill(1e30)
 
     @ti.func
     def _block_in_range(self, J):
@@ -229,7 +268,7 @@ class ActivityField:
         a, b, c, E, floor = self.par[0], self.par[1], self.par[2], self.par[3], self.par[4]
         top = ti.log(b) - floor
         for I in ti.grouped(src):
-            if self._interior(I):
+            if self._interior(I) and self.dirty[I // self.block] != 0:
                 s0 = src[I]
                 sigma, found = self._gather(I)
                 S = 0.0
@@ -269,6 +308,7 @@ class ActivityField:
                 if (s_prev > 0) != (s1 > 0):
                     change = 1e30
                 ti.atomic_max(self.delta[None], change)
+                ti.atomic_max(self.block_delta[I // self.block], change)
                 dst[I] = s1
                 if ti.static(self.layout == "sparse") and s1 > 0:
                     self._want_around(I)
@@ -389,6 +429,22 @@ class ActivityField:
                 n += 1
         return n
 
+    @ti.kernel
+    def _drop_empty_blocks(self, a: ti.template(), b: ti.template()):
+        """Deactivate blocks left without positive activity, so the refill after an
+        invalidation costs what a cold wave over the same region costs."""
+        for B in ti.grouped(self.ref):
+            if self._block_active(a, B) and self._block_active(b, B):
+                base = B * self.block
+                m = 0.0
+                for L in ti.grouped(ti.ndrange(*([self.block] * self.K))):
+                    m = ti.max(m, a[base + L], b[base + L])
+                holds_target = self.has_target[None] == 1 and \
+                    (self.target[None] // self.block == B).all()
+                if m <= 0 and not holds_target:
+                    ti.deactivate(a.parent().parent(), B)
+                    ti.deactivate(b.parent().parent(), B)
+
     def invalidate(self, roots: np.ndarray) -> int:
         """Zero the activity that reached cells only through ``roots`` (flat cell indices that
         just became occupied, or every cell for a moved target): the parallel analogue of D*
@@ -402,7 +458,11 @@ class ActivityField:
         for _ in range(64):
             if self._jump(src) == 0:
                 break
-        return int(self._clear_stale(self.buffers[0], self.buffers[1]))
+        self.touch_all()
+        n = int(self._clear_stale(self.buffers[0], self.buffers[1]))
+        if self.layout == "sparse":
+            self._drop_empty_blocks(self.buffers[0], self.buffers[1])
+        return n
 
     def zero_cells(self, flat: np.ndarray) -> None:
         """Reset cells to x = 0 in both buffers (freed cells drop their obstacle activity)."""
@@ -410,6 +470,7 @@ class ActivityField:
             idx = np.stack(np.unravel_index(flat, self.cells), axis=1).astype(np.int32) + 1
             _set_occ(self.stale, idx, 1, self.K)
             self._clear_stale(self.buffers[0], self.buffers[1])
+            self.touch_all()
 
     @ti.kernel
     def _count_positive(self, src: ti.template()) -> ti.i32:
@@ -428,6 +489,7 @@ class ActivityField:
         """One Jacobi iteration; returns the largest change of any cell over the last two
         iterations (log units; 1e30 where a cell changed sign)."""
         dst = self.buffers[1 - self.current]
+        self._schedule()
         self._prepare(self.buffers[self.current])
         delta = self._step(self.buffers[self.current], dst, mu)
         if self.layout == "sparse":
@@ -468,6 +530,7 @@ class ActivityField:
             for blk in self.block_snodes:
                 blk.deactivate_all()
         self.src.from_numpy(padded)
+        self.touch_all()
 
 
 @ti.kernel

@@ -66,6 +66,10 @@ class FieldParams:
     block: int = 4
     converge_tol: float = 1e-7  # largest change of log-activity per iteration at convergence
     warm_start: bool = True  # keep the field across changes, invalidating only what went stale
+    active_set: bool = True  # skip blocks whose neighbourhood changed less than quiet_tol
+    quiet_tol: float = 1e-5  # log-activity change under which a block counts as settled
+    warm_max_stale: float = 0.3  # restart cold when a change invalidates more than this share
+    # of the grid: refilling most of the field warm costs more than a cold wave (bench_warm)
     warm_goal_cells: int = 2  # goal moves up to this many cells (Chebyshev) keep the field;
     # farther ones restart cold (measured: benchmarks/bench_warm.py)
 
@@ -151,7 +155,8 @@ class Planner:
         if p.mu1 > self.mu_max:
             raise ValueError(f"mu1 = {p.mu1} exceeds the stability bound {self.mu_max:.4f}")
         self.floor = log_floor(self.grid.cells, self.widths_unit, p.a, p.b, p.E, p.d_mu)
-        self.field.configure(self.widths_unit, p.a, p.b, p.c, p.E, self.floor)
+        self.field.configure(self.widths_unit, p.a, p.b, p.c, p.E, self.floor,
+                             quiet=p.quiet_tol if p.active_set else -1.0)
         self.field.set_occupancy(self.cspace.occupied)
         self.world_version = 0
         self.goal: np.ndarray | None = None
@@ -193,6 +198,8 @@ class Planner:
                 self.last_invalidate_s = time.perf_counter() - t0
                 self.last_delta = math.inf
                 self.changed_at = self.iterations
+                if self.last_invalidated > self.params.warm_max_stale * self.grid.size:
+                    self._restart()
             else:
                 self._restart()
         return change

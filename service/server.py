@@ -77,11 +77,9 @@ def serve(opts: ServeOptions, stop: threading.Event | None = None) -> int:
     core = ServiceCore(planner, opts.robot,
                        tick_iterations=settings.get("tick_iterations", 25),
                        plan_timeout_s=settings.get("plan_timeout_s", 5.0))
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        try:
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: stop.set())
-        except ValueError:  # not the main thread (tests run serve() in a thread)
-            pass
     log.info("serving %s on %s (grid %s, %s layout) after %.1f s start-up", opts.robot,
              listen or opts.connect, planner.grid.cells, planner.layout, time.perf_counter() - t0)
     publish = transport.publish

@@ -24,7 +24,9 @@ def _random_cells(rng, shape, density):
 @pytest.mark.parametrize("robot, cells", [("planar2", (23, 17)), ("puma560", (11, 9, 7))])
 def test_update_equals_numpy(robot, cells, layout):
     rng = np.random.default_rng(len(cells))
-    with Planner(robot, cells=cells, params=FieldParams(layout=layout)) as p:
+    # The active set is off: with mu changing every iteration it would (rightly) leave the
+    # negative activity of quiet obstacle cells behind, and this test checks every cell.
+    with Planner(robot, cells=cells, params=FieldParams(layout=layout, active_set=False)) as p:
         for trial in range(3):
             occ = _random_cells(rng, cells, 0.15)
             goal_cell = tuple(rng.integers(0, c) for c in cells)

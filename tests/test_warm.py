@@ -14,7 +14,8 @@ WALL = {"shape": "box", "center": [0.12, 0.32, 0.45], "half_extents": [0.15, 0.0
 
 @pytest.fixture(scope="module")
 def seed_pair(puma):
-    warm = Planner(chain=puma, cells=64, params=FieldParams(warm_start=True))
+    # warm_max_stale=1: always refill warm, to test the invalidation itself on a big change
+    warm = Planner(chain=puma, cells=64, params=FieldParams(warm_start=True, warm_max_stale=1.0))
     cold = Planner(chain=puma, cells=64, params=FieldParams(warm_start=False))
     yield warm, cold
     warm.close()

@@ -20,7 +20,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 from neuroplan.clients import PlannerClient
 
 from .common import print_table, write_json

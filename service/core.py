@@ -53,14 +53,15 @@ class ServiceCore:
         log.warning("rejected %s: %s: %s", key, code, detail)
         return ("events", {"key": key, "code": code, "detail": detail})
 
-    def _changed(self) -> None:
-        self._changed_at = time.perf_counter()
+    def _changed(self, since: float) -> None:
+        self._changed_at = since  # when the message arrived: planned_ms includes rasterizing
         self._unreachable = False
 
     def handle_sample(self, key: str, payload: bytes | None) -> list[Output]:
         """A PUT (payload) or DELETE (None) on one of the service's input keys."""
         keys = proto.Keys(self.robot_id)
         dof = self.planner.grid.dof
+        arrived = time.perf_counter()
         try:
             msg = None if payload is None else proto.decode(payload, key)
             if key == keys.goal:
@@ -71,7 +72,7 @@ class ServiceCore:
                     q, goal_id = proto.parse_goal(msg, dof)
                     self.planner.set_goal(q)
                     self.goal_id = goal_id
-                self._changed()
+                self._changed(arrived)
             elif key == keys.state:
                 if msg is None:
                     self.state = None
@@ -91,7 +92,7 @@ class ServiceCore:
                     self.planner.remove_obstacle(oid)
                 else:
                     self.planner.put_obstacle(oid, parse_obstacle(msg))
-                self._changed()
+                self._changed(arrived)
             elif key == keys.world:
                 if msg is None:
                     raise proto.ProtocolError("invalid", "world cannot be deleted; PUT "
@@ -108,7 +109,7 @@ class ServiceCore:
                     except ObstacleError as exc:
                         raise ObstacleError(f"obstacles.{oid}.{exc.field}", exc.detail) from None
                 self.planner.set_world(parsed)
-                self._changed()
+                self._changed(arrived)
             else:
                 raise proto.ProtocolError("invalid", f"not an input key: {key}")
         except proto.ProtocolError as exc:
@@ -148,7 +149,7 @@ class ServiceCore:
                                      or not np.allclose(goal, self.planner.goal)):
                 self.planner.set_goal(goal)
                 self.goal_id = None
-                self._changed()
+                self._changed(time.perf_counter())
             if self.planner.goal is None:
                 raise proto.ProtocolError("no_goal", "no goal is set and the query names none")
             if not self.planner.reachable(self.planner.grid.cell_of(start)):

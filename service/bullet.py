@@ -17,6 +17,7 @@ from .chain import PlanningChain
 from .obstacles import Obstacle, parse_obstacle
 
 PLANE_EXTENT = 50.0  # metres: a half-space is a box this deep behind its plane
+OBSTACLE_RGBA = (0.85, 0.25, 0.25, 0.6)
 
 
 class BulletWorld:
@@ -48,9 +49,15 @@ class BulletWorld:
     def __exit__(self, *exc):
         self.close()
 
-    def _body(self, shape: int, position, orientation=(0, 0, 0, 1), **kw) -> int:
+    def _body(self, shape: int, position, orientation=(0, 0, 0, 1), rgba=None, **kw) -> int:
         col = pb.createCollisionShape(shape, physicsClientId=self.client, **kw)
-        return pb.createMultiBody(0, col, -1, list(position), list(orientation),
+        vis_kw = dict(kw)
+        if "height" in vis_kw:  # collision capsules say height, visual ones length
+            vis_kw["length"] = vis_kw.pop("height")
+        vis = pb.createVisualShape(shape, rgbaColor=rgba or OBSTACLE_RGBA,
+                                   physicsClientId=self.client,
+                                   **vis_kw)
+        return pb.createMultiBody(0, col, vis, list(position), list(orientation),
                                   physicsClientId=self.client)
 
     def put(self, obstacle_id: str, obstacle: Obstacle | dict) -> None:
@@ -80,6 +87,7 @@ class BulletWorld:
             n = np.array(m["normal"])
             centre = np.array(m["point"]) - n * PLANE_EXTENT
             bodies.append(self._body(pb.GEOM_BOX, centre, _quat_from_z(n),
+                                     rgba=(0.78, 0.82, 0.9, 1.0),
                                      halfExtents=[PLANE_EXTENT] * 3))
         self.bodies[obstacle_id] = bodies
 
@@ -119,6 +127,18 @@ class BulletWorld:
 
     def in_collision(self, q: np.ndarray) -> bool:
         return bool(self.contacts(q))
+
+    def render(self, q: np.ndarray, width: int = 320, height: int = 240,
+               eye=(1.6, 1.2, 1.3), target=(0.0, 0.05, 0.6)) -> np.ndarray:
+        """An RGB image of the arm at q (PyBullet's CPU renderer, no display needed)."""
+        self.set_configuration(q)
+        view = pb.computeViewMatrix(eye, target, (0, 0, 1), physicsClientId=self.client)
+        proj = pb.computeProjectionMatrixFOV(50, width / height, 0.05, 20,
+                                             physicsClientId=self.client)
+        _, _, rgba, _, _ = pb.getCameraImage(width, height, view, proj,
+                                             renderer=pb.ER_TINY_RENDERER,
+                                             physicsClientId=self.client)
+        return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3]
 
     def path_contacts(self, waypoints: np.ndarray, step: float = 0.01) -> int:
         """Configurations in contact along the polyline, sampled every ``step`` radians."""

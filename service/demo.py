@@ -19,7 +19,7 @@ def _progress(msg: str) -> None:
 
 def run_demo(out_dir: str | Path = "neuroplan-demo", cells: int = 64, arch: str = "cpu") -> int:
     from .bullet import BulletWorld
-    from .figures import joint_trajectories
+    from .figures import joint_trajectories, pose_sequence
     from .planner import Planner
 
     out = Path(out_dir)
@@ -64,18 +64,54 @@ def run_demo(out_dir: str | Path = "neuroplan-demo", cells: int = 64, arch: str 
                       f"{result.iterations_to_valid} iterations, converged after "
                       f"{result.iterations} ({run['evolve_ms']:.0f} ms), PyBullet contacts "
                       f"{contacts}")
+        # Fig. 3: poses along the obstacle path, rendered by PyBullet
+        with_obstacles = runs[1][1].waypoints
+        picks = np.linspace(0, len(with_obstacles) - 1, 6).round().astype(int)
+        frames = [(f"{np.degrees(with_obstacles[i]).round(0).astype(int).tolist()} deg",
+                   bullet.render(with_obstacles[i])) for i in picks]
+        moving = _moving_obstacle(planner, bullet)
     fig2 = joint_trajectories([("(a) without obstacles", runs[0][1].waypoints),
                                ("(b) with the open box and the plane", runs[1][1].waypoints)],
                               out / "fig2_joint_trajectories.png")
+    fig3 = pose_sequence(frames, out / "fig3_arm_poses.png")
     summary = {"robot": "puma560", "grid": list(planner.grid.cells),
                "seconds": time.perf_counter() - t_start,
-               "runs": [r for _, _, r in runs], "files": {"fig2": fig2.name}}
+               "runs": [r for _, _, r in runs], "moving_obstacle": moving,
+               "files": {"fig2": fig2.name, "fig3": fig3.name}}
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     planner.close()
     _print_table([r for _, _, r in runs])
-    _progress(f"wrote {fig2} and {out / 'summary.json'} in {summary['seconds']:.1f} s")
-    ok = all(r["reached"] and r["pybullet_contacts"] == 0 for _, _, r in runs)
+    _progress(f"wrote {fig2}, {fig3} and {out / 'summary.json'} in {summary['seconds']:.1f} s")
+    ok = all(r["reached"] and r["pybullet_contacts"] == 0 for _, _, r in runs) and \
+        moving["reached"] and moving["pybullet_contacts"] == 0
     return 0 if ok else 1
+
+
+def _moving_obstacle(planner, bullet) -> dict:
+    """The seed's dynamic claim: a sphere crosses the way while the arm moves; the planner
+    replans (warm) from the arm's configuration every 0.1 s step."""
+    from .simulation import crossing_sphere, follow
+
+    sc = seed_scenario(False)
+    planner.set_world({})
+    for k in list(bullet.bodies):
+        bullet.remove(k)
+    _progress("moving obstacle: a 8 cm sphere crosses the arm's way while it moves at "
+              "0.6 rad/s, replanning every 0.1 s")
+    track = crossing_sphere([0.1, 0.9, 0.42], [0.08, 0.33, 0.42], 0.08, steps=20)
+    result = follow(planner, sc.start, sc.goal, track, bullet=bullet, speed=0.6, dt=0.1)
+    replan = [s.replan_ms for s in result.steps[1:]]
+    out = {"reached": result.reached, "steps": len(result.steps),
+           "pybullet_contacts": result.collisions,
+           "held_steps": sum(s.held for s in result.steps),
+           "world_versions": len({s.world_version for s in result.steps}),
+           "replan_ms_median": float(np.median(replan)) if replan else 0.0,
+           "replan_ms_max": float(np.max(replan)) if replan else 0.0,
+           "trajectory_deg": np.degrees(result.trajectory).round(3).tolist()}
+    _progress(f"moving obstacle: {'reached the goal' if result.reached else 'DID NOT REACH'} "
+              f"in {out['steps']} steps, {out['pybullet_contacts']} contacts, replanning "
+              f"median {out['replan_ms_median']:.1f} ms, max {out['replan_ms_max']:.1f} ms")
+    return out
 
 
 def _print_table(rows: list[dict]) -> None:

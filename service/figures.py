@@ -31,3 +31,16 @@ def joint_trajectories(panels: list[tuple[str, np.ndarray]], path: Path,
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def pose_sequence(frames: list[tuple[str, np.ndarray]], path: Path) -> Path:
+    """The seed's Fig. 3: the arm at successive configurations along the path."""
+    fig, axes = plt.subplots(1, len(frames), figsize=(2.6 * len(frames), 2.4), squeeze=False)
+    for ax, (title, image) in zip(axes[0], frames, strict=True):
+        ax.imshow(image)
+        ax.set_title(title, fontsize=8)
+        ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

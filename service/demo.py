@@ -21,6 +21,7 @@ def run_demo(out_dir: str | Path = "neuroplan-demo", cells: int = 64, arch: str 
     from .bullet import BulletWorld
     from .figures import joint_trajectories, pose_sequence
     from .planner import Planner
+    from .rerun_view import RerunView
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -28,6 +29,9 @@ def run_demo(out_dir: str | Path = "neuroplan-demo", cells: int = 64, arch: str 
     _progress(f"starting Taichi ({arch}) and the PUMA 560 planner on a {cells}^3 grid "
               "(first run compiles kernels, later runs use the offline cache)")
     planner = Planner("puma560", cells=cells, arch=arch)
+    recording = out / "neuroplan-demo.rrd"
+    view = RerunView(planner.chain, planner.grid, save=str(recording))
+    playback_t = 0.0
     runs = []
     with BulletWorld(planner.chain) as bullet:
         for with_obstacles in (False, True):
@@ -42,6 +46,14 @@ def run_demo(out_dir: str | Path = "neuroplan-demo", cells: int = 64, arch: str 
             for k, v in sc.obstacles.items():
                 bullet.put(k, v)
             contacts = bullet.path_contacts(result.waypoints)
+            view.obstacles(planner.cspace.obstacles, planner.world_version)
+            view.cspace(planner.occupied, planner.world_version)
+            view.path(result.waypoints, planner.world_version, result.iterations,
+                      result.timings["evolve"] * 1e3)
+            view.activity_slice(planner.field.encoded(), planner.floor, result.cells[-1],
+                                result.iterations)
+            playback_t, _ = view.playback(result.waypoints, speed=0.6, dt=0.05, t0=playback_t)
+            playback_t += 1.0
             run = {
                 "scenario": sc.name,
                 "obstacles": len(sc.obstacles),
@@ -69,25 +81,28 @@ def run_demo(out_dir: str | Path = "neuroplan-demo", cells: int = 64, arch: str 
         picks = np.linspace(0, len(with_obstacles) - 1, 6).round().astype(int)
         frames = [(f"{np.degrees(with_obstacles[i]).round(0).astype(int).tolist()} deg",
                    bullet.render(with_obstacles[i])) for i in picks]
-        moving = _moving_obstacle(planner, bullet)
+        moving = _moving_obstacle(planner, bullet, view, playback_t)
+    view.close()
     fig2 = joint_trajectories([("(a) without obstacles", runs[0][1].waypoints),
                                ("(b) with the open box and the plane", runs[1][1].waypoints)],
                               out / "fig2_joint_trajectories.png")
     fig3 = pose_sequence(frames, out / "fig3_arm_poses.png")
+    files = {"fig2": fig2.name, "fig3": fig3.name, "recording": recording.name}
     summary = {"robot": "puma560", "grid": list(planner.grid.cells),
                "seconds": time.perf_counter() - t_start,
                "runs": [r for _, _, r in runs], "moving_obstacle": moving,
-               "files": {"fig2": fig2.name, "fig3": fig3.name}}
+               "files": files}
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     planner.close()
     _print_table([r for _, _, r in runs])
     _progress(f"wrote {fig2}, {fig3} and {out / 'summary.json'} in {summary['seconds']:.1f} s")
+    _progress(f"open the recording with: rerun {recording}")
     ok = all(r["reached"] and r["pybullet_contacts"] == 0 for _, _, r in runs) and \
         moving["reached"] and moving["pybullet_contacts"] == 0
     return 0 if ok else 1
 
 
-def _moving_obstacle(planner, bullet) -> dict:
+def _moving_obstacle(planner, bullet, view, t0: float) -> dict:
     """The seed's dynamic claim: a sphere crosses the way while the arm moves; the planner
     replans (warm) from the arm's configuration every 0.1 s step."""
     from .simulation import crossing_sphere, follow
@@ -99,7 +114,18 @@ def _moving_obstacle(planner, bullet) -> dict:
     _progress("moving obstacle: a 8 cm sphere crosses the arm's way while it moves at "
               "0.6 rad/s, replanning every 0.1 s")
     track = crossing_sphere([0.1, 0.9, 0.42], [0.08, 0.33, 0.42], 0.08, steps=20)
-    result = follow(planner, sc.start, sc.goal, track, bullet=bullet, speed=0.6, dt=0.1)
+    last = {"version": -1}
+
+    def record(step, path):
+        view.at(playback=t0 + step.t)
+        view.arm_pose(step.q)
+        if step.world_version != last["version"]:
+            last["version"] = step.world_version
+            view.obstacles(planner.cspace.obstacles, step.world_version)
+            view.path(path, step.world_version, planner.iterations, step.replan_ms)
+
+    result = follow(planner, sc.start, sc.goal, track, bullet=bullet, speed=0.6, dt=0.1,
+                    on_step=record)
     replan = [s.replan_ms for s in result.steps[1:]]
     out = {"reached": result.reached, "steps": len(result.steps),
            "pybullet_contacts": result.collisions,

@@ -16,6 +16,7 @@ from scipy import ndimage
 from .chain import DEFAULT_SPHERE_MARGIN, PlanningChain, build_chain
 from .cspace import CSpace, CSpaceChange
 from .grid import Grid, OutOfRangeError
+from .obstacles import parse_obstacle
 from .robot import load_robot
 
 log = logging.getLogger(__name__)
@@ -170,6 +171,32 @@ class Planner:
         self._labels: np.ndarray | None = None
         self.field.set_target(None)
         self.field.reset()
+
+    def warm_up(self) -> float:
+        """Compile every field kernel, for both buffer orders, before the first real request
+        (a fresh machine compiles for tens of seconds; the offline cache makes later starts
+        fast). Leaves the planner as it was: no goal, a zero field."""
+        t0 = time.perf_counter()
+        goal, goal_cell = self.goal, self.goal_cell
+        probe = {"shape": "sphere", "center": self.chain.sphere_centers(self.grid.centre(
+            tuple(g // 2 for g in self.grid.cells)))[-1].tolist(), "radius": 0.05}
+        touched = self.cspace.raster.rasterize(parse_obstacle(probe).primitives)
+        free = touched[~self.cspace.occupied.reshape(-1)[touched]][:1]
+        self.field.set_cells(free, 1)
+        self.field.set_cells(free, 0)
+        cell = tuple(g // 2 for g in self.grid.cells)
+        if not self.cspace.occupied[cell]:
+            self.field.set_target(cell)
+            self.field.reset()
+            for _ in range(3):
+                self.field.step(self.mu)
+                self.field.ascend(cell)
+                self.field.invalidate(np.array([self.grid.flat(cell)]))
+                self.field.zero_cells(np.array([self.grid.flat(cell)]))
+        self.goal, self.goal_cell = goal, goal_cell
+        self.field.set_target(goal_cell)
+        self._restart()
+        return time.perf_counter() - t0
 
     def close(self) -> None:
         """Give the field back for reuse by a later planner of the same grid."""

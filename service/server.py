@@ -64,6 +64,8 @@ def serve(opts: ServeOptions, stop: threading.Event | None = None) -> int:
     except (ValueError, TypeError) as exc:
         log.error("bad configuration: %s", exc)
         return EXIT_CONFIG
+    log.info("compiling kernels (cached after the first start) ...")
+    log.info("kernels ready in %.1f s", planner.warm_up())
     listen = opts.listen or ([] if opts.connect or opts.zenoh_config else
                              [proto.DEFAULT_ENDPOINT])
     inbox: queue.Queue = queue.Queue()

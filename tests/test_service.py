@@ -84,7 +84,7 @@ def test_config_world_cspace_queries(client):
 def test_goal_state_path_and_status_streams(client):
     paths, status = client.subscribe("path"), client.subscribe("status")
     client.set_goal(GOAL, goal_id="g1")
-    p = paths.wait(lambda m: m["goal_id"] == "g1" and m["converged"], timeout=20)
+    p = paths.wait(lambda m: m["goal_id"] == "g1" and m["converged"], timeout=60)
     assert p["start"] == [0.0, 0.0, 0.0]
     np.testing.assert_allclose(p["waypoints"][0], [0, 0, 0])
     np.testing.assert_allclose(p["waypoints"][-1], GOAL)
@@ -100,7 +100,7 @@ def test_goal_change_while_planning_ends_on_the_new_goal(client):
     other = [math.radians(-60), math.radians(60), math.radians(30)]
     client.set_goal(GOAL, goal_id="a")
     client.set_goal(other, goal_id="b")
-    p = paths.wait(lambda m: m["converged"] and m["goal_id"] == "b", timeout=20)
+    p = paths.wait(lambda m: m["converged"] and m["goal_id"] == "b", timeout=60)
     np.testing.assert_allclose(p["goal"], other)
 
 
@@ -183,7 +183,7 @@ s.close()
 def test_idle_after_convergence_uses_almost_no_cpu(client, service):
     status = client.subscribe("status")
     client.set_goal(GOAL)
-    status.wait(lambda m: m["state"] == "converged", timeout=20)
+    status.wait(lambda m: m["state"] == "converged", timeout=60)
     proc = psutil.Process(service.pid)
     proc.cpu_percent(None)
     time.sleep(2.0)

@@ -1,0 +1,164 @@
+"""What the planner does, as a Rerun recording: workspace, configuration space, field, paths.
+
+Every entity path is named here, once. Large logs (the occupancy) are written only when the
+world changes; the arm's link transforms go on the ``playback`` timeline, field metrics on
+``iteration``, path samples on ``waypoint``, and every log carries Rerun's wall-clock time.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import rerun as rr
+
+from .chain import PlanningChain
+from .geometry import Box, Capsule, Cylinder, Sphere
+from .grid import Grid
+
+OBSTACLES = "world/obstacles"
+ARM = "world/arm"
+EE_PATH = "world/end_effector_path"
+OCCUPIED = "cspace/occupied"
+JOINT_PATH = "cspace/path"
+ACTIVITY = "cspace/log_activity_slice"
+JOINTS = ("joints/q1", "joints/q2", "joints/q3")
+METRIC_ITERATIONS = "metrics/iterations"
+METRIC_REPLAN_MS = "metrics/replan_ms"
+METRIC_WORLD_VERSION = "metrics/world_version"
+
+OBSTACLE_COLOR = (220, 70, 60, 160)
+
+
+class RerunView:
+    def __init__(self, chain: PlanningChain, grid: Grid, save: str | None = None,
+                 app: str = "neuroplan"):
+        self.chain, self.grid = chain, grid
+        self.rec = rr.RecordingStream(app)
+        if save:
+            self.rec.save(save)
+        self._static_arm()
+
+    def serve(self) -> str:
+        """Serve the recording over gRPC with the web viewer; returns the viewer URL."""
+        uri = self.rec.serve_grpc()
+        rr.serve_web_viewer(connect_to=uri)
+        return uri
+
+    def close(self) -> None:
+        self.rec.flush()
+
+    # ------------------------------------------------------------------ workspace
+    def _static_arm(self) -> None:
+        for i, col in enumerate(self.chain.robot.collisions):
+            path = f"{ARM}/{col.link}/geometry_{i}"
+            T = col.origin
+            self.rec.log(path, rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]),
+                         static=True)
+            shape = col.shape
+            if isinstance(shape, (Cylinder, Capsule)):
+                arch = rr.Capsules3D(lengths=[shape.length], radii=[shape.radius],
+                                     translations=[[0, 0, -shape.length / 2]])
+            elif isinstance(shape, Sphere):
+                arch = rr.Ellipsoids3D(half_sizes=[[shape.radius] * 3])
+            elif isinstance(shape, Box):
+                arch = rr.Boxes3D(half_sizes=[[s / 2 for s in shape.size]])
+            else:
+                continue
+            self.rec.log(path, arch, static=True)
+
+    def at(self, **times) -> None:
+        """Log on exactly these timelines (set_time is sticky on a stream)."""
+        self.rec.reset_time()
+        for name, value in times.items():
+            if name == "playback":
+                self.rec.set_time(name, duration=value)
+            else:
+                self.rec.set_time(name, sequence=value)
+
+    def arm_pose(self, q: np.ndarray) -> dict[str, np.ndarray]:
+        frames = self.chain.link_frames(q)
+        for link, T in frames.items():
+            self.rec.log(f"{ARM}/{link}", rr.Transform3D(translation=T[:3, 3],
+                                                        mat3x3=T[:3, :3]))
+        return frames
+
+    def obstacles(self, obstacles: dict, version: int) -> None:
+        self.at(world_version=version)
+        self.rec.log(OBSTACLES, rr.Clear(recursive=True))
+        for oid, o in obstacles.items():
+            m = o.to_message() if hasattr(o, "to_message") else o
+            path = f"{OBSTACLES}/{oid}"
+            if m["shape"] == "box":
+                self.rec.log(path, rr.Boxes3D(centers=[m["center"]], half_sizes=[m["half_extents"]],
+                                              quaternions=[m["quat"]], colors=[OBSTACLE_COLOR]))
+            elif m["shape"] == "sphere":
+                self.rec.log(path, rr.Ellipsoids3D(centers=[m["center"]],
+                                                   half_sizes=[[m["radius"]] * 3],
+                                                   colors=[OBSTACLE_COLOR]))
+            elif m["shape"] == "capsule":
+                p0, p1 = np.array(m["p0"]), np.array(m["p1"])
+                self.rec.log(path, rr.LineStrips3D([[p0, p1]], radii=[m["radius"]],
+                                                   colors=[OBSTACLE_COLOR]))
+            elif m["shape"] == "points":
+                self.rec.log(path, rr.Points3D(m["points"], radii=[m["radius"]],
+                                               colors=[OBSTACLE_COLOR]))
+            elif m["shape"] == "plane":  # a 2 m square patch of the plane
+                n = np.array(m["normal"])
+                u = np.cross(n, [0, 0, 1] if abs(n[2]) < 0.9 else [1, 0, 0])
+                u /= np.linalg.norm(u)
+                v = np.cross(n, u)
+                c = np.array(m["point"])
+                corners = [c + a * u + b * v for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1),
+                                                          (-1, -1))]
+                self.rec.log(path, rr.LineStrips3D([corners], colors=[OBSTACLE_COLOR]))
+
+    # ------------------------------------------------------------------ configuration space
+    def cspace(self, occupied: np.ndarray, version: int) -> None:
+        """Occupied cell centres in degrees (only on world changes: it is the big one)."""
+        self.at(world_version=version)
+        cells = np.argwhere(occupied)
+        self.rec.log(OCCUPIED, rr.Points3D(np.degrees(self.grid.centre(cells)),
+                                           radii=[0.8], colors=[(120, 120, 140, 60)]))
+
+    def activity_slice(self, encoded: np.ndarray, floor: float, head_cell, iteration: int) -> None:
+        """log10 of the activity on the q1 slice through the path head (an image)."""
+        self.at(iteration=iteration)
+        s = encoded[int(head_cell[0])]
+        with np.errstate(invalid="ignore"):
+            log10 = np.where(s > 0, (s + floor) / np.log(10), np.nan)
+        self.rec.log(ACTIVITY, rr.Tensor(np.nan_to_num(log10, nan=np.nanmin(log10)
+                                                       if np.isfinite(log10).any() else 0.0),
+                                         dim_names=["q2", "q3"]))
+
+    # ------------------------------------------------------------------ paths
+    def path(self, waypoints: np.ndarray, world_version: int, iterations: int,
+             replan_ms: float) -> None:
+        self.at(world_version=world_version, iteration=iterations)
+        self.rec.log(JOINT_PATH, rr.LineStrips3D([np.degrees(waypoints)], radii=[0.6],
+                                                 colors=[(40, 160, 255)]))
+        ee = np.array([self.chain.link_frames(q)["flange"][:3, 3] for q in waypoints])
+        self.rec.log(EE_PATH, rr.LineStrips3D([ee], radii=[0.006], colors=[(40, 160, 255)]))
+        self.rec.log(METRIC_ITERATIONS, rr.Scalars([float(iterations)]))
+        self.rec.log(METRIC_REPLAN_MS, rr.Scalars([float(replan_ms)]))
+        self.rec.log(METRIC_WORLD_VERSION, rr.Scalars([float(world_version)]))
+        for k, q in enumerate(waypoints):
+            self.at(waypoint=k)
+            for name, v in zip(JOINTS, np.degrees(q), strict=False):
+                self.rec.log(name, rr.Scalars([float(v)]))
+
+    def playback(self, waypoints: np.ndarray, speed: float, dt: float, t0: float = 0.0,
+                 bullet=None) -> tuple[float, int]:
+        """Move the arm along the path at ``speed`` rad/s on the ``playback`` timeline.
+        With a BulletWorld, each frame is also checked for contacts: returns the end time
+        and the number of frames in contact."""
+        from .simulation import advance, polyline_length
+
+        total = polyline_length(waypoints)
+        steps = max(1, int(np.ceil(total / (speed * dt))))
+        contacts = 0
+        for k in range(steps + 1):
+            q = advance(waypoints, min(k * speed * dt, total))
+            self.at(playback=t0 + k * dt)
+            self.arm_pose(q)
+            if bullet is not None and bullet.in_collision(q):
+                contacts += 1
+        return t0 + steps * dt, contacts

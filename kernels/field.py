@@ -472,14 +472,6 @@ class ActivityField:
             self._clear_stale(self.buffers[0], self.buffers[1])
             self.touch_all()
 
-    @ti.kernel
-    def _count_positive(self, src: ti.template()) -> ti.i32:
-        n = 0
-        for I in ti.grouped(src):
-            if src[I] > 0 and self._interior(I):
-                n += 1
-        return n
-
     # ------------------------------------------------------------------ API
     @property
     def src(self):
@@ -509,9 +501,6 @@ class ActivityField:
         self._copy_path(n, out)
         return out
 
-    def positive_cells(self) -> int:
-        return int(self._count_positive(self.src))
-
     def active_blocks(self) -> int:
         if self.layout == "dense":
             return int(np.prod([p // self.block for p in self.padded]))
@@ -521,16 +510,6 @@ class ActivityField:
         """The encoded state s of every cell (shape cells), for tests and views."""
         full = self.src.to_numpy()
         return full[tuple(slice(1, c + 1) for c in self.cells)]
-
-    def load_encoded(self, s: np.ndarray) -> None:
-        """Write a state (shape cells) into the current buffer."""
-        padded = np.zeros(self.padded)
-        padded[tuple(slice(1, c + 1) for c in self.cells)] = s
-        if self.layout == "sparse":
-            for blk in self.block_snodes:
-                blk.deactivate_all()
-        self.src.from_numpy(padded)
-        self.touch_all()
 
 
 @ti.kernel

@@ -117,6 +117,3 @@ class CSpace:
         self.obstacles = {}
         self._cells = {}
         return CSpaceChange(np.flatnonzero(after & ~before), np.flatnonzero(before & ~after))
-
-    def cells_of(self, obstacle_id: str) -> np.ndarray:
-        return self._cells[obstacle_id]

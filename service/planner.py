@@ -8,7 +8,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import ndimage
@@ -101,13 +101,6 @@ class PlanResult:
     world_version: int
     goal: np.ndarray
     timings: dict[str, float] = field(default_factory=dict)  # seconds
-
-    def summary(self) -> dict:
-        d = asdict(self)
-        d["waypoints"] = self.waypoints.tolist()
-        d["cells"] = self.cells.tolist()
-        d["goal"] = self.goal.tolist()
-        return d
 
 
 def polyline_length(points: np.ndarray) -> float:
@@ -372,7 +365,7 @@ class Planner:
         result.timings["evolve"] = t1 - t0
         return result
 
-    def _shortcut(self, cells: np.ndarray, _unused: int, reach: int = 3) -> int:
+    def _shortcut(self, cells: np.ndarray, reach: int = 3) -> int:
         """How many leading cell centres the exact endpoint can skip.
 
         A point of cell c0 and the centre of c_j span a box of cells; when every cell of that
@@ -408,10 +401,10 @@ class Planner:
             # inside those two cells, one from the head to an arbitrary goal point may not.
             centres = np.vstack([centres, self.grid.centre(self.goal_cell)])
             cells = np.vstack([cells, np.array(self.goal_cell, dtype=cells.dtype)])
-        first = self._shortcut(cells, 0)
+        first = self._shortcut(cells)
         centres = centres[first:]
         if reached:
-            last = self._shortcut(cells[::-1], 0)
+            last = self._shortcut(cells[::-1])
             centres = centres[: len(centres) - last] if last else centres
             waypoints = np.vstack([start, centres, self.goal])
         else:

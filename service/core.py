@@ -43,6 +43,7 @@ class ServiceCore:
     seq: int = 0
     _changed_at: float = field(default_factory=time.perf_counter)
     _last_path: tuple | None = None
+    _valid_for: tuple | None = None  # (world version, goal, start) of the last valid path
     _last_status: tuple | None = None
     _last_status_t: float = 0.0
     _unreachable: bool = False
@@ -222,7 +223,12 @@ class ServiceCore:
                 p.step(self.tick_iterations)
             else:
                 try:
-                    r = p.plan(start, until="converged", max_iterations=self.tick_iterations)
+                    # First a valid path as soon as one exists, then improvements per tick.
+                    key = (p.world_version, tuple(p.goal), tuple(start))
+                    until = "converged" if key == self._valid_for else "valid"
+                    r = p.plan(start, until=until, max_iterations=self.tick_iterations)
+                    if r.reached:
+                        self._valid_for = key
                     out += self._maybe_publish(r, start)
                 except Unreachable as exc:
                     self._unreachable = True

@@ -116,19 +116,20 @@ def random_moves(pair: Pair, n: int) -> dict:
     pair.both(lambda p: p.set_goal(goal))
     pair.settle(start)
     steps = []
-    skipped = 0
-    for _ in range(n):
+    retried = 0
+    while len(steps) < n and retried < 10 * n:
         key = f"r{rng.integers(0, 6)}"
-        centres[key] = centres[key] + rng.normal(scale=0.03, size=3)
-        obstacle = _sphere(centres[key])
+        moved = centres[key] + rng.normal(scale=0.03, size=3)
         try:
             steps.append(pair.measure("random", start,
-                                      lambda p, k=key, o=obstacle: p.put_obstacle(k, o),
+                                      lambda p, k=key, c=moved: p.put_obstacle(k, _sphere(c)),
                                       converge=False))
-        except Exception:  # the move covered the start or the goal: both planners agree, skip
-            skipped += 1
-            continue
-    return _aggregate(f"{len(steps)} random small obstacle moves ({skipped} skipped: start or "
+            centres[key] = moved
+        except Exception:  # the move covered the start or the goal: undo it, draw another
+            retried += 1
+            pair.both(lambda p, k=key: p.put_obstacle(k, _sphere(centres[k])))
+            pair.settle(start)
+    return _aggregate(f"{len(steps)} random small obstacle moves ({retried} redrawn: start or "
                       "goal covered)", steps)
 
 

@@ -2,7 +2,6 @@
 
 import json
 import math
-import os
 import signal
 import subprocess
 import sys
@@ -132,8 +131,6 @@ BAD_INPUTS = [
 
 @pytest.mark.parametrize("suffix, payload", BAD_INPUTS)
 def test_rejected_inputs_produce_events_and_change_nothing(client, suffix, payload):
-    import zenoh
-
     client.put_obstacle("keep", SMALL)
     time.sleep(0.3)
     before = client.world()
@@ -148,7 +145,6 @@ def test_rejected_inputs_produce_events_and_change_nothing(client, suffix, paylo
     e = events.next(timeout=5)
     assert e["code"] == "unknown_obstacle"
     assert client.world() == before
-    assert zenoh  # the raw session is plain Zenoh
 
 
 def test_a_plain_zenoh_program_drives_a_plan(service, tmp_path):
@@ -174,7 +170,7 @@ sub.undeclare()
 s.close()
 """)
     out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
-                         timeout=60, env={k: v for k, v in os.environ.items()})
+                         timeout=60)
     assert out.returncode == 0, out.stderr
     msg = json.loads(out.stdout.strip().splitlines()[-1])
     np.testing.assert_allclose(msg["waypoints"][-1], GOAL)

@@ -38,21 +38,30 @@ def main() -> None:
     ap.add_argument("--port", type=int, default=17501)
     args = ap.parse_args()
     endpoint = f"tcp/127.0.0.1:{args.port}"
+    rows = []
     with tempfile.TemporaryDirectory() as tmp:
         cfg = Path(tmp) / "planner.json"
         cfg.write_text(json.dumps({"cells": args.cells}))
-        log = open(Path(tmp) / "service.log", "w")  # noqa: SIM115
-        proc = subprocess.Popen([sys.executable, "-m", "neuroplan.clients.cli", "--log-level",
-                                 "WARNING", "serve", "--listen", endpoint, "--config", str(cfg)],
-                                stdout=log, stderr=subprocess.STDOUT)
-        try:
-            rows = run(endpoint, args.changes)
-        finally:
-            proc.terminate()
-            proc.wait(timeout=30)
+        # The same changes with the service headless, then streaming to Rerun with PyBullet
+        # playback: the view runs on its own thread and must not slow planning.
+        for label, extra in (("headless", []),
+                             ("rerun-save + playback", ["--rerun-save", f"{tmp}/bench.rrd"])):
+            log = open(Path(tmp) / "service.log", "a")  # noqa: SIM115
+            proc = subprocess.Popen([sys.executable, "-m", "neuroplan.clients.cli",
+                                     "--log-level", "WARNING", "serve", "--listen", endpoint,
+                                     "--config", str(cfg), *extra],
+                                    stdout=log, stderr=subprocess.STDOUT)
+            try:
+                rows += [{"service": label, **r} for r in run(endpoint, args.changes)]
+            finally:
+                proc.terminate()
+                proc.wait(timeout=60)
+    e2e = [r["median_ms"] for r in rows if r["measure"].startswith("end to end")]
     print_table(f"obstacle PUT -> new path received ({args.cells}^3, {args.changes} changes)",
                 rows)
-    write_json("service", {"rows": rows, "cells": args.cells, "changes": args.changes})
+    print(f"\nend-to-end median with Rerun + playback / headless: {e2e[1] / e2e[0]:.2f}")
+    write_json("service", {"rows": rows, "cells": args.cells, "changes": args.changes,
+                           "rerun_over_headless": e2e[1] / e2e[0]})
 
 
 def run(endpoint: str, changes: int) -> list[dict]:

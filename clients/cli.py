@@ -48,7 +48,11 @@ def cmd_serve(args) -> int:
     from neuroplan.service.server import ServeOptions, serve
 
     return serve(ServeOptions(args.robot, args.listen or [], args.connect or [],
-                              args.zenoh_config, args.config, args.mode))
+                              args.zenoh_config, args.config, args.mode,
+                              rerun_save=args.rerun_save, rerun_serve=args.rerun_serve,
+                              rerun_grpc_port=args.rerun_grpc_port,
+                              rerun_web_port=args.rerun_web_port,
+                              playback=not args.no_playback))
 
 
 def cmd_demo(args) -> int:
@@ -149,9 +153,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--listen", action="append", help="endpoint (default tcp/127.0.0.1:7447)")
     s.add_argument("--config", help="planner settings (JSON)")
     s.add_argument("--mode", default="peer", choices=["peer", "client", "router"])
-    s.add_argument("--rerun-save", help="not yet available in this version")
-    s.add_argument("--rerun-serve", action="store_true", help="not yet available")
-    s.add_argument("--no-playback", action="store_true")
+    s.add_argument("--rerun-save", metavar="FILE.rrd", help="record to a Rerun file")
+    s.add_argument("--rerun-serve", action="store_true",
+                   help="serve the recording over gRPC with the Rerun web viewer")
+    s.add_argument("--rerun-grpc-port", type=int, default=9876)
+    s.add_argument("--rerun-web-port", type=int, default=9090)
+    s.add_argument("--no-playback", action="store_true",
+                   help="no PyBullet playback and contact monitor in the Rerun view")
     s.set_defaults(func=cmd_serve)
 
     d = sub.add_parser("demo", help="the seed scenario end to end, figures and summary")
@@ -196,10 +204,6 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=args.log_level, stream=sys.stderr,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    if getattr(args, "rerun_save", None) or getattr(args, "rerun_serve", False):
-        print("neuroplan serve: Rerun streaming is not available in this version",
-              file=sys.stderr)
-        return 3
     try:
         return int(args.func(args) or 0)
     except Exception as exc:  # client commands: a clear message, not a traceback

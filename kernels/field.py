@@ -506,6 +506,21 @@ class ActivityField:
             return int(np.prod([p // self.block for p in self.padded]))
         return int(_count_cells(self.src)) // self.block**self.K
 
+    def encoded_slice(self, first_index: int) -> np.ndarray:
+        """The encoded state on the plane first joint = cell ``first_index``: a view without
+        copying the whole field out of Taichi (which takes tens of ms at 64^3)."""
+        out = np.zeros(self.cells[1:], dtype=np.float64)
+        self._copy_slice(self.src, int(first_index), out)
+        return out
+
+    @ti.kernel
+    def _copy_slice(self, src: ti.template(), i: ti.i32, out: ti.types.ndarray()):
+        for J in ti.grouped(ti.ndrange(*self.cells[1:])):
+            I = ti.Vector([i + 1] + [0] * (self.K - 1))
+            for k in ti.static(range(self.K - 1)):
+                I[k + 1] = J[k] + 1
+            out[J] = src[I]
+
     def encoded(self) -> np.ndarray:
         """The encoded state s of every cell (shape cells), for tests and views."""
         full = self.src.to_numpy()

@@ -50,8 +50,9 @@ def run_demo(out_dir: str | Path = "neuroplan-demo", cells: int = 64, arch: str 
             view.cspace(planner.occupied, planner.world_version)
             view.path(result.waypoints, planner.world_version, result.iterations,
                       result.timings["evolve"] * 1e3)
-            view.activity_slice(planner.field.encoded(), planner.floor, result.cells[-1],
-                                result.iterations)
+            head = int(result.cells[-1][0])
+            view.activity_slice(planner.field.encoded_slice(head), planner.floor,
+                                result.iterations, head)
             playback_t, _ = view.playback(result.waypoints, speed=0.6, dt=0.05, t0=playback_t)
             playback_t += 1.0
             run = {

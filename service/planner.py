@@ -186,6 +186,7 @@ class Planner:
                 self.field.ascend(cell)
                 self.field.invalidate(np.array([self.grid.flat(cell)]))
                 self.field.zero_cells(np.array([self.grid.flat(cell)]))
+                self.field.encoded_slice(cell[0])
         self.goal, self.goal_cell = goal, goal_cell
         self.field.set_target(goal_cell)
         self._restart()

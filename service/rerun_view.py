@@ -7,6 +7,9 @@ world changes; the arm's link transforms go on the ``playback`` timeline, field 
 
 from __future__ import annotations
 
+import time
+from collections.abc import Sequence
+
 import numpy as np
 import rerun as rr
 
@@ -24,27 +27,29 @@ JOINTS = ("joints/q1", "joints/q2", "joints/q3")
 METRIC_ITERATIONS = "metrics/iterations"
 METRIC_REPLAN_MS = "metrics/replan_ms"
 METRIC_WORLD_VERSION = "metrics/world_version"
+METRIC_FIELD_ITERATION = "metrics/field_iteration"
+METRIC_MU = "metrics/mu"
+ACTIVITY_Q1 = "metrics/activity_slice_q1_deg"
+WALL_TIME = "wall_time"
 
 OBSTACLE_COLOR = (220, 70, 60, 160)
 
 
 class RerunView:
     def __init__(self, chain: PlanningChain, grid: Grid, save: str | None = None,
-                 app: str = "neuroplan"):
+                 app: str = "neuroplan", sinks: Sequence = ()):
         self.chain, self.grid = chain, grid
         self.rec = rr.RecordingStream(app)
-        if save:
+        if sinks:
+            self.rec.set_sinks(*sinks)
+        elif save:
             self.rec.save(save)
         self._static_arm()
 
-    def serve(self) -> str:
-        """Serve the recording over gRPC with the web viewer; returns the viewer URL."""
-        uri = self.rec.serve_grpc()
-        rr.serve_web_viewer(connect_to=uri)
-        return uri
-
     def close(self) -> None:
+        """Flush and finish the sinks (a file gets its footer, a gRPC server stops)."""
         self.rec.flush()
+        self.rec.disconnect()
 
     # ------------------------------------------------------------------ workspace
     def _static_arm(self) -> None:
@@ -66,8 +71,9 @@ class RerunView:
             self.rec.log(path, arch, static=True)
 
     def at(self, **times) -> None:
-        """Log on exactly these timelines (set_time is sticky on a stream)."""
+        """Log on exactly these timelines, plus wall-clock time (set_time is sticky)."""
         self.rec.reset_time()
+        self.rec.set_time(WALL_TIME, timestamp=time.time())
         for name, value in times.items():
             if name == "playback":
                 self.rec.set_time(name, duration=value)
@@ -80,6 +86,12 @@ class RerunView:
             self.rec.log(f"{ARM}/{link}", rr.Transform3D(translation=T[:3, 3],
                                                         mat3x3=T[:3, :3]))
         return frames
+
+    def link_poses(self, poses: dict[str, tuple[np.ndarray, np.ndarray]]) -> None:
+        """Link frames as PyBullet has them (position, quaternion x, y, z, w)."""
+        for link, (pos, quat) in poses.items():
+            self.rec.log(f"{ARM}/{link}", rr.Transform3D(translation=pos,
+                                                        quaternion=rr.Quaternion(xyzw=quat)))
 
     def obstacles(self, obstacles: dict, version: int) -> None:
         self.at(world_version=version)
@@ -119,10 +131,13 @@ class RerunView:
         self.rec.log(OCCUPIED, rr.Points3D(np.degrees(self.grid.centre(cells)),
                                            radii=[0.8], colors=[(120, 120, 140, 60)]))
 
-    def activity_slice(self, encoded: np.ndarray, floor: float, head_cell, iteration: int) -> None:
-        """log10 of the activity on the q1 slice through the path head (an image)."""
+    def activity_slice(self, s: np.ndarray, floor: float, iteration: int,
+                       q1_index: int) -> None:
+        """log10 of the activity on the q1 slice (encoded state ``s``, q2 x q3) through the path
+        head: an image, since the activity spans thousands of decades."""
         self.at(iteration=iteration)
-        s = encoded[int(head_cell[0])]
+        q1 = self.grid.lower[0] + (q1_index + 0.5) * self.grid.widths[0]
+        self.rec.log(ACTIVITY_Q1, rr.Scalars([float(np.degrees(q1))]))
         with np.errstate(invalid="ignore"):
             log10 = np.where(s > 0, (s + floor) / np.log(10), np.nan)
         self.rec.log(ACTIVITY, rr.Tensor(np.nan_to_num(log10, nan=np.nanmin(log10)
@@ -144,6 +159,12 @@ class RerunView:
             self.at(waypoint=k)
             for name, v in zip(JOINTS, np.degrees(q), strict=False):
                 self.rec.log(name, rr.Scalars([float(v)]))
+
+    def status(self, status: dict) -> None:
+        """The planner's field iteration count and mu, on wall-clock time only."""
+        self.at()
+        self.rec.log(METRIC_FIELD_ITERATION, rr.Scalars([float(status["iteration"])]))
+        self.rec.log(METRIC_MU, rr.Scalars([float(status["mu"])]))
 
     def playback(self, waypoints: np.ndarray, speed: float, dt: float, t0: float = 0.0,
                  bullet=None) -> tuple[float, int]:

@@ -31,6 +31,11 @@ class ServeOptions:
     zenoh_config: str | None = None
     config: str | None = None
     mode: str = "peer"
+    rerun_save: str | None = None
+    rerun_serve: bool = False
+    rerun_grpc_port: int = 9876
+    rerun_web_port: int = 9090
+    playback: bool = True
 
 
 def load_planner_settings(path: str | None) -> dict:
@@ -42,7 +47,7 @@ def load_planner_settings(path: str | None) -> dict:
     except (OSError, ValueError) as exc:
         raise ValueError(f"cannot read planner config {path}: {exc}") from exc
     unknown = set(settings) - {"cells", "arch", "sphere_margin", "params", "tick_iterations",
-                               "plan_timeout_s"}
+                               "plan_timeout_s", "playback_speed", "playback_dt"}
     if unknown:
         raise ValueError(f"planner config {path}: unknown settings {sorted(unknown)}")
     return settings
@@ -79,14 +84,26 @@ def serve(opts: ServeOptions, stop: threading.Event | None = None) -> int:
     core = ServiceCore(planner, opts.robot,
                        tick_iterations=settings.get("tick_iterations", 25),
                        plan_timeout_s=settings.get("plan_timeout_s", 5.0))
+    from .live_view import ViewError
+
+    try:
+        view = _open_view(opts, settings, planner, transport)
+    except ViewError as exc:
+        log.error("%s", exc)
+        transport.close()
+        planner.close()
+        return EXIT_STARTUP
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: stop.set())
     log.info("serving %s on %s (grid %s, %s layout) after %.1f s start-up", opts.robot,
              listen or opts.connect, planner.grid.cells, planner.layout, time.perf_counter() - t0)
     publish = transport.publish
-    for name, payload in core.tick():
+    outputs = core.tick()
+    for name, payload in outputs:
         publish(name, payload)
+    if view is not None:
+        view.observe(planner, outputs)
     try:
         while not stop.is_set():
             batch = []
@@ -108,11 +125,44 @@ def serve(opts: ServeOptions, stop: threading.Event | None = None) -> int:
                 outputs += core.status_outputs()
             for name, payload in outputs:
                 publish(name, payload)
+            if view is not None:
+                view.observe(planner, outputs)
     finally:
+        if view is not None:
+            view.close()
         transport.close()
         planner.close()
         log.info("stopped")
     return EXIT_OK
+
+
+def _open_view(opts: ServeOptions, settings: dict, planner, transport):
+    """Rerun streaming and PyBullet playback, when asked for (off by default: headless)."""
+    from .live_view import LiveView, ViewSettings
+
+    vs = ViewSettings(save=opts.rerun_save, serve=opts.rerun_serve,
+                      grpc_port=opts.rerun_grpc_port, web_port=opts.rerun_web_port,
+                      playback=opts.playback, speed=settings.get("playback_speed", 0.6),
+                      dt=settings.get("playback_dt", 0.05))
+    if not vs.enabled:
+        return None
+    key = proto.Keys(opts.robot).path
+
+    def report(contact) -> None:
+        transport.publish("events", {
+            "key": key, "code": "contact",
+            "detail": f"safety monitor: PyBullet finds path seq {contact.seq} (world "
+                      f"v{contact.world_version}) touching {', '.join(contact.obstacles)} "
+                      f"{contact.t:.2f} s into playback at q = "
+                      f"{[round(v, 4) for v in contact.q]} rad"})
+
+    view = LiveView(planner.chain, planner.grid, vs, on_contact=report)
+    if vs.save:
+        log.info("recording to %s (open it with: rerun %s)", vs.save, vs.save)
+    if view.viewer_url:
+        log.info("Rerun web viewer at %s (native viewer: rerun %s)", view.viewer_url,
+                 view.grpc_uri)
+    return view
 
 
 def _answer(core, transport, msg) -> list:

@@ -9,6 +9,8 @@ from neuroplan.clients.scenarios import seed_scenario
 from neuroplan.service.bullet import BulletWorld
 from PIL import Image
 
+from .rrd import column, entities
+
 
 def test_demo_writes_figures_and_a_complete_summary(tmp_path, puma):
     out = tmp_path / "demo"
@@ -35,38 +37,25 @@ def test_demo_writes_figures_and_a_complete_summary(tmp_path, puma):
         assert bullet.path_contacts(path) == 0
 
 
-def _entities(path):
-    from rerun.chunk import RrdReader
-
-    out = {}
-    for chunk in RrdReader(path).stream().to_chunks():
-        out.setdefault(chunk.entity_path, []).append(chunk.to_record_batch())
-    return out
-
-
-def _column(batches, name):
-    return [v for b in batches if name in b.schema.names for v in b.column(name).to_pylist()]
-
-
 def test_demo_recording_reads_back(tmp_path):
     out = tmp_path / "demo"
     subprocess.run([sys.executable, "-m", "neuroplan.clients.cli", "demo", "--out", str(out)],
                    check=True, capture_output=True, timeout=900)
     summary = json.loads((out / "summary.json").read_text())
-    ents = _entities(out / summary["files"]["recording"])
+    ents = entities(out / summary["files"]["recording"])
     for name in ("/world/arm/link2", "/cspace/occupied", "/cspace/path", "/joints/q1",
                  "/world/end_effector_path", "/metrics/iterations", "/world/obstacles/plane",
                  "/cspace/log_activity_slice"):
         assert name in ents, name
     # the arm moves over playback time
-    translations = np.array(_column(ents["/world/arm/link3"], "Transform3D:translation"))
+    translations = np.array(column(ents["/world/arm/link3"], "Transform3D:translation"))
     assert len(translations) > 50 and np.ptp(translations, axis=0).max() > 0.3
     # the obstacle path in the recording is the one the demo reports
-    strips = [s for row in _column(ents["/cspace/path"], "LineStrips3D:strips") for s in row]
+    strips = [s for row in column(ents["/cspace/path"], "LineStrips3D:strips") for s in row]
     want = np.array(summary["runs"][1]["waypoints_deg"])
     assert any(len(s) == len(want) and np.allclose(np.array(s), want, atol=1e-2)  # float32
                for s in strips)
     # obstacles as the world holds them
     wall = seed_scenario().obstacles["open_box_ylo"]
-    centres = _column(ents["/world/obstacles/open_box_ylo"], "Boxes3D:centers")
+    centres = column(ents["/world/obstacles/open_box_ylo"], "Boxes3D:centers")
     np.testing.assert_allclose(np.array(centres[0]).reshape(3), wall["center"], atol=1e-6)

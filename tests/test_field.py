@@ -60,6 +60,8 @@ def test_sparse_and_dense_give_the_same_field():
             p.set_goal(p.grid.centre((3, 4, 5)))
             p.step(60)
             fields.append(p.field.encoded())
+            for i in (0, 3, cells[0] - 1):  # the Rerun view's one-plane copy
+                np.testing.assert_array_equal(p.field.encoded_slice(i), fields[-1][i])
             if layout == "sparse":
                 assert p.field.active_blocks() > 1
     # Positive activity is the whole state that matters ([x]+ drives neighbours and paths);

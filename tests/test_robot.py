@@ -97,3 +97,21 @@ def test_lever_arms_bound_displacement(puma):
 def test_bad_urdf_is_rejected_with_a_reason(text, message):
     with pytest.raises(RobotModelError, match=message):
         parse_urdf(text)
+
+
+def test_pybullet_link_poses_equal_our_fk(puma):
+    """Playback logs PyBullet's link poses; they must be the frames our planner reasons in."""
+    from neuroplan.service.bullet import BulletWorld
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(11)
+    with BulletWorld(puma) as bullet:
+        for q in rng.uniform(puma.lower, puma.upper, (20, puma.dof)):
+            bullet.set_configuration(q)
+            poses = bullet.link_poses()
+            frames = puma.link_frames(q)
+            assert set(poses) == set(frames)
+            for link, (pos, quat) in poses.items():
+                np.testing.assert_allclose(pos, frames[link][:3, 3], atol=1e-6)
+                R = Rotation.from_quat(quat).as_matrix()
+                np.testing.assert_allclose(R, frames[link][:3, :3], atol=1e-6)

@@ -2,7 +2,6 @@
 
 import json
 import math
-import signal
 import subprocess
 import sys
 import time
@@ -12,43 +11,20 @@ import psutil
 import pytest
 from neuroplan.clients import PlannerClient, PlannerError, PlannerUnavailable
 
+from .service_proc import service_output, start_service, stop, wait_alive
+
 PORT = 17447
 ENDPOINT = f"tcp/127.0.0.1:{PORT}"
 GOAL = [math.radians(170), math.radians(-45), math.radians(80)]
 SMALL = {"shape": "sphere", "center": [0.6, -0.6, 1.3], "radius": 0.05}
 
 
-def start_service(tmp_path, port=PORT, extra=()):
-    cfg = tmp_path / "planner.json"
-    cfg.write_text(json.dumps({"cells": 16, "plan_timeout_s": 3.0}))
-    log = open(tmp_path / f"service-{port}-{time.monotonic_ns()}.log", "w+")  # noqa: SIM115
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "neuroplan.clients.cli", "--log-level", "WARNING", "serve",
-         "--listen", f"tcp/127.0.0.1:{port}", "--config", str(cfg), *extra],
-        stdout=log, stderr=subprocess.STDOUT, text=True)
-    proc.log = log
-    return proc
-
-
-def service_output(proc) -> str:
-    proc.log.flush()
-    proc.log.seek(0)
-    return proc.log.read()
-
-
 @pytest.fixture(scope="module")
 def service(tmp_path_factory):
-    proc = start_service(tmp_path_factory.mktemp("svc"))
-    with PlannerClient(connect=[ENDPOINT]) as probe:
-        deadline = time.time() + 120
-        while not probe.alive(timeout=0.5):
-            assert proc.poll() is None, service_output(proc)
-            assert time.time() < deadline, "service did not come up"
-            time.sleep(0.3)
+    proc = start_service(tmp_path_factory.mktemp("svc"), PORT)
+    wait_alive(proc, ENDPOINT)
     yield proc
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGTERM)
-        proc.wait(timeout=30)
+    stop(proc)
 
 
 @pytest.fixture
@@ -187,16 +163,12 @@ def test_idle_after_convergence_uses_almost_no_cpu(client, service):
 
 
 def test_port_taken_fails_with_a_distinct_code_and_sigterm_exits_zero(service, tmp_path):
-    taken = start_service(tmp_path, port=PORT)
+    taken = start_service(tmp_path, PORT)
     assert taken.wait(timeout=120) == 2
     assert "cannot open the Zenoh session" in service_output(taken)
-    other = start_service(tmp_path, port=PORT + 1)
-    with PlannerClient(connect=[f"tcp/127.0.0.1:{PORT + 1}"]) as c:
-        deadline = time.time() + 120
-        while not c.alive(timeout=0.5):
-            assert time.time() < deadline
-    other.send_signal(signal.SIGTERM)
-    assert other.wait(timeout=30) == 0
+    other = start_service(tmp_path, PORT + 1)
+    wait_alive(other, f"tcp/127.0.0.1:{PORT + 1}")
+    assert stop(other) == 0
 
 
 def test_no_service_is_a_clear_error():

@@ -1,0 +1,260 @@
+"""The running service, mirrored into Rerun and replayed in PyBullet, beside the planning loop.
+
+The loop only hands over snapshots (``world``, ``path``, ``activity``, ``status``); a separate,
+lower-priority process owns the Rerun stream and the PyBullet world. A thread would share the
+interpreter lock with the loop: measured, it made replanning 20% slower on 2 cores. Each path is
+played back along its interpolated motion on the ``playback`` timeline; PyBullet checks every
+frame against the URDF geometry, an independent safety monitor whose findings come back through
+``on_contact`` (the service turns them into ``events``). Paths superseded by a newer one already
+queued are logged but not played: the arm follows the newest.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import multiprocessing as mp
+import os
+import queue
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .chain import PlanningChain
+from .grid import Grid
+
+log = logging.getLogger(__name__)
+
+ACTIVITY_PERIOD_S = 0.5
+START_TIMEOUT_S = 60.0
+_STOP = ("stop",)
+
+
+class ViewError(RuntimeError):
+    """The view could not start (a port taken, an unwritable file, ...)."""
+
+
+@dataclass(frozen=True)
+class ViewSettings:
+    save: str | None = None  # .rrd file
+    serve: bool = False  # gRPC server + web viewer
+    grpc_port: int = 9876
+    web_port: int = 9090
+    playback: bool = True  # PyBullet playback and contact monitor
+    speed: float = 0.6  # rad/s along the path, as the simulated arm moves
+    dt: float = 0.05  # s between playback frames
+    server_memory_limit: str = "256MiB"  # what the gRPC server keeps for late viewers
+
+    @property
+    def enabled(self) -> bool:
+        return bool(self.save or self.serve)
+
+
+@dataclass(frozen=True)
+class Contact:
+    seq: int
+    world_version: int
+    t: float  # seconds into the path's playback
+    q: list[float]
+    obstacles: list[str]
+
+
+class LiveView:
+    def __init__(self, chain: PlanningChain, grid: Grid, settings: ViewSettings,
+                 on_contact: Callable[[Contact], None] | None = None):
+        self.settings = settings
+        self.on_contact = on_contact
+        ctx = mp.get_context("spawn")  # never fork a process that runs Taichi's threads
+        self._inbox = ctx.Queue()
+        self._outbox = ctx.Queue()
+        self._proc = ctx.Process(target=_worker_main, name="neuroplan-view", daemon=True,
+                                 args=(chain, grid, settings, self._inbox, self._outbox))
+        self._proc.start()
+        try:
+            kind, detail = self._outbox.get(timeout=START_TIMEOUT_S)
+        except queue.Empty:
+            kind, detail = "error", f"no answer in {START_TIMEOUT_S} s"
+        if kind != "ready":
+            self._proc.join(5)
+            raise ViewError(f"the Rerun view did not start: {detail}")
+        self.grpc_uri = detail
+        self.viewer_url = (f"http://localhost:{settings.web_port}/?url={detail}"
+                           if detail else None)
+        self._seen_version = -1
+        self._activity_t = 0.0
+        self._reader = threading.Thread(target=self._read_contacts, name="neuroplan-view-out",
+                                        daemon=True)
+        self._reader.start()
+
+    # ------------------------------------------------------------------ called by the loop
+    def observe(self, planner, outputs: list[tuple[str, dict]]) -> None:
+        """After each loop turn: snapshot what changed (cheap copies) and hand it over. The
+        occupancy goes only on a new world version; the field slice at most twice a second
+        (and for every converged path), read through a kernel that copies one plane."""
+        if planner.world_version != self._seen_version:
+            self._seen_version = planner.world_version
+            self.world(planner.world_version,
+                       {k: o.to_message() for k, o in planner.cspace.obstacles.items()},
+                       planner.occupied.copy())
+        for name, payload in outputs:
+            if name == "path":
+                self.path(payload)
+                now = time.monotonic()
+                if payload["converged"] or now - self._activity_t > ACTIVITY_PERIOD_S:
+                    self._activity_t = now
+                    i = planner.grid.cell_of(payload["start"])[0]
+                    self.activity(planner.field.encoded_slice(i), planner.floor, i,
+                                  planner.iterations)
+            elif name == "status":
+                self.status(payload)
+
+    def world(self, version: int, obstacles: dict[str, dict], occupied: np.ndarray) -> None:
+        self._inbox.put(("world", version, obstacles, np.packbits(occupied), occupied.shape))
+
+    def path(self, payload: dict) -> None:
+        self._inbox.put(("path", payload))
+
+    def activity(self, encoded_slice: np.ndarray, floor: float, q1_index: int,
+                 iteration: int) -> None:
+        self._inbox.put(("activity", encoded_slice, floor, q1_index, iteration))
+
+    def status(self, payload: dict) -> None:
+        self._inbox.put(("status", payload))
+
+    def close(self, timeout: float = 60.0) -> None:
+        """Finish what is queued, then finish the recording."""
+        self._inbox.put(_STOP)
+        self._proc.join(timeout)
+        if self._proc.is_alive():
+            log.warning("the Rerun view did not finish in %.0f s; stopping it", timeout)
+            self._proc.terminate()
+        self._outbox.put(_STOP)
+        self._reader.join(5)
+
+    def _read_contacts(self) -> None:
+        while True:
+            item = self._outbox.get()
+            if item == _STOP:
+                return
+            if item[0] == "contact" and self.on_contact is not None:
+                self.on_contact(item[1])
+
+
+# ---------------------------------------------------------------------- the view process
+def _worker_main(chain, grid, settings: ViewSettings, inbox, outbox) -> None:
+    with contextlib.suppress(OSError):
+        os.nice(10)  # planning first when the cores are busy
+    try:
+        worker = _ViewWorker(chain, grid, settings, outbox)
+    except Exception as exc:
+        outbox.put(("error", f"{type(exc).__name__}: {exc}"))
+        return
+    outbox.put(("ready", worker.grpc_uri))
+    try:
+        worker.run(inbox)
+    finally:
+        worker.close()
+
+
+class _ViewWorker:
+    def __init__(self, chain: PlanningChain, grid: Grid, settings: ViewSettings, outbox):
+        import rerun as rr
+
+        from .rerun_view import RerunView
+
+        self.settings, self.outbox = settings, outbox
+        sinks = [rr.FileSink(settings.save)] if settings.save else []
+        self.grpc_uri = None
+        if settings.serve:
+            server = rr.GrpcServerSink(port=settings.grpc_port,
+                                       server_memory_limit=settings.server_memory_limit)
+            sinks.append(server)
+            self.grpc_uri = server.uri
+        self.view = RerunView(chain, grid, sinks=sinks, app="neuroplan-serve")
+        if settings.serve:
+            rr.serve_web_viewer(web_port=settings.web_port, open_browser=False,
+                                connect_to=self.grpc_uri)
+        self.bullet = None
+        if settings.playback:
+            from .bullet import BulletWorld
+
+            self.bullet = BulletWorld(chain)
+        self._mirror: dict[str, dict] = {}
+        self._playback_t = 0.0
+
+    def close(self) -> None:
+        if self.bullet is not None:
+            self.bullet.close()
+        self.view.close()
+
+    def run(self, inbox) -> None:
+        while True:
+            items = [inbox.get()]
+            while True:
+                try:
+                    items.append(inbox.get_nowait())
+                except queue.Empty:
+                    break
+            last_path = max((i for i, it in enumerate(items) if it[0] == "path"), default=-1)
+            for i, item in enumerate(items):
+                if item == _STOP:
+                    return
+                try:
+                    self._handle(item, play=i == last_path)
+                except Exception:  # a viewer problem must never take the service down
+                    log.exception("Rerun/PyBullet view failed on %s", item[0])
+
+    def _handle(self, item: tuple, play: bool) -> None:
+        kind = item[0]
+        v = self.view
+        if kind == "world":
+            _, version, obstacles, packed, shape = item
+            occupied = np.unpackbits(packed, count=int(np.prod(shape))).reshape(shape) > 0
+            v.obstacles(obstacles, version)
+            v.cspace(occupied, version)
+            if self.bullet is not None:
+                for oid in set(self._mirror) - set(obstacles):
+                    self.bullet.remove(oid)
+                for oid, o in obstacles.items():
+                    if self._mirror.get(oid) != o:
+                        self.bullet.put(oid, o)
+                self._mirror = dict(obstacles)
+        elif kind == "path":
+            p = item[1]
+            waypoints = np.asarray(p["waypoints"], dtype=float)
+            v.path(waypoints, p["world_version"], p["iterations"], p["planned_ms"])
+            if play and self.bullet is not None:
+                self._play(p, waypoints)
+        elif kind == "activity":
+            _, s, floor, q1_index, iteration = item
+            v.activity_slice(s, floor, iteration, q1_index)
+        elif kind == "status":
+            v.status(item[1])
+
+    def _play(self, p: dict, waypoints: np.ndarray) -> None:
+        from .simulation import advance, polyline_length
+
+        s = self.settings
+        total = polyline_length(waypoints)
+        steps = max(1, int(np.ceil(total / (s.speed * s.dt))))
+        t0 = self._playback_t
+        first_t, first_q = None, None
+        touched: set[str] = set()
+        for k in range(steps + 1):
+            q = advance(waypoints, min(k * s.speed * s.dt, total))
+            self.view.at(playback=t0 + k * s.dt)
+            hits = self.bullet.contacts(q)  # poses the PyBullet arm at q
+            self.view.link_poses(self.bullet.link_poses())
+            if hits:
+                touched.update(oid for oid, _ in hits)
+                if first_t is None:
+                    first_t, first_q = k * s.dt, [float(x) for x in q]
+        self._playback_t = t0 + steps * s.dt + 0.5
+        if first_t is not None:
+            contact = Contact(p.get("seq", 0), p["world_version"], first_t, first_q,
+                              sorted(touched))
+            log.error("safety monitor: path seq %s touches %s", contact.seq, contact.obstacles)
+            self.outbox.put(("contact", contact))

@@ -1,0 +1,47 @@
+"""Running the real service as a separate process, as the tests that are about the process do."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from neuroplan.clients import PlannerClient
+
+
+def start_service(tmp_path: Path, port: int | None, extra=(), settings: dict | None = None,
+                  listen: bool = True) -> subprocess.Popen:
+    cfg = tmp_path / f"planner-{time.monotonic_ns()}.json"
+    cfg.write_text(json.dumps({"cells": 16, "plan_timeout_s": 3.0, **(settings or {})}))
+    log = open(tmp_path / f"service-{port}-{time.monotonic_ns()}.log", "w+")  # noqa: SIM115
+    where = ["--listen", f"tcp/127.0.0.1:{port}"] if listen and port else []
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "neuroplan.clients.cli", "--log-level", "INFO", "serve",
+         *where, "--config", str(cfg), *extra],
+        stdout=log, stderr=subprocess.STDOUT, text=True)
+    proc.log = log
+    return proc
+
+
+def service_output(proc) -> str:
+    proc.log.flush()
+    proc.log.seek(0)
+    return proc.log.read()
+
+
+def wait_alive(proc, endpoint: str, timeout: float = 120.0, **client_kw) -> None:
+    with PlannerClient(connect=[endpoint], **client_kw) as probe:
+        deadline = time.time() + timeout
+        while not probe.alive(timeout=0.5):
+            assert proc.poll() is None, service_output(proc)
+            assert time.time() < deadline, "service did not come up"
+            time.sleep(0.3)
+
+
+def stop(proc, timeout: float = 30.0) -> int:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+    return proc.wait(timeout=timeout)

@@ -98,6 +98,8 @@ def run_demo(out_dir: str | Path = "neuroplan-demo", cells: int = 64, arch: str 
     _print_table([r for _, _, r in runs])
     _progress(f"wrote {fig2}, {fig3} and {out / 'summary.json'} in {summary['seconds']:.1f} s")
     _progress(f"open the recording with: rerun {recording}")
+    _progress(f"or serve it to a browser: rerun --serve-web {recording}  "
+              "(then open http://localhost:9090)")
     ok = all(r["reached"] and r["pybullet_contacts"] == 0 for _, _, r in runs) and \
         moving["reached"] and moving["pybullet_contacts"] == 0
     return 0 if ok else 1

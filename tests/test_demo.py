@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 from neuroplan.clients.scenarios import seed_scenario
 from neuroplan.service.bullet import BulletWorld
 from PIL import Image
@@ -12,11 +13,18 @@ from PIL import Image
 from .rrd import column, entities
 
 
-def test_demo_writes_figures_and_a_complete_summary(tmp_path, puma):
-    out = tmp_path / "demo"
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    """One run of ``neuroplan demo`` as a user types it, shared by the checks below."""
+    out = tmp_path_factory.mktemp("demo") / "out"
     proc = subprocess.run([sys.executable, "-m", "neuroplan.clients.cli", "demo", "--out",
                            str(out)], capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stdout + proc.stderr
+    return out, proc
+
+
+def test_demo_writes_figures_and_a_complete_summary(demo, puma):
+    out, proc = demo
     assert "moving obstacle: reached the goal" in proc.stdout
     for name in ("fig2_joint_trajectories.png", "fig3_arm_poses.png"):
         image = np.asarray(Image.open(out / name).convert("L"), dtype=float)
@@ -37,10 +45,8 @@ def test_demo_writes_figures_and_a_complete_summary(tmp_path, puma):
         assert bullet.path_contacts(path) == 0
 
 
-def test_demo_recording_reads_back(tmp_path):
-    out = tmp_path / "demo"
-    subprocess.run([sys.executable, "-m", "neuroplan.clients.cli", "demo", "--out", str(out)],
-                   check=True, capture_output=True, timeout=900)
+def test_demo_recording_reads_back(demo):
+    out, _ = demo
     summary = json.loads((out / "summary.json").read_text())
     ents = entities(out / summary["files"]["recording"])
     for name in ("/world/arm/link2", "/cspace/occupied", "/cspace/path", "/joints/q1",

@@ -1,7 +1,9 @@
 """The ``neuroplan`` command line: the service, the demo, and client commands.
 
 Joint values are radians unless ``--deg``. Client commands print human-readable text, or the
-raw protocol payload with ``--json``.
+raw protocol payload with ``--json``. Flags a container user would rather set as environment
+variables also read ``NEUROPLAN_<FLAG>`` (``NEUROPLAN_CONNECT=tcp/zenoh:7447``, ``NEUROPLAN_MODE``,
+``NEUROPLAN_RERUN_SERVE=1``, ...); a flag on the command line wins.
 """
 
 from __future__ import annotations
@@ -10,7 +12,9 @@ import argparse
 import json
 import logging
 import math
+import os
 import sys
+import time
 
 EXIT_ERROR = 1
 
@@ -53,6 +57,26 @@ def cmd_serve(args) -> int:
                               rerun_grpc_port=args.rerun_grpc_port,
                               rerun_web_port=args.rerun_web_port,
                               playback=not args.no_playback))
+
+
+def cmd_scenario(args) -> int:
+    from .scenario_loop import run_cycles
+
+    with _client(args) as c:
+        deadline = time.monotonic() + args.wait
+        while not c.alive(timeout=1.0):  # in compose the service may still be compiling
+            if time.monotonic() > deadline:
+                print(f"neuroplan scenario: no service answered in {args.wait:.0f} s",
+                      file=sys.stderr)
+                return EXIT_ERROR
+        failed = 0
+        for leg in run_cycles(c, args.cycles, speed=args.speed, dt=args.dt):
+            failed += not leg.reached
+            outcome = "reached the goal" if leg.reached else "DID NOT REACH the goal"
+            print(f"cycle {leg.cycle} {leg.leg}: {outcome} in {leg.steps} steps "
+                  f"({leg.seconds:.1f} s), {leg.paths} paths adopted, {leg.held_steps} steps "
+                  f"held{'; ' + leg.problem if leg.problem else ''}", flush=True)
+    return EXIT_ERROR if failed else 0
 
 
 def cmd_demo(args) -> int:
@@ -133,16 +157,33 @@ def cmd_watch(args) -> int:
     return 0
 
 
+def _env(name: str, default=None):
+    """Settings a container user sets as environment variables (docker/compose.yaml); a
+    command-line flag still wins."""
+    return os.environ.get(f"NEUROPLAN_{name}", default)
+
+
+def _env_flag(name: str) -> bool:
+    return _env(name, "").strip().lower() in ("1", "true", "yes", "on")
+
+
+def _env_list(name: str) -> list[str] | None:
+    value = _env(name)
+    return [v.strip() for v in value.split(",") if v.strip()] if value else None
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="neuroplan", description=__doc__)
-    parser.add_argument("--log-level", default="INFO",
+    parser.add_argument("--log-level", default=_env("LOG_LEVEL", "INFO"),
                         choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     sub = parser.add_subparsers(dest="command", required=True)
 
     def common(p, client=True):
-        p.add_argument("--robot", default="puma560")
-        p.add_argument("--connect", action="append", help="Zenoh endpoint (repeatable)")
-        p.add_argument("--zenoh-config", help="Zenoh JSON5 config (TLS, auth, routers)")
+        p.add_argument("--robot", default=_env("ROBOT", "puma560"))
+        p.add_argument("--connect", action="append",
+                       help="Zenoh endpoint (repeatable; env NEUROPLAN_CONNECT, comma-separated)")
+        p.add_argument("--zenoh-config", default=_env("ZENOH_CONFIG"),
+                       help="Zenoh JSON5 config (TLS, auth, routers)")
         if client:
             p.add_argument("--deg", action="store_true", help="joint values in degrees")
             p.add_argument("--json", action="store_true", help="print protocol payloads")
@@ -151,16 +192,26 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = common(sub.add_parser("serve", help="run the replanning service"), client=False)
     s.add_argument("--listen", action="append", help="endpoint (default tcp/127.0.0.1:7447)")
-    s.add_argument("--config", help="planner settings (JSON)")
-    s.add_argument("--mode", default="peer", choices=["peer", "client", "router"])
-    s.add_argument("--rerun-save", metavar="FILE.rrd", help="record to a Rerun file")
-    s.add_argument("--rerun-serve", action="store_true",
+    s.add_argument("--config", default=_env("CONFIG"), help="planner settings (JSON)")
+    s.add_argument("--mode", default=_env("MODE", "peer"), choices=["peer", "client", "router"])
+    s.add_argument("--rerun-save", metavar="FILE.rrd", default=_env("RERUN_SAVE"),
+                   help="record to a Rerun file")
+    s.add_argument("--rerun-serve", action="store_true", default=_env_flag("RERUN_SERVE"),
                    help="serve the recording over gRPC with the Rerun web viewer")
-    s.add_argument("--rerun-grpc-port", type=int, default=9876)
-    s.add_argument("--rerun-web-port", type=int, default=9090)
-    s.add_argument("--no-playback", action="store_true",
+    s.add_argument("--rerun-grpc-port", type=int, default=int(_env("RERUN_GRPC_PORT", 9876)))
+    s.add_argument("--rerun-web-port", type=int, default=int(_env("RERUN_WEB_PORT", 9090)))
+    s.add_argument("--no-playback", action="store_true", default=_env_flag("NO_PLAYBACK"),
                    help="no PyBullet playback and contact monitor in the Rerun view")
     s.set_defaults(func=cmd_serve)
+
+    sc = common(sub.add_parser("scenario", help="drive a running service with a simulated "
+                               "arm: the seed scenario, then a moving obstacle, in cycles"))
+    sc.add_argument("--cycles", type=int, help="stop after this many cycles (default: forever)")
+    sc.add_argument("--speed", type=float, default=0.6, help="joint speed, rad/s")
+    sc.add_argument("--dt", type=float, default=0.1, help="control step, s")
+    sc.add_argument("--wait", type=float, default=300.0,
+                    help="seconds to wait for the service to come up")
+    sc.set_defaults(func=cmd_scenario)
 
     d = sub.add_parser("demo", help="the seed scenario end to end, figures and summary")
     d.add_argument("--out", default="neuroplan-demo", help="output folder")
@@ -202,6 +253,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if getattr(args, "connect", None) is None and hasattr(args, "connect"):
+        args.connect = _env_list("CONNECT")
+    if getattr(args, "listen", None) is None and hasattr(args, "listen"):
+        args.listen = _env_list("LISTEN")
     logging.basicConfig(level=args.log_level, stream=sys.stderr,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     try:

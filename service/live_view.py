@@ -73,10 +73,16 @@ class LiveView:
         self._proc = ctx.Process(target=_worker_main, name="neuroplan-view", daemon=True,
                                  args=(chain, grid, settings, self._inbox, self._outbox))
         self._proc.start()
-        try:
-            kind, detail = self._outbox.get(timeout=START_TIMEOUT_S)
-        except queue.Empty:
-            kind, detail = "error", f"no answer in {START_TIMEOUT_S} s"
+        kind, detail = "error", f"no answer in {START_TIMEOUT_S} s"
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while time.monotonic() < deadline:
+            try:
+                kind, detail = self._outbox.get(timeout=0.2)
+                break
+            except queue.Empty:
+                if not self._proc.is_alive():
+                    kind, detail = "error", f"its process exited with {self._proc.exitcode}"
+                    break
         if kind != "ready":
             self._proc.join(5)
             raise ViewError(f"the Rerun view did not start: {detail}")
@@ -172,7 +178,9 @@ class _ViewWorker:
             server = rr.GrpcServerSink(port=settings.grpc_port,
                                        server_memory_limit=settings.server_memory_limit)
             sinks.append(server)
-            self.grpc_uri = server.uri
+            # it binds every interface; a browser on this host (or a published container
+            # port) reaches it as localhost
+            self.grpc_uri = server.uri.replace("0.0.0.0", "localhost")
         self.view = RerunView(chain, grid, sinks=sinks, app="neuroplan-serve")
         if settings.serve:
             rr.serve_web_viewer(web_port=settings.web_port, open_browser=False,
@@ -235,7 +243,7 @@ class _ViewWorker:
             v.status(item[1])
 
     def _play(self, p: dict, waypoints: np.ndarray) -> None:
-        from .simulation import advance, polyline_length
+        from neuroplan.clients.motion import advance, polyline_length
 
         s = self.settings
         total = polyline_length(waypoints)

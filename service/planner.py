@@ -11,6 +11,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from neuroplan.clients.motion import polyline_length
 from scipy import ndimage
 
 from .chain import DEFAULT_SPHERE_MARGIN, PlanningChain, build_chain
@@ -101,10 +102,6 @@ class PlanResult:
     world_version: int
     goal: np.ndarray
     timings: dict[str, float] = field(default_factory=dict)  # seconds
-
-
-def polyline_length(points: np.ndarray) -> float:
-    return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum()) if len(points) > 1 else 0.0
 
 
 _POOL: dict[tuple, list] = {}

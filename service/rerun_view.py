@@ -171,7 +171,7 @@ class RerunView:
         """Move the arm along the path at ``speed`` rad/s on the ``playback`` timeline.
         With a BulletWorld, each frame is also checked for contacts: returns the end time
         and the number of frames in contact."""
-        from .simulation import advance, polyline_length
+        from neuroplan.clients.motion import advance, polyline_length
 
         total = polyline_length(waypoints)
         steps = max(1, int(np.ceil(total / (speed * dt))))

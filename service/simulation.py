@@ -13,8 +13,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from neuroplan.clients.motion import advance, polyline_length
 
-from .planner import Planner, PlanningError, polyline_length
+from .planner import Planner, PlanningError
 
 
 @dataclass
@@ -41,16 +42,6 @@ class FollowResult:
     @property
     def trajectory(self) -> np.ndarray:
         return np.array([s.q for s in self.steps])
-
-
-def advance(path: np.ndarray, distance: float) -> np.ndarray:
-    """The point ``distance`` (joint-space, radians) along a polyline."""
-    for a, b in itertools.pairwise(path):
-        seg = float(np.linalg.norm(b - a))
-        if distance <= seg:
-            return a + (b - a) * (distance / seg if seg > 0 else 0.0)
-        distance -= seg
-    return path[-1].copy()
 
 
 def follow(planner: Planner, start, goal, world_at: Callable[[int], dict[str, dict]],

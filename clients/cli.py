@@ -56,7 +56,7 @@ def cmd_serve(args) -> int:
                               rerun_save=args.rerun_save, rerun_serve=args.rerun_serve,
                               rerun_grpc_port=args.rerun_grpc_port,
                               rerun_web_port=args.rerun_web_port,
-                              playback=not args.no_playback))
+                              playback=not args.no_playback, state_dir=args.state_dir))
 
 
 def cmd_scenario(args) -> int:
@@ -202,6 +202,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--rerun-web-port", type=int, default=int(_env("RERUN_WEB_PORT", 9090)))
     s.add_argument("--no-playback", action="store_true", default=_env_flag("NO_PLAYBACK"),
                    help="no PyBullet playback and contact monitor in the Rerun view")
+    s.add_argument("--state-dir", default=_env("STATE_DIR"),
+                   help="keep the world and the goal here; reloaded on start")
     s.set_defaults(func=cmd_serve)
 
     sc = common(sub.add_parser("scenario", help="drive a running service with a simulated "

@@ -35,7 +35,8 @@ def client_config(connect: list[str] | None, listen: list[str] | None = None,
     if not config_file:
         conf.insert_json5("mode", '"peer"')
         conf.insert_json5("scouting/multicast/enabled", "false")
-    conf.insert_json5("connect/endpoints", json.dumps(connect or [proto.DEFAULT_ENDPOINT]))
+    if connect or not config_file:  # a config file's own endpoints stand unless overridden
+        conf.insert_json5("connect/endpoints", json.dumps(connect or [proto.DEFAULT_ENDPOINT]))
     if listen:
         conf.insert_json5("listen/endpoints", json.dumps(listen))
     return conf

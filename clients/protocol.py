@@ -19,7 +19,8 @@ DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 MAX_PAYLOAD_BYTES = 4 * 1024 * 1024
 
 ERROR_CODES = ("invalid", "out_of_range", "start_in_collision", "goal_in_collision",
-               "unreachable", "timeout", "no_goal", "unknown_obstacle", "too_large")
+               "unreachable", "timeout", "no_goal", "unknown_obstacle", "too_large",
+               "rate_limited", "busy", "contact")
 STATES = ("no_goal", "planning", "converged", "unreachable")
 
 
@@ -74,10 +75,9 @@ def _reject_constant(name: str):
     raise ValueError(f"{name} is not valid JSON")
 
 
-def decode(data: bytes, what: str = "payload") -> Any:
-    if len(data) > MAX_PAYLOAD_BYTES:
-        raise ProtocolError("too_large", f"{what} of {len(data)} bytes exceeds "
-                                         f"{MAX_PAYLOAD_BYTES}")
+def decode(data: bytes, what: str = "payload", limit: int = MAX_PAYLOAD_BYTES) -> Any:
+    if len(data) > limit:
+        raise ProtocolError("too_large", f"{what} of {len(data)} bytes exceeds {limit}")
     try:
         return json.loads(data.decode("utf-8"), parse_constant=_reject_constant)
     except (UnicodeDecodeError, ValueError, RecursionError) as exc:

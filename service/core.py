@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 from neuroplan.clients import protocol as proto
 
+from .inbox import Limits
 from .obstacles import ObstacleError, parse_obstacle
 from .planner import Planner, PlanningError, PlanResult, Unreachable
 
@@ -38,6 +39,7 @@ class ServiceCore:
     tick_iterations: int = 25  # field iterations per tick while planning
     plan_timeout_s: float = 5.0
     status_period_s: float = 1.0
+    limits: Limits = field(default_factory=Limits)
     state: np.ndarray | None = None
     goal_id: str | None = None
     seq: int = 0
@@ -50,7 +52,7 @@ class ServiceCore:
     _pending: list[PendingPlan] = field(default_factory=list)
 
     # ------------------------------------------------------------------ inputs
-    def _event(self, key: str, code: str, detail: str) -> Output:
+    def event(self, key: str, code: str, detail: str) -> Output:
         log.warning("rejected %s: %s: %s", key, code, detail)
         return ("events", {"key": key, "code": code, "detail": detail})
 
@@ -64,7 +66,8 @@ class ServiceCore:
         dof = self.planner.grid.dof
         arrived = time.perf_counter()
         try:
-            msg = None if payload is None else proto.decode(payload, key)
+            msg = None if payload is None else proto.decode(payload, key,
+                                                             self.limits.max_payload_bytes)
             if key == keys.goal:
                 if msg is None:
                     self.planner.clear_goal()
@@ -92,7 +95,12 @@ class ServiceCore:
                         raise proto.ProtocolError("unknown_obstacle", f"no obstacle {oid!r}")
                     self.planner.remove_obstacle(oid)
                 else:
-                    self.planner.put_obstacle(oid, parse_obstacle(msg))
+                    obstacle = parse_obstacle(msg, self.limits.max_points)
+                    held = self.planner.cspace.obstacles
+                    if oid not in held and len(held) >= self.limits.max_obstacles:
+                        raise proto.ProtocolError("too_large", f"the world already holds "
+                                                  f"{len(held)} obstacles, the limit")
+                    self.planner.put_obstacle(oid, obstacle)
                 self._changed(arrived)
             elif key == keys.world:
                 if msg is None:
@@ -102,11 +110,15 @@ class ServiceCore:
                 obstacles = msg.get("obstacles")
                 if not isinstance(obstacles, dict):
                     raise proto.ProtocolError("invalid", "world.obstacles: expected an object")
+                if len(obstacles) > self.limits.max_obstacles:
+                    raise proto.ProtocolError("too_large", f"world.obstacles: {len(obstacles)} "
+                                              f"obstacles exceed the limit of "
+                                              f"{self.limits.max_obstacles}")
                 parsed = {}
                 for oid, o in obstacles.items():
                     proto.validate_obstacle_id(oid)
                     try:
-                        parsed[oid] = parse_obstacle(o)
+                        parsed[oid] = parse_obstacle(o, self.limits.max_points)
                     except ObstacleError as exc:
                         raise ObstacleError(f"obstacles.{oid}.{exc.field}", exc.detail) from None
                 self.planner.set_world(parsed)
@@ -114,12 +126,36 @@ class ServiceCore:
             else:
                 raise proto.ProtocolError("invalid", f"not an input key: {key}")
         except proto.ProtocolError as exc:
-            return [self._event(key, exc.code, exc.detail)]
+            return [self.event(key, exc.code, exc.detail)]
         except ObstacleError as exc:
-            return [self._event(key, "invalid", str(exc))]
+            return [self.event(key, "invalid", str(exc))]
         except PlanningError as exc:
-            return [self._event(key, exc.code, exc.detail)]
+            return [self.event(key, exc.code, exc.detail)]
         return self.status_outputs(force=True)
+
+    # ------------------------------------------------------------------ persistence
+    def persistent_state(self) -> dict:
+        """What must survive a crash: the world with its version, and the goal (the arm's
+        state is live data and is not kept)."""
+        p = self.planner
+        return {"world_version": p.world_version,
+                "obstacles": {k: o.to_message() for k, o in p.cspace.obstacles.items()},
+                "goal": None if p.goal is None else [float(v) for v in p.goal],
+                "goal_id": self.goal_id}
+
+    def restore(self, saved: dict) -> None:
+        """Back to a saved state; versions continue from the saved one."""
+        p = self.planner
+        p.set_world({k: parse_obstacle(o, self.limits.max_points)
+                     for k, o in saved["obstacles"].items()})
+        p.world_version = int(saved["world_version"])
+        if saved.get("goal") is not None:
+            try:
+                p.set_goal(saved["goal"])
+                self.goal_id = saved.get("goal_id")
+            except PlanningError as exc:  # e.g. another grid in the config this time
+                log.warning("saved goal not restored: %s", exc)
+        self._changed(time.perf_counter())
 
     # ------------------------------------------------------------------ queries
     def query_config(self) -> dict:
@@ -142,7 +178,7 @@ class ServiceCore:
         """Answer at once from the live field, or when a valid path exists (or time out)."""
         keys = proto.Keys(self.robot_id)
         try:
-            msg = proto.decode(payload or b"", keys.plan)
+            msg = proto.decode(payload or b"", keys.plan, self.limits.max_payload_bytes)
             start, goal = proto.parse_plan_request(msg, self.planner.grid.dof)
             start = np.array(start)
             self.planner.start_cell(start)  # in range and free, or a typed error
@@ -157,10 +193,10 @@ class ServiceCore:
                 raise Unreachable("the goal is not connected to the start through free cells")
         except proto.ProtocolError as exc:
             reply(False, {"code": exc.code, "detail": exc.detail})
-            return [self._event(keys.plan, exc.code, exc.detail)]
+            return [self.event(keys.plan, exc.code, exc.detail)]
         except PlanningError as exc:
             reply(False, {"code": exc.code, "detail": exc.detail})
-            return [self._event(keys.plan, exc.code, exc.detail)]
+            return [self.event(keys.plan, exc.code, exc.detail)]
         self._pending.append(PendingPlan(reply, start, time.perf_counter() + self.plan_timeout_s))
         self._answer_pending()
         return []
@@ -232,11 +268,11 @@ class ServiceCore:
                     out += self._maybe_publish(r, start)
                 except Unreachable as exc:
                     self._unreachable = True
-                    out.append(self._event(proto.Keys(self.robot_id).state, exc.code,
+                    out.append(self.event(proto.Keys(self.robot_id).state, exc.code,
                                            exc.detail))
                 except PlanningError as exc:
                     self.state = None  # e.g. the arm's state is inside an obstacle
-                    out.append(self._event(proto.Keys(self.robot_id).state, exc.code,
+                    out.append(self.event(proto.Keys(self.robot_id).state, exc.code,
                                            exc.detail))
         elif p.goal is not None and self.state is not None and not self._unreachable:
             with contextlib.suppress(PlanningError):

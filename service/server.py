@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import logging
-import queue
 import signal
 import threading
 import time
@@ -36,6 +35,7 @@ class ServeOptions:
     rerun_grpc_port: int = 9876
     rerun_web_port: int = 9090
     playback: bool = True
+    state_dir: str | None = None
 
 
 def load_planner_settings(path: str | None) -> dict:
@@ -47,7 +47,7 @@ def load_planner_settings(path: str | None) -> dict:
     except (OSError, ValueError) as exc:
         raise ValueError(f"cannot read planner config {path}: {exc}") from exc
     unknown = set(settings) - {"cells", "arch", "sphere_margin", "params", "tick_iterations",
-                               "plan_timeout_s", "playback_speed", "playback_dt"}
+                               "plan_timeout_s", "playback_speed", "playback_dt", "limits"}
     if unknown:
         raise ValueError(f"planner config {path}: unknown settings {sorted(unknown)}")
     return settings
@@ -55,13 +55,17 @@ def load_planner_settings(path: str | None) -> dict:
 
 def serve(opts: ServeOptions, stop: threading.Event | None = None) -> int:
     from .core import ServiceCore
+    from .inbox import Inbox, Limits
+    from .live_view import ViewError
     from .planner import FieldParams, Planner
+    from .state_store import StateError, StateStore
     from .transport import StartupError, ZenohTransport, session_config
 
     stop = stop or threading.Event()
     try:
         settings = load_planner_settings(opts.config)
         params = FieldParams(**settings.get("params", {}))
+        limits = Limits.from_settings(settings.get("limits", {}))
         t0 = time.perf_counter()
         planner = Planner(opts.robot, cells=settings.get("cells", 64), params=params,
                           arch=settings.get("arch", "cpu"),
@@ -71,21 +75,35 @@ def serve(opts: ServeOptions, stop: threading.Event | None = None) -> int:
         return EXIT_CONFIG
     log.info("compiling kernels (cached after the first start) ...")
     log.info("kernels ready in %.1f s", planner.warm_up())
+    core = ServiceCore(planner, opts.robot,
+                       tick_iterations=settings.get("tick_iterations", 25),
+                       plan_timeout_s=settings.get("plan_timeout_s", 5.0), limits=limits)
+    store = None
+    if opts.state_dir:
+        try:
+            store = StateStore(opts.state_dir)
+            saved = store.load()
+            if saved is not None:  # before the session opens: nobody sees an older world
+                core.restore(saved)
+                log.info("restored world v%d (%d obstacles) and goal %s from %s",
+                         planner.world_version, len(planner.cspace.obstacles),
+                         saved.get("goal"), store.path)
+        except (StateError, ValueError, KeyError, TypeError) as exc:
+            log.error("state directory: %s", exc)
+            planner.close()
+            return EXIT_CONFIG
     listen = opts.listen or ([] if opts.connect or opts.zenoh_config else
                              [proto.DEFAULT_ENDPOINT])
-    inbox: queue.Queue = queue.Queue()
+    keys = proto.Keys(opts.robot)
+    inbox = Inbox(limits, keys.world, keys.obstacles + "/")
     try:
         transport = ZenohTransport(opts.robot, session_config(listen, opts.connect,
                                                               opts.zenoh_config, opts.mode),
                                    inbox)
     except StartupError as exc:
         log.error("%s", exc)
+        planner.close()
         return EXIT_STARTUP
-    core = ServiceCore(planner, opts.robot,
-                       tick_iterations=settings.get("tick_iterations", 25),
-                       plan_timeout_s=settings.get("plan_timeout_s", 5.0))
-    from .live_view import ViewError
-
     try:
         view = _open_view(opts, settings, planner, transport)
     except ViewError as exc:
@@ -96,37 +114,31 @@ def serve(opts: ServeOptions, stop: threading.Event | None = None) -> int:
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: stop.set())
-    log.info("serving %s on %s (grid %s, %s layout) after %.1f s start-up", opts.robot,
-             listen or opts.connect, planner.grid.cells, planner.layout, time.perf_counter() - t0)
+    where = listen or opts.connect or f"the endpoints of {opts.zenoh_config}"
+    log.info("serving %s on %s (grid %s, %s layout) after %.1f s start-up", opts.robot, where,
+             planner.grid.cells, planner.layout, time.perf_counter() - t0)
     publish = transport.publish
     outputs = core.tick()
-    for name, payload in outputs:
-        publish(name, payload)
-    if view is not None:
-        view.observe(planner, outputs)
     try:
-        while not stop.is_set():
-            batch = []
-            try:
-                batch.append(inbox.get(timeout=0.2 if core.idle else 0.0))
-                while True:
-                    batch.append(inbox.get_nowait())
-            except queue.Empty:
-                pass
-            outputs = []
-            for msg in batch:
-                if msg.kind == "sample":
-                    outputs += core.handle_sample(msg.key, msg.payload)
-                else:
-                    outputs += _answer(core, transport, msg)
-            if not core.idle or batch:
-                outputs += core.tick()
-            else:
-                outputs += core.status_outputs()
+        while True:
             for name, payload in outputs:
                 publish(name, payload)
             if view is not None:
                 view.observe(planner, outputs)
+            if stop.is_set():
+                break
+            samples, queries, notices = inbox.take(0.2 if core.idle else 0.0)
+            outputs = [core.event(n.key, n.code, n.detail) for n in notices]
+            for key, payload in samples:
+                outputs += _guarded(core, key, lambda k=key, v=payload: core.handle_sample(k, v))
+            if store is not None:  # on disk before anything names the new version
+                store.save(core.persistent_state())
+            for q in queries:
+                outputs += _guarded(core, q.key, lambda q=q: _answer(core, transport, q))
+            if not core.idle or samples or queries:
+                outputs += core.tick()
+            else:
+                outputs += core.status_outputs()
     finally:
         if view is not None:
             view.close()
@@ -134,6 +146,17 @@ def serve(opts: ServeOptions, stop: threading.Event | None = None) -> int:
         planner.close()
         log.info("stopped")
     return EXIT_OK
+
+
+def _guarded(core, key: str, handle) -> list:
+    """An input the checks did not foresee must not stop the service: log it with its
+    traceback, report it, go on."""
+    try:
+        return handle()
+    except Exception as exc:
+        log.exception("unexpected error handling %s", key)
+        return [core.event(key, "invalid", f"could not be handled: {type(exc).__name__}: "
+                                           f"{exc}")]
 
 
 def _open_view(opts: ServeOptions, settings: dict, planner, transport):
@@ -167,7 +190,7 @@ def _open_view(opts: ServeOptions, settings: dict, planner, transport):
 
 def _answer(core, transport, msg) -> list:
     keys = proto.Keys(core.robot_id)
-    reply = lambda ok, payload, q=msg.query: transport.reply(q, ok, payload)  # noqa: E731
+    reply = lambda ok, payload, q=msg.handle: transport.reply(q, ok, payload)  # noqa: E731
     if msg.key == keys.plan:
         return core.query_plan(msg.payload, reply)
     answers = {keys.world: core.query_world, keys.config: core.query_config,

@@ -1,17 +1,18 @@
 """The Zenoh adapter: decodes nothing, decides nothing; it only moves bytes to the loop.
 
-Callbacks run on Zenoh's threads and just enqueue; the loop thread owns the planner.
+Callbacks run on Zenoh's threads and only hand bytes to the bounded inbox (oversized query
+payloads and a full query queue are answered at once); the loop thread owns the planner.
 """
 
 from __future__ import annotations
 
 import json
 import logging
-import queue
-from dataclasses import dataclass
 
 import zenoh
 from neuroplan.clients import protocol as proto
+
+from .inbox import Inbox, Notice, Query
 
 log = logging.getLogger(__name__)
 
@@ -40,16 +41,8 @@ def session_config(listen: list[str], connect: list[str], config_file: str | Non
     return conf
 
 
-@dataclass
-class Inbound:
-    kind: str  # "sample" or "query"
-    key: str
-    payload: bytes | None
-    query: object | None = None
-
-
 class ZenohTransport:
-    def __init__(self, robot: str, conf: zenoh.Config, inbox: queue.Queue):
+    def __init__(self, robot: str, conf: zenoh.Config, inbox: Inbox):
         self.keys = proto.Keys(robot)
         self.inbox = inbox
         try:
@@ -68,11 +61,21 @@ class ZenohTransport:
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         payload = None if sample.kind == zenoh.SampleKind.DELETE else sample.payload.to_bytes()
-        self.inbox.put(Inbound("sample", str(sample.key_expr), payload))
+        self.inbox.put_sample(str(sample.key_expr), payload)
 
     def _on_query(self, query: zenoh.Query) -> None:
+        key = str(query.key_expr)
         payload = query.payload.to_bytes() if query.payload is not None else None
-        self.inbox.put(Inbound("query", str(query.key_expr), payload, query))
+        limit = self.inbox.limits.max_payload_bytes
+        if payload is not None and len(payload) > limit:
+            problem = ("too_large", f"query payload of {len(payload)} bytes exceeds {limit}")
+        elif not self.inbox.put_query(Query(key, payload, query)):
+            problem = ("busy", f"more than {self.inbox.limits.max_pending_queries} queries "
+                               "are waiting; try again")
+        else:
+            return
+        self.inbox.notice(Notice(key, *problem))
+        self.reply(query, False, {"code": problem[0], "detail": problem[1]})
 
     def publish(self, name: str, payload: dict) -> None:
         self._pubs[name].put(proto.encode(payload))

@@ -1,0 +1,176 @@
+"""What the Zenoh callbacks hand to the planning loop, bounded whatever the network sends.
+
+Inputs are last-writer-wins per key (an obstacle id, the goal, the state, the world), so a key
+written again before the loop took it keeps only its newest payload: nothing that decides the
+final world is lost, and memory is bounded by the number of keys, itself bounded. A world PUT
+supersedes obstacle writes still waiting. Each key is handed over at most ``rate_hz`` times a
+second; faster writes are coalesced, and the loop is told once per second per key so it can say
+so on ``events``. Queries wait in a bounded FIFO.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import OrderedDict, deque
+from dataclasses import dataclass
+from typing import Any
+
+from neuroplan.clients.protocol import MAX_PAYLOAD_BYTES
+
+from .obstacles import DEFAULT_MAX_POINTS
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Each one a setting (``limits`` in the planner config) with a default for one arm."""
+
+    max_payload_bytes: int = MAX_PAYLOAD_BYTES
+    max_obstacles: int = 1024
+    max_points: int = DEFAULT_MAX_POINTS  # per point-cloud obstacle
+    rate_hz: float = 100.0  # per input key
+    max_pending_queries: int = 64
+
+    @classmethod
+    def from_settings(cls, settings: dict) -> Limits:
+        unknown = set(settings) - set(cls.__dataclass_fields__)
+        if unknown:
+            raise ValueError(f"limits: unknown settings {sorted(unknown)}")
+        limits = cls(**settings)
+        for name in cls.__dataclass_fields__:
+            value = getattr(limits, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or value <= 0:
+                raise ValueError(f"limits.{name}: expected a positive number, got {value!r}")
+        return limits
+
+
+@dataclass(frozen=True)
+class Notice:
+    """Something the loop must report on ``events`` although no input reached it."""
+
+    key: str
+    code: str
+    detail: str
+
+
+@dataclass
+class Query:
+    key: str
+    payload: bytes | None
+    handle: Any  # the transport's query object
+
+
+class Inbox:
+    def __init__(self, limits: Limits, world_key: str, obstacles_prefix: str):
+        self.limits = limits
+        self.world_key = world_key
+        self.obstacles_prefix = obstacles_prefix
+        self._cond = threading.Condition()
+        self._pending: OrderedDict[str, bytes | None] = OrderedDict()
+        self._queries: deque[Query] = deque()
+        self._notices: list[Notice] = []
+        self._last_taken: dict[str, float] = {}
+        self._window_start = time.monotonic()
+        self._window_counts: dict[str, int] = {}
+        self._reported: set[str] = set()
+        self.received = 0
+        self.coalesced = 0
+        # keys the loop may be holding at once: every obstacle id plus a few fixed keys
+        self._max_keys = limits.max_obstacles + 8
+
+    # ------------------------------------------------------------------ producers (any thread)
+    def put_sample(self, key: str, payload: bytes | None) -> None:
+        with self._cond:
+            self.received += 1
+            now = time.monotonic()
+            self._count(key, now)
+            if payload is not None and len(payload) > self.limits.max_payload_bytes:
+                self._notices.append(Notice(key, "too_large", f"payload of {len(payload)} bytes "
+                                            f"exceeds the limit of "
+                                            f"{self.limits.max_payload_bytes}"))
+            elif key not in self._pending and len(self._pending) >= self._max_keys:
+                self._notices.append(Notice(key, "too_large", f"more than {self._max_keys} "
+                                            "input keys waiting; this write was dropped"))
+            else:
+                if key == self.world_key:  # the whole world is replaced: drop what it replaces
+                    for k in [k for k in self._pending if k.startswith(self.obstacles_prefix)]:
+                        del self._pending[k]
+                        self.coalesced += 1
+                if key in self._pending:
+                    del self._pending[key]  # re-inserted at the end: order of last writes
+                    self.coalesced += 1
+                self._pending[key] = payload
+            self._cond.notify()
+
+    def notice(self, notice: Notice) -> None:
+        with self._cond:
+            self._notices.append(notice)
+            self._cond.notify()
+
+    def put_query(self, query: Query) -> bool:
+        """False when too many queries wait: the caller answers ``busy`` at once."""
+        with self._cond:
+            if len(self._queries) >= self.limits.max_pending_queries:
+                return False
+            self._queries.append(query)
+            self._cond.notify()
+            return True
+
+    def _count(self, key: str, now: float) -> None:
+        if now - self._window_start >= 1.0:
+            self._window_start, self._window_counts, self._reported = now, {}, set()
+        if key not in self._window_counts and len(self._window_counts) >= self._max_keys:
+            return
+        n = self._window_counts.get(key, 0) + 1
+        self._window_counts[key] = n
+        if n > self.limits.rate_hz and key not in self._reported:
+            self._reported.add(key)
+            self._notices.append(Notice(key, "rate_limited", f"more than "
+                                        f"{self.limits.rate_hz:g} writes per second; they are "
+                                        "coalesced and the latest one is applied"))
+
+    # ------------------------------------------------------------------ the loop
+    def take(self, timeout: float) -> tuple[list[tuple[str, bytes | None]], list[Query],
+                                            list[Notice]]:
+        """Everything ready now, waiting up to ``timeout`` s for something to be."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while True:
+                now = time.monotonic()
+                samples, next_ready = self._ready(now)
+                if samples or self._queries or self._notices:
+                    break
+                wait = deadline - now
+                if next_ready is not None:
+                    wait = min(wait, next_ready - now)
+                if wait <= 0:
+                    break
+                self._cond.wait(wait)
+            for key, _ in samples:
+                del self._pending[key]
+                self._last_taken[key] = now
+            if len(self._last_taken) > 2 * self._max_keys:  # forget keys idle for a while
+                self._last_taken = {k: t for k, t in self._last_taken.items()
+                                    if now - t < 1.0 / self.limits.rate_hz}
+            queries, self._queries = list(self._queries), deque()
+            notices, self._notices = self._notices, []
+        return samples, queries, notices
+
+    def _ready(self, now: float) -> tuple[list[tuple[str, bytes | None]], float | None]:
+        period = 1.0 / self.limits.rate_hz
+        ready, next_ready = [], None
+        for key, payload in self._pending.items():
+            at = self._last_taken.get(key, -1e9) + period
+            if at <= now:
+                ready.append((key, payload))
+                continue
+            if next_ready is None or at < next_ready:
+                next_ready = at
+            if key == self.world_key:
+                break  # writes after a waiting world must not be applied before it
+        return ready, next_ready
+
+    @property
+    def waiting(self) -> int:
+        with self._cond:
+            return len(self._pending) + len(self._queries)

@@ -1,0 +1,72 @@
+"""The world and the goal on disk (``--state-dir``), so that a restarted service goes on.
+
+The loop saves after applying a turn's inputs and before publishing or answering anything that
+names the new world version, so a version anyone has seen is on disk. One write per turn however
+many changes it applied (coalesced); each write is atomic: a temporary file in the same folder,
+fsync, rename over the old one, fsync of the folder. A crash leaves the old file or the new one,
+never a torn one.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+STATE_FILE = "state.json"
+FORMAT = 1
+
+
+class StateError(RuntimeError):
+    """The saved state cannot be read: the service refuses to start rather than forget it."""
+
+
+class StateStore:
+    def __init__(self, directory: str | Path):
+        self.dir = Path(directory)
+        try:
+            self.dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise StateError(f"cannot create the state directory {self.dir}: {exc}") from exc
+        self.path = self.dir / STATE_FILE
+        self._last: str | None = None
+        self.writes = 0
+
+    def load(self) -> dict | None:
+        """The saved state, or None on a first start."""
+        if not self.path.exists():
+            return None
+        try:
+            saved = json.loads(self.path.read_text())
+        except (OSError, ValueError) as exc:
+            raise StateError(f"cannot read {self.path}: {exc}; move it away to start with an "
+                             "empty world") from exc
+        if not isinstance(saved, dict) or saved.get("format") != FORMAT or not isinstance(
+                saved.get("obstacles"), dict) or not isinstance(saved.get("world_version"), int):
+            raise StateError(f"{self.path} is not a neuroplan state file (format {FORMAT})")
+        self._last = json.dumps({k: v for k, v in saved.items() if k != "format"},
+                                sort_keys=True)
+        return saved
+
+    def save(self, state: dict) -> bool:
+        """Write ``state`` if it differs from what is on disk; True if it wrote."""
+        text = json.dumps(state, sort_keys=True)
+        if text == self._last:
+            return False
+        tmp = self.path.with_suffix(".tmp")
+        with open(tmp, "w") as f:
+            f.write(json.dumps({"format": FORMAT, **state}, sort_keys=True))
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, self.path)
+        fd = os.open(self.dir, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        self._last = text
+        self.writes += 1
+        return True

@@ -66,10 +66,10 @@ class ServiceCore:
         dof = self.planner.grid.dof
         arrived = time.perf_counter()
         try:
-            msg = None if payload is None else proto.decode(payload, key,
-                                                             self.limits.max_payload_bytes)
+            deleted = payload is None  # a JSON null is a bad PUT, not a DELETE
+            msg = None if deleted else proto.decode(payload, key, self.limits.max_payload_bytes)
             if key == keys.goal:
-                if msg is None:
+                if deleted:
                     self.planner.clear_goal()
                     self.goal_id = None
                 else:
@@ -78,7 +78,7 @@ class ServiceCore:
                     self.goal_id = goal_id
                 self._changed(arrived)
             elif key == keys.state:
-                if msg is None:
+                if deleted:
                     self.state = None
                 else:
                     q = np.array(proto.parse_state(msg, dof))
@@ -90,7 +90,7 @@ class ServiceCore:
                     self._unreachable = False
             elif key.startswith(keys.obstacles + "/"):
                 oid = proto.validate_obstacle_id(key[len(keys.obstacles) + 1:])
-                if msg is None:
+                if deleted:
                     if oid not in self.planner.cspace.obstacles:
                         raise proto.ProtocolError("unknown_obstacle", f"no obstacle {oid!r}")
                     self.planner.remove_obstacle(oid)
@@ -103,7 +103,7 @@ class ServiceCore:
                     self.planner.put_obstacle(oid, obstacle)
                 self._changed(arrived)
             elif key == keys.world:
-                if msg is None:
+                if deleted:
                     raise proto.ProtocolError("invalid", "world cannot be deleted; PUT "
                                                          "{\"obstacles\": {}} to clear it")
                 msg = proto.expect_object(msg, "world", {"obstacles"})

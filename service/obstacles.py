@@ -19,6 +19,9 @@ SHAPES = ("box", "sphere", "capsule", "plane", "points")
 PRIM_SPHERE, PRIM_CAPSULE, PRIM_BOX, PRIM_PLANE = 1, 2, 3, 4
 PRIMITIVE_WIDTH = 16
 DEFAULT_MAX_POINTS = 20_000
+# Metres. An arm's world is a room, not the solar system: larger values are typos or garbage
+# (and squared distances would overflow the rasterizer's floats).
+MAX_COORDINATE = 1000.0
 
 
 class ObstacleError(ValueError):
@@ -42,6 +45,8 @@ def _vector(msg: dict, key: str, n: int = 3) -> np.ndarray:
             raise ObstacleError(key, f"expected numbers, got {type(v).__name__}")
         if not math.isfinite(v):
             raise ObstacleError(key, "values must be finite")
+        if abs(v) > MAX_COORDINATE:
+            raise ObstacleError(key, f"|value| must be at most {MAX_COORDINATE:g} m")
         out.append(float(v))
     return np.array(out)
 
@@ -54,6 +59,8 @@ def _positive(msg: dict, key: str) -> float:
         raise ObstacleError(key, "expected a finite number")
     if v <= 0:
         raise ObstacleError(key, "must be > 0")
+    if v > MAX_COORDINATE:
+        raise ObstacleError(key, f"must be at most {MAX_COORDINATE:g} m")
     return float(v)
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -45,3 +46,24 @@ def stop(proc, timeout: float = 30.0) -> int:
     if proc.poll() is None:
         proc.send_signal(signal.SIGTERM)
     return proc.wait(timeout=timeout)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def start_router(tmp_path: Path, endpoint: str) -> subprocess.Popen:
+    """A Zenoh router process with the compose demo's router config on ``endpoint``."""
+    root = Path(__file__).resolve().parent.parent
+    log = open(tmp_path / f"router-{time.monotonic_ns()}.log", "w+")  # noqa: SIM115
+    proc = subprocess.Popen([sys.executable, str(root / "tests" / "zenoh_router.py"),
+                             str(root / "docker" / "zenoh-router.json5"), endpoint],
+                            stdout=log, stderr=subprocess.STDOUT, text=True)
+    proc.log = log
+    deadline = time.time() + 30
+    while "router ready" not in service_output(proc):
+        assert proc.poll() is None and time.time() < deadline, service_output(proc)
+        time.sleep(0.1)
+    return proc

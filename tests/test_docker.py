@@ -5,7 +5,6 @@ import json
 import os
 import re
 import shlex
-import socket
 import subprocess
 import sys
 import time
@@ -16,7 +15,7 @@ import yaml
 from neuroplan.clients import PlannerClient
 from neuroplan.clients.cli import build_parser
 
-from .service_proc import service_output, stop
+from .service_proc import free_port, service_output, start_router, stop
 
 ROOT = Path(__file__).resolve().parent.parent
 DOCKER = ROOT / "docker"
@@ -112,12 +111,6 @@ def test_dockerfile_installs_as_the_readme_does_and_runs_unprivileged():
     _parse_cli(cmd[1:], {})
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def _container_env(service: str, router: str, **over) -> dict:
     env = {k: substitute(v) for k, v in compose()["services"][service]["environment"].items()}
     env["NEUROPLAN_CONNECT"] = router  # tcp/zenoh:7447 in compose
@@ -135,18 +128,13 @@ def _health(env: dict) -> int:
 def test_compose_topology_on_loopback(tmp_path):
     """Router (the compose router config), service in client mode, the scenario client; a
     watcher connected to the router sees the paths."""
-    port = _free_port()
+    port = free_port()
     router = f"tcp/127.0.0.1:{port}"
-    log = open(tmp_path / "router.log", "w+")  # noqa: SIM115
-    zenohd = subprocess.Popen([sys.executable, str(ROOT / "tests" / "zenoh_router.py"),
-                               str(DOCKER / "zenoh-router.json5"), router],
-                              stdout=log, stderr=subprocess.STDOUT, text=True)
-    zenohd.log = log
+    zenohd = start_router(tmp_path, router)
     planner = scenario = None
     try:
-        time.sleep(1.0)
-        env = _container_env("planner", router, NEUROPLAN_RERUN_WEB_PORT=str(_free_port()),
-                             NEUROPLAN_RERUN_GRPC_PORT=str(_free_port()))
+        env = _container_env("planner", router, NEUROPLAN_RERUN_WEB_PORT=str(free_port()),
+                             NEUROPLAN_RERUN_GRPC_PORT=str(free_port()))
         assert _health(env) != 0  # no service yet: unhealthy
         plog = open(tmp_path / "planner.log", "w+")  # noqa: SIM115
         planner = subprocess.Popen([sys.executable, "-m", "neuroplan.clients.cli",

@@ -11,7 +11,7 @@ from neuroplan.service.grid import Grid
 from neuroplan.service.live_view import LiveView, ViewSettings
 
 from .rrd import column, entities, rows_with
-from .service_proc import service_output, start_service, stop, wait_alive
+from .service_proc import free_port, service_output, start_service, stop, wait_alive
 
 PORT = 17620
 ENDPOINT = f"tcp/127.0.0.1:{PORT}"
@@ -115,15 +115,9 @@ def test_playback_monitor_reports_contacts_and_no_playback_turns_it_off(tmp_path
                          "playback")
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def test_serve_hosts_the_web_viewer_and_grpc(puma):
     grid = Grid.for_chain(puma, 16)
-    web, grpc = _free_port(), _free_port()
+    web, grpc = free_port(), free_port()
     view = LiveView(puma, grid, ViewSettings(serve=True, web_port=web, grpc_port=grpc,
                                              playback=False))
     try:

@@ -1,0 +1,107 @@
+"""The bounded inbox and the state store on their own (no Zenoh, no planner)."""
+
+import json
+import threading
+import time
+
+import pytest
+from neuroplan.service.inbox import Inbox, Limits, Query
+from neuroplan.service.state_store import StateError, StateStore
+
+WORLD, OBST = "np/world", "np/obstacles/"
+
+
+def test_last_write_per_key_wins_in_order_of_last_writes():
+    box = Inbox(Limits(rate_hz=1e6), WORLD, OBST)
+    for k in range(1000):
+        box.put_sample(f"{OBST}{k % 3}", str(k).encode())
+    box.put_sample("np/goal", b"g")
+    samples, queries, notices = box.take(0)
+    assert samples == [(f"{OBST}1", b"997"), (f"{OBST}2", b"998"), (f"{OBST}0", b"999"),
+                       ("np/goal", b"g")]
+    assert box.coalesced == 997 and not queries and not notices
+
+
+def test_world_supersedes_waiting_obstacle_writes_but_not_later_ones():
+    box = Inbox(Limits(rate_hz=1e6), WORLD, OBST)
+    box.put_sample(f"{OBST}a", b"1")
+    box.put_sample(WORLD, b"w")
+    box.put_sample(f"{OBST}b", None)  # a DELETE after the world
+    samples, _, _ = box.take(0)
+    assert samples == [(WORLD, b"w"), (f"{OBST}b", None)]
+
+
+def test_rate_limit_coalesces_reports_once_and_keeps_the_latest():
+    box = Inbox(Limits(rate_hz=20), WORLD, OBST)
+    key = f"{OBST}x"
+    box.put_sample(key, b"0")
+    assert box.take(0)[0] == [(key, b"0")]
+    for k in range(1, 50):
+        box.put_sample(key, str(k).encode())
+    samples, _, notices = box.take(0)
+    assert samples == []  # held: taken less than 1/20 s ago
+    assert [n.code for n in notices] == ["rate_limited"] and notices[0].key == key
+    samples, _, notices = box.take(1.0)  # released when its period is over
+    assert samples == [(key, b"49")] and notices == []
+
+
+def test_a_waiting_world_holds_back_writes_after_it():
+    box = Inbox(Limits(rate_hz=20), WORLD, OBST)
+    box.put_sample(WORLD, b"w0")
+    box.take(0)
+    box.put_sample(WORLD, b"w1")
+    box.put_sample(f"{OBST}a", b"1")
+    samples, _, _ = box.take(0)
+    assert samples == []
+    assert box.take(1.0)[0] == [(WORLD, b"w1"), (f"{OBST}a", b"1")]
+
+
+def test_limits_bound_memory_and_name_the_problem():
+    box = Inbox(Limits(max_payload_bytes=100, max_obstacles=4, rate_hz=1e6,
+                       max_pending_queries=2), WORLD, OBST)
+    box.put_sample(f"{OBST}big", b"x" * 101)
+    for k in range(50):
+        box.put_sample(f"{OBST}{k}", b"{}")
+    assert box.put_query(Query("np/plan", None, None))
+    assert box.put_query(Query("np/plan", None, None))
+    assert not box.put_query(Query("np/plan", None, None))
+    samples, queries, notices = box.take(0)
+    assert len(samples) == 4 + 8 and len(queries) == 2
+    assert notices[0].code == "too_large" and "101 bytes" in notices[0].detail
+    assert sum(n.code == "too_large" for n in notices) == 1 + 50 - 12
+
+
+def test_take_wakes_on_a_write_from_another_thread():
+    box = Inbox(Limits(), WORLD, OBST)
+    threading.Timer(0.1, box.put_sample, ("np/goal", b"g")).start()
+    t0 = time.monotonic()
+    samples, _, _ = box.take(5.0)
+    assert samples == [("np/goal", b"g")] and time.monotonic() - t0 < 2.0
+
+
+@pytest.mark.parametrize("bad", [{"max_obstacles": 0}, {"rate_hz": "fast"}, {"bogus": 1},
+                                 {"max_points": True}])
+def test_limit_settings_are_checked(bad):
+    with pytest.raises(ValueError, match="limits"):
+        Limits.from_settings(bad)
+
+
+def test_state_store_round_trip_coalesces_and_refuses_a_corrupt_file(tmp_path):
+    store = StateStore(tmp_path / "state")
+    assert store.load() is None
+    state = {"world_version": 7, "obstacles": {"a": {"shape": "sphere", "center": [0, 0, 1],
+                                                     "radius": 0.1}},
+             "goal": [0.1, 0.2, 0.3], "goal_id": "g"}
+    assert store.save(state) and not store.save(dict(state))  # unchanged: no second write
+    assert store.writes == 1
+    again = StateStore(tmp_path / "state")
+    loaded = again.load()
+    assert {k: v for k, v in loaded.items() if k != "format"} == state
+    assert not again.save(state)
+    assert not list((tmp_path / "state").glob("*.tmp"))
+    (tmp_path / "state" / "state.json").write_text('{"world_version": ')
+    with pytest.raises(StateError, match="cannot read"):
+        StateStore(tmp_path / "state").load()
+    (tmp_path / "state" / "state.json").write_text(json.dumps({"obstacles": []}))
+    with pytest.raises(StateError, match="not a neuroplan state file"):
+        StateStore(tmp_path / "state").load()

@@ -99,7 +99,7 @@ def serve(opts: ServeOptions, stop: threading.Event | None = None) -> int:
     try:
         transport = ZenohTransport(opts.robot, session_config(listen, opts.connect,
                                                               opts.zenoh_config, opts.mode),
-                                   inbox)
+                                   inbox, watch_routers=opts.mode == "client")
     except StartupError as exc:
         log.error("%s", exc)
         planner.close()
@@ -139,6 +139,7 @@ def serve(opts: ServeOptions, stop: threading.Event | None = None) -> int:
                 outputs += core.tick()
             else:
                 outputs += core.status_outputs()
+            outputs = _one_status(outputs)
     finally:
         if view is not None:
             view.close()
@@ -146,6 +147,12 @@ def serve(opts: ServeOptions, stop: threading.Event | None = None) -> int:
         planner.close()
         log.info("stopped")
     return EXIT_OK
+
+
+def _one_status(outputs: list) -> list:
+    """A turn that applied many inputs publishes one status, the last, not one per input."""
+    last = max((i for i, (name, _) in enumerate(outputs) if name == "status"), default=None)
+    return [o for i, o in enumerate(outputs) if o[0] != "status" or i == last]
 
 
 def _guarded(core, key: str, handle) -> list:

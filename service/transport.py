@@ -42,7 +42,8 @@ def session_config(listen: list[str], connect: list[str], config_file: str | Non
 
 
 class ZenohTransport:
-    def __init__(self, robot: str, conf: zenoh.Config, inbox: Inbox):
+    def __init__(self, robot: str, conf: zenoh.Config, inbox: Inbox,
+                 watch_routers: bool = False):
         self.keys = proto.Keys(robot)
         self.inbox = inbox
         try:
@@ -58,6 +59,27 @@ class ZenohTransport:
             getattr(k, name), encoding=zenoh.Encoding.APPLICATION_JSON)
             for name in ("path", "status", "events")}
         self._token = self.session.liveliness().declare_token(k.alive)
+        self._routers: set[str] = set()
+        self._events = None
+        if watch_routers:
+            self._events = self.session.info.declare_transport_events_listener(
+                self._on_transport, history=True)
+            if not self.session.info.routers_zid():
+                log.warning("no Zenoh router reachable yet; retrying")
+
+    def _on_transport(self, event) -> None:
+        """Say when the router link goes and comes back (Zenoh reconnects by itself and
+        declares the subscriptions, queryables and the liveliness token again)."""
+        t = event.transport
+        if "router" not in str(t.whatami).lower():
+            return
+        zid = str(t.zid)
+        if event.kind == zenoh.SampleKind.PUT:
+            self._routers.add(zid)
+            log.info("connected to a Zenoh router (%s)", zid)
+        else:
+            self._routers.discard(zid)
+            log.warning("lost the Zenoh router (%s); reconnecting", zid)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         payload = None if sample.kind == zenoh.SampleKind.DELETE else sample.payload.to_bytes()
@@ -93,6 +115,8 @@ class ZenohTransport:
             query.drop()
 
     def close(self) -> None:
+        if self._events is not None:
+            self._events.undeclare()
         self._token.undeclare()
         for e in (*self._subs, *self._queryables, *self._pubs.values()):
             e.undeclare()

@@ -14,7 +14,7 @@ from neuroplan.clients import PlannerClient
 
 
 def start_service(tmp_path: Path, port: int | None, extra=(), settings: dict | None = None,
-                  listen: bool = True) -> subprocess.Popen:
+                  listen: bool = True, cwd: Path | None = None) -> subprocess.Popen:
     cfg = tmp_path / f"planner-{time.monotonic_ns()}.json"
     cfg.write_text(json.dumps({"cells": 16, "plan_timeout_s": 3.0, **(settings or {})}))
     log = open(tmp_path / f"service-{port}-{time.monotonic_ns()}.log", "w+")  # noqa: SIM115
@@ -22,7 +22,7 @@ def start_service(tmp_path: Path, port: int | None, extra=(), settings: dict | N
     proc = subprocess.Popen(
         [sys.executable, "-m", "neuroplan.clients.cli", "--log-level", "INFO", "serve",
          *where, "--config", str(cfg), *extra],
-        stdout=log, stderr=subprocess.STDOUT, text=True)
+        stdout=log, stderr=subprocess.STDOUT, text=True, cwd=cwd)
     proc.log = log
     return proc
 

@@ -7,6 +7,7 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import psutil
@@ -16,36 +17,13 @@ from .service_proc import free_port, service_output, start_router, start_service
 
 GOAL = [math.radians(170), math.radians(-45), math.radians(80)]
 
-PUBLISHER = """
-import json, sys, time, zenoh
-endpoint, name, seconds, rate = sys.argv[1], sys.argv[2], float(sys.argv[3]), float(sys.argv[4])
-conf = zenoh.Config()
-conf.insert_json5("mode", '"peer"')
-conf.insert_json5("scouting/multicast/enabled", "false")
-conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
-s = zenoh.open(conf)
-time.sleep(0.5)
-last, sent, t0 = {}, 0, time.monotonic()
-while time.monotonic() - t0 < seconds:
-    for _ in range(20):
-        oid = f"{name}-{sent % 10}"
-        msg = {"shape": "sphere", "center": [0.6 + 0.0001 * (sent % 997), -0.6, 1.3],
-               "radius": 0.05}
-        s.put(f"neuroplan/puma560/obstacles/{oid}", json.dumps(msg))
-        last[oid] = msg
-        sent += 1
-    behind = sent / rate - (time.monotonic() - t0)
-    if behind > 0:
-        time.sleep(behind)
-print(json.dumps({"sent": sent, "seconds": time.monotonic() - t0, "last": last}))
-s.close()
-"""
 
 
-def _publishers(tmp_path, endpoint, n, seconds, rate):
-    script = tmp_path / "publisher.py"
-    script.write_text(PUBLISHER)
-    return [subprocess.Popen([sys.executable, str(script), endpoint, f"pub{i}", str(seconds),
+PUBLISHER = Path(__file__).resolve().parent.parent / "benchmarks" / "load_publisher.py"
+
+
+def _publishers(endpoint, n, seconds, rate):
+    return [subprocess.Popen([sys.executable, str(PUBLISHER), endpoint, f"pub{i}", str(seconds),
                               str(rate)], stdout=subprocess.PIPE, text=True) for i in range(n)]
 
 
@@ -67,7 +45,7 @@ def test_burst_of_updates_from_several_publishers(tmp_path):
             status_at: list[float] = []
             c.on("status", lambda m: status_at.append(time.monotonic()))
             rss = [psutil.Process(proc.pid).memory_info().rss]
-            pubs = _publishers(tmp_path, endpoint, n=3, seconds=10, rate=2000)
+            pubs = _publishers(endpoint, n=3, seconds=10, rate=2000)
             t0 = time.monotonic()
             while any(p.poll() is None for p in pubs):
                 rss.append(psutil.Process(proc.pid).memory_info().rss)

@@ -1,0 +1,111 @@
+"""The service under a burst of obstacle updates from several publishers, with and without
+``--state-dir`` (in the same run), on the default 64^3 grid.
+
+    python -m benchmarks.bench_load [--cells 64] [--publishers 3] [--rate 2000] [--seconds 10]
+
+Reports what was sent, how many world versions the service applied, how regularly status kept
+coming, how much its memory grew, how long until the world equalled the last write of every id,
+and the time to a valid path for that world.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import psutil
+from neuroplan.clients import PlannerClient
+
+from .common import print_table, write_json
+
+GOAL = [math.radians(170), math.radians(-45), math.radians(80)]
+PUBLISHER = Path(__file__).resolve().parent / "load_publisher.py"
+
+
+def same_world(got: dict, want: dict) -> bool:
+    return set(got) == set(want) and all(
+        np.allclose(got[k]["center"], want[k]["center"]) for k in want)
+
+
+def one_run(label: str, extra: list[str], args, tmp: Path, port: int) -> dict:
+    endpoint = f"tcp/127.0.0.1:{port}"
+    cfg = tmp / "planner.json"
+    cfg.write_text(json.dumps({"cells": args.cells}))
+    log = open(tmp / f"service-{label}.log", "w")  # noqa: SIM115
+    proc = subprocess.Popen([sys.executable, "-m", "neuroplan.clients.cli", "--log-level",
+                             "WARNING", "serve", "--listen", endpoint, "--config", str(cfg),
+                             *extra], stdout=log, stderr=subprocess.STDOUT)
+    try:
+        with PlannerClient(connect=[endpoint], timeout=10) as c:
+            deadline = time.time() + 300
+            while not c.alive(timeout=0.5):
+                if time.time() > deadline:
+                    raise SystemExit("service did not start")
+            c.report_state([0.0, 0.0, 0.0])
+            c.set_goal(GOAL)
+            status_at: list[float] = []
+            c.on("status", lambda m: status_at.append(time.monotonic()))
+            v0 = c.world()["world_version"]
+            rss = [psutil.Process(proc.pid).memory_info().rss]
+            pubs = [subprocess.Popen([sys.executable, str(PUBLISHER), endpoint, f"p{i}",
+                                      str(args.seconds), str(args.rate)],
+                                     stdout=subprocess.PIPE, text=True)
+                    for i in range(args.publishers)]
+            t0 = time.monotonic()
+            while any(p.poll() is None for p in pubs):
+                rss.append(psutil.Process(proc.pid).memory_info().rss)
+                time.sleep(0.25)
+            t_end = time.monotonic()
+            results = [json.loads(p.stdout.read()) for p in pubs]
+            want = {k: v for r in results for k, v in r["last"].items()}
+            while not same_world(c.world()["obstacles"], want):
+                if time.monotonic() - t_end > 60:
+                    raise SystemExit("the world never reached the last writes")
+                time.sleep(0.05)
+            settle = time.monotonic() - t_end
+            version = c.world()["world_version"]
+            paths = c.subscribe("path")
+            t_ask = time.perf_counter()
+            c.report_state([0.01, 0.0, 0.0])
+            paths.wait(lambda m: m["world_version"] == version, timeout=60)
+            path_ms = (time.perf_counter() - t_ask) * 1e3
+        gaps = np.diff([t for t in status_at if t0 + 1 <= t <= t_end])
+        sent = sum(r["sent"] for r in results)
+        return {"service": label, "sent": sent,
+                "sent_per_s": sent / max(r["seconds"] for r in results),
+                "versions_applied": version - v0,
+                "status_gap_median_ms": float(np.median(gaps)) * 1e3,
+                "status_gap_max_ms": float(gaps.max()) * 1e3,
+                "rss_growth_mib": (max(rss) - rss[0]) / 2**20,
+                "settle_s": settle, "path_after_ms": path_ms}
+    finally:
+        proc.terminate()
+        proc.wait(timeout=60)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--cells", type=int, default=64)
+    ap.add_argument("--publishers", type=int, default=3)
+    ap.add_argument("--rate", type=float, default=2000.0, help="puts per second per publisher")
+    ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--port", type=int, default=17521)
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        rows = [one_run("in memory", [], args, Path(tmp), args.port),
+                one_run("--state-dir", ["--state-dir", f"{tmp}/state"], args, Path(tmp),
+                        args.port)]
+    print_table(f"{args.publishers} publishers x {args.rate:g} obstacle puts/s for "
+                f"{args.seconds:g} s ({args.cells}^3)", rows)
+    write_json("load", {"rows": rows, **vars(args)})
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,40 @@
+"""One load publisher: ``python benchmarks/load_publisher.py ENDPOINT NAME SECONDS RATE``.
+
+Writes sphere obstacles ``NAME-0`` .. ``NAME-9`` in turn at RATE puts per second for SECONDS,
+then prints JSON: how many it sent, over how long, and the last message of every id (what the
+service's world must equal afterwards). Used by the load test and ``bench_load``.
+"""
+
+import json
+import sys
+import time
+
+import zenoh
+
+
+def main() -> None:
+    endpoint, name, seconds, rate = sys.argv[1], sys.argv[2], float(sys.argv[3]), float(sys.argv[4])
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    s = zenoh.open(conf)
+    time.sleep(0.5)
+    last, sent, t0 = {}, 0, time.monotonic()
+    while time.monotonic() - t0 < seconds:
+        for _ in range(20):
+            oid = f"{name}-{sent % 10}"
+            msg = {"shape": "sphere", "center": [0.6 + 0.0001 * (sent % 997), -0.6, 1.3],
+                   "radius": 0.05}
+            s.put(f"neuroplan/puma560/obstacles/{oid}", json.dumps(msg))
+            last[oid] = msg
+            sent += 1
+        behind = sent / rate - (time.monotonic() - t0)
+        if behind > 0:
+            time.sleep(behind)
+    print(json.dumps({"sent": sent, "seconds": time.monotonic() - t0, "last": last}))
+    s.close()
+
+
+if __name__ == "__main__":
+    main()

@@ -98,7 +98,7 @@ def random_box_world(rng, n: int, boxes: int) -> np.ndarray:
 
 def path_quality(worlds: int, n: int) -> tuple[dict, list[dict]]:
     rng = np.random.default_rng(42)
-    ratios, firsts = [], []
+    ratios, published, firsts = [], [], []
     with Planner("puma560", cells=n) as p:
         done = 0
         while done < worlds:
@@ -116,11 +116,16 @@ def path_quality(worlds: int, n: int) -> tuple[dict, list[dict]]:
             p.set_goal(p.grid.centre(g_cell))
             r = p.plan(p.grid.centre(s_cell), until="converged")
             ratios.append(cell_path_length(r.cells, p.grid.widths) / optimum)
+            # what the service publishes: the ascent shortened through free boxes (straight
+            # segments, so it can beat the 26-connected optimum)
+            published.append(r.length / optimum)
             firsts.append({"path_cells": len(r.cells), "iterations_to_valid":
                            r.iterations_to_valid})
             done += 1
     summary = {"worlds": worlds, "grid": f"{n}^3", "median_ratio": statistics.median(ratios),
-               "max_ratio": max(ratios), "mean_ratio": statistics.fmean(ratios)}
+               "max_ratio": max(ratios), "mean_ratio": statistics.fmean(ratios),
+               "published_median_ratio": statistics.median(published),
+               "published_max_ratio": max(published)}
     return summary, firsts
 
 

@@ -22,6 +22,7 @@ from .common import print_table, write_json
 WALL = {"shape": "box", "center": [0.12, 0.32, 0.45], "half_extents": [0.15, 0.02, 0.2],
         "quat": [0, 0, 0, 1]}
 OFF_PATH = {"shape": "sphere", "center": [0.6, -0.6, 1.3], "radius": 0.05}
+REPEATS = 3  # for the single-change cases
 
 
 class Pair:
@@ -41,20 +42,36 @@ class Pair:
         if r.world_version != p.world_version or any(p.occupied[tuple(c)] for c in r.cells):
             self.invalid += 1
 
-    def measure(self, name: str, start, change, converge: bool = True) -> dict:
+    def measure(self, name: str, start, change, converge: bool = True, undo=None,
+                repeats: int = 1) -> dict:
+        """Apply ``change`` to both planners and time the first valid path. With ``undo``,
+        repeat ``repeats`` times from the same converged state, alternating which planner goes
+        first, and report medians: one timing of a ~150 ms plan on this machine is noise."""
         row = {"case": name}
-        for label, p in (("warm", self.warm), ("cold", self.cold)):
-            t0 = time.perf_counter()
-            change(p)
-            r = p.plan(start)
-            row[f"{label}_it"] = r.iterations_to_valid
-            row[f"{label}_ms"] = (time.perf_counter() - t0) * 1e3
-            self.check(p, r)
-            if converge:
-                rc = p.plan(start, until="converged")
-                self.check(p, rc)
-                row[f"{label}_conv_it"] = rc.iterations - p.changed_at
-                row[f"{label}_len"] = rc.length
+        times: dict[str, list[float]] = {"warm": [], "cold": []}
+        for rep in range(repeats):
+            order = [("warm", self.warm), ("cold", self.cold)]
+            for label, p in order if rep % 2 == 0 else order[::-1]:
+                t0 = time.perf_counter()
+                change(p)
+                r = p.plan(start)
+                times[label].append((time.perf_counter() - t0) * 1e3)
+                row[f"{label}_it"] = r.iterations_to_valid
+                self.check(p, r)
+                if rep == repeats - 1 and converge:
+                    rc = p.plan(start, until="converged")
+                    self.check(p, rc)
+                    row[f"{label}_conv_it"] = rc.iterations - p.changed_at
+                    row[f"{label}_len"] = rc.length
+            if rep < repeats - 1:
+                self.both(undo)
+                self.settle(start)
+        for label in ("warm", "cold"):
+            row[f"{label}_ms"] = statistics.median(times[label])
+        # the warm planner's decision: predicted stale share, and what the invalidation reset
+        # (0 when the prediction already chose a cold restart)
+        row["pred_stale"] = self.warm.last_predicted_stale
+        row["stale"] = self.warm.last_invalidated / self.warm.grid.size
         row["it_ratio"] = row["warm_it"] / max(row["cold_it"], 1)
         row["ms_ratio"] = row["warm_ms"] / row["cold_ms"]
         if converge:
@@ -79,12 +96,15 @@ def seed_cases(pair: Pair) -> list[dict]:
     rows.append(_aggregate("obstacle crossing the path (20 steps)", steps))
     pair.both(lambda p: p.remove_obstacle("moving"))
     pair.settle(start)
-    rows.append(pair.measure("wall appears across the path", start,
-                             lambda p: p.put_obstacle("wall", WALL)))
-    rows.append(pair.measure("that wall removed", start,
-                             lambda p: p.remove_obstacle("wall")))
+    put_wall, remove_wall = (lambda p: p.put_obstacle("wall", WALL),
+                             lambda p: p.remove_obstacle("wall"))
+    rows.append(pair.measure("wall appears across the path", start, put_wall,
+                             undo=remove_wall, repeats=REPEATS))
+    rows.append(pair.measure("that wall removed", start, remove_wall, undo=put_wall,
+                             repeats=REPEATS))
     rows.append(pair.measure("obstacle appears off the path", start,
-                             lambda p: p.put_obstacle("off", OFF_PATH)))
+                             lambda p: p.put_obstacle("off", OFF_PATH),
+                             undo=lambda p: p.remove_obstacle("off"), repeats=REPEATS))
     grid = pair.warm.grid
     g = np.array(grid.cell_of(goal))
     for label, delta in (("goal moved by 1 cell", (0, 0, -1)),
@@ -92,12 +112,14 @@ def seed_cases(pair: Pair) -> list[dict]:
         pair.both(lambda p: p.set_goal(goal))
         pair.settle(start)
         target = grid.centre(g + np.array(delta))
-        rows.append(pair.measure(label, start, lambda p, t=target: p.set_goal(t)))
+        rows.append(pair.measure(label, start, lambda p, t=target: p.set_goal(t),
+                                 undo=lambda p: p.set_goal(goal), repeats=REPEATS))
     pair.both(lambda p: p.set_goal(goal))
     pair.settle(start)
     across = np.radians([-120.0, 150.0, -80.0])
     rows.append(pair.measure("goal moved across the space", start,
-                             lambda p: p.set_goal(across)))
+                             lambda p: p.set_goal(across), undo=lambda p: p.set_goal(goal),
+                             repeats=REPEATS))
     return rows
 
 
@@ -143,7 +165,10 @@ def _aggregate(name: str, steps: list[dict]) -> dict:
         out[k] = statistics.median(s[k] for s in steps)
     out["it_ratio"] = statistics.median(s["it_ratio"] for s in steps)
     out["ms_ratio"] = statistics.median(s["ms_ratio"] for s in steps)
-    out["max_ms_ratio"] = max(s["ms_ratio"] for s in steps)
+    worst = max(steps, key=lambda s: s["ms_ratio"])
+    out["max_ms_ratio"] = worst["ms_ratio"]
+    out["worst_step"] = {k: worst[k] for k in ("warm_it", "cold_it", "warm_ms", "cold_ms",
+                                               "pred_stale", "stale")}
     return out
 
 
@@ -151,8 +176,10 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--cells", type=int, default=64)
     ap.add_argument("--random-moves", type=int, default=50)
+    ap.add_argument("--cases", default="seed,random", help="seed, random or both")
     args = ap.parse_args()
     pair = Pair(args.cells)
+    pair.both(lambda p: p.warm_up())
     sc = seed_scenario(False)
     pair.both(lambda p: p.set_goal(sc.goal))
     for _ in range(2):  # compile every kernel for both buffer orders before measuring
@@ -161,8 +188,9 @@ def main() -> None:
         pair.both(lambda p: p.plan(sc.start))
         pair.both(lambda p: p.step(1))
         pair.both(lambda p: p.remove_obstacle("warmup"))
-    rows = seed_cases(pair)
-    rows.append(random_moves(pair, args.random_moves))
+    rows = seed_cases(pair) if "seed" in args.cases else []
+    if "random" in args.cases:
+        rows.append(random_moves(pair, args.random_moves))
     print_table(f"warm vs cold, seed preset {args.cells}^3 (medians over steps where "
                 "a case has several)", rows)
     ratios = [r["it_ratio"] for r in rows]

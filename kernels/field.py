@@ -96,6 +96,7 @@ class ActivityField:
         self.stale = ti.field(ti.u8, shape=padded)
         self.jumps = ti.field(ti.i32, shape=())
         self.current = 0
+        self._rng = np.random.default_rng(0)
 
     # ------------------------------------------------------------------ set-up
     def configure(self, widths_unit, a, b, c, E, floor, quiet: float = 1e-9) -> None:
@@ -463,6 +464,53 @@ class ActivityField:
         if self.layout == "sparse":
             self._drop_empty_blocks(self.buffers[0], self.buffers[1])
         return n
+
+    def predict_stale_share(self, roots: np.ndarray, samples: int = 1024) -> float:
+        """The share of the grid ``invalidate(roots)`` would reset, estimated from the ascent
+        chains of ``samples`` random cells (binomial error ~1.5% at 1024), in a fraction of
+        the invalidation's cost: a change that would wipe most of the field can restart cold
+        without paying for the invalidation first."""
+        if roots.size == 0:
+            return 0.0
+        idx = np.stack(np.unravel_index(roots, self.cells), axis=1).astype(np.int32) + 1
+        _set_occ(self.stale, idx, 1, self.K)
+        starts = np.stack([self._rng.integers(0, c, samples) for c in self.cells],
+                          axis=1).astype(np.int32)
+        hits = int(self._sample_stale(self.src, starts, self.max_path))
+        _set_occ(self.stale, idx, 0, self.K)
+        return hits / samples
+
+    @ti.kernel
+    def _sample_stale(self, src: ti.template(), starts: ti.types.ndarray(),
+                      max_steps: ti.i32) -> ti.i32:
+        """How many of the start cells have a stale cell on their ascent chain, the chain
+        ``_mark_parents`` and ``_jump`` follow (argmax of positive activity)."""
+        hits = 0
+        for s in range(starts.shape[0]):
+            cur = ti.Vector([0] * self.K)
+            for k in ti.static(range(self.K)):
+                cur[k] = starts[s, k] + 1
+            stale = 0
+            steps = 0
+            while steps < max_steps:
+                if self.stale[cur] != 0:
+                    stale = 1
+                    break
+                best = src[cur]
+                if best <= 0:
+                    break
+                nxt = cur
+                for j in ti.static(range(len(self.offsets))):
+                    J = cur + ti.Vector(self.offsets[j])
+                    if self._interior(J) and src[J] > best:
+                        best = src[J]
+                        nxt = J
+                if (nxt == cur).all():
+                    break
+                cur = nxt
+                steps += 1
+            hits += stale
+        return hits
 
     def zero_cells(self, flat: np.ndarray) -> None:
         """Reset cells to x = 0 in both buffers (freed cells drop their obstacle activity)."""

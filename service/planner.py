@@ -158,6 +158,7 @@ class Planner:
         self.changed_at = 0  # iteration of the last change (world or goal)
         self.last_invalidated = 0
         self.last_invalidate_s = 0.0
+        self.last_predicted_stale = 0.0
         self._labels: np.ndarray | None = None
         self.field.set_target(None)
         self.field.reset()
@@ -181,6 +182,7 @@ class Planner:
             for _ in range(3):
                 self.field.step(self.mu)
                 self.field.ascend(cell)
+                self.field.predict_stale_share(np.array([self.grid.flat(cell)]))
                 self.field.invalidate(np.array([self.grid.flat(cell)]))
                 self.field.zero_cells(np.array([self.grid.flat(cell)]))
                 self.field.encoded_slice(cell[0])
@@ -211,6 +213,15 @@ class Planner:
         if not change.empty:
             if self.params.warm_start:
                 t0 = time.perf_counter()
+                # Measured: a change that stales more than warm_max_stale of the grid refills
+                # slower than a cold start. Predict that from sampled ascent chains (~1 ms)
+                # before paying for the invalidation (~30 ms at 64^3).
+                self.last_predicted_stale = self.field.predict_stale_share(change.occupied)
+                if self.last_predicted_stale > self.params.warm_max_stale:
+                    self.last_invalidated = 0
+                    self._restart()
+                    self.last_invalidate_s = time.perf_counter() - t0
+                    return change
                 self.field.zero_cells(change.freed)
                 self.last_invalidated = self.field.invalidate(change.occupied)
                 self.last_invalidate_s = time.perf_counter() - t0

@@ -44,6 +44,46 @@ def test_wall_across_the_path_warm_beats_cold_and_converges_to_the_same_path(see
     assert wl.length <= cl.length * 1.01
 
 
+def test_predicted_stale_share_matches_the_invalidation(seed_pair):
+    """The warm-or-cold decision samples ascent chains instead of invalidating first; the
+    sample must estimate what the invalidation then resets (1024 samples: sd <= 1.6%)."""
+    warm, _ = seed_pair
+    sc = seed_scenario(False)
+    warm.set_world({})
+    warm.set_goal(sc.goal)
+    path = warm.plan(sc.start, until="converged").waypoints
+    off_path = {"shape": "sphere", "center": [0.6, -0.6, 1.3], "radius": 0.05}
+    obstacles = [WALL, off_path] + [
+        {"shape": "sphere", "radius": r,
+         "center": warm.chain.link_frames(path[i])["flange"][:3, 3].tolist()}
+        for i, r in zip((len(path) // 3, len(path) // 2), (0.05, 0.12), strict=True)]
+    shares = []
+    for k, o in enumerate(obstacles):
+        warm.set_world({})
+        warm.plan(sc.start, until="converged")
+        try:
+            warm.put_obstacle(f"o{k}", o)
+        except Exception:  # covers the goal: not a case for this check
+            continue
+        actual = warm.last_invalidated / warm.grid.size
+        shares.append((warm.last_predicted_stale, actual))
+        assert abs(warm.last_predicted_stale - actual) < 0.065, (k, shares[-1])
+    actual = [a for _, a in shares]
+    assert len(shares) >= 3 and max(actual) > 0.3 and min(actual) < 0.05
+
+
+def test_big_change_restarts_cold_without_invalidating(puma):
+    with Planner(chain=puma, cells=64) as p:  # the default rule: warm_max_stale = 0.3
+        sc = seed_scenario(False)
+        p.set_goal(sc.goal)
+        p.plan(sc.start, until="converged")
+        p.put_obstacle("wall", WALL)
+        assert p.last_predicted_stale > p.params.warm_max_stale
+        assert p.last_invalidated == 0 and p.iterations == 0  # restarted, nothing invalidated
+        r = p.plan(sc.start)
+        assert r.reached and not any(p.occupied[tuple(c)] for c in r.cells)
+
+
 def test_removed_wall_gives_a_path_at_once_then_the_short_one(seed_pair):
     warm, _ = seed_pair
     sc = seed_scenario(False)

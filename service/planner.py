@@ -18,6 +18,7 @@ from .chain import DEFAULT_SPHERE_MARGIN, PlanningChain, build_chain
 from .cspace import CSpace, CSpaceChange
 from .grid import Grid, OutOfRangeError
 from .obstacles import parse_obstacle
+from .refine import shortest_in_tube
 from .robot import load_robot
 
 log = logging.getLogger(__name__)
@@ -70,6 +71,7 @@ class FieldParams:
     warm_start: bool = True  # keep the field across changes, invalidating only what went stale
     active_set: bool = True  # skip blocks whose neighbourhood changed less than quiet_tol
     quiet_tol: float = 1e-5  # log-activity change under which a block counts as settled
+    refine_radius: int = 2  # straighten the ascent within this many cells of it (0: off)
     warm_max_stale: float = 0.3  # restart cold when a change invalidates more than this share
     # of the grid: refilling most of the field warm costs more than a cold wave (bench_warm)
     warm_goal_cells: int = 2  # goal moves up to this many cells (Chebyshev) keep the field;
@@ -404,12 +406,14 @@ class Planner:
                               self.iterations, None, self.converged, self.mu, self.world_version,
                               self.goal.copy(), {"extract": time.perf_counter() - t0})
         reached = self._valid_head(head, self._error(head))
-        centres = self.grid.centre(cells)
         if reached and tuple(head) != self.goal_cell:
             # Through the goal cell's centre: a segment between centres of touching cells stays
             # inside those two cells, one from the head to an arbitrary goal point may not.
-            centres = np.vstack([centres, self.grid.centre(self.goal_cell)])
             cells = np.vstack([cells, np.array(self.goal_cell, dtype=cells.dtype)])
+        if reached and self.params.refine_radius > 0:
+            cells = shortest_in_tube(self.cspace.occupied, cells, self.grid.widths,
+                                     self.params.refine_radius).astype(cells.dtype)
+        centres = self.grid.centre(cells)
         first = self._shortcut(cells)
         centres = centres[first:]
         if reached:

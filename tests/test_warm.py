@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from neuroplan.clients.scenarios import seed_scenario
@@ -72,16 +74,22 @@ def test_predicted_stale_share_matches_the_invalidation(seed_pair):
     assert len(shares) >= 3 and max(actual) > 0.3 and min(actual) < 0.05
 
 
-def test_big_change_restarts_cold_without_invalidating(puma):
-    with Planner(chain=puma, cells=64) as p:  # the default rule: warm_max_stale = 0.3
+def test_big_change_restarts_cold_without_invalidating(seed_pair):
+    warm, _ = seed_pair
+    rule = warm.params
+    warm.params = replace(rule, warm_max_stale=FieldParams().warm_max_stale)  # the default
+    try:
         sc = seed_scenario(False)
-        p.set_goal(sc.goal)
-        p.plan(sc.start, until="converged")
-        p.put_obstacle("wall", WALL)
-        assert p.last_predicted_stale > p.params.warm_max_stale
-        assert p.last_invalidated == 0 and p.iterations == 0  # restarted, nothing invalidated
-        r = p.plan(sc.start)
-        assert r.reached and not any(p.occupied[tuple(c)] for c in r.cells)
+        warm.set_world({})
+        warm.set_goal(sc.goal)
+        warm.plan(sc.start, until="converged")
+        warm.put_obstacle("wall", WALL)
+        assert warm.last_predicted_stale > warm.params.warm_max_stale
+        assert warm.last_invalidated == 0 and warm.iterations == 0  # restarted, none reset
+        r = warm.plan(sc.start)
+        assert r.reached and not any(warm.occupied[tuple(c)] for c in r.cells)
+    finally:
+        warm.params = rule
 
 
 def test_removed_wall_gives_a_path_at_once_then_the_short_one(seed_pair):

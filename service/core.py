@@ -143,6 +143,11 @@ class ServiceCore:
                 "goal": None if p.goal is None else [float(v) for v in p.goal],
                 "goal_id": self.goal_id}
 
+    def persistent_key(self) -> tuple:
+        """Changes exactly when ``persistent_state`` does, and costs nothing to compute."""
+        p = self.planner
+        return (p.world_version, None if p.goal is None else tuple(p.goal), self.goal_id)
+
     def restore(self, saved: dict) -> None:
         """Back to a saved state; versions continue from the saved one."""
         p = self.planner

@@ -73,7 +73,6 @@ class Inbox:
         self._window_start = time.monotonic()
         self._window_counts: dict[str, int] = {}
         self._reported: set[str] = set()
-        self.received = 0
         self.coalesced = 0
         # keys the loop may be holding at once: every obstacle id plus a few fixed keys
         self._max_keys = limits.max_obstacles + 8
@@ -81,7 +80,6 @@ class Inbox:
     # ------------------------------------------------------------------ producers (any thread)
     def put_sample(self, key: str, payload: bytes | None) -> None:
         with self._cond:
-            self.received += 1
             now = time.monotonic()
             self._count(key, now)
             if payload is not None and len(payload) > self.limits.max_payload_bytes:
@@ -169,8 +167,3 @@ class Inbox:
             if key == self.world_key:
                 break  # writes after a waiting world must not be applied before it
         return ready, next_ready
-
-    @property
-    def waiting(self) -> int:
-        with self._cond:
-            return len(self._pending) + len(self._queries)

@@ -118,6 +118,7 @@ def serve(opts: ServeOptions, stop: threading.Event | None = None) -> int:
     log.info("serving %s on %s (grid %s, %s layout) after %.1f s start-up", opts.robot, where,
              planner.grid.cells, planner.layout, time.perf_counter() - t0)
     publish = transport.publish
+    saved_key = core.persistent_key()
     outputs = core.tick()
     try:
         while True:
@@ -131,10 +132,10 @@ def serve(opts: ServeOptions, stop: threading.Event | None = None) -> int:
             outputs = [core.event(n.key, n.code, n.detail) for n in notices]
             for key, payload in samples:
                 outputs += _guarded(core, key, lambda k=key, v=payload: core.handle_sample(k, v))
-            if store is not None:  # on disk before anything names the new version
-                store.save(core.persistent_state())
+            saved_key = _persist(store, core, saved_key)  # before anything names the version
             for q in queries:
                 outputs += _guarded(core, q.key, lambda q=q: _answer(core, transport, q))
+            saved_key = _persist(store, core, saved_key)  # a plan query may set the goal
             if not core.idle or samples or queries:
                 outputs += core.tick()
             else:
@@ -147,6 +148,14 @@ def serve(opts: ServeOptions, stop: threading.Event | None = None) -> int:
         planner.close()
         log.info("stopped")
     return EXIT_OK
+
+
+def _persist(store, core, saved_key: tuple) -> tuple:
+    """Write the state when it changed since the last write (one write per change of turn)."""
+    key = core.persistent_key()
+    if store is not None and key != saved_key:
+        store.save(core.persistent_state())
+    return key
 
 
 def _one_status(outputs: list) -> list:

@@ -199,8 +199,14 @@ class _ViewWorker:
         self.view.close()
 
     def run(self, inbox) -> None:
+        parent = os.getppid()
         while True:
-            items = [inbox.get()]
+            try:
+                items = [inbox.get(timeout=1.0)]
+            except queue.Empty:
+                if os.getppid() != parent:  # the service was killed: do not linger on its ports
+                    return
+                continue
             while True:
                 try:
                     items.append(inbox.get_nowait())

@@ -136,3 +136,25 @@ def test_serve_hosts_the_web_viewer_and_grpc(puma):
             pass
     finally:
         view.close()
+
+
+def test_view_process_does_not_outlive_a_killed_service(tmp_path):
+    """kill -9 of the service must not leave its view process holding the Rerun ports."""
+    import psutil
+
+    port, web, grpc = free_port(), free_port(), free_port()
+    ports = ["--rerun-serve", "--rerun-web-port", str(web), "--rerun-grpc-port", str(grpc)]
+    proc = start_service(tmp_path, port, extra=ports)
+    wait_alive(proc, f"tcp/127.0.0.1:{port}")
+    children = psutil.Process(proc.pid).children(recursive=True)
+    assert children
+    proc.kill()
+    proc.wait(timeout=10)
+    _, alive = psutil.wait_procs(children, timeout=10)
+    assert not alive, [c.cmdline() for c in alive]
+    again = start_service(tmp_path, port, extra=ports)  # the same ports are free again
+    try:
+        wait_alive(again, f"tcp/127.0.0.1:{port}")
+        assert "Rerun web viewer at" in service_output(again)
+    finally:
+        assert stop(again) == 0, service_output(again)

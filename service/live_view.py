@@ -29,6 +29,7 @@ from .grid import Grid
 log = logging.getLogger(__name__)
 
 ACTIVITY_PERIOD_S = 0.5
+WORLD_PERIOD_S = 0.1
 START_TIMEOUT_S = 60.0
 _STOP = ("stop",)
 
@@ -90,7 +91,7 @@ class LiveView:
         self.viewer_url = (f"http://localhost:{settings.web_port}/?url={detail}"
                            if detail else None)
         self._seen_version = -1
-        self._activity_t = 0.0
+        self._world_t = self._activity_t = 0.0
         self._reader = threading.Thread(target=self._read_contacts, name="neuroplan-view-out",
                                         daemon=True)
         self._reader.start()
@@ -99,16 +100,21 @@ class LiveView:
     def observe(self, planner, outputs: list[tuple[str, dict]]) -> None:
         """After each loop turn: snapshot what changed (cheap copies) and hand it over. The
         occupancy goes only on a new world version; the field slice at most twice a second
-        (and for every converged path), read through a kernel that copies one plane."""
-        if planner.world_version != self._seen_version:
-            self._seen_version = planner.world_version
+        (and for every converged path), read through a kernel that copies one plane. The view
+        process must keep up with the loop, or its queue would grow without bound."""
+        now = time.monotonic()
+        has_path = any(name == "path" for name, _ in outputs)
+        if planner.world_version != self._seen_version and (
+                has_path or now - self._world_t >= WORLD_PERIOD_S):
+            # at most ten world snapshots a second (the occupancy is the big log), but always
+            # the world a published path was planned in; a burst's last world goes next turn
+            self._seen_version, self._world_t = planner.world_version, now
             self.world(planner.world_version,
                        {k: o.to_message() for k, o in planner.cspace.obstacles.items()},
-                       planner.occupied.copy())
+                       planner.occupied)
         for name, payload in outputs:
             if name == "path":
                 self.path(payload)
-                now = time.monotonic()
                 if payload["converged"] or now - self._activity_t > ACTIVITY_PERIOD_S:
                     self._activity_t = now
                     i = planner.grid.cell_of(payload["start"])[0]

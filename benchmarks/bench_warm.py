@@ -14,7 +14,7 @@ import statistics
 import time
 
 import numpy as np
-from neuroplan.clients.scenarios import seed_scenario
+from neuroplan.clients.scenarios import seed_crossing, seed_scenario
 from neuroplan.service.planner import FieldParams, Planner
 
 from .common import print_table, write_json
@@ -86,15 +86,14 @@ def seed_cases(pair: Pair) -> list[dict]:
     pair.both(lambda p: (p.set_world({}), p.set_goal(goal)))
     pair.settle(start)
     steps = []
+    track = seed_crossing(steps=20)
     for k in range(21):  # a sphere crossing the path in 20 steps
-        c = np.array([0.1, 0.9, 0.42]) + (np.array([0.08, 0.33, 0.42]) -
-                                          np.array([0.1, 0.9, 0.42])) * k / 20
-        obstacle = {"shape": "sphere", "center": c.tolist(), "radius": 0.08}
+        (oid, obstacle), = track(k).items()
         steps.append(pair.measure("moving", start,
-                                  lambda p, o=obstacle: p.put_obstacle("moving", o),
+                                  lambda p, i=oid, o=obstacle: p.put_obstacle(i, o),
                                   converge=False))
     rows.append(_aggregate("obstacle crossing the path (20 steps)", steps))
-    pair.both(lambda p: p.remove_obstacle("moving"))
+    pair.both(lambda p: p.remove_obstacle("crossing"))
     pair.settle(start)
     put_wall, remove_wall = (lambda p: p.put_obstacle("wall", WALL),
                              lambda p: p.remove_obstacle("wall"))

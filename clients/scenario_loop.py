@@ -18,7 +18,7 @@ import numpy as np
 
 from .client import PlannerClient, PlannerError
 from .motion import advance
-from .scenarios import seed_scenario
+from .scenarios import seed_crossing, seed_scenario
 
 log = logging.getLogger(__name__)
 
@@ -37,18 +37,8 @@ class LegResult:
     problem: str = ""  # why the leg was given up: the service's events on our inputs
 
 
-def crossing(step: int, steps: int = 20) -> dict | None:
-    """The sphere perception reports on the way back, moving across the return path (None
-    once it has stopped: nothing new to report)."""
-    if step > steps:
-        return None
-    a, b = np.array([0.1, 0.9, 0.42]), np.array([0.08, 0.33, 0.42])
-    c = a + (b - a) * min(step / steps, 1.0)
-    return {"shape": "sphere", "center": c.round(4).tolist(), "radius": 0.08}
-
-
 def drive_leg(client: PlannerClient, cycle: int, leg: str, start, goal,
-              world: dict[str, dict], moving: Callable[[int], dict | None] | None = None,
+              world: dict[str, dict], moving: Callable[[int], dict[str, dict]] | None = None,
               speed: float = 0.6, dt: float = 0.1, max_steps: int = 600,
               path_timeout: float = 10.0) -> LegResult:
     """Move the simulated arm from start to goal, waiting each step for the service's path
@@ -75,9 +65,8 @@ def drive_leg(client: PlannerClient, cycle: int, leg: str, start, goal,
         client.set_goal(goal, goal_id)
         current, done, version, adopted, held, last_seq = None, 0.0, -1, 0, 0, -1
         for step in range(max_steps):
-            seen = moving(step) if moving is not None else None
-            if seen is not None:
-                client.put_obstacle("crossing", seen)
+            for oid, seen in (moving(step) if moving is not None else {}).items():
+                client.put_obstacle(oid, seen)
             client.report_state(q)
             start_q = q.copy()
             try:
@@ -119,6 +108,6 @@ def run_cycles(client: PlannerClient, cycles: int | None = None, speed: float = 
     while cycles is None or n < cycles:
         yield drive_leg(client, n, "seed", sc.start, sc.goal, sc.obstacles,
                         speed=speed, dt=dt)
-        yield drive_leg(client, n, "moving", sc.goal, sc.start, {}, moving=crossing,
+        yield drive_leg(client, n, "moving", sc.goal, sc.start, {}, moving=seed_crossing(),
                         speed=speed, dt=dt)
         n += 1

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 
@@ -47,3 +48,23 @@ def seed_scenario(with_obstacles: bool = True) -> Scenario:
                               "normal": [1.0, 0.0, 0.0]}
     return Scenario("seed" if with_obstacles else "seed-free", "puma560", [0.0, 0.0, 0.0],
                     [math.radians(170), math.radians(-45), math.radians(80)], obstacles)
+
+
+def crossing_sphere(centre_from, centre_to, radius: float, steps: int,
+                    obstacle_id: str = "crossing") -> Callable[[int], dict[str, dict]]:
+    """A sphere moving in a straight line over ``steps`` control steps, then resting:
+    ``world_at(k)`` is what perception reports at step k ({} once it has stopped)."""
+
+    def world_at(k: int) -> dict[str, dict]:
+        if k > steps:
+            return {}
+        t = min(k / steps, 1.0)
+        c = [a + (b - a) * t for a, b in zip(centre_from, centre_to, strict=True)]
+        return {obstacle_id: {"shape": "sphere", "center": c, "radius": radius}}
+
+    return world_at
+
+
+def seed_crossing(steps: int = 20) -> Callable[[int], dict[str, dict]]:
+    """The seed's dynamic case: an 8 cm sphere crossing the obstacle-free seed path."""
+    return crossing_sphere([0.1, 0.9, 0.42], [0.08, 0.33, 0.42], 0.08, steps)

@@ -108,7 +108,9 @@ def run_demo(out_dir: str | Path = "neuroplan-demo", cells: int = 64, arch: str 
 def _moving_obstacle(planner, bullet, view, t0: float) -> dict:
     """The seed's dynamic claim: a sphere crosses the way while the arm moves; the planner
     replans (warm) from the arm's configuration every 0.1 s step."""
-    from .simulation import crossing_sphere, follow
+    from neuroplan.clients.scenarios import seed_crossing
+
+    from .simulation import follow
 
     sc = seed_scenario(False)
     planner.set_world({})
@@ -116,7 +118,7 @@ def _moving_obstacle(planner, bullet, view, t0: float) -> dict:
         bullet.remove(k)
     _progress("moving obstacle: a 8 cm sphere crosses the arm's way while it moves at "
               "0.6 rad/s, replanning every 0.1 s")
-    track = crossing_sphere([0.1, 0.9, 0.42], [0.08, 0.33, 0.42], 0.08, steps=20)
+    track = seed_crossing()
     last = {"version": -1}
 
     def record(step, path):

@@ -103,17 +103,3 @@ def _remaining(path: np.ndarray, done: float) -> np.ndarray:
             return np.vstack([here, path[i + 1:]])
         done -= seg
     return path[-1:].copy()
-
-
-def crossing_sphere(centre_from, centre_to, radius: float, steps: int,
-                    obstacle_id: str = "crossing") -> Callable[[int], dict[str, dict]]:
-    """A sphere moving in a straight line over ``steps`` control steps, then resting."""
-    a, b = np.asarray(centre_from, float), np.asarray(centre_to, float)
-
-    def world_at(k: int) -> dict[str, dict]:
-        if k > steps:
-            return {}
-        c = a + (b - a) * min(k / steps, 1.0)
-        return {obstacle_id: {"shape": "sphere", "center": c.tolist(), "radius": radius}}
-
-    return world_at

@@ -2,10 +2,10 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from neuroplan.clients.scenarios import seed_scenario
+from neuroplan.clients.scenarios import seed_crossing, seed_scenario
 from neuroplan.service.bullet import BulletWorld
 from neuroplan.service.planner import FieldParams, Planner
-from neuroplan.service.simulation import crossing_sphere, follow
+from neuroplan.service.simulation import follow
 
 from .conftest import random_world
 from .oracles import cell_path_length
@@ -167,7 +167,7 @@ def test_every_path_names_its_world_version_and_avoids_known_obstacles(puma):
 
 def test_arm_follows_replanned_paths_past_a_moving_obstacle(puma):
     sc = seed_scenario(False)
-    track = crossing_sphere([0.1, 0.9, 0.42], [0.08, 0.33, 0.42], 0.08, steps=20)
+    track = seed_crossing()
     with Planner(chain=puma, cells=64) as p, BulletWorld(puma) as bullet:
         p.set_goal(sc.goal)
         original = p.plan(sc.start, until="converged")

@@ -255,26 +255,13 @@ class _ViewWorker:
             v.status(item[1])
 
     def _play(self, p: dict, waypoints: np.ndarray) -> None:
-        from neuroplan.clients.motion import advance, polyline_length
-
         s = self.settings
-        total = polyline_length(waypoints)
-        steps = max(1, int(np.ceil(total / (s.speed * s.dt))))
-        t0 = self._playback_t
-        first_t, first_q = None, None
-        touched: set[str] = set()
-        for k in range(steps + 1):
-            q = advance(waypoints, min(k * s.speed * s.dt, total))
-            self.view.at(playback=t0 + k * s.dt)
-            hits = self.bullet.contacts(q)  # poses the PyBullet arm at q
-            self.view.link_poses(self.bullet.link_poses())
-            if hits:
-                touched.update(oid for oid, _ in hits)
-                if first_t is None:
-                    first_t, first_q = k * s.dt, [float(x) for x in q]
-        self._playback_t = t0 + steps * s.dt + 0.5
-        if first_t is not None:
-            contact = Contact(p.get("seq", 0), p["world_version"], first_t, first_q,
-                              sorted(touched))
+        end, contacts = self.view.playback(waypoints, s.speed, s.dt, self._playback_t,
+                                           bullet=self.bullet)
+        self._playback_t = end + 0.5
+        if contacts:
+            t, q, _ = contacts[0]
+            touched = sorted({oid for _, _, ids in contacts for oid in ids})
+            contact = Contact(p.get("seq", 0), p["world_version"], t, q, touched)
             log.error("safety monitor: path seq %s touches %s", contact.seq, contact.obstacles)
             self.outbox.put(("contact", contact))

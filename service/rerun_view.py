@@ -167,19 +167,24 @@ class RerunView:
         self.rec.log(METRIC_MU, rr.Scalars([float(status["mu"])]))
 
     def playback(self, waypoints: np.ndarray, speed: float, dt: float, t0: float = 0.0,
-                 bullet=None) -> tuple[float, int]:
-        """Move the arm along the path at ``speed`` rad/s on the ``playback`` timeline.
-        With a BulletWorld, each frame is also checked for contacts: returns the end time
-        and the number of frames in contact."""
+                 bullet=None) -> tuple[float, list[tuple[float, list[float], list[str]]]]:
+        """Move the arm along the path at ``speed`` rad/s on the ``playback`` timeline. With a
+        BulletWorld the poses logged are PyBullet's and every frame is checked for contact.
+        Returns the end time and, per frame in contact, (seconds into the path, q, obstacle
+        ids)."""
         from neuroplan.clients.motion import advance, polyline_length
 
         total = polyline_length(waypoints)
         steps = max(1, int(np.ceil(total / (speed * dt))))
-        contacts = 0
+        contacts = []
         for k in range(steps + 1):
             q = advance(waypoints, min(k * speed * dt, total))
             self.at(playback=t0 + k * dt)
-            self.arm_pose(q)
-            if bullet is not None and bullet.in_collision(q):
-                contacts += 1
+            if bullet is None:
+                self.arm_pose(q)
+                continue
+            hits = bullet.contacts(q)  # poses the PyBullet arm at q
+            self.link_poses(bullet.link_poses())
+            if hits:
+                contacts.append((k * dt, [float(x) for x in q], [oid for oid, _ in hits]))
         return t0 + steps * dt, contacts

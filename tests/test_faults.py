@@ -3,15 +3,13 @@
 import json
 import math
 import signal
-import subprocess
-import sys
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
-import psutil
 from neuroplan.clients import PlannerClient
+
+from benchmarks.bench_load import burst
 
 from .service_proc import free_port, service_output, start_router, start_service, stop, wait_alive
 
@@ -19,62 +17,20 @@ GOAL = [math.radians(170), math.radians(-45), math.radians(80)]
 
 
 
-PUBLISHER = Path(__file__).resolve().parent.parent / "benchmarks" / "load_publisher.py"
-
-
-def _publishers(endpoint, n, seconds, rate):
-    return [subprocess.Popen([sys.executable, str(PUBLISHER), endpoint, f"pub{i}", str(seconds),
-                              str(rate)], stdout=subprocess.PIPE, text=True) for i in range(n)]
-
-
-def _same_world(got: dict, want: dict) -> bool:
-    return set(got) == set(want) and all(
-        np.allclose(got[k]["center"], want[k]["center"]) and
-        math.isclose(got[k]["radius"], want[k]["radius"]) for k in want)
-
-
 def test_burst_of_updates_from_several_publishers(tmp_path):
+    """3 publisher processes x 2000 obstacle puts/s for 10 s (``benchmarks/bench_load.py``
+    measures the same at 64^3): responsive, bounded, and the last writes all applied."""
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     proc = start_service(tmp_path, port)
     try:
         wait_alive(proc, endpoint)
-        with PlannerClient(connect=[endpoint], timeout=10) as c:
-            c.report_state([0.0, 0.0, 0.0])
-            c.set_goal(GOAL)
-            status_at: list[float] = []
-            c.on("status", lambda m: status_at.append(time.monotonic()))
-            rss = [psutil.Process(proc.pid).memory_info().rss]
-            pubs = _publishers(endpoint, n=3, seconds=10, rate=2000)
-            t0 = time.monotonic()
-            while any(p.poll() is None for p in pubs):
-                rss.append(psutil.Process(proc.pid).memory_info().rss)
-                time.sleep(0.5)
-            t_end = time.monotonic()
-            results = [json.loads(p.stdout.read()) for p in pubs]
-            sent = sum(r["sent"] for r in results)
-            rate = sent / max(r["seconds"] for r in results)
-            want = {k: v for r in results for k, v in r["last"].items()}
-            deadline = time.time() + 30
-            while not _same_world(c.world()["obstacles"], want):
-                assert time.time() < deadline, "the world never reached the last writes"
-                time.sleep(0.2)
-            settled = time.monotonic() - t_end
-            version = c.world()["world_version"]
-            paths = c.subscribe("path")
-            c.report_state([0.01, 0.0, 0.0])  # a fresh request for the settled world
-            p = paths.wait(lambda m: m["world_version"] == version, timeout=30)
-            assert np.allclose(p["waypoints"][-1], GOAL)
-        in_burst = [t for t in status_at if t0 + 1 <= t <= t_end]
-        gaps = np.diff(in_burst)
-        growth_mb = (max(rss) - rss[0]) / 2**20
-        print(f"\nload: {sent} updates from 3 publishers, {rate:.0f}/s for 10 s; status every "
-              f"{np.median(gaps) * 1e3:.0f} ms (max gap {gaps.max() * 1e3:.0f} ms); RSS growth "
-              f"{growth_mb:.1f} MiB; world equal to the last writes {settled:.2f} s after the "
-              f"burst; a path for world v{version} followed")
-        assert rate > 1000, "the publishers did not produce a burst"
-        assert len(in_burst) > 5 and gaps.max() < 3.0  # responsive during the burst
-        assert growth_mb < 200
+        row = burst(endpoint, proc.pid, publishers=3, rate=2000, seconds=10)
+        print(f"\nload: {row}")
+        assert row["sent_per_s"] > 1000, "the publishers did not produce a burst"
+        assert row["status_messages"] > 5 and row["status_gap_max_ms"] < 3000  # responsive
+        assert row["rss_growth_mib"] < 200
+        assert row["path_reaches_goal"]  # burst() raised if the world missed a last write
         assert proc.poll() is None
     finally:
         assert stop(proc) == 0, service_output(proc)

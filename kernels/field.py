@@ -94,7 +94,6 @@ class ActivityField:
         self.wanted = ti.field(ti.u8, shape=nb)
         self.parent = ti.field(ti.i32, shape=padded)  # ascent step of each cell (flat index)
         self.stale = ti.field(ti.u8, shape=padded)
-        self.jumps = ti.field(ti.i32, shape=())
         self.current = 0
         self._rng = np.random.default_rng(0)
 

@@ -216,8 +216,8 @@ class Planner:
             if self.params.warm_start:
                 t0 = time.perf_counter()
                 # Measured: a change that stales more than warm_max_stale of the grid refills
-                # slower than a cold start. Predict that from sampled ascent chains (~1 ms)
-                # before paying for the invalidation (~30 ms at 64^3).
+                # slower than a cold start. Predict that from sampled ascent chains (2 ms)
+                # before paying for the invalidation (35 ms at 64^3).
                 self.last_predicted_stale = self.field.predict_stale_share(change.occupied)
                 if self.last_predicted_stale > self.params.warm_max_stale:
                     self.last_invalidated = 0

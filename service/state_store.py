@@ -1,10 +1,10 @@
 """The world and the goal on disk (``--state-dir``), so that a restarted service goes on.
 
 The loop saves after applying a turn's inputs and before publishing or answering anything that
-names the new world version, so a version anyone has seen is on disk. One write per turn however
-many changes it applied (coalesced); each write is atomic: a temporary file in the same folder,
-fsync, rename over the old one, fsync of the folder. A crash leaves the old file or the new one,
-never a torn one.
+names the new world version, so a version anyone has seen is on disk. It writes only when the
+world version or the goal changed, once per turn however many changes it applied. Each write is
+atomic: a temporary file in the same folder, fsync, rename over the old one, fsync of the
+folder. A crash leaves the old file or the new one, never a torn one.
 """
 
 from __future__ import annotations
@@ -32,7 +32,6 @@ class StateStore:
         except OSError as exc:
             raise StateError(f"cannot create the state directory {self.dir}: {exc}") from exc
         self.path = self.dir / STATE_FILE
-        self._last: str | None = None
         self.writes = 0
 
     def load(self) -> dict | None:
@@ -47,15 +46,10 @@ class StateStore:
         if not isinstance(saved, dict) or saved.get("format") != FORMAT or not isinstance(
                 saved.get("obstacles"), dict) or not isinstance(saved.get("world_version"), int):
             raise StateError(f"{self.path} is not a neuroplan state file (format {FORMAT})")
-        self._last = json.dumps({k: v for k, v in saved.items() if k != "format"},
-                                sort_keys=True)
         return saved
 
-    def save(self, state: dict) -> bool:
-        """Write ``state`` if it differs from what is on disk; True if it wrote."""
-        text = json.dumps(state, sort_keys=True)
-        if text == self._last:
-            return False
+    def save(self, state: dict) -> None:
+        """Replace the file with ``state``; the caller writes only when it changed."""
         tmp = self.path.with_suffix(".tmp")
         with open(tmp, "w") as f:
             f.write(json.dumps({"format": FORMAT, **state}, sort_keys=True))
@@ -67,6 +61,4 @@ class StateStore:
             os.fsync(fd)
         finally:
             os.close(fd)
-        self._last = text
         self.writes += 1
-        return True

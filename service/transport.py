@@ -59,7 +59,6 @@ class ZenohTransport:
             getattr(k, name), encoding=zenoh.Encoding.APPLICATION_JSON)
             for name in ("path", "status", "events")}
         self._token = self.session.liveliness().declare_token(k.alive)
-        self._routers: set[str] = set()
         self._events = None
         if watch_routers:
             self._events = self.session.info.declare_transport_events_listener(
@@ -73,13 +72,10 @@ class ZenohTransport:
         t = event.transport
         if "router" not in str(t.whatami).lower():
             return
-        zid = str(t.zid)
         if event.kind == zenoh.SampleKind.PUT:
-            self._routers.add(zid)
-            log.info("connected to a Zenoh router (%s)", zid)
+            log.info("connected to a Zenoh router (%s)", t.zid)
         else:
-            self._routers.discard(zid)
-            log.warning("lost the Zenoh router (%s); reconnecting", zid)
+            log.warning("lost the Zenoh router (%s); reconnecting", t.zid)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         payload = None if sample.kind == zenoh.SampleKind.DELETE else sample.payload.to_bytes()

@@ -86,18 +86,44 @@ def test_limit_settings_are_checked(bad):
         Limits.from_settings(bad)
 
 
-def test_state_store_round_trip_coalesces_and_refuses_a_corrupt_file(tmp_path):
+class _Core:
+    """What ``_persist`` reads of the service core."""
+
+    def __init__(self):
+        self.version, self.goal = 0, None
+
+    def persistent_key(self):
+        return (self.version, self.goal, None)
+
+    def persistent_state(self):
+        return {"world_version": self.version, "obstacles": {}, "goal": self.goal,
+                "goal_id": None}
+
+
+def test_state_is_written_once_per_change(tmp_path):
+    from neuroplan.service.server import _persist
+
+    store, core = StateStore(tmp_path), _Core()
+    key = _persist(store, core, core.persistent_key())
+    assert store.writes == 0  # nothing changed since start-up
+    for version in (1, 1, 1, 2):  # a turn that changed nothing writes nothing
+        core.version = version
+        key = _persist(store, core, key)
+    core.goal = [0.1, 0.2, 0.3]
+    key = _persist(store, core, key)
+    assert store.writes == 3
+    assert StateStore(tmp_path).load()["goal"] == [0.1, 0.2, 0.3]
+
+
+def test_state_store_round_trip_and_refuses_a_corrupt_file(tmp_path):
     store = StateStore(tmp_path / "state")
     assert store.load() is None
     state = {"world_version": 7, "obstacles": {"a": {"shape": "sphere", "center": [0, 0, 1],
                                                      "radius": 0.1}},
              "goal": [0.1, 0.2, 0.3], "goal_id": "g"}
-    assert store.save(state) and not store.save(dict(state))  # unchanged: no second write
-    assert store.writes == 1
-    again = StateStore(tmp_path / "state")
-    loaded = again.load()
+    store.save(state)
+    loaded = StateStore(tmp_path / "state").load()
     assert {k: v for k, v in loaded.items() if k != "format"} == state
-    assert not again.save(state)
     assert not list((tmp_path / "state").glob("*.tmp"))
     (tmp_path / "state" / "state.json").write_text('{"world_version": ')
     with pytest.raises(StateError, match="cannot read"):

@@ -48,6 +48,7 @@ class ServiceCore:
     _valid_for: tuple | None = None  # (world version, goal, start) of the last valid path
     _last_status: tuple | None = None
     _last_status_t: float = 0.0
+    _status_due: bool = False
     _unreachable: bool = False
     _pending: list[PendingPlan] = field(default_factory=list)
 
@@ -131,7 +132,8 @@ class ServiceCore:
             return [self.event(key, "invalid", str(exc))]
         except PlanningError as exc:
             return [self.event(key, exc.code, exc.detail)]
-        return self.status_outputs(force=True)
+        self._status_due = True  # one status at the end of the turn, however many inputs
+        return []
 
     # ------------------------------------------------------------------ persistence
     def persistent_state(self) -> dict:
@@ -235,14 +237,15 @@ class ServiceCore:
             return "unreachable"
         return "converged" if self.planner.converged else "planning"
 
-    def status_outputs(self, force: bool = False) -> list[Output]:
+    def status_outputs(self) -> list[Output]:
+        """A status on change, after an accepted input, and at a low rate otherwise."""
         p = self.planner
         key = (self.state_name(), p.world_version, len(p.cspace.obstacles))
         now = time.perf_counter()
-        if not force and key == self._last_status and now - self._last_status_t < \
-                self.status_period_s:
+        if not self._status_due and key == self._last_status and \
+                now - self._last_status_t < self.status_period_s:
             return []
-        self._last_status, self._last_status_t = key, now
+        self._last_status, self._last_status_t, self._status_due = key, now, False
         return [("status", {"state": key[0], "world_version": p.world_version,
                             "iteration": p.iterations, "mu": p.mu, "obstacles": key[2]})]
 

@@ -140,7 +140,6 @@ def serve(opts: ServeOptions, stop: threading.Event | None = None) -> int:
                 outputs += core.tick()
             else:
                 outputs += core.status_outputs()
-            outputs = _one_status(outputs)
     finally:
         if view is not None:
             view.close()
@@ -156,12 +155,6 @@ def _persist(store, core, saved_key: tuple) -> tuple:
     if store is not None and key != saved_key:
         store.save(core.persistent_state())
     return key
-
-
-def _one_status(outputs: list) -> list:
-    """A turn that applied many inputs publishes one status, the last, not one per input."""
-    last = max((i for i, (name, _) in enumerate(outputs) if name == "status"), default=None)
-    return [o for i, o in enumerate(outputs) if o[0] != "status" or i == last]
 
 
 def _guarded(core, key: str, handle) -> list:

@@ -61,16 +61,14 @@ bad_joints = st.one_of(
     st.lists(st.floats(-1, 1), min_size=4, max_size=6))
 
 
-def joints_message(field_name: str) -> st.SearchStrategy[bytes]:
-    with_nan = st.tuples(non_finite, st.integers(0, 2)).map(
-        lambda t: ('{"q": [' + ", ".join(t[0].decode() if i == t[1] else "0.1"
-                                        for i in range(3)) + "]}").encode())
-    return st.one_of(
-        st.fixed_dictionaries({"q": bad_joints}).map(_dump), with_nan,
-        st.fixed_dictionaries({"q": st.just([0.1, 0.1, 0.1]),
-                               "bogus": json_value}).map(_dump),
-        st.dictionaries(st.text(max_size=5).filter(lambda k: k not in ("q", "id")),
-                        json_value, max_size=3).map(_dump))
+joints_with_nan = st.tuples(non_finite, st.integers(0, 2)).map(
+    lambda t: ('{"q": [' + ", ".join(t[0].decode() if i == t[1] else "0.1"
+                                    for i in range(3)) + "]}").encode())
+bad_joints_message = st.one_of(  # for goal and state alike
+    st.fixed_dictionaries({"q": bad_joints}).map(_dump), joints_with_nan,
+    st.fixed_dictionaries({"q": st.just([0.1, 0.1, 0.1]), "bogus": json_value}).map(_dump),
+    st.dictionaries(st.text(max_size=5).filter(lambda k: k not in ("q", "id")),
+                    json_value, max_size=3).map(_dump))
 
 
 shape_name = st.text(max_size=10).filter(
@@ -97,8 +95,8 @@ bad_obstacle = st.one_of(
 common_bad = st.one_of(garbage, huge, nested, non_finite, not_an_object.map(_dump))
 
 CASES = {
-    "goal": st.one_of(common_bad, joints_message("goal")),
-    "state": st.one_of(common_bad, joints_message("state")),
+    "goal": st.one_of(common_bad, bad_joints_message),
+    "state": st.one_of(common_bad, bad_joints_message),
     "obstacles/fuzz": st.one_of(common_bad, bad_obstacle.map(_dump)),
     "world": st.one_of(common_bad,
                        st.fixed_dictionaries({"obstacles": not_an_object}).map(_dump),

@@ -26,10 +26,41 @@ import numpy as np
 import taichi as ti
 
 LOG_GUARD = -50.0  # exp() of anything below is < 2e-22: dropped instead of computed
+# Log range the block-linear sums hold: products of two factors >= e^-300 stay normal floats.
+# Blocks whose activity spans more are updated exactly (an exp per neighbour).
+FAST_RANGE = 300.0
 
 
 def neighbour_offsets(K: int) -> list[tuple[int, ...]]:
     return [o for o in itertools.product((-1, 0, 1), repeat=K) if any(o)]
+
+
+def _block_code(o) -> int:
+    """Index of a block offset (each axis -1, 0, 1) among the 3^K around a block."""
+    code = 0
+    for v in o:
+        code = code * 3 + v + 1
+    return code
+
+
+def _weight_table(offsets):
+    """Per neighbour j: the codes of the blocks it can fall in and its first table entry. Case c
+    of neighbour j: bit i set means the neighbour leaves the cell's block along j's i-th moving
+    axis, so it lies in the block offset by o_j on those axes."""
+    codes, base, n = [], [], 0
+    for o in offsets:
+        moving = [k for k, v in enumerate(o) if v]
+        cases = []
+        for case in range(2 ** len(moving)):
+            block = [0] * len(o)
+            for bit, k in enumerate(moving):
+                if case >> bit & 1:
+                    block[k] = o[k]
+            cases.append(_block_code(block))
+        codes.append(cases)
+        base.append(n)
+        n += len(cases)
+    return codes, base
 
 
 def log_floor(cells, widths_unit, a, b, E, mu_min) -> float:
@@ -62,7 +93,7 @@ class ActivityField:
         self.block_offsets = list(itertools.product((-1, 0, 1), repeat=K))
         self.buffers = []
         self.block_snodes = []
-        for _ in range(3):  # two state buffers and the block-scaled linear activity
+        for _ in range(2):  # the state before and after an iteration
             f = ti.field(ti.f64)
             if layout == "sparse":
                 blk = ti.root.pointer(axes, tuple(p // block for p in padded))
@@ -71,20 +102,27 @@ class ActivityField:
             else:
                 ti.root.dense(axes, padded).place(f)
             self.buffers.append(f)
-        self.lin = self.buffers.pop()
-        self.lin_snode = self.block_snodes.pop() if layout == "sparse" else None
+        # Scratch, dense in both layouts: the 26 neighbour reads per cell are the update's
+        # inner loop, and a pointer lookup for each costs more than the memory saved.
+        self.lin = ti.field(ti.f64, shape=padded)  # exp(s - ref[block]), 0 when not positive
         nb = tuple(p // block for p in padded)
         self.nb = nb
         self.ref = ti.field(ti.f64, shape=nb)  # per block: max s of its positive cells
+        self.narrow = ti.field(ti.u8, shape=nb)  # its positive cells span <= fast range
         self.ref_around = ti.field(ti.f64, shape=nb)  # max of ref over the 3^K blocks around
-        self.factor = ti.field(ti.f64, shape=(*nb, 3**K))  # exp(ref[B+o] - ref_around[B])
+        # Per block, w_j exp(ref[J] - ref_around[B]) for every neighbour j and every block J it
+        # can fall in (an entry per (j, case)), then exp(ref[B] - ref_around[B]) for the cell.
+        self.wf_codes, self.wf_base = _weight_table(self.offsets)
+        self.own_entry = self.wf_base[-1] + len(self.wf_codes[-1])
+        self.wf = ti.field(ti.f64, shape=(*nb, self.own_entry + 1))
+        self.fast = ti.field(ti.u8, shape=nb)  # the linear sums are exact around this block
         # Active set: a block is computed only while it or a neighbour block still changes.
         self.block_delta = ti.field(ti.f64, shape=nb)  # largest 2-step change in the block
         self.dirty = ti.field(ti.u8, shape=nb)  # computed this iteration
         self.needed = ti.field(ti.u8, shape=nb)  # read this iteration (dirty or next to one)
         self.occ = ti.field(ti.u8, shape=padded)
         self.w = ti.field(ti.f64, shape=len(self.offsets))
-        self.par = ti.field(ti.f64, shape=6)  # a, b, c, E, floor, quiet tolerance
+        self.par = ti.field(ti.f64, shape=7)  # a, b, c, E, floor, quiet tolerance, fast range
         self.target = ti.Vector.field(K, ti.i32, shape=())
         self.has_target = ti.field(ti.i32, shape=())
         self.delta = ti.field(ti.f64, shape=())
@@ -98,12 +136,16 @@ class ActivityField:
         self._rng = np.random.default_rng(0)
 
     # ------------------------------------------------------------------ set-up
-    def configure(self, widths_unit, a, b, c, E, floor, quiet: float = 1e-9) -> None:
-        """Weights 1/|d_ij| from the cell widths in the weight unit (degrees by default)."""
+    def configure(self, widths_unit, a, b, c, E, floor, quiet: float = 1e-9,
+                  fast_range: float = FAST_RANGE) -> None:
+        """Weights 1/|d_ij| from the cell widths in the weight unit (degrees by default).
+        ``fast_range`` <= FAST_RANGE; 0 sends every block with a spread down the exact path."""
+        if not 0.0 <= fast_range <= FAST_RANGE:
+            raise ValueError(f"fast_range must be in [0, {FAST_RANGE}]")
         w = np.asarray(widths_unit, dtype=float)
         weights = [1.0 / float(np.linalg.norm(np.array(o) * w)) for o in self.offsets]
         self.w.from_numpy(np.array(weights))
-        self.par.from_numpy(np.array([a, b, c, E, floor, quiet], dtype=float))
+        self.par.from_numpy(np.array([a, b, c, E, floor, quiet, fast_range], dtype=float))
         self.touch_all()
 
     def set_target(self, cell) -> None:
@@ -134,8 +176,6 @@ class ActivityField:
                 self.block_snodes[i].deactivate_all()
             else:
                 f.fill(0.0)
-        if self.layout == "sparse":
-            self.lin_snode.deactivate_all()
         self.current = 0
         self.touch_all()
         if self.has_target[None]:
@@ -153,24 +193,31 @@ class ActivityField:
     @ti.kernel
     def _prepare(self, src: ti.template()):
         """Block floating point: lin = exp(s - ref[block]) with ref the block's largest s, so the
-        update's neighbour sum needs one exp per cell instead of one per neighbour."""
+        update's neighbour sum needs no exp per neighbour. A block whose positive cells span
+        more than FAST_RANGE, or that sits next to one, is updated exactly instead (see _step)."""
+        fast_range = self.par[6]
         for B in ti.grouped(self.ref):
             if self.needed[B] == 0:
                 continue
             m = -1e300
-            if self._block_active(src, B):
-                base = B * self.block
-                for L in ti.grouped(ti.ndrange(*([self.block] * self.K))):
-                    m = ti.max(m, src[base + L])
+            lo = 1e300
+            base = B * self.block
+            active = self._block_active(src, B)
+            if active:
                 for L in ti.grouped(ti.ndrange(*([self.block] * self.K))):
                     v = src[base + L]
-                    x = 0.0
-                    if v > 0 and v - m > -700.0:
+                    if v > 0:
+                        m = ti.max(m, v)
+                        lo = ti.min(lo, v)
+            for L in ti.grouped(ti.ndrange(*([self.block] * self.K))):
+                x = 0.0
+                if active:
+                    v = src[base + L]
+                    if v > 0 and v - m >= -fast_range:
                         x = ti.exp(v - m)
-                    self.lin[base + L] = x
-                if m <= 0:
-                    m = -1e300
+                self.lin[base + L] = x
             self.ref[B] = m
+            self.narrow[B] = ti.u8(1 if m - lo <= fast_range or m < 0 else 0)
         for B in ti.grouped(self.ref):
             if self.dirty[B] == 0:
                 continue
@@ -180,14 +227,26 @@ class ActivityField:
                 if self._block_in_range(J):
                     m = ti.max(m, self.ref[J])
             self.ref_around[B] = m
+            fast = 1
+            fac = ti.Vector([0.0] * 3**self.K)
             for o in ti.static(self.block_offsets):
                 J = B + ti.Vector(o)
                 f = 0.0
-                if self._block_in_range(J) and m > -1e299:
+                if self._block_in_range(J) and self.ref[J] > -1e299:
                     d = self.ref[J] - m
-                    if d > -700.0:
+                    if d >= -fast_range:
                         f = ti.exp(d)
-                self.factor[B, self._block_code(ti.Vector(o))] = f
+                    else:
+                        fast = 0
+                    if self.narrow[J] == 0:
+                        fast = 0
+                fac[ti.static(_block_code(o))] = f
+            for j in ti.static(range(len(self.offsets))):
+                for case in ti.static(range(len(self.wf_codes[j]))):
+                    self.wf[B, ti.static(self.wf_base[j] + case)] = \
+                        self.w[j] * fac[ti.static(self.wf_codes[j][case])]
+            self.wf[B, ti.static(self.own_entry)] = fac[ti.static((3**self.K - 1) // 2)]
+            self.fast[B] = ti.u8(fast)
 
     @ti.func
     def _block_active(self, src: ti.template(), B):
@@ -238,21 +297,6 @@ class ActivityField:
         return code
 
     @ti.func
-    def _gather(self, I):
-        """ln sum_j w_j x_j - floor over the neighbours (0 and found=0 when none is positive)."""
-        B = I // self.block
-        acc = 0.0
-        for j in ti.static(range(len(self.offsets))):
-            J = I + ti.Vector(self.offsets[j])
-            acc += self.w[j] * self.lin[J] * self.factor[B, self._block_code(J // self.block - B)]
-        sigma = 0.0
-        found = 0
-        if acc > 0:
-            sigma = self.ref_around[B] + ti.log(acc)
-            found = 1
-        return sigma, found
-
-    @ti.func
     def _decode(self, s, floor):
         x = 0.0
         if s > 0:
@@ -262,72 +306,150 @@ class ActivityField:
             x = s
         return x
 
+    @ti.func
+    def _linear(self, s0, S, mu, is_target, occupied):
+        """The target and obstacle cells, whose activity is O(1): the update as written."""
+        a, b, c, E, floor = self.par[0], self.par[1], self.par[2], self.par[3], self.par[4]
+        x0 = self._decode(s0, floor)
+        Ip = E if is_target else 0.0
+        In = E if occupied else 0.0
+        x1 = x0 + mu * (-a * x0 + (b - x0) * (Ip + S) - (c + x0) * In)
+        x1 = ti.math.clamp(x1, -c, b)
+        s1 = x1
+        if x1 > 0:
+            s1 = ti.log(x1) - floor
+        return s1
+
+    @ti.func
+    def _exact(self, src: ti.template(), I, s0, mu, is_target, occupied):
+        """One cell in the pure log domain, an exp per neighbour: for blocks whose activity
+        spans more than the linear sums can hold (mazes, where a thin wall separates corridors
+        whose activities differ by e^-700 and more)."""
+        a, b, floor = self.par[0], self.par[1], self.par[4]
+        mx = -1e300
+        for j in ti.static(range(len(self.offsets))):
+            v = src[I + ti.Vector(self.offsets[j])]
+            if v > 0:
+                mx = ti.max(mx, v)
+        found = mx > 0
+        sigma = 0.0
+        if found:
+            acc = 0.0
+            for j in ti.static(range(len(self.offsets))):
+                v = src[I + ti.Vector(self.offsets[j])]
+                if v > 0 and v - mx > -700.0:
+                    acc += self.w[j] * ti.exp(v - mx)
+            sigma = mx + ti.log(acc)
+        S = 0.0
+        if found and sigma + floor > LOG_GUARD:
+            S = ti.exp(sigma + floor)
+        s1 = 0.0
+        if not occupied and not is_target:
+            # free cell: x' = x (1 - mu (a + S)) + mu b S
+            if found:
+                src_term = ti.log(mu * b) + sigma
+                if s0 > 0:
+                    p = s0 + ti.log(1.0 - mu * (a + S))
+                    hi = ti.max(p, src_term)
+                    lo = ti.min(p, src_term)
+                    s1 = hi
+                    if lo - hi > LOG_GUARD:
+                        s1 = hi + ti.log(1.0 + ti.exp(lo - hi))
+                else:
+                    s1 = src_term
+            elif s0 > 0:
+                s1 = s0 + ti.log(1.0 - mu * a)
+            s1 = ti.min(s1, ti.log(b) - floor)
+        else:
+            s1 = self._linear(s0, S, mu, is_target, occupied)
+        return s1
+
     @ti.kernel
     def _step(self, src: ti.template(), dst: ti.template(), mu: ti.f64) -> ti.f64:
+        """One Jacobi iteration over the dirty blocks, one block per task. Where the block's
+        neighbourhood is narrow (``fast``) a free cell costs one log: with R the neighbourhood's
+        reference, x' / e^R = own (1 - mu (a + S)) + mu b acc, own and acc read from ``lin``."""
         self.delta[None] = 0.0
-        a, b, c, E, floor = self.par[0], self.par[1], self.par[2], self.par[3], self.par[4]
+        a, b, floor = self.par[0], self.par[1], self.par[4]
         top = ti.log(b) - floor
-        for I in ti.grouped(src):
-            if self._interior(I) and self.dirty[I // self.block] != 0:
+        blk = self.block
+        for B in ti.grouped(self.ref):
+            if self.dirty[B] == 0 or not self._block_active(src, B):
+                continue
+            R = self.ref_around[B]
+            eR = 0.0
+            if R + floor > LOG_GUARD:
+                eR = ti.exp(R + floor)
+            fast = self.fast[B] != 0
+            base = B * blk
+            bd = 0.0
+            for L in ti.grouped(ti.ndrange(*([blk] * self.K))):
+                I = base + L
+                if not self._interior(I):
+                    continue
                 s0 = src[I]
-                sigma, found = self._gather(I)
-                S = 0.0
-                if found and sigma + floor > LOG_GUARD:
-                    S = ti.exp(sigma + floor)
                 is_target = self.has_target[None] == 1 and (self.target[None] == I).all()
+                occupied = self.occ[I] != 0
+                lo = ti.Vector([0] * self.K)  # 1 on the block's low face, per axis
+                hi = ti.Vector([0] * self.K)  # 1 on its high face
+                for k in ti.static(range(self.K)):
+                    lo[k] = ti.select(L[k] == 0, 1, 0)
+                    hi[k] = ti.select(L[k] == blk - 1, 1, 0)
                 s1 = 0.0
-                if self.occ[I] == 0 and not is_target:
-                    # free cell, log domain: x' = x (1 - mu (a + S)) + mu b S
-                    if found:
-                        src_term = ti.log(mu * b) + sigma
-                        if s0 > 0:
-                            p = s0 + ti.log(1.0 - mu * (a + S))
-                            hi = ti.max(p, src_term)
-                            lo = ti.min(p, src_term)
-                            s1 = hi
-                            if lo - hi > LOG_GUARD:
-                                s1 = hi + ti.log(1.0 + ti.exp(lo - hi))
-                        else:
-                            s1 = src_term
-                    elif s0 > 0:
-                        s1 = s0 + ti.log(1.0 - mu * a)
-                    s1 = ti.min(s1, top)
+                if fast:
+                    acc = 0.0
+                    for j in ti.static(range(len(self.offsets))):
+                        o = ti.static(self.offsets[j])
+                        case = 0  # which block the neighbour falls in (bit per moving axis)
+                        for bit, k in ti.static(enumerate([k for k in range(self.K) if o[k]])):
+                            if ti.static(o[k] == -1):
+                                case += lo[k] << bit
+                            else:
+                                case += hi[k] << bit
+                        acc += self.lin[I + ti.Vector(o)] * \
+                            self.wf[B, ti.static(self.wf_base[j]) + case]
+                    S = 0.0
+                    if acc > 1e-250:
+                        S = acc * eR
+                    if not occupied and not is_target:
+                        own = self.lin[I] * self.wf[B, ti.static(self.own_entry)]
+                        xr = own * (1.0 - mu * (a + S)) + mu * b * acc
+                        if xr > 0:
+                            s1 = ti.min(R + ti.log(xr), top)
+                    else:
+                        s1 = self._linear(s0, S, mu, is_target, occupied)
                 else:
-                    x0 = self._decode(s0, floor)
-                    Ip = E if is_target else 0.0
-                    In = E if self.occ[I] != 0 else 0.0
-                    x1 = x0 + mu * (-a * x0 + (b - x0) * (Ip + S) - (c + x0) * In)
-                    x1 = ti.math.clamp(x1, -c, b)
-                    s1 = x1
-                    if x1 > 0:
-                        s1 = ti.log(x1) - floor
-                # Change over two iterations (dst still holds the state before src): with the seed's
-                # parameters the clamped target cell settles into a 2-cycle, never a fixed point.
+                    s1 = self._exact(src, I, s0, mu, is_target, occupied)
+                # Change over two iterations (dst still holds the state before src): with the
+                # seed's parameters the clamped target cell settles into a 2-cycle.
                 s_prev = dst[I]
                 change = ti.abs(s1 - s_prev)
                 if (s_prev > 0) != (s1 > 0):
                     change = 1e30
-                ti.atomic_max(self.delta[None], change)
-                ti.atomic_max(self.block_delta[I // self.block], change)
+                bd = ti.max(bd, change)
                 dst[I] = s1
-                if ti.static(self.layout == "sparse") and s1 > 0:
-                    self._want_around(I)
+                if ti.static(self.layout == "sparse"):
+                    self._want_around(B, lo, hi, s1)
+            self.block_delta[B] = bd
+            ti.atomic_max(self.delta[None], bd)
         return self.delta[None]
 
     @ti.func
-    def _want_around(self, I):
-        """Flag the blocks next to a positive face cell; activated after the step, since a
-        struct-for must not race with structural changes of the tree it writes."""
-        on_face = False
-        for k in ti.static(range(self.K)):
-            r = I[k] % self.block
-            if r == 0 or r == self.block - 1:
-                on_face = True
-        if on_face:
-            B = I // self.block
+    def _want_around(self, B, lo, hi, s1):
+        """Flag the blocks a positive cell on a face of block B (lo/hi: its faces) touches;
+        activated after the step, since a struct-for must not race with structural changes of
+        its tree."""
+        if s1 > 0 and lo.sum() + hi.sum() > 0:
             for j in ti.static(range(len(self.offsets))):
-                J = (I + ti.Vector(self.offsets[j])) // self.block
-                if (J != B).any():
+                o = ti.static(self.offsets[j])
+                hit = 1
+                for k in ti.static(range(self.K)):
+                    if ti.static(o[k] < 0):
+                        hit *= lo[k]
+                    if ti.static(o[k] > 0):
+                        hit *= hi[k]
+                J = B + ti.Vector(o)
+                if hit != 0 and self._block_in_range(J):
                     self.wanted[J] = ti.u8(1)
 
     @ti.kernel

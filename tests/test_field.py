@@ -20,13 +20,18 @@ def _random_cells(rng, shape, density):
     return occ
 
 
+@pytest.mark.parametrize("update", ["block-linear", "exact"])
 @pytest.mark.parametrize("layout", ["dense", "sparse"])
 @pytest.mark.parametrize("robot, cells", [("planar2", (23, 17)), ("puma560", (11, 9, 7))])
-def test_update_equals_numpy(robot, cells, layout):
+def test_update_equals_numpy(robot, cells, layout, update):
     rng = np.random.default_rng(len(cells))
     # The active set is off: with mu changing every iteration it would (rightly) leave the
     # negative activity of quiet obstacle cells behind, and this test checks every cell.
     with Planner(robot, cells=cells, params=FieldParams(layout=layout, active_set=False)) as p:
+        if update == "exact":  # a fast range of 0 sends every block with a spread the exact way
+            fp = p.params
+            p.field.configure(p.widths_unit, fp.a, fp.b, fp.c, fp.E, p.floor, quiet=-1.0,
+                              fast_range=0.0)
         for trial in range(3):
             occ = _random_cells(rng, cells, 0.15)
             goal_cell = tuple(rng.integers(0, c) for c in cells)

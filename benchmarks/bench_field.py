@@ -53,10 +53,11 @@ def iteration_costs(sizes: list[int]) -> list[dict]:
     return rows
 
 
-def cold_seed_plan() -> dict:
+def cold_seed_plan(layout: str) -> dict:
     sc = seed_scenario()
-    out = {}
-    with Planner("puma560", cells=64, params=FieldParams(warm_start=False)) as p:
+    out = {"layout": layout}
+    with Planner("puma560", cells=64, params=FieldParams(warm_start=False,
+                                                        layout=layout)) as p:
         p.set_world(sc.obstacles)
         p.set_goal(sc.goal)
         p.plan(sc.start)  # compile everything once
@@ -75,13 +76,18 @@ def cold_seed_plan() -> dict:
         out["median_total_s"] = median_time(cold, repeats=3, warmup=0)
         occ, widths = p.occupied, p.grid.widths
         s_cell, g_cell = p.grid.cell_of(sc.start), p.grid.cell_of(sc.goal)
-    t0 = time.perf_counter()
-    graph = grid_graph(occ, widths)
-    t1 = time.perf_counter()
-    dist = dijkstra(graph, indices=np.ravel_multi_index(g_cell, occ.shape))
-    t2 = time.perf_counter()
-    out.update(dijkstra_build_s=t1 - t0, dijkstra_search_s=t2 - t1,
-               dijkstra_total_s=t2 - t0,
+    builds, searches = [], []
+    for _ in range(3):  # medians, as for the planner
+        t0 = time.perf_counter()
+        graph = grid_graph(occ, widths)
+        t1 = time.perf_counter()
+        dist = dijkstra(graph, indices=np.ravel_multi_index(g_cell, occ.shape))
+        builds.append(t1 - t0)
+        searches.append(time.perf_counter() - t1)
+    out.update(dijkstra_build_s=statistics.median(builds),
+               dijkstra_search_s=statistics.median(searches),
+               dijkstra_total_s=statistics.median(b + s for b, s in zip(builds, searches,
+                                                                         strict=True)),
                dijkstra_length=float(dist[np.ravel_multi_index(s_cell, occ.shape)]))
     out["dijkstra_over_neuroplan"] = out["dijkstra_total_s"] / out["median_total_s"]
     return out
@@ -139,9 +145,9 @@ def main() -> None:
     rows = [] if args.skip_iteration else iteration_costs(args.sizes)
     print_table("per-iteration time (ms): dense vs sparse vs NumPy (same equation, float64)",
                 rows)
-    seed = cold_seed_plan()
+    seed = [cold_seed_plan(layout) for layout in ("dense", "sparse")]
     print_table("cold seed plan (rasterize + evolve + extract) vs SciPy Dijkstra (build + search)",
-                [seed])
+                seed)
     quality, firsts = path_quality(args.worlds, args.world_cells)
     print_table("path length / Dijkstra optimum on random box worlds", [quality])
     ratio = [f["iterations_to_valid"] / f["path_cells"] for f in firsts]

@@ -1,10 +1,13 @@
 """Warm vs cold replanning on the dynamic suite of issue 4, in the same run.
 
-    python -m benchmarks.bench_warm [--random-moves 50]
+    python -m benchmarks.bench_warm [--random-moves 50] [--repeats 3] [--cases seed,random]
 
 Each case starts both planners from the same converged state, applies one change, and
-measures iterations and wall time to the first valid path and to convergence, and the
-converged path length. Every returned path is checked against the occupancy it names.
+measures iterations, wall time and process CPU time to the first valid path and to
+convergence, and the converged path length. Every returned path is checked against the
+occupancy it names. Single changes (random moves included) are timed ``--repeats`` times in
+alternating order and reported as medians; the crossing obstacle's 20 steps run once, each from
+the field the previous step left, as they would under a moving obstacle.
 """
 
 from __future__ import annotations
@@ -49,13 +52,15 @@ class Pair:
         first, and report medians: one timing of a ~150 ms plan on this machine is noise."""
         row = {"case": name}
         times: dict[str, list[float]] = {"warm": [], "cold": []}
+        cpu: dict[str, list[float]] = {"warm": [], "cold": []}
         for rep in range(repeats):
             order = [("warm", self.warm), ("cold", self.cold)]
             for label, p in order if rep % 2 == 0 else order[::-1]:
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 change(p)
                 r = p.plan(start)
                 times[label].append((time.perf_counter() - t0) * 1e3)
+                cpu[label].append((time.process_time() - c0) * 1e3)
                 row[f"{label}_it"] = r.iterations_to_valid
                 self.check(p, r)
                 if rep == repeats - 1 and converge:
@@ -68,12 +73,16 @@ class Pair:
                 self.settle(start)
         for label in ("warm", "cold"):
             row[f"{label}_ms"] = statistics.median(times[label])
+            # CPU time of the process (all Taichi threads): what the planner itself spent,
+            # less disturbed than wall time by whatever else this machine runs
+            row[f"{label}_cpu_ms"] = statistics.median(cpu[label])
         # the warm planner's decision: predicted stale share, and what the invalidation reset
         # (0 when the prediction already chose a cold restart)
         row["pred_stale"] = self.warm.last_predicted_stale
         row["stale"] = self.warm.last_invalidated / self.warm.grid.size
         row["it_ratio"] = row["warm_it"] / max(row["cold_it"], 1)
         row["ms_ratio"] = row["warm_ms"] / row["cold_ms"]
+        row["cpu_ratio"] = row["warm_cpu_ms"] / row["cold_cpu_ms"]
         if converge:
             row["len_ratio"] = row["warm_len"] / row["cold_len"]
         return row
@@ -122,7 +131,7 @@ def seed_cases(pair: Pair) -> list[dict]:
     return rows
 
 
-def random_moves(pair: Pair, n: int) -> dict:
+def random_moves(pair: Pair, n: int, repeats: int) -> dict:
     rng = np.random.default_rng(3)
     sc = seed_scenario(False)
     start, goal = np.asarray(sc.start), np.asarray(sc.goal)
@@ -141,10 +150,12 @@ def random_moves(pair: Pair, n: int) -> dict:
     while len(steps) < n and retried < 10 * n:
         key = f"r{rng.integers(0, 6)}"
         moved = centres[key] + rng.normal(scale=0.03, size=3)
-        try:
-            steps.append(pair.measure("random", start,
-                                      lambda p, k=key, c=moved: p.put_obstacle(k, _sphere(c)),
-                                      converge=False))
+        try:  # each move from the converged field, so that its repeats start alike
+            pair.settle(start)
+            steps.append(pair.measure(
+                "random", start, lambda p, k=key, c=moved: p.put_obstacle(k, _sphere(c)),
+                converge=False, repeats=repeats,
+                undo=lambda p, k=key, c=centres[key]: p.put_obstacle(k, _sphere(c))))
             centres[key] = moved
         except Exception:  # the move covered the start or the goal: undo it, draw another
             retried += 1
@@ -160,14 +171,17 @@ def _sphere(c) -> dict:
 
 def _aggregate(name: str, steps: list[dict]) -> dict:
     out = {"case": name}
-    for k in ("warm_it", "cold_it", "warm_ms", "cold_ms"):
+    for k in ("warm_it", "cold_it", "warm_ms", "cold_ms", "warm_cpu_ms", "cold_cpu_ms"):
         out[k] = statistics.median(s[k] for s in steps)
-    out["it_ratio"] = statistics.median(s["it_ratio"] for s in steps)
-    out["ms_ratio"] = statistics.median(s["ms_ratio"] for s in steps)
+    for k in ("it_ratio", "ms_ratio", "cpu_ratio"):
+        out[k] = statistics.median(s[k] for s in steps)
+    out["max_it_ratio"] = max(s["it_ratio"] for s in steps)
+    out["max_cpu_ratio"] = max(s["cpu_ratio"] for s in steps)
     worst = max(steps, key=lambda s: s["ms_ratio"])
     out["max_ms_ratio"] = worst["ms_ratio"]
     out["worst_step"] = {k: worst[k] for k in ("warm_it", "cold_it", "warm_ms", "cold_ms",
-                                               "pred_stale", "stale")}
+                                               "warm_cpu_ms", "cold_cpu_ms", "pred_stale",
+                                               "stale")}
     return out
 
 
@@ -176,6 +190,8 @@ def main() -> None:
     ap.add_argument("--cells", type=int, default=64)
     ap.add_argument("--random-moves", type=int, default=50)
     ap.add_argument("--cases", default="seed,random", help="seed, random or both")
+    ap.add_argument("--repeats", type=int, default=REPEATS,
+                    help="timings per random move (alternating order, median)")
     args = ap.parse_args()
     pair = Pair(args.cells)
     pair.both(lambda p: p.warm_up())
@@ -189,13 +205,15 @@ def main() -> None:
         pair.both(lambda p: p.remove_obstacle("warmup"))
     rows = seed_cases(pair) if "seed" in args.cases else []
     if "random" in args.cases:
-        rows.append(random_moves(pair, args.random_moves))
+        rows.append(random_moves(pair, args.random_moves, args.repeats))
     print_table(f"warm vs cold, seed preset {args.cells}^3 (medians over steps where "
                 "a case has several)", rows)
     ratios = [r["it_ratio"] for r in rows]
     summary = {
         "median_it_ratio": statistics.median(ratios),
+        "worst_it_ratio": max(r.get("max_it_ratio", r["it_ratio"]) for r in rows),
         "worst_ms_ratio": max(r.get("max_ms_ratio", r["ms_ratio"]) for r in rows),
+        "worst_cpu_ratio": max(r.get("max_cpu_ratio", r["cpu_ratio"]) for r in rows),
         "worst_len_ratio": max(r.get("len_ratio", 1.0) for r in rows),
         "invalid_paths": pair.invalid,
     }

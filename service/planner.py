@@ -65,7 +65,7 @@ class FieldParams:
     mu1: float = 0.03
     d_mu: float = 0.001
     unit: str = "deg"  # unit of the distances in the weights 1/|d_ij|: "deg" or "rad"
-    layout: str = "auto"  # "sparse", "dense" or "auto" (by grid size, see AUTO_SPARSE_CELLS)
+    layout: str = "auto"  # "sparse", "dense" or "auto" (the measured default, AUTO_LAYOUT)
     block: int = 4
     converge_tol: float = 1e-7  # largest change of log-activity per iteration at convergence
     warm_start: bool = True  # keep the field across changes, invalidating only what went stale
@@ -88,7 +88,11 @@ class FieldParams:
             raise ValueError("layout must be 'auto', 'sparse' or 'dense'")
 
 
-AUTO_SPARSE_CELLS = 48**3  # measured in benchmarks/bench_field.py: sparse pays off from here
+# Measured in benchmarks/bench_field.py (2 CPU cores, 32^3 to 128^3): dense is faster per full
+# iteration (64^3: 7.6 vs 22 ms), while the wave is young (3.8-4.0 vs 5.4-7.1 ms) and for the cold
+# seed plan (evolve 133-150 vs 156-175 ms). The active set skips quiet blocks in either layout,
+# so sparse saves no work, and each read of a pointer-SNode cell costs more than the update.
+AUTO_LAYOUT = "dense"
 
 
 @dataclass
@@ -136,7 +140,7 @@ class Planner:
         p = self.params
         layout = p.layout
         if layout == "auto":
-            layout = "sparse" if self.grid.size >= AUTO_SPARSE_CELLS else "dense"
+            layout = AUTO_LAYOUT
         self.layout = layout
         self.field = _take_field(self.grid.cells, layout, p.block)
         self.widths_unit = (np.degrees(self.grid.widths) if p.unit == "deg"

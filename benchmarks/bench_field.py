@@ -12,11 +12,13 @@ import time
 from pathlib import Path
 
 import numpy as np
+import taichi as ti
 from neuroplan.clients.scenarios import seed_scenario
 from neuroplan.service.planner import FieldParams, Planner
 from scipy.sparse.csgraph import dijkstra
 
 from .common import median_time, print_table, write_json
+from .plain_stencil import plain_iteration_ms
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from tests.oracles import cell_path_length, grid_graph
@@ -48,7 +50,11 @@ def iteration_costs(sizes: list[int]) -> list[dict]:
                                       repeats=3) * 1e3
         best = min(row["dense_full_ms"], row["sparse_full_ms"])
         row["numpy/best_full"] = row["numpy_ms"] / best
-        row["numpy/sparse_first5"] = row["numpy_ms"] / row["sparse_first5_ms"]
+        row["numpy/dense_first5"] = row["numpy_ms"] / row["dense_first5_ms"]
+        # the same equation in plain floats, which underflow: the ceiling of any encoding here
+        for name, dtype in (("plain_f64_ms", ti.f64), ("plain_f32_ms", ti.f32)):
+            row[name] = plain_iteration_ms(n, widths, dtype)
+        row["numpy/plain_f64"] = row["numpy_ms"] / row["plain_f64_ms"]
         rows.append(row)
     return rows
 
@@ -143,8 +149,8 @@ def main() -> None:
     ap.add_argument("--skip-iteration", action="store_true", help="skip the per-iteration table")
     args = ap.parse_args()
     rows = [] if args.skip_iteration else iteration_costs(args.sizes)
-    print_table("per-iteration time (ms): dense vs sparse vs NumPy (same equation, float64)",
-                rows)
+    print_table("per-iteration time (ms): dense vs sparse vs NumPy (same equation, float64) vs "
+                "the plain-float ceiling", rows)
     seed = [cold_seed_plan(layout) for layout in ("dense", "sparse")]
     print_table("cold seed plan (rasterize + evolve + extract) vs SciPy Dijkstra (build + search)",
                 seed)

@@ -73,16 +73,19 @@ class Pair:
                 self.settle(start)
         for label in ("warm", "cold"):
             row[f"{label}_ms"] = statistics.median(times[label])
+            row[f"{label}_min_ms"] = min(times[label])  # the least disturbed of the repeats
             # CPU time of the process (all Taichi threads): what the planner itself spent,
             # less disturbed than wall time by whatever else this machine runs
             row[f"{label}_cpu_ms"] = statistics.median(cpu[label])
         # the warm planner's decision: predicted stale share, and what the invalidation reset
         # (0 when the prediction already chose a cold restart)
         row["pred_stale"] = self.warm.last_predicted_stale
+        row["decide_ms"] = self.warm.last_invalidate_s * 1e3  # prediction (+ invalidation)
         row["stale"] = self.warm.last_invalidated / self.warm.grid.size
         row["it_ratio"] = row["warm_it"] / max(row["cold_it"], 1)
         row["ms_ratio"] = row["warm_ms"] / row["cold_ms"]
         row["cpu_ratio"] = row["warm_cpu_ms"] / row["cold_cpu_ms"]
+        row["min_ms_ratio"] = row["warm_min_ms"] / row["cold_min_ms"]
         if converge:
             row["len_ratio"] = row["warm_len"] / row["cold_len"]
         return row
@@ -173,15 +176,16 @@ def _aggregate(name: str, steps: list[dict]) -> dict:
     out = {"case": name}
     for k in ("warm_it", "cold_it", "warm_ms", "cold_ms", "warm_cpu_ms", "cold_cpu_ms"):
         out[k] = statistics.median(s[k] for s in steps)
-    for k in ("it_ratio", "ms_ratio", "cpu_ratio"):
+    for k in ("it_ratio", "ms_ratio", "cpu_ratio", "min_ms_ratio"):
         out[k] = statistics.median(s[k] for s in steps)
-    out["max_it_ratio"] = max(s["it_ratio"] for s in steps)
-    out["max_cpu_ratio"] = max(s["cpu_ratio"] for s in steps)
+    for k in ("it_ratio", "cpu_ratio", "min_ms_ratio"):
+        out[f"max_{k}"] = max(s[k] for s in steps)
     worst = max(steps, key=lambda s: s["ms_ratio"])
     out["max_ms_ratio"] = worst["ms_ratio"]
     out["worst_step"] = {k: worst[k] for k in ("warm_it", "cold_it", "warm_ms", "cold_ms",
-                                               "warm_cpu_ms", "cold_cpu_ms", "pred_stale",
-                                               "stale")}
+                                               "warm_cpu_ms", "cold_cpu_ms", "warm_min_ms",
+                                               "cold_min_ms", "pred_stale", "stale",
+                                               "decide_ms")}
     return out
 
 
@@ -214,6 +218,7 @@ def main() -> None:
         "worst_it_ratio": max(r.get("max_it_ratio", r["it_ratio"]) for r in rows),
         "worst_ms_ratio": max(r.get("max_ms_ratio", r["ms_ratio"]) for r in rows),
         "worst_cpu_ratio": max(r.get("max_cpu_ratio", r["cpu_ratio"]) for r in rows),
+        "worst_min_ms_ratio": max(r.get("max_min_ms_ratio", r["min_ms_ratio"]) for r in rows),
         "worst_len_ratio": max(r.get("len_ratio", 1.0) for r in rows),
         "invalid_paths": pair.invalid,
     }

@@ -77,10 +77,11 @@ class Pair:
             # CPU time of the process (all Taichi threads): what the planner itself spent,
             # less disturbed than wall time by whatever else this machine runs
             row[f"{label}_cpu_ms"] = statistics.median(cpu[label])
-        # the warm planner's decision: predicted stale share, and what the invalidation reset
-        # (0 when the prediction already chose a cold restart)
+        # the warm planner's decision: the predicted stale share, what the invalidation reset,
+        # or a cold restart when it would have reset more than warm_max_stale
         row["pred_stale"] = self.warm.last_predicted_stale
-        row["decide_ms"] = self.warm.last_invalidate_s * 1e3  # prediction (+ invalidation)
+        row["restarted"] = int(self.warm.last_restarted_cold)
+        row["decide_ms"] = self.warm.last_invalidate_s * 1e3
         row["stale"] = self.warm.last_invalidated / self.warm.grid.size
         row["it_ratio"] = row["warm_it"] / max(row["cold_it"], 1)
         row["ms_ratio"] = row["warm_ms"] / row["cold_ms"]
@@ -184,7 +185,7 @@ def _aggregate(name: str, steps: list[dict]) -> dict:
     out["max_ms_ratio"] = worst["ms_ratio"]
     out["worst_step"] = {k: worst[k] for k in ("warm_it", "cold_it", "warm_ms", "cold_ms",
                                                "warm_cpu_ms", "cold_cpu_ms", "warm_min_ms",
-                                               "cold_min_ms", "pred_stale", "stale",
+                                               "cold_min_ms", "pred_stale", "restarted", "stale",
                                                "decide_ms")}
     return out
 

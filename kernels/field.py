@@ -10,13 +10,16 @@ Encoding. Activity decays by ~0.06 per cell, so plain floats underflow after a f
 The encoding is monotone in x, so greedy ascent compares ``s`` directly. ``floor`` is chosen per
 grid below the smallest positive activity any cell can reach: every update gives a cell at least
 ``mu*b*w*x_j`` of a positive neighbour j, so along any chain of N cells activity stays above
-``x_target * (mu_min*b*w_min)^N`` (see ``log_floor``). Free cells update in the log domain; the
-target and obstacle cells, whose activity is O(1), update linearly. No value is ever subnormal:
-every exp() whose result could be is skipped.
+``x_target * (mu_min*b*w_min)^N`` (see ``log_floor``). The target and obstacle cells, whose
+activity is O(1), update linearly. Free cells update in block floating point (``_prepare``,
+``_step``): one exp per cell to scale it to its block, one log to encode the result, and an
+exact log-domain path for blocks whose activity spans more than FAST_RANGE. No value is ever
+subnormal: every exp() or product whose result could be is skipped.
 
 Layout. Cells are stored with a one-cell halo (index = cell + 1) so the 26-neighbour loop needs
-no bounds checks. The sparse layout is pointer blocks of block^K cells; a block is activated
-when activity reaches its face, so early iterations touch only the region the wave has reached.
+no bounds checks. Blocks of block^K cells are computed only while they or a neighbour change
+(the active set), in both layouts. The sparse layout is pointer blocks, activated when activity
+reaches their face, so memory follows the wave; the dense one avoids pointer lookups.
 """
 
 import itertools
@@ -24,6 +27,8 @@ import math
 
 import numpy as np
 import taichi as ti
+
+from . import runtime
 
 LOG_GUARD = -50.0  # exp() of anything below is < 2e-22: dropped instead of computed
 # Log range the block-linear sums hold: products of two factors >= e^-300 stay normal floats.
@@ -132,8 +137,9 @@ class ActivityField:
         self.wanted = ti.field(ti.u8, shape=nb)
         self.parent = ti.field(ti.i32, shape=padded)  # ascent step of each cell (flat index)
         self.stale = ti.field(ti.u8, shape=padded)
-        self.current = 0
+        self.queue = ti.field(ti.i32, shape=int(np.prod(padded)))  # stale cells, flat, in order
         self._rng = np.random.default_rng(0)
+        self.current = 0
 
     # ------------------------------------------------------------------ set-up
     def configure(self, widths_unit, a, b, c, E, floor, quiet: float = 1e-9,
@@ -288,13 +294,6 @@ class ActivityField:
             if J[k] < 0 or J[k] >= self.nb[k]:
                 ok = False
         return ok
-
-    @ti.func
-    def _block_code(self, o):
-        code = 0
-        for k in ti.static(range(self.K)):
-            code = code * 3 + (o[k] + 1)
-        return code
 
     @ti.func
     def _decode(self, s, floor):
@@ -567,23 +566,95 @@ class ActivityField:
                     ti.deactivate(a.parent().parent(), B)
                     ti.deactivate(b.parent().parent(), B)
 
-    def invalidate(self, roots: np.ndarray) -> int:
+    def invalidate(self, roots: np.ndarray, limit: int | None = None,
+                   method: str | None = None) -> int | None:
         """Zero the activity that reached cells only through ``roots`` (flat cell indices that
-        just became occupied, or every cell for a moved target): the parallel analogue of D*
-        Lite's RAISE wave. Returns how many cells were reset."""
+        just became occupied): D* Lite's RAISE wave over the field's ascent forest. Returns how
+        many cells were reset, or None, with nothing reset, when more than ``limit`` would be
+        (the caller restarts cold instead: refilling most of the grid costs more).
+
+        ``method`` "search" walks the forest down from the roots, one thread, stopping at the
+        limit: on 2 CPU cores 6-10 ms at 64^3 against 25-35 ms for "jump", pointer jumping over
+        every cell in log2(chain length) parallel rounds, which is what a GPU wants. The default
+        follows the arch; both reset exactly the same cells (tested)."""
         if roots.size == 0:
             return 0
+        if method is None:
+            method = "search" if runtime.started() in (None, "cpu", "x64", "arm64") else "jump"
+        if method not in ("search", "jump"):
+            raise ValueError("method must be 'search' or 'jump'")
+        limit = self.max_path if limit is None else int(limit)
         src = self.src
         self._mark_parents(src)
-        idx = np.stack(np.unravel_index(roots, self.cells), axis=1).astype(np.int32) + 1
-        _set_occ(self.stale, idx, 1, self.K)
-        for _ in range(64):
-            if self._jump(src) == 0:
-                break
-        self.touch_all()
-        n = int(self._clear_stale(self.buffers[0], self.buffers[1]))
+        idx = np.stack(np.unravel_index(np.unique(roots), self.cells), axis=1).astype(np.int32)
+        if method == "search":
+            n = int(self._search_stale(idx + 1, min(limit, self.queue.shape[0] - 1)))
+            if n > limit:
+                self._unmark_queued(n)
+                return None
+            self.touch_all()
+            self._reset_queued(self.buffers[0], self.buffers[1], n)
+        else:
+            _set_occ(self.stale, idx + 1, 1, self.K)
+            for _ in range(64):
+                if self._jump(src) == 0:
+                    break
+            if int(self._count_stale()) > limit:
+                self.stale.fill(0)
+                return None
+            self.touch_all()
+            n = int(self._clear_stale(self.buffers[0], self.buffers[1]))
         if self.layout == "sparse":
             self._drop_empty_blocks(self.buffers[0], self.buffers[1])
+        return n
+
+    @ti.kernel
+    def _search_stale(self, roots: ti.types.ndarray(), limit: ti.i32) -> ti.i32:
+        """Breadth-first from the roots through the cells whose ascent step is a queued cell;
+        marks them stale and queues them. Returns the count, limit + 1 once it passes limit."""
+        tail = 0
+        for _ in range(1):  # one thread: the walk is sequential, the work ~26 reads per cell
+            for r in range(roots.shape[0]):
+                R = ti.Vector([0] * self.K)
+                for k in ti.static(range(self.K)):
+                    R[k] = roots[r, k]
+                if self.stale[R] == 0 and tail <= limit:
+                    self.stale[R] = ti.u8(1)
+                    self.queue[tail] = self._flat(R)
+                    tail += 1
+            head = 0
+            while head < tail and tail <= limit:
+                f = self.queue[head]
+                F = self._unflat(f)
+                head += 1
+                for j in ti.static(range(len(self.offsets))):
+                    I = F + ti.Vector(self.offsets[j])
+                    if tail <= limit and self._interior(I) and self.stale[I] == 0 and \
+                            self.parent[I] == f:
+                        self.stale[I] = ti.u8(1)
+                        self.queue[tail] = self._flat(I)
+                        tail += 1
+        return tail
+
+    @ti.kernel
+    def _reset_queued(self, a: ti.template(), b: ti.template(), n: ti.i32):
+        for i in range(n):
+            I = self._unflat(self.queue[i])
+            a[I] = 0.0
+            b[I] = 0.0
+            self.stale[I] = ti.u8(0)
+
+    @ti.kernel
+    def _unmark_queued(self, n: ti.i32):
+        for i in range(ti.min(n, self.queue.shape[0])):
+            self.stale[self._unflat(self.queue[i])] = ti.u8(0)
+
+    @ti.kernel
+    def _count_stale(self) -> ti.i32:
+        n = 0
+        for I in ti.grouped(self.stale):
+            if self.stale[I] != 0:
+                n += 1
         return n
 
     def predict_stale_share(self, roots: np.ndarray, samples: int = 1024) -> float:

@@ -165,6 +165,7 @@ class Planner:
         self.last_invalidated = 0
         self.last_invalidate_s = 0.0
         self.last_predicted_stale = 0.0
+        self.last_restarted_cold = False  # the last world change exceeded warm_max_stale
         self._labels: np.ndarray | None = None
         self.field.set_target(None)
         self.field.reset()
@@ -189,7 +190,8 @@ class Planner:
                 self.field.step(self.mu)
                 self.field.ascend(cell)
                 self.field.predict_stale_share(np.array([self.grid.flat(cell)]))
-                self.field.invalidate(np.array([self.grid.flat(cell)]))
+                for method in ("search", "jump"):
+                    self.field.invalidate(np.array([self.grid.flat(cell)]), method=method)
                 self.field.zero_cells(np.array([self.grid.flat(cell)]))
                 self.field.encoded_slice(cell[0])
         self.goal, self.goal_cell = goal, goal_cell
@@ -220,21 +222,22 @@ class Planner:
             if self.params.warm_start:
                 t0 = time.perf_counter()
                 # Measured: a change that stales more than warm_max_stale of the grid refills
-                # slower than a cold start. Predict that from sampled ascent chains (2 ms)
-                # before paying for the invalidation (35 ms at 64^3).
+                # slower than a cold start. Sampled ascent chains predict that in 2-4 ms; the
+                # invalidation (6-13 ms at 64^3) then stops at the limit if the sample erred.
+                limit = int(self.params.warm_max_stale * self.grid.size)
                 self.last_predicted_stale = self.field.predict_stale_share(change.occupied)
-                if self.last_predicted_stale > self.params.warm_max_stale:
-                    self.last_invalidated = 0
+                reset = None
+                if self.last_predicted_stale <= self.params.warm_max_stale:
+                    reset = self.field.invalidate(change.occupied, limit=limit)
+                self.last_restarted_cold = reset is None
+                self.last_invalidated = reset or 0
+                if reset is None:
                     self._restart()
-                    self.last_invalidate_s = time.perf_counter() - t0
-                    return change
-                self.field.zero_cells(change.freed)
-                self.last_invalidated = self.field.invalidate(change.occupied)
+                else:
+                    self.field.zero_cells(change.freed)
+                    self.last_delta = math.inf
+                    self.changed_at = self.iterations
                 self.last_invalidate_s = time.perf_counter() - t0
-                self.last_delta = math.inf
-                self.changed_at = self.iterations
-                if self.last_invalidated > self.params.warm_max_stale * self.grid.size:
-                    self._restart()
             else:
                 self._restart()
         return change

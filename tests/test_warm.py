@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from neuroplan.clients.scenarios import seed_crossing, seed_scenario
 from neuroplan.service.bullet import BulletWorld
+from neuroplan.service.obstacles import parse_obstacle
 from neuroplan.service.planner import FieldParams, Planner
 from neuroplan.service.simulation import follow
 
@@ -46,6 +47,47 @@ def test_wall_across_the_path_warm_beats_cold_and_converges_to_the_same_path(see
     assert wl.length <= cl.length * 1.01
 
 
+def test_search_and_pointer_jumping_reset_the_same_cells(seed_pair):
+    """The one-thread walk down the ascent forest (CPU default) and parallel pointer jumping
+    (GPU default) are two algorithms for one set; each is the other's oracle. Over the limit,
+    both leave the field untouched."""
+    warm, _ = seed_pair
+    sc = seed_scenario(False)
+    warm.set_world({})
+    warm.set_goal(sc.goal)
+    path = warm.plan(sc.start, until="converged").waypoints
+    off_path = {"shape": "sphere", "center": [0.6, -0.6, 1.3], "radius": 0.05}
+    obstacles = [WALL, off_path] + [
+        {"shape": "sphere", "radius": r,
+         "center": warm.chain.link_frames(path[i])["flange"][:3, 3].tolist()}
+        for i, r in zip((len(path) // 3, len(path) // 2), (0.05, 0.12), strict=True)]
+    shares = []
+    for o in obstacles:
+        roots = warm.cspace.raster.rasterize(parse_obstacle(o).primitives)
+        if warm.grid.flat(warm.goal_cell) in set(roots.tolist()):
+            continue  # covers the goal: not a case for this check
+        resets = {}
+        for method in ("search", "jump"):
+            warm._restart()
+            warm.plan(sc.start, until="converged")  # deterministic: the same field each time
+            before = warm.field.encoded()
+            n = warm.field.invalidate(roots, method=method)
+            after = warm.field.encoded()
+            resets[method] = (n, (before != 0) & (after == 0))
+            assert np.array_equal(after[~resets[method][1]], before[~resets[method][1]])
+            if n > 1000:  # a limit below the share: refused, nothing reset
+                warm._restart()
+                warm.plan(sc.start, until="converged")
+                before = warm.field.encoded()
+                assert warm.field.invalidate(roots, limit=n // 2, method=method) is None
+                np.testing.assert_array_equal(warm.field.encoded(), before)
+        (n_s, reset_s), (n_j, reset_j) = resets["search"], resets["jump"]
+        assert n_s == n_j and np.array_equal(reset_s, reset_j)
+        shares.append(n_s / warm.grid.size)
+    warm._restart()
+    assert len(shares) >= 3 and max(shares) > 0.3 and min(shares) < 0.05, shares
+
+
 def test_predicted_stale_share_matches_the_invalidation(seed_pair):
     """The warm-or-cold decision samples ascent chains instead of invalidating first; the
     sample must estimate what the invalidation then resets (1024 samples: sd <= 1.6%)."""
@@ -84,7 +126,7 @@ def test_big_change_restarts_cold_without_invalidating(seed_pair):
         warm.set_goal(sc.goal)
         warm.plan(sc.start, until="converged")
         warm.put_obstacle("wall", WALL)
-        assert warm.last_predicted_stale > warm.params.warm_max_stale
+        assert warm.last_predicted_stale > warm.params.warm_max_stale and warm.last_restarted_cold
         assert warm.last_invalidated == 0 and warm.iterations == 0  # restarted, none reset
         r = warm.plan(sc.start)
         assert r.reached and not any(warm.occupied[tuple(c)] for c in r.cells)

@@ -190,8 +190,7 @@ class Planner:
                 self.field.step(self.mu)
                 self.field.ascend(cell)
                 self.field.predict_stale_share(np.array([self.grid.flat(cell)]))
-                for method in ("search", "jump"):
-                    self.field.invalidate(np.array([self.grid.flat(cell)]), method=method)
+                self.field.invalidate(np.array([self.grid.flat(cell)]))
                 self.field.zero_cells(np.array([self.grid.flat(cell)]))
                 self.field.encoded_slice(cell[0])
         self.goal, self.goal_cell = goal, goal_cell
@@ -223,7 +222,7 @@ class Planner:
                 t0 = time.perf_counter()
                 # Measured: a change that stales more than warm_max_stale of the grid refills
                 # slower than a cold start. Sampled ascent chains predict that in 2-4 ms; the
-                # invalidation (6-13 ms at 64^3) then stops at the limit if the sample erred.
+                # invalidation (6-10 ms at 64^3) then stops at the limit if the sample erred.
                 limit = int(self.params.warm_max_stale * self.grid.size)
                 self.last_predicted_stale = self.field.predict_stale_share(change.occupied)
                 reset = None

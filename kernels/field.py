@@ -120,6 +120,22 @@ class ActivityField:
         self.wf_codes, self.wf_base = _weight_table(self.offsets)
         self.own_entry = self.wf_base[-1] + len(self.wf_codes[-1])
         self.wf = ti.field(ti.f64, shape=(*nb, self.own_entry + 1))
+        self.fac = ti.field(ti.f64, shape=(*nb, 3**K))  # exp(ref[B+o] - ref_around[B])
+        # The table's entries as data, so that filling it is a loop, not 124 unrolled stores
+        # (which cost seconds of compile time per field and buffer order).
+        self.wf_neighbour = ti.field(ti.i32, shape=self.own_entry)
+        self.wf_block = ti.field(ti.i32, shape=self.own_entry)
+        self.wf_neighbour.from_numpy(np.array(
+            [j for j, codes in enumerate(self.wf_codes) for _ in codes], dtype=np.int32))
+        self.wf_block.from_numpy(np.array(
+            [c for codes in self.wf_codes for c in codes], dtype=np.int32))
+        self.n_blocks_around = len(self.block_offsets)
+        self.boff = ti.field(ti.i32, shape=(self.n_blocks_around, K))  # index = block code
+        self.boff.from_numpy(np.array(self.block_offsets, dtype=np.int32))
+        assert all(_block_code(o) == c for c, o in enumerate(self.block_offsets))
+        self.n_offsets = len(self.offsets)
+        self.off = ti.field(ti.i32, shape=(self.n_offsets, K))  # for loops not unrolled
+        self.off.from_numpy(np.array(self.offsets, dtype=np.int32))
         self.fast = ti.field(ti.u8, shape=nb)  # the linear sums are exact around this block
         # Active set: a block is computed only while it or a neighbour block still changes.
         self.block_delta = ti.field(ti.f64, shape=nb)  # largest 2-step change in the block
@@ -228,15 +244,14 @@ class ActivityField:
             if self.dirty[B] == 0:
                 continue
             m = -1e300
-            for o in ti.static(self.block_offsets):
-                J = B + ti.Vector(o)
+            for c in range(self.n_blocks_around):
+                J = self._block_around(B, c)
                 if self._block_in_range(J):
                     m = ti.max(m, self.ref[J])
             self.ref_around[B] = m
             fast = 1
-            fac = ti.Vector([0.0] * 3**self.K)
-            for o in ti.static(self.block_offsets):
-                J = B + ti.Vector(o)
+            for c in range(self.n_blocks_around):  # c is the block code of the offset
+                J = self._block_around(B, c)
                 f = 0.0
                 if self._block_in_range(J) and self.ref[J] > -1e299:
                     d = self.ref[J] - m
@@ -246,12 +261,10 @@ class ActivityField:
                         fast = 0
                     if self.narrow[J] == 0:
                         fast = 0
-                fac[ti.static(_block_code(o))] = f
-            for j in ti.static(range(len(self.offsets))):
-                for case in ti.static(range(len(self.wf_codes[j]))):
-                    self.wf[B, ti.static(self.wf_base[j] + case)] = \
-                        self.w[j] * fac[ti.static(self.wf_codes[j][case])]
-            self.wf[B, ti.static(self.own_entry)] = fac[ti.static((3**self.K - 1) // 2)]
+                self.fac[B, c] = f
+            for t in range(self.own_entry):
+                self.wf[B, t] = self.w[self.wf_neighbour[t]] * self.fac[B, self.wf_block[t]]
+            self.wf[B, self.own_entry] = self.fac[B, ti.static((3**self.K - 1) // 2)]
             self.fast[B] = ti.u8(fast)
 
     @ti.func
@@ -296,6 +309,21 @@ class ActivityField:
         return ok
 
     @ti.func
+    def _neighbour(self, I, j):
+        """I + offset j, for loops over j that are not unrolled (rare paths: less to compile)."""
+        J = I
+        for k in ti.static(range(self.K)):
+            J[k] += self.off[j, k]
+        return J
+
+    @ti.func
+    def _block_around(self, B, c):
+        J = B
+        for k in ti.static(range(self.K)):
+            J[k] += self.boff[c, k]
+        return J
+
+    @ti.func
     def _decode(self, s, floor):
         x = 0.0
         if s > 0:
@@ -326,16 +354,16 @@ class ActivityField:
         whose activities differ by e^-700 and more)."""
         a, b, floor = self.par[0], self.par[1], self.par[4]
         mx = -1e300
-        for j in ti.static(range(len(self.offsets))):
-            v = src[I + ti.Vector(self.offsets[j])]
+        for j in range(self.n_offsets):
+            v = src[self._neighbour(I, j)]
             if v > 0:
                 mx = ti.max(mx, v)
         found = mx > 0
         sigma = 0.0
         if found:
             acc = 0.0
-            for j in ti.static(range(len(self.offsets))):
-                v = src[I + ti.Vector(self.offsets[j])]
+            for j in range(self.n_offsets):
+                v = src[self._neighbour(I, j)]
                 if v > 0 and v - mx > -700.0:
                     acc += self.w[j] * ti.exp(v - mx)
             sigma = mx + ti.log(acc)
@@ -627,8 +655,8 @@ class ActivityField:
                 f = self.queue[head]
                 F = self._unflat(f)
                 head += 1
-                for j in ti.static(range(len(self.offsets))):
-                    I = F + ti.Vector(self.offsets[j])
+                for j in range(self.n_offsets):
+                    I = self._neighbour(F, j)
                     if tail <= limit and self._interior(I) and self.stale[I] == 0 and \
                             self.parent[I] == f:
                         self.stale[I] = ti.u8(1)
@@ -692,8 +720,8 @@ class ActivityField:
                 if best <= 0:
                     break
                 nxt = cur
-                for j in ti.static(range(len(self.offsets))):
-                    J = cur + ti.Vector(self.offsets[j])
+                for j in range(self.n_offsets):
+                    J = self._neighbour(cur, j)
                     if self._interior(J) and src[J] > best:
                         best = src[J]
                         nxt = J

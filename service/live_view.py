@@ -72,7 +72,8 @@ class LiveView:
         self._inbox = ctx.Queue()
         self._outbox = ctx.Queue()
         self._proc = ctx.Process(target=_worker_main, name="neuroplan-view", daemon=True,
-                                 args=(chain, grid, settings, self._inbox, self._outbox))
+                                 args=(chain, grid, settings, self._inbox, self._outbox,
+                                       os.getpid()))
         self._proc.start()
         kind, detail = "error", f"no answer in {START_TIMEOUT_S} s"
         deadline = time.monotonic() + START_TIMEOUT_S
@@ -156,7 +157,7 @@ class LiveView:
 
 
 # ---------------------------------------------------------------------- the view process
-def _worker_main(chain, grid, settings: ViewSettings, inbox, outbox) -> None:
+def _worker_main(chain, grid, settings: ViewSettings, inbox, outbox, service_pid: int) -> None:
     with contextlib.suppress(OSError):
         os.nice(10)  # planning first when the cores are busy
     try:
@@ -166,7 +167,7 @@ def _worker_main(chain, grid, settings: ViewSettings, inbox, outbox) -> None:
         return
     outbox.put(("ready", worker.grpc_uri))
     try:
-        worker.run(inbox)
+        worker.run(inbox, service_pid)
     finally:
         worker.close()
 
@@ -204,13 +205,15 @@ class _ViewWorker:
             self.bullet.close()
         self.view.close()
 
-    def run(self, inbox) -> None:
-        parent = os.getppid()
+    def run(self, inbox, service_pid: int) -> None:
+        """Until told to stop, or until the service is gone: its pid comes from the service
+        itself, since it may be killed before this process gets here (then getppid() is
+        already the reaper's)."""
         while True:
             try:
                 items = [inbox.get(timeout=1.0)]
             except queue.Empty:
-                if os.getppid() != parent:  # the service was killed: do not linger on its ports
+                if os.getppid() != service_pid:  # killed: do not linger on its ports
                     return
                 continue
             while True:

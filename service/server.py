@@ -62,6 +62,11 @@ def serve(opts: ServeOptions, stop: threading.Event | None = None) -> int:
     from .transport import StartupError, ZenohTransport, session_config
 
     stop = stop or threading.Event()
+    if threading.current_thread() is threading.main_thread():
+        # From the first moment: a stop during start-up (compiling, opening the view) ends
+        # cleanly once start-up is done, instead of killing the process mid-way.
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: stop.set())
     try:
         settings = load_planner_settings(opts.config)
         params = FieldParams(**settings.get("params", {}))
@@ -111,9 +116,6 @@ def serve(opts: ServeOptions, stop: threading.Event | None = None) -> int:
         transport.close()
         planner.close()
         return EXIT_STARTUP
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: stop.set())
     where = listen or opts.connect or f"the endpoints of {opts.zenoh_config}"
     log.info("serving %s on %s (grid %s, %s layout) after %.1f s start-up", opts.robot, where,
              planner.grid.cells, planner.layout, time.perf_counter() - t0)

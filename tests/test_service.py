@@ -175,3 +175,16 @@ def test_no_service_is_a_clear_error():
     with PlannerClient(connect=["tcp/127.0.0.1:17999"], timeout=1.0) as c, \
             pytest.raises(PlannerUnavailable, match="no neuroplan service"):
         c.config()
+
+
+def test_sigterm_during_start_up_stops_cleanly(tmp_path):
+    """docker stop or Ctrl-C while kernels compile: exit 0 once start-up is done, not a kill."""
+    from .service_proc import free_port
+
+    proc = start_service(tmp_path, free_port())
+    deadline = time.time() + 60
+    while "compiling kernels" not in service_output(proc):
+        assert proc.poll() is None and time.time() < deadline, service_output(proc)
+        time.sleep(0.05)
+    assert stop(proc, timeout=120) == 0, service_output(proc)
+    assert "stopped" in service_output(proc)

@@ -146,6 +146,7 @@ def test_view_process_does_not_outlive_a_killed_service(tmp_path):
     ports = ["--rerun-serve", "--rerun-web-port", str(web), "--rerun-grpc-port", str(grpc)]
     proc = start_service(tmp_path, port, extra=ports)
     wait_alive(proc, f"tcp/127.0.0.1:{port}")
+    _wait_for_line(proc, "Rerun web viewer at")  # the view process is up
     children = psutil.Process(proc.pid).children(recursive=True)
     assert children
     proc.kill()
@@ -155,6 +156,14 @@ def test_view_process_does_not_outlive_a_killed_service(tmp_path):
     again = start_service(tmp_path, port, extra=ports)  # the same ports are free again
     try:
         wait_alive(again, f"tcp/127.0.0.1:{port}")
-        assert "Rerun web viewer at" in service_output(again)
+        _wait_for_line(again, "Rerun web viewer at")
     finally:
         assert stop(again) == 0, service_output(again)
+
+
+def _wait_for_line(proc, text: str, timeout: float = 60.0) -> None:
+    """The view opens after the Zenoh session is up, so alive comes first."""
+    deadline = time.time() + timeout
+    while text not in service_output(proc):
+        assert proc.poll() is None and time.time() < deadline, service_output(proc)
+        time.sleep(0.1)

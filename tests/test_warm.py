@@ -47,20 +47,26 @@ def test_wall_across_the_path_warm_beats_cold_and_converges_to_the_same_path(see
     assert wl.length <= cl.length * 1.01
 
 
+def _stale_cases(warm, sc) -> list[dict]:
+    """Changes that stale from under 1% to over half of the seed field: the wall, an obstacle
+    off the path, and two spheres on the flange's way (the field is left converged, empty)."""
+    warm.set_world({})
+    warm.set_goal(sc.goal)
+    path = warm.plan(sc.start, until="converged").waypoints
+    off_path = {"shape": "sphere", "center": [0.6, -0.6, 1.3], "radius": 0.05}
+    return [WALL, off_path] + [
+        {"shape": "sphere", "radius": r,
+         "center": warm.chain.link_frames(path[i])["flange"][:3, 3].tolist()}
+        for i, r in zip((len(path) // 3, len(path) // 2), (0.05, 0.12), strict=True)]
+
+
 def test_search_and_pointer_jumping_reset_the_same_cells(seed_pair):
     """The one-thread walk down the ascent forest (CPU default) and parallel pointer jumping
     (GPU default) are two algorithms for one set; each is the other's oracle. Over the limit,
     both leave the field untouched."""
     warm, _ = seed_pair
     sc = seed_scenario(False)
-    warm.set_world({})
-    warm.set_goal(sc.goal)
-    path = warm.plan(sc.start, until="converged").waypoints
-    off_path = {"shape": "sphere", "center": [0.6, -0.6, 1.3], "radius": 0.05}
-    obstacles = [WALL, off_path] + [
-        {"shape": "sphere", "radius": r,
-         "center": warm.chain.link_frames(path[i])["flange"][:3, 3].tolist()}
-        for i, r in zip((len(path) // 3, len(path) // 2), (0.05, 0.12), strict=True)]
+    obstacles = _stale_cases(warm, sc)
     shares = []
     for o in obstacles:
         roots = warm.cspace.raster.rasterize(parse_obstacle(o).primitives)
@@ -93,14 +99,7 @@ def test_predicted_stale_share_matches_the_invalidation(seed_pair):
     sample must estimate what the invalidation then resets (1024 samples: sd <= 1.6%)."""
     warm, _ = seed_pair
     sc = seed_scenario(False)
-    warm.set_world({})
-    warm.set_goal(sc.goal)
-    path = warm.plan(sc.start, until="converged").waypoints
-    off_path = {"shape": "sphere", "center": [0.6, -0.6, 1.3], "radius": 0.05}
-    obstacles = [WALL, off_path] + [
-        {"shape": "sphere", "radius": r,
-         "center": warm.chain.link_frames(path[i])["flange"][:3, 3].tolist()}
-        for i, r in zip((len(path) // 3, len(path) // 2), (0.05, 0.12), strict=True)]
+    obstacles = _stale_cases(warm, sc)
     shares = []
     for k, o in enumerate(obstacles):
         warm.set_world({})

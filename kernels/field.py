@@ -116,15 +116,15 @@ class ActivityField:
         self.narrow = ti.field(ti.u8, shape=nb)  # its positive cells span <= fast range
         self.ref_around = ti.field(ti.f64, shape=nb)  # max of ref over the 3^K blocks around
         # Per block, w_j exp(ref[J] - ref_around[B]) for every neighbour j and every block J it
-        # can fall in (an entry per (j, case)), then exp(ref[B] - ref_around[B]) for the cell.
+        # can fall in (an entry per (j, case)); the cell's own factor is fac[B, centre].
         self.wf_codes, self.wf_base = _weight_table(self.offsets)
-        self.own_entry = self.wf_base[-1] + len(self.wf_codes[-1])
-        self.wf = ti.field(ti.f64, shape=(*nb, self.own_entry + 1))
+        self.n_entries = self.wf_base[-1] + len(self.wf_codes[-1])
+        self.wf = ti.field(ti.f64, shape=(*nb, self.n_entries))
         self.fac = ti.field(ti.f64, shape=(*nb, 3**K))  # exp(ref[B+o] - ref_around[B])
         # The table's entries as data, so that filling it is a loop, not 124 unrolled stores
         # (which cost seconds of compile time per field and buffer order).
-        self.wf_neighbour = ti.field(ti.i32, shape=self.own_entry)
-        self.wf_block = ti.field(ti.i32, shape=self.own_entry)
+        self.wf_neighbour = ti.field(ti.i32, shape=self.n_entries)
+        self.wf_block = ti.field(ti.i32, shape=self.n_entries)
         self.wf_neighbour.from_numpy(np.array(
             [j for j, codes in enumerate(self.wf_codes) for _ in codes], dtype=np.int32))
         self.wf_block.from_numpy(np.array(
@@ -262,9 +262,8 @@ class ActivityField:
                     if self.narrow[J] == 0:
                         fast = 0
                 self.fac[B, c] = f
-            for t in range(self.own_entry):
+            for t in range(self.n_entries):
                 self.wf[B, t] = self.w[self.wf_neighbour[t]] * self.fac[B, self.wf_block[t]]
-            self.wf[B, self.own_entry] = self.fac[B, ti.static((3**self.K - 1) // 2)]
             self.fast[B] = ti.u8(fast)
 
     @ti.func
@@ -439,7 +438,7 @@ class ActivityField:
                     if acc > 1e-250:
                         S = acc * eR
                     if not occupied and not is_target:
-                        own = self.lin[I] * self.wf[B, ti.static(self.own_entry)]
+                        own = self.lin[I] * self.fac[B, ti.static((3**self.K - 1) // 2)]
                         xr = own * (1.0 - mu * (a + S)) + mu * b * acc
                         if xr > 0:
                             s1 = ti.min(R + ti.log(xr), top)

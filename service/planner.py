@@ -88,10 +88,11 @@ class FieldParams:
             raise ValueError("layout must be 'auto', 'sparse' or 'dense'")
 
 
-# Measured in benchmarks/bench_field.py (2 CPU cores, 32^3 to 128^3): dense is faster per full
-# iteration (64^3: 7.6 vs 22 ms), while the wave is young (3.8-4.0 vs 5.4-7.1 ms) and for the cold
-# seed plan (evolve 133-150 vs 156-175 ms). The active set skips quiet blocks in either layout,
-# so sparse saves no work, and each read of a pointer-SNode cell costs more than the update.
+# Measured in benchmarks/bench_field.py (2 CPU cores, 32^3 to 128^3, three runs): dense is faster
+# per full iteration (64^3: 7.6-12.4 vs 22-33 ms) and while the wave is young (3.2-4.0 vs
+# 5.4-7.1 ms); the cold seed plan is even within noise (0.17-0.26 vs 0.19-0.22 s). The active set
+# skips quiet blocks in either layout, so sparse saves no work, and each read of a pointer-SNode
+# cell costs more than the update.
 AUTO_LAYOUT = "dense"
 
 

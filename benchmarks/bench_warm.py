@@ -56,8 +56,10 @@ class Pair:
         for rep in range(repeats):
             order = [("warm", self.warm), ("cold", self.cold)]
             for label, p in order if rep % 2 == 0 else order[::-1]:
+                version = p.world_version
                 t0, c0 = time.perf_counter(), time.process_time()
                 change(p)
+                world_changed = p.world_version != version
                 r = p.plan(start)
                 times[label].append((time.perf_counter() - t0) * 1e3)
                 cpu[label].append((time.process_time() - c0) * 1e3)
@@ -77,12 +79,14 @@ class Pair:
             # CPU time of the process (all Taichi threads): what the planner itself spent,
             # less disturbed than wall time by whatever else this machine runs
             row[f"{label}_cpu_ms"] = statistics.median(cpu[label])
-        # the warm planner's decision: the predicted stale share, what the invalidation reset,
-        # or a cold restart when it would have reset more than warm_max_stale
-        row["pred_stale"] = self.warm.last_predicted_stale
-        row["restarted"] = int(self.warm.last_restarted_cold)
-        row["decide_ms"] = self.warm.last_invalidate_s * 1e3
-        row["stale"] = self.warm.last_invalidated / self.warm.grid.size
+        # the warm planner's decision on a world change: the predicted stale share, what the
+        # invalidation reset, or a cold restart when it would have reset more than
+        # warm_max_stale (a goal move leaves these describing the last world change: blank)
+        w = self.warm
+        row["pred_stale"] = w.last_predicted_stale if world_changed else None
+        row["restarted"] = int(w.last_restarted_cold) if world_changed else None
+        row["decide_ms"] = w.last_invalidate_s * 1e3 if world_changed else None
+        row["stale"] = w.last_invalidated / w.grid.size if world_changed else None
         row["it_ratio"] = row["warm_it"] / max(row["cold_it"], 1)
         row["ms_ratio"] = row["warm_ms"] / row["cold_ms"]
         row["cpu_ratio"] = row["warm_cpu_ms"] / row["cold_cpu_ms"]

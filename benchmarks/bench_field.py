@@ -1,11 +1,16 @@
 """The activity field: per-iteration cost, cold seed plan vs SciPy Dijkstra, path quality.
 
-    python -m benchmarks.bench_field [--sizes 32 64 128] [--worlds 50] [--world-cells 32]
+    python -m benchmarks.bench_field [--sizes 32 64 128] [--rounds 7] [--worlds 50]
+                                     [--world-cells 32]
+
+Timings are interleaved in rounds (each contender once per round) and ratios are medians of
+per-round ratios: this machine's speed drifts by 2x over minutes.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import statistics
 import sys
 import time
@@ -17,20 +22,39 @@ from neuroplan.clients.scenarios import seed_scenario
 from neuroplan.service.planner import FieldParams, Planner
 from scipy.sparse.csgraph import dijkstra
 
-from .common import median_time, print_table, write_json
-from .plain_stencil import plain_iteration_ms
+from .common import print_table, write_json
+from .plain_stencil import plain_stepper
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from tests.oracles import cell_path_length, grid_graph
 from tests.reference_field import numpy_step
 
 
-def iteration_costs(sizes: list[int]) -> list[dict]:
+def _interleaved(contenders: dict, rounds: int) -> dict[str, list[float]]:
+    """Wall time of each contender, one call each per round, in turn: this machine's speed
+    drifts by 2x over minutes, so ratios are taken within a round."""
+    times = {k: [] for k in contenders}
+    for _ in range(rounds):
+        for k, fn in contenders.items():
+            t0 = time.perf_counter()
+            fn()
+            times[k].append(time.perf_counter() - t0)
+    return times
+
+
+def _ratio(times: dict, num: str, den: str) -> float:
+    return statistics.median(a / b for a, b in zip(times[num], times[den], strict=True))
+
+
+def iteration_costs(sizes: list[int], rounds: int) -> list[dict]:
     rows = []
     for n in sizes:
         row = {"grid": f"{n}^3"}
-        for layout in ("dense", "sparse"):
-            with Planner("puma560", cells=n, params=FieldParams(layout=layout)) as p:
+        with contextlib.ExitStack() as stack:
+            planners = {}
+            for layout in ("dense", "sparse"):
+                p = stack.enter_context(Planner("puma560", cells=n,
+                                                params=FieldParams(layout=layout)))
                 p.set_goal(p.grid.centre((n // 2,) * 3))
                 p.step(2)  # compile (each buffer order is its own kernel instance)
                 p._restart()
@@ -38,64 +62,78 @@ def iteration_costs(sizes: list[int]) -> list[dict]:
                 p.step(5)
                 row[f"{layout}_first5_ms"] = (time.perf_counter() - t0) / 5 * 1e3
                 p.step(n // 2 + 4)  # the wave now covers the whole grid
-                row[f"{layout}_full_ms"] = median_time(lambda p=p: p.step(), repeats=7) * 1e3
-                row[f"{layout}_blocks"] = p.field.active_blocks()
-                widths, occ = p.widths_unit, p.occupied
-        x = np.zeros((n,) * 3)
-        target = (n // 2,) * 3
-        for _ in range(3):
-            x = numpy_step(x, occ, target, widths, 0.03)
-        step_once = lambda x=x, o=occ, t=target, w=widths: numpy_step(x, o, t, w, 0.03)  # noqa: E731
-        row["numpy_ms"] = median_time(step_once,
-                                      repeats=3) * 1e3
-        best = min(row["dense_full_ms"], row["sparse_full_ms"])
-        row["numpy/best_full"] = row["numpy_ms"] / best
+                planners[layout] = p
+            widths, occ = p.widths_unit, p.occupied
+            target = (n // 2,) * 3
+            x = np.zeros((n,) * 3)
+            for _ in range(3):
+                x = numpy_step(x, occ, target, widths, 0.03)
+            times = _interleaved({
+                "dense_full_ms": planners["dense"].step,
+                "sparse_full_ms": planners["sparse"].step,
+                "numpy_ms": lambda x=x, o=occ, t=target, w=widths: numpy_step(x, o, t, w, 0.03),
+                # the same equation in plain floats, which underflow: the ceiling of any
+                # encoding here
+                "plain_f64_ms": plain_stepper(n, widths, ti.f64),
+                "plain_f32_ms": plain_stepper(n, widths, ti.f32),
+            }, rounds)
+            row["dense_blocks_computed"] = planners["dense"].field.n_todo[None]
+        row.update({k: statistics.median(v) * 1e3 for k, v in times.items()})
+        row["numpy/dense_full"] = _ratio(times, "numpy_ms", "dense_full_ms")
+        row["numpy/sparse_full"] = _ratio(times, "numpy_ms", "sparse_full_ms")
         row["numpy/dense_first5"] = row["numpy_ms"] / row["dense_first5_ms"]
-        # the same equation in plain floats, which underflow: the ceiling of any encoding here
-        for name, dtype in (("plain_f64_ms", ti.f64), ("plain_f32_ms", ti.f32)):
-            row[name] = plain_iteration_ms(n, widths, dtype)
-        row["numpy/plain_f64"] = row["numpy_ms"] / row["plain_f64_ms"]
+        row["numpy/plain_f64"] = _ratio(times, "numpy_ms", "plain_f64_ms")
+        row["dense_full/plain_f64"] = _ratio(times, "dense_full_ms", "plain_f64_ms")
         rows.append(row)
     return rows
 
 
-def cold_seed_plan(layout: str) -> dict:
+def cold_seed_plan(layout: str, rounds: int) -> dict:
+    """Rounds of: the cold seed plan (rasterize + evolve + extract) continued to convergence,
+    SciPy's Dijkstra with its graph build, and one NumPy iteration on the same occupancy."""
     sc = seed_scenario()
-    out = {"layout": layout}
     with Planner("puma560", cells=64, params=FieldParams(warm_start=False,
                                                         layout=layout)) as p:
         p.set_world(sc.obstacles)
         p.set_goal(sc.goal)
         p.plan(sc.start)  # compile everything once
-
-        def cold():
+        occ, widths = p.occupied, p.grid.widths
+        s_cell, g_cell = p.grid.cell_of(sc.start), p.grid.cell_of(sc.goal)
+        x = np.zeros(occ.shape)
+        for _ in range(3):
+            x = numpy_step(x, occ, g_cell, p.widths_unit, 0.03)
+        runs = []
+        for _ in range(rounds):
             p.set_world({})
             t0 = time.perf_counter()
             p.set_world(sc.obstacles)
             t1 = time.perf_counter()
             p.set_goal(sc.goal)
             r = p.plan(sc.start)
-            out.update(rasterize_s=t1 - t0, total_s=time.perf_counter() - t0,
-                       iterations=r.iterations, cells=len(r.cells))
-            return r
-
-        out["median_total_s"] = median_time(cold, repeats=3, warmup=0)
-        occ, widths = p.occupied, p.grid.widths
-        s_cell, g_cell = p.grid.cell_of(sc.start), p.grid.cell_of(sc.goal)
-    builds, searches = [], []
-    for _ in range(3):  # medians, as for the planner
-        t0 = time.perf_counter()
-        graph = grid_graph(occ, widths)
-        t1 = time.perf_counter()
-        dist = dijkstra(graph, indices=np.ravel_multi_index(g_cell, occ.shape))
-        builds.append(t1 - t0)
-        searches.append(time.perf_counter() - t1)
-    out.update(dijkstra_build_s=statistics.median(builds),
-               dijkstra_search_s=statistics.median(searches),
-               dijkstra_total_s=statistics.median(b + s for b, s in zip(builds, searches,
-                                                                         strict=True)),
-               dijkstra_length=float(dist[np.ravel_multi_index(s_cell, occ.shape)]))
-    out["dijkstra_over_neuroplan"] = out["dijkstra_total_s"] / out["median_total_s"]
+            t2 = time.perf_counter()
+            rc = p.plan(sc.start, until="converged")
+            t3 = time.perf_counter()
+            graph = grid_graph(occ, widths)
+            t4 = time.perf_counter()
+            dist = dijkstra(graph, indices=np.ravel_multi_index(g_cell, occ.shape))
+            t5 = time.perf_counter()
+            numpy_step(x, occ, g_cell, p.widths_unit, 0.03)
+            t6 = time.perf_counter()
+            runs.append({"rasterize_s": t1 - t0, "total_s": t2 - t0, "iterations": r.iterations,
+                         "cells": len(r.cells), "dijkstra_build_s": t4 - t3,
+                         "dijkstra_search_s": t5 - t4, "dijkstra_total_s": t5 - t3,
+                         "plan_iteration_ms": r.timings["evolve"] / r.iterations * 1e3,
+                         "converge_iterations": rc.iterations - r.iterations,
+                         "converge_iteration_ms": rc.timings["evolve"] /
+                         max(1, rc.iterations - r.iterations) * 1e3,
+                         "numpy_ms": (t6 - t5) * 1e3})
+    out = {"layout": layout, "rounds": rounds}
+    out.update({k: statistics.median(run[k] for run in runs) for k in runs[0]})
+    out["dijkstra_length"] = float(dist[np.ravel_multi_index(s_cell, occ.shape)])
+    for name, num, den in (("dijkstra/neuroplan", "dijkstra_total_s", "total_s"),
+                           ("numpy/plan_iteration", "numpy_ms", "plan_iteration_ms"),
+                           ("numpy/converge_iteration", "numpy_ms", "converge_iteration_ms")):
+        out[name] = statistics.median(run[num] / run[den] for run in runs)
     return out
 
 
@@ -146,14 +184,15 @@ def main() -> None:
     ap.add_argument("--sizes", type=int, nargs="+", default=[32, 64, 128])
     ap.add_argument("--worlds", type=int, default=50)
     ap.add_argument("--world-cells", type=int, default=32)
+    ap.add_argument("--rounds", type=int, default=7, help="interleaved timing rounds")
     ap.add_argument("--skip-iteration", action="store_true", help="skip the per-iteration table")
     args = ap.parse_args()
-    rows = [] if args.skip_iteration else iteration_costs(args.sizes)
+    rows = [] if args.skip_iteration else iteration_costs(args.sizes, args.rounds)
     print_table("per-iteration time (ms): dense vs sparse vs NumPy (same equation, float64) vs "
                 "the plain-float ceiling", rows)
-    seed = [cold_seed_plan(layout) for layout in ("dense", "sparse")]
-    print_table("cold seed plan (rasterize + evolve + extract) vs SciPy Dijkstra (build + search)",
-                seed)
+    seed = [cold_seed_plan(layout, args.rounds) for layout in ("dense", "sparse")]
+    print_table("cold seed plan (rasterize + evolve + extract) vs SciPy Dijkstra (build + search);"
+                " a plan's iterations (field step + head ascent) vs one NumPy iteration", seed)
     quality, firsts = path_quality(args.worlds, args.world_cells)
     print_table("path length / Dijkstra optimum on random box worlds", [quality])
     ratio = [f["iterations_to_valid"] / f["path_cells"] for f in firsts]

@@ -4,22 +4,23 @@ floats on a dense grid, with nothing that keeps activity from underflowing. It i
 any encoding of this equation could be on this machine."""
 
 import itertools
-import time
 
 import numpy as np
 import taichi as ti
 
 
-def plain_iteration_ms(n: int, widths_unit, dtype=ti.f64, repeats: int = 7) -> float:
+def plain_stepper(n: int, widths_unit, dtype=ti.f64):
+    """A function that runs one iteration of the plain-float update on an n^3 grid and waits
+    for it (timed by the caller, interleaved with the contenders it bounds)."""
     offsets = [o for o in itertools.product((-1, 0, 1), repeat=3) if any(o)]
     weights = [1.0 / float(np.linalg.norm(np.array(o) * widths_unit)) for o in offsets]
+    np_dtype = np.float64 if dtype == ti.f64 else np.float32
     src = ti.field(dtype, shape=(n + 2,) * 3)
     dst = ti.field(dtype, shape=(n + 2,) * 3)
     w = ti.field(dtype, shape=len(offsets))
-    w.from_numpy(np.array(weights, dtype=np.float64 if dtype == ti.f64 else np.float32))
+    w.from_numpy(np.array(weights, dtype=np_dtype))
     rng = np.random.default_rng(0)
-    state = rng.uniform(0.1, 1.0, (n + 2,) * 3)  # normal floats: no denormal slow-down
-    src.from_numpy(state.astype(np.float64 if dtype == ti.f64 else np.float32))
+    src.from_numpy(rng.uniform(0.1, 1.0, (n + 2,) * 3).astype(np_dtype))  # no denormals
 
     @ti.kernel
     def step(mu: ti.f64):
@@ -30,12 +31,9 @@ def plain_iteration_ms(n: int, widths_unit, dtype=ti.f64, repeats: int = 7) -> f
             x = src[I]
             dst[I] = ti.math.clamp(x + ti.cast(mu, dtype) * (-10 * x + (1 - x) * acc), -1, 1)
 
-    step(0.03)
-    ti.sync()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
+    def run() -> None:
         step(0.03)
         ti.sync()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times)) * 1e3
+
+    run()  # compile
+    return run

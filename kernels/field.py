@@ -11,10 +11,11 @@ The encoding is monotone in x, so greedy ascent compares ``s`` directly. ``floor
 grid below the smallest positive activity any cell can reach: every update gives a cell at least
 ``mu*b*w*x_j`` of a positive neighbour j, so along any chain of N cells activity stays above
 ``x_target * (mu_min*b*w_min)^N`` (see ``log_floor``). The target and obstacle cells, whose
-activity is O(1), update linearly. Free cells update in block floating point (``_prepare``,
-``_step``): one exp per cell to scale it to its block, one log to encode the result, and an
-exact log-domain path for blocks whose activity spans more than FAST_RANGE. No value is ever
-subnormal: every exp() or product whose result could be is skipped.
+activity is O(1), update linearly. Free cells update in block floating point (``_step``): each
+cell's activity relative to its block's largest, kept by the step that writes it, so a free
+cell costs one log and a multiply; an exact log-domain path serves blocks whose activity spans
+more than FAST_RANGE. No value is ever subnormal: every exp() or product whose result could be
+is skipped.
 
 Layout. Cells are stored with a one-cell halo (index = cell + 1) so the 26-neighbour loop needs
 no bounds checks. Blocks of block^K cells are computed only while they or a neighbour change
@@ -48,24 +49,9 @@ def _block_code(o) -> int:
     return code
 
 
-def _weight_table(offsets):
-    """Per neighbour j: the codes of the blocks it can fall in and its first table entry. Case c
-    of neighbour j: bit i set means the neighbour leaves the cell's block along j's i-th moving
-    axis, so it lies in the block offset by o_j on those axes."""
-    codes, base, n = [], [], 0
-    for o in offsets:
-        moving = [k for k, v in enumerate(o) if v]
-        cases = []
-        for case in range(2 ** len(moving)):
-            block = [0] * len(o)
-            for bit, k in enumerate(moving):
-                if case >> bit & 1:
-                    block[k] = o[k]
-            cases.append(_block_code(block))
-        codes.append(cases)
-        base.append(n)
-        n += len(cases)
-    return codes, base
+def _rows(box) -> int:
+    """How many rows along the last axis a box ((lo, hi) per axis) has."""
+    return int(np.prod([h - lo for lo, h in zip(box[0][:-1], box[1][:-1], strict=True)]))
 
 
 def log_floor(cells, widths_unit, a, b, E, mu_min) -> float:
@@ -107,40 +93,54 @@ class ActivityField:
             else:
                 ti.root.dense(axes, padded).place(f)
             self.buffers.append(f)
-        # Scratch, dense in both layouts: the 26 neighbour reads per cell are the update's
-        # inner loop, and a pointer lookup for each costs more than the memory saved.
-        self.lin = ti.field(ti.f64, shape=padded)  # exp(s - ref[block]), 0 when not positive
         nb = tuple(p // block for p in padded)
         self.nb = nb
-        self.ref = ti.field(ti.f64, shape=nb)  # per block: max s of its positive cells
-        self.narrow = ti.field(ti.u8, shape=nb)  # its positive cells span <= fast range
-        self.ref_around = ti.field(ti.f64, shape=nb)  # max of ref over the 3^K blocks around
-        # Per block, w_j exp(ref[J] - ref_around[B]) for every neighbour j and every block J it
-        # can fall in (an entry per (j, case)); the cell's own factor is fac[B, centre].
-        self.wf_codes, self.wf_base = _weight_table(self.offsets)
-        self.n_entries = self.wf_base[-1] + len(self.wf_codes[-1])
-        self.wf = ti.field(ti.f64, shape=(*nb, self.n_entries))
-        self.fac = ti.field(ti.f64, shape=(*nb, 3**K))  # exp(ref[B+o] - ref_around[B])
-        # The table's entries as data, so that filling it is a loop, not 124 unrolled stores
-        # (which cost seconds of compile time per field and buffer order).
-        self.wf_neighbour = ti.field(ti.i32, shape=self.n_entries)
-        self.wf_block = ti.field(ti.i32, shape=self.n_entries)
-        self.wf_neighbour.from_numpy(np.array(
-            [j for j, codes in enumerate(self.wf_codes) for _ in codes], dtype=np.int32))
-        self.wf_block.from_numpy(np.array(
-            [c for codes in self.wf_codes for c in codes], dtype=np.int32))
+        self.n_blocks = int(np.prod(nb))
+        # Block floating point, one set per buffer, written by the step that writes the buffer:
+        # lin = exp(s - ref[block]) (0 where s <= 0 or more than the fast range below ref), ref
+        # the block's largest positive s (-1e300: none), narrow: its positive cells span <= the
+        # fast range. Dense in both layouts: the stencil reads them.
+        self.lins = [ti.field(ti.f64, shape=padded) for _ in range(2)]
+        self.refs = [ti.field(ti.f64, shape=nb) for _ in range(2)]
+        self.narrows = [ti.field(ti.u8, shape=nb) for _ in range(2)]
+        self.n_offsets = len(self.offsets)
+        self.off = ti.field(ti.i32, shape=(self.n_offsets, K))  # for loops not unrolled
+        self.off.from_numpy(np.array(self.offsets, dtype=np.int32))
         self.n_blocks_around = len(self.block_offsets)
         self.boff = ti.field(ti.i32, shape=(self.n_blocks_around, K))  # index = block code
         self.boff.from_numpy(np.array(self.block_offsets, dtype=np.int32))
         assert all(_block_code(o) == c for c, o in enumerate(self.block_offsets))
-        self.n_offsets = len(self.offsets)
-        self.off = ti.field(ti.i32, shape=(self.n_offsets, K))  # for loops not unrolled
-        self.off.from_numpy(np.array(self.offsets, dtype=np.int32))
-        self.fast = ti.field(ti.u8, shape=nb)  # the linear sums are exact around this block
+        # The step's work list and its per-worker scratch: a worker scales a block's
+        # (block+2)^K tile of lin into one frame, then sums the 26 neighbours axis by axis
+        # (the weights depend only on which axes an offset moves along), 2^K partial sums
+        # per cell instead of 26 reads. A CPU runs a few workers per core over contiguous
+        # runs of the list (the scratch stays in L1); a GPU one worker per block.
+        self.todo = ti.field(ti.i32, shape=self.n_blocks)
+        self.n_todo = ti.field(ti.i32, shape=())
+        on_cpu = runtime.started() in (None, "cpu", "x64", "arm64")
+        self.n_workers = min(self.n_blocks, 64 if on_cpu else 16384)
+        # Taichi's CPU backend hands a range-for out in chunks of up to 512 iterations (a
+        # 64-iteration loop ran on one thread, measured), so a worker is the first iteration
+        # of a 512-long stride; the others return at once.
+        self.worker_stride = 512 if on_cpu else 1
+        self.tile = block + 2
+        self.tile_cells = self.tile**K
+        self.scr = ti.field(ti.f64, shape=self.n_workers * 2**K * self.tile_cells)
+        self.facw = ti.field(ti.f64, shape=(self.n_workers, 3**K))  # exp(ref[B+o] - R)
+        self.xrw = ti.field(ti.f64, shape=self.n_workers * block**K)  # x'/e^R per cell
+        self.wsub = ti.field(ti.f64, shape=2**K)  # weight per set of moving axes (bit k: axis k)
+        # The boxes the step loops over, (lo, hi) per axis: the tile, the region each axis'
+        # pass covers (axes before k whole, k and after inner), the block's cells.
+        self.box_tile = ((0,) * K, (self.tile,) * K)
+        self.box_stage = [((0,) * k + (1,) * (K - k), (self.tile,) * k + (block + 1,) * (K - k))
+                          for k in range(K)]
+        self.box_block = ((0,) * K, (block,) * K)
         # Active set: a block is computed only while it or a neighbour block still changes.
-        self.block_delta = ti.field(ti.f64, shape=nb)  # largest 2-step change in the block
-        self.dirty = ti.field(ti.u8, shape=nb)  # computed this iteration
-        self.needed = ti.field(ti.u8, shape=nb)  # read this iteration (dirty or next to one)
+        # pend: the block changed by more than the quiet tolerance when last computed, or a
+        # change touched it; its neighbourhood computes at the next iteration (dirty, todo).
+        self.pend = ti.field(ti.u8, shape=nb)
+        self.dirty = ti.field(ti.u8, shape=nb)
+        self._every_block = False  # quiet < 0: the active set is off
         self.occ = ti.field(ti.u8, shape=padded)
         self.w = ti.field(ti.f64, shape=len(self.offsets))
         self.par = ti.field(ti.f64, shape=7)  # a, b, c, E, floor, quiet tolerance, fast range
@@ -167,7 +167,13 @@ class ActivityField:
         w = np.asarray(widths_unit, dtype=float)
         weights = [1.0 / float(np.linalg.norm(np.array(o) * w)) for o in self.offsets]
         self.w.from_numpy(np.array(weights))
+        moving = [[k for k in range(self.K) if m >> k & 1] for m in range(2**self.K)]
+        self.wsub.from_numpy(np.array([1.0 / float(np.linalg.norm(w[ax])) if ax else 0.0
+                                       for ax in moving]))
         self.par.from_numpy(np.array([a, b, c, E, floor, quiet, fast_range], dtype=float))
+        self._every_block = quiet < 0
+        for i in range(2):  # the block scaling depends on the fast range
+            self._rescale(self.buffers[i], self.lins[i], self.refs[i], self.narrows[i])
         self.touch_all()
 
     def set_target(self, cell) -> None:
@@ -189,7 +195,7 @@ class ActivityField:
         if flat.size:
             idx = np.stack(np.unravel_index(flat, self.cells), axis=1).astype(np.int32) + 1
             _set_occ(self.occ, idx, value, self.K)
-            self.touch_all()
+            self._touch_cells(idx)
 
     def reset(self) -> None:
         """Cold start: x = 0 everywhere."""
@@ -198,10 +204,17 @@ class ActivityField:
                 self.block_snodes[i].deactivate_all()
             else:
                 f.fill(0.0)
+        for i in range(2):
+            self.lins[i].fill(0.0)
+            self.refs[i].fill(-1e300)
+            self.narrows[i].fill(1)
         self.current = 0
-        self.touch_all()
+        # Only the target's neighbourhood can change: cells without positive activity next to
+        # them stay at 0 (obstacle cells keep 0 instead of going negative, as in sparse blocks
+        # never reached; [x]+ and paths are the same).
+        self.pend.fill(0)
         if self.has_target[None]:
-            _seed_target(self.buffers[0], self.target)
+            _seed_target(self.buffers[0], self.target, self.pend, self.block)
 
     # ------------------------------------------------------------------ kernels
     @ti.func
@@ -213,14 +226,12 @@ class ActivityField:
         return ok
 
     @ti.kernel
-    def _prepare(self, src: ti.template()):
-        """Block floating point: lin = exp(s - ref[block]) with ref the block's largest s, so the
-        update's neighbour sum needs no exp per neighbour. A block whose positive cells span
-        more than FAST_RANGE, or that sits next to one, is updated exactly instead (see _step)."""
+    def _rescale(self, src: ti.template(), lin: ti.template(), ref: ti.template(),
+                 narrow: ti.template()):
+        """The block scaling of a whole buffer from its values (the step keeps it up to date
+        for the blocks it writes; this is for a changed fast range)."""
         fast_range = self.par[6]
-        for B in ti.grouped(self.ref):
-            if self.needed[B] == 0:
-                continue
+        for B in ti.grouped(ref):
             m = -1e300
             lo = 1e300
             base = B * self.block
@@ -237,34 +248,9 @@ class ActivityField:
                     v = src[base + L]
                     if v > 0 and v - m >= -fast_range:
                         x = ti.exp(v - m)
-                self.lin[base + L] = x
-            self.ref[B] = m
-            self.narrow[B] = ti.u8(1 if m - lo <= fast_range or m < 0 else 0)
-        for B in ti.grouped(self.ref):
-            if self.dirty[B] == 0:
-                continue
-            m = -1e300
-            for c in range(self.n_blocks_around):
-                J = self._block_around(B, c)
-                if self._block_in_range(J):
-                    m = ti.max(m, self.ref[J])
-            self.ref_around[B] = m
-            fast = 1
-            for c in range(self.n_blocks_around):  # c is the block code of the offset
-                J = self._block_around(B, c)
-                f = 0.0
-                if self._block_in_range(J) and self.ref[J] > -1e299:
-                    d = self.ref[J] - m
-                    if d >= -fast_range:
-                        f = ti.exp(d)
-                    else:
-                        fast = 0
-                    if self.narrow[J] == 0:
-                        fast = 0
-                self.fac[B, c] = f
-            for t in range(self.n_entries):
-                self.wf[B, t] = self.w[self.wf_neighbour[t]] * self.fac[B, self.wf_block[t]]
-            self.fast[B] = ti.u8(fast)
+                lin[base + L] = x
+            ref[B] = m
+            narrow[B] = ti.u8(1 if m - lo <= fast_range or m < 0 else 0)
 
     @ti.func
     def _block_active(self, src: ti.template(), B):
@@ -275,29 +261,50 @@ class ActivityField:
 
     @ti.kernel
     def _schedule(self):
-        """dirty = blocks next to one that changed by more than the quiet tolerance in the last
-        iteration (information moves one cell per iteration, so no farther); needed = dirty
-        and their neighbours, whose scaled activity the dirty ones read."""
-        quiet = self.par[5]
+        """todo = the blocks next to a pending one (information moves one cell per iteration,
+        so no farther). Scattering from the pending blocks costs what the active region costs,
+        not a pass over every block's neighbours."""
+        for B in ti.grouped(self.pend):
+            if self.pend[B] != 0:
+                self.pend[B] = ti.u8(0)
+                for c in range(self.n_blocks_around):
+                    J = self._block_around(B, c)
+                    if self._block_in_range(J):
+                        self.dirty[J] = ti.u8(1)
+        self.n_todo[None] = 0
         for B in ti.grouped(self.dirty):
-            d = 0
-            for o in ti.static(self.block_offsets):
-                J = B + ti.Vector(o)
-                if self._block_in_range(J) and self.block_delta[J] > quiet:
-                    d = 1
-            self.dirty[B] = ti.u8(d)
-        for B in ti.grouped(self.dirty):
-            self.block_delta[B] = 0.0
-            n = 0
-            for o in ti.static(self.block_offsets):
-                J = B + ti.Vector(o)
-                if self._block_in_range(J) and self.dirty[J] != 0:
-                    n = 1
-            self.needed[B] = ti.u8(n)
+            if self.dirty[B] != 0:
+                self.dirty[B] = ti.u8(0)
+                self.todo[ti.atomic_add(self.n_todo[None], 1)] = self._flat_block(B)
+
+    @ti.func
+    def _flat_block(self, B):
+        f = 0
+        for k in ti.static(range(self.K)):
+            f = f * self.nb[k] + B[k]
+        return f
+
+    @ti.func
+    def _unflat_block(self, f):
+        B = ti.Vector([0] * self.K)
+        rest = f
+        for k in ti.static(range(self.K)):
+            B[self.K - 1 - k] = rest % self.nb[self.K - 1 - k]
+            rest = rest // self.nb[self.K - 1 - k]
+        return B
 
     def touch_all(self) -> None:
         """Make every block compute at the next iteration (after any change)."""
-        self.block_delta.fill(1e30)
+        self.pend.fill(1)
+
+    @ti.kernel
+    def _touch_cells(self, idx: ti.types.ndarray()):
+        """Make the blocks around these cells (padded indices) compute at the next iteration."""
+        for n in range(idx.shape[0]):
+            B = ti.Vector([0] * self.K)
+            for k in ti.static(range(self.K)):
+                B[k] = idx[n, k] // self.block
+            self.pend[B] = ti.u8(1)
 
     @ti.func
     def _block_in_range(self, J):
@@ -390,74 +397,206 @@ class ActivityField:
             s1 = self._linear(s0, S, mu, is_target, occupied)
         return s1
 
-    @ti.kernel
-    def _step(self, src: ti.template(), dst: ti.template(), mu: ti.f64) -> ti.f64:
-        """One Jacobi iteration over the dirty blocks, one block per task. Where the block's
-        neighbourhood is narrow (``fast``) a free cell costs one log: with R the neighbourhood's
-        reference, x' / e^R = own (1 - mu (a + S)) + mu b acc, own and acc read from ``lin``."""
-        self.delta[None] = 0.0
-        a, b, floor = self.par[0], self.par[1], self.par[4]
-        top = ti.log(b) - floor
-        blk = self.block
-        for B in ti.grouped(self.ref):
-            if self.dirty[B] == 0 or not self._block_active(src, B):
-                continue
-            R = self.ref_around[B]
-            eR = 0.0
-            if R + floor > LOG_GUARD:
-                eR = ti.exp(R + floor)
-            fast = self.fast[B] != 0
-            base = B * blk
-            bd = 0.0
-            for L in ti.grouped(ti.ndrange(*([blk] * self.K))):
-                I = base + L
-                if not self._interior(I):
-                    continue
-                s0 = src[I]
-                is_target = self.has_target[None] == 1 and (self.target[None] == I).all()
-                occupied = self.occ[I] != 0
-                lo = ti.Vector([0] * self.K)  # 1 on the block's low face, per axis
-                hi = ti.Vector([0] * self.K)  # 1 on its high face
-                for k in ti.static(range(self.K)):
-                    lo[k] = ti.select(L[k] == 0, 1, 0)
-                    hi[k] = ti.select(L[k] == blk - 1, 1, 0)
-                s1 = 0.0
-                if fast:
-                    acc = 0.0
-                    for j in ti.static(range(len(self.offsets))):
-                        o = ti.static(self.offsets[j])
-                        case = 0  # which block the neighbour falls in (bit per moving axis)
-                        for bit, k in ti.static(enumerate([k for k in range(self.K) if o[k]])):
-                            if ti.static(o[k] == -1):
-                                case += lo[k] << bit
-                            else:
-                                case += hi[k] << bit
-                        acc += self.lin[I + ti.Vector(o)] * \
-                            self.wf[B, ti.static(self.wf_base[j]) + case]
-                    S = 0.0
-                    if acc > 1e-250:
-                        S = acc * eR
-                    if not occupied and not is_target:
-                        own = self.lin[I] * self.fac[B, ti.static((3**self.K - 1) // 2)]
-                        xr = own * (1.0 - mu * (a + S)) + mu * b * acc
-                        if xr > 0:
-                            s1 = ti.min(R + ti.log(xr), top)
-                    else:
-                        s1 = self._linear(s0, S, mu, is_target, occupied)
+    @ti.func
+    def _tile_flat(self, t):
+        f = 0
+        for k in ti.static(range(self.K)):
+            f = f * self.tile + t[k]
+        return f
+
+    @ti.func
+    def _frame(self, B, w, ref: ti.template(), narrow: ti.template()):
+        """R, the largest ref of the 3^K blocks around B, and each one's factor exp(ref - R)
+        into the worker's facw; fast = 1 when the linear sums are exact (every block narrow
+        and within the fast range of R)."""
+        fast_range = self.par[6]
+        R = -1e300
+        for c in range(self.n_blocks_around):
+            J = self._block_around(B, c)
+            if self._block_in_range(J):
+                R = ti.max(R, ref[J])
+        fast = 1
+        for c in range(self.n_blocks_around):
+            J = self._block_around(B, c)
+            f = 0.0
+            if self._block_in_range(J) and ref[J] > -1e299:
+                d = ref[J] - R
+                if d >= -fast_range:
+                    f = ti.exp(d)
                 else:
-                    s1 = self._exact(src, I, s0, mu, is_target, occupied)
-                # Change over two iterations (dst still holds the state before src): with the
-                # seed's parameters the clamped target cell settles into a 2-cycle.
-                s_prev = dst[I]
-                change = ti.abs(s1 - s_prev)
-                if (s_prev > 0) != (s1 > 0):
-                    change = 1e30
-                bd = ti.max(bd, change)
-                dst[I] = s1
-                if ti.static(self.layout == "sparse"):
-                    self._want_around(B, lo, hi, s1)
-            self.block_delta[B] = bd
-            ti.atomic_max(self.delta[None], bd)
+                    fast = 0
+                if narrow[J] == 0:
+                    fast = 0
+            self.facw[w, c] = f
+        return R, fast
+
+    @ti.func
+    def _lead(self, r, box: ti.template()):
+        """Row r of a box ((lo, hi) per axis, row-major): its first K-1 indices, the last 0.
+        Loops over a box are rows of plain ranges along the last axis: Taichi's ti.ndrange
+        loops inside a task cost ~4x as much per element (measured)."""
+        t = ti.Vector([0] * self.K)
+        rest = r
+        for k in ti.static(range(self.K - 2, -1, -1)):
+            n = ti.static(box[1][k] - box[0][k])
+            t[k] = rest % n + ti.static(box[0][k])
+            rest = rest // n
+        return t
+
+    @ti.func
+    def _neighbour_sums(self, B, w, lin: ti.template()):
+        """Fill the worker's scratch: slot 0 the block's tile of lin in the frame (facw), slot
+        M (a set of axes) the sum over the offsets that move along exactly the axes in M."""
+        K = ti.static(self.K)
+        T = ti.static(self.tile)
+        TK = ti.static(self.tile_cells)
+        sw = w * (2**K * TK)
+        base = B * self.block
+        box = ti.static(self.box_tile)
+        for r in range(ti.static(_rows(box))):
+            t = self._lead(r, box)
+            code = 0
+            inside = True
+            for k in ti.static(range(K - 1)):
+                code = code * 3 + ti.select(t[k] == 0, 0, ti.select(t[k] == T - 1, 2, 1))
+                if base[k] + t[k] - 1 < 0 or base[k] + t[k] - 1 >= self.padded[k]:
+                    inside = False
+            row = sw + self._tile_flat(t)
+            for z in range(T):
+                t[K - 1] = z
+                I = base + t - 1
+                v = 0.0
+                if inside and I[K - 1] >= 0 and I[K - 1] < ti.static(self.padded[K - 1]):
+                    c = code * 3 + ti.select(z == 0, 0, ti.select(z == T - 1, 2, 1))
+                    v = lin[I] * self.facw[w, c]
+                self.scr[row + z] = v
+        for k in ti.static(range(K - 1, -1, -1)):  # last axis first
+            stride = ti.static(T ** (K - 1 - k))
+            sbox = ti.static(self.box_stage[k])
+            for r in range(ti.static(_rows(sbox))):
+                row = sw + self._tile_flat(self._lead(r, sbox))
+                for z in range(1, T - 1):
+                    for m in ti.static(range(2 ** (K - 1 - k))):  # sets of the axes after k
+                        i = row + z + ti.static((m << (k + 1)) * TK)
+                        self.scr[i + ti.static((1 << k) * TK)] = \
+                            self.scr[i - stride] + self.scr[i + stride]
+
+    @ti.kernel
+    def _step(self, src: ti.template(), dst: ti.template(), lin: ti.template(),
+              lin_dst: ti.template(), ref: ti.template(), ref_dst: ti.template(),
+              narrow: ti.template(), narrow_dst: ti.template(), mu: ti.f64) -> ti.f64:
+        """One Jacobi iteration over the listed blocks. Where a block's neighbourhood is narrow
+        (``fast``) a free cell costs one log: with R the neighbourhood's reference,
+        x' / e^R = own (1 - mu (a + S)) + mu b acc, own and acc from the scaled tile. The step
+        also writes the block scaling of dst, so the next iteration needs no exp per cell."""
+        self.delta[None] = 0.0
+        a, b, floor, fast_range = self.par[0], self.par[1], self.par[4], self.par[6]
+        top = ti.log(b) - floor
+        blk = ti.static(self.block)
+        TK = ti.static(self.tile_cells)
+        BK = ti.static(self.block**self.K)
+        n = self.n_todo[None]
+        nw = self.n_workers
+        per = n // nw
+        extra = n % nw
+        for g in range(nw * self.worker_stride):
+            if g % self.worker_stride != 0:
+                continue
+            w = g // self.worker_stride
+            first = w * per + ti.min(w, extra)
+            last = first + per + ti.select(w < extra, 1, 0)
+            sw = w * (2**self.K * TK)
+            for q in range(first, last):
+                B = self._unflat_block(self.todo[q])
+                if not self._block_active(src, B):
+                    continue
+                R, fast = self._frame(B, w, ref, narrow)
+                eR = 0.0
+                if R + floor > LOG_GUARD:
+                    eR = ti.exp(R + floor)
+                if fast:
+                    self._neighbour_sums(B, w, lin)
+                base = B * blk
+                bd = 0.0
+                m1 = -1e300  # the written block's largest and smallest positive s
+                lo1 = 1e300
+                bbox = ti.static(self.box_block)
+                for r in range(ti.static(_rows(bbox))):
+                    for z in range(blk):
+                        L = self._lead(r, bbox)
+                        L[self.K - 1] = z
+                        I = base + L
+                        cell = w * BK + r * blk + z
+                        self.xrw[cell] = -1.0  # lin from exp(s - ref) unless set below
+                        if not self._interior(I):
+                            continue
+                        s0 = src[I]
+                        is_target = self.has_target[None] == 1 and (self.target[None] == I).all()
+                        occupied = self.occ[I] != 0
+                        s1 = 0.0
+                        if fast:
+                            f = sw + self._tile_flat(L + 1)
+                            acc = 0.0
+                            for m in ti.static(range(1, 2**self.K)):
+                                acc += self.wsub[m] * self.scr[f + m * TK]
+                            S = 0.0
+                            if acc > 1e-250:
+                                S = acc * eR
+                            if not occupied and not is_target:
+                                xr = self.scr[f] * (1.0 - mu * (a + S)) + mu * b * acc
+                                if xr > 0:
+                                    s1 = R + ti.log(xr)
+                                    if s1 > top:
+                                        s1 = top
+                                    else:
+                                        self.xrw[cell] = xr
+                            else:
+                                s1 = self._linear(s0, S, mu, is_target, occupied)
+                        else:
+                            s1 = self._exact(src, I, s0, mu, is_target, occupied)
+                        # Change over two iterations (dst still holds the state before src): with
+                        # the seed's parameters the clamped target cell settles into a 2-cycle.
+                        s_prev = dst[I]
+                        change = ti.abs(s1 - s_prev)
+                        if (s_prev > 0) != (s1 > 0):
+                            change = 1e30
+                        bd = ti.max(bd, change)
+                        dst[I] = s1
+                        if s1 > 0:
+                            m1 = ti.max(m1, s1)
+                            lo1 = ti.min(lo1, s1)
+                        if ti.static(self.layout == "sparse"):
+                            lo = ti.Vector([0] * self.K)  # 1 on the block's low face, per axis
+                            hi = ti.Vector([0] * self.K)  # 1 on its high face
+                            for k in ti.static(range(self.K)):
+                                lo[k] = ti.select(L[k] == 0, 1, 0)
+                                hi[k] = ti.select(L[k] == blk - 1, 1, 0)
+                            self._want_around(B, lo, hi, s1)
+                gap = R - m1  # x' / e^ref1 = (x' / e^R) e^gap
+                scale = 0.0
+                if m1 > -1e299 and ti.abs(gap) < 700.0:
+                    scale = ti.exp(gap)
+                for r in range(ti.static(_rows(bbox))):
+                    for z in range(blk):
+                        L = self._lead(r, bbox)
+                        L[self.K - 1] = z
+                        I = base + L
+                        cell = w * BK + r * blk + z
+                        x = 0.0
+                        if self._interior(I):
+                            s1 = dst[I]
+                            if s1 > 0 and s1 - m1 >= -fast_range:
+                                xr = self.xrw[cell]
+                                if xr > 0 and scale > 0:  # noqa: SIM108 (a select pays the exp)
+                                    x = xr * scale
+                                else:
+                                    x = ti.exp(s1 - m1)
+                        lin_dst[I] = x
+                ref_dst[B] = m1
+                narrow_dst[B] = ti.u8(1 if m1 - lo1 <= fast_range or m1 < 0 else 0)
+                if bd > self.par[5]:
+                    self.pend[B] = ti.u8(1)
+                ti.atomic_max(self.delta[None], bd)
         return self.delta[None]
 
     @ti.func
@@ -573,6 +712,9 @@ class ActivityField:
             if self.stale[I] != 0:
                 a[I] = 0.0
                 b[I] = 0.0
+                self.lins[0][I] = 0.0  # the blocks' refs may now be high: still consistent
+                self.lins[1][I] = 0.0
+                self.pend[I // self.block] = ti.u8(1)
                 self.stale[I] = ti.u8(0)
                 n += 1
         return n
@@ -581,7 +723,7 @@ class ActivityField:
     def _drop_empty_blocks(self, a: ti.template(), b: ti.template()):
         """Deactivate blocks left without positive activity, so the refill after an
         invalidation costs what a cold wave over the same region costs."""
-        for B in ti.grouped(self.ref):
+        for B in ti.grouped(self.dirty):
             if self._block_active(a, B) and self._block_active(b, B):
                 base = B * self.block
                 m = 0.0
@@ -619,7 +761,6 @@ class ActivityField:
             if n > limit:
                 self._unmark_queued(n)
                 return None
-            self.touch_all()
             self._reset_queued(self.buffers[0], self.buffers[1], n)
         else:
             _set_occ(self.stale, idx + 1, 1, self.K)
@@ -629,7 +770,6 @@ class ActivityField:
             if int(self._count_stale()) > limit:
                 self.stale.fill(0)
                 return None
-            self.touch_all()
             n = int(self._clear_stale(self.buffers[0], self.buffers[1]))
         if self.layout == "sparse":
             self._drop_empty_blocks(self.buffers[0], self.buffers[1])
@@ -669,6 +809,9 @@ class ActivityField:
             I = self._unflat(self.queue[i])
             a[I] = 0.0
             b[I] = 0.0
+            self.lins[0][I] = 0.0
+            self.lins[1][I] = 0.0
+            self.pend[I // self.block] = ti.u8(1)
             self.stale[I] = ti.u8(0)
 
     @ti.kernel
@@ -737,7 +880,6 @@ class ActivityField:
             idx = np.stack(np.unravel_index(flat, self.cells), axis=1).astype(np.int32) + 1
             _set_occ(self.stale, idx, 1, self.K)
             self._clear_stale(self.buffers[0], self.buffers[1])
-            self.touch_all()
 
     # ------------------------------------------------------------------ API
     @property
@@ -747,12 +889,14 @@ class ActivityField:
     def step(self, mu: float) -> float:
         """One Jacobi iteration; returns the largest change of any cell over the last two
         iterations (log units; 1e30 where a cell changed sign)."""
-        dst = self.buffers[1 - self.current]
+        c, d = self.current, 1 - self.current
+        if self._every_block:
+            self.touch_all()
         self._schedule()
-        self._prepare(self.buffers[self.current])
-        delta = self._step(self.buffers[self.current], dst, mu)
+        delta = self._step(self.buffers[c], self.buffers[d], self.lins[c], self.lins[d],
+                           self.refs[c], self.refs[d], self.narrows[c], self.narrows[d], mu)
         if self.layout == "sparse":
-            self._activate_wanted(dst)
+            self._activate_wanted(self.buffers[d])
         self.current = 1 - self.current
         return float(delta)
 
@@ -804,8 +948,9 @@ def _set_occ(occ: ti.template(), idx: ti.types.ndarray(), value: ti.u8, K: ti.te
 
 
 @ti.kernel
-def _seed_target(f: ti.template(), target: ti.template()):
+def _seed_target(f: ti.template(), target: ti.template(), pend: ti.template(), block: ti.i32):
     f[target[None]] = 0.0  # touching the cell activates its block
+    pend[target[None] // block] = ti.u8(1)
 
 
 @ti.kernel

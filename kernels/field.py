@@ -556,10 +556,14 @@ class ActivityField:
                             s1 = self._exact(src, I, s0, mu, is_target, occupied)
                         # Change over two iterations (dst still holds the state before src): with
                         # the seed's parameters the clamped target cell settles into a 2-cycle.
+                        # Only positive activity reaches neighbours ([x]+) and paths, so an
+                        # obstacle cell sinking below 0 does not keep its neighbourhood busy.
                         s_prev = dst[I]
-                        change = ti.abs(s1 - s_prev)
+                        change = 0.0
                         if (s_prev > 0) != (s1 > 0):
                             change = 1e30
+                        elif s1 > 0:
+                            change = ti.abs(s1 - s_prev)
                         bd = ti.max(bd, change)
                         dst[I] = s1
                         if s1 > 0:

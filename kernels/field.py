@@ -831,20 +831,32 @@ class ActivityField:
                 n += 1
         return n
 
-    def predict_stale_share(self, roots: np.ndarray, samples: int = 1024) -> float:
+    def predict_stale_share(self, roots: np.ndarray, samples: int = 1024,
+                            decide_at: float | None = None, batch: int = 256) -> float:
         """The share of the grid ``invalidate(roots)`` would reset, estimated from the ascent
-        chains of ``samples`` random cells (binomial error ~1.5% at 1024), in a fraction of
-        the invalidation's cost: a change that would wipe most of the field can restart cold
-        without paying for the invalidation first."""
+        chains of up to ``samples`` random cells (binomial error ~1.5% at 1024), in a fraction
+        of the invalidation's cost: a change that would wipe most of the field can restart
+        cold without paying for the invalidation first. With ``decide_at`` (the share a
+        decision turns on) cells are drawn ``batch`` at a time until the estimate lies more
+        than 2.5 standard errors from it: most changes stale ~0% or far more, and settle in
+        one batch."""
         if roots.size == 0:
             return 0.0
         idx = np.stack(np.unravel_index(roots, self.cells), axis=1).astype(np.int32) + 1
         _set_occ(self.stale, idx, 1, self.K)
-        starts = np.stack([self._rng.integers(0, c, samples) for c in self.cells],
-                          axis=1).astype(np.int32)
-        hits = int(self._sample_stale(self.src, starts, self.max_path))
+        hits = taken = 0
+        while taken < samples:
+            n = min(samples - taken, batch if decide_at is not None else samples)
+            starts = np.stack([self._rng.integers(0, c, n) for c in self.cells],
+                              axis=1).astype(np.int32)
+            hits += int(self._sample_stale(self.src, starts, self.max_path))
+            taken += n
+            share = hits / taken
+            error = math.sqrt(max(share * (1.0 - share), 1.0 / taken) / taken)
+            if decide_at is not None and abs(share - decide_at) > 2.5 * error:
+                break
         _set_occ(self.stale, idx, 0, self.K)
-        return hits / samples
+        return hits / taken
 
     @ti.kernel
     def _sample_stale(self, src: ti.template(), starts: ti.types.ndarray(),

@@ -96,21 +96,29 @@ def test_search_and_pointer_jumping_reset_the_same_cells(seed_pair):
 
 def test_predicted_stale_share_matches_the_invalidation(seed_pair):
     """The warm-or-cold decision samples ascent chains instead of invalidating first; the
-    sample must estimate what the invalidation then resets (1024 samples: sd <= 1.6%)."""
+    sample must estimate what the invalidation then resets (1024 samples: sd <= 1.6%), and
+    the sequential sample the planner draws (batches of 256 until the estimate is 2.5 sd from
+    the share decided on) must side with the invalidation wherever that is clear of it."""
     warm, _ = seed_pair
     sc = seed_scenario(False)
     obstacles = _stale_cases(warm, sc)
     shares = []
     for k, o in enumerate(obstacles):
+        roots = warm.cspace.raster.rasterize(parse_obstacle(o).primitives)
+        if warm.grid.flat(warm.goal_cell) in set(roots.tolist()):
+            continue  # covers the goal: not a case for this check
         warm.set_world({})
         warm.plan(sc.start, until="converged")
-        try:
-            warm.put_obstacle(f"o{k}", o)
-        except Exception:  # covers the goal: not a case for this check
-            continue
+        full = warm.field.predict_stale_share(roots)
+        sides = {t: warm.field.predict_stale_share(roots, decide_at=t) > t
+                 for t in (0.1, 0.3, 0.5)}
+        warm.put_obstacle(f"o{k}", o)  # warm_max_stale=1: always invalidates
         actual = warm.last_invalidated / warm.grid.size
-        shares.append((warm.last_predicted_stale, actual))
-        assert abs(warm.last_predicted_stale - actual) < 0.065, (k, shares[-1])
+        shares.append((full, actual))
+        assert abs(full - actual) < 0.065, (k, shares[-1])
+        for t, above in sides.items():
+            if abs(actual - t) > 0.08:
+                assert above == (actual > t), (k, t, actual)
     actual = [a for _, a in shares]
     assert len(shares) >= 3 and max(actual) > 0.3 and min(actual) < 0.05
 

@@ -193,9 +193,9 @@ class ActivityField:
     def set_cells(self, flat: np.ndarray, value: int) -> None:
         """Mark flat cell indices occupied (1) or free (0)."""
         if flat.size:
-            idx = np.stack(np.unravel_index(flat, self.cells), axis=1).astype(np.int32) + 1
-            _set_occ(self.occ, idx, value, self.K)
-            self._touch_cells(idx)
+            flat = _flat_cells(flat)
+            self._mark_cells(self.occ, flat, value)
+            self._touch_cells(flat)
 
     def reset(self) -> None:
         """Cold start: x = 0 everywhere."""
@@ -298,13 +298,25 @@ class ActivityField:
         self.pend.fill(1)
 
     @ti.kernel
-    def _touch_cells(self, idx: ti.types.ndarray()):
-        """Make the blocks around these cells (padded indices) compute at the next iteration."""
-        for n in range(idx.shape[0]):
-            B = ti.Vector([0] * self.K)
-            for k in ti.static(range(self.K)):
-                B[k] = idx[n, k] // self.block
-            self.pend[B] = ti.u8(1)
+    def _touch_cells(self, flat: ti.types.ndarray()):
+        """Make the blocks around these cells (flat indices) compute at the next iteration."""
+        for n in range(flat.shape[0]):
+            self.pend[self._cell_index(flat[n]) // self.block] = ti.u8(1)
+
+    @ti.kernel
+    def _mark_cells(self, target: ti.template(), flat: ti.types.ndarray(), value: ti.u8):
+        for n in range(flat.shape[0]):
+            target[self._cell_index(flat[n])] = value
+
+    @ti.func
+    def _cell_index(self, f):
+        """The stored index (with the halo) of flat C-order cell index f."""
+        I = ti.Vector([0] * self.K)
+        rest = ti.cast(f, ti.i64)
+        for k in ti.static(range(self.K)):
+            I[self.K - 1 - k] = ti.cast(rest % self.cells[self.K - 1 - k], ti.i32) + 1
+            rest = rest // self.cells[self.K - 1 - k]
+        return I
 
     @ti.func
     def _block_in_range(self, J):
@@ -759,15 +771,15 @@ class ActivityField:
         limit = self.max_path if limit is None else int(limit)
         src = self.src
         self._mark_parents(src)
-        idx = np.stack(np.unravel_index(np.unique(roots), self.cells), axis=1).astype(np.int32)
+        roots = _flat_cells(roots)
         if method == "search":
-            n = int(self._search_stale(idx + 1, min(limit, self.queue.shape[0] - 1)))
+            n = int(self._search_stale(roots, min(limit, self.queue.shape[0] - 1)))
             if n > limit:
                 self._unmark_queued(n)
                 return None
             self._reset_queued(self.buffers[0], self.buffers[1], n)
         else:
-            _set_occ(self.stale, idx + 1, 1, self.K)
+            self._mark_cells(self.stale, roots, 1)
             for _ in range(64):
                 if self._jump(src) == 0:
                     break
@@ -786,9 +798,7 @@ class ActivityField:
         tail = 0
         for _ in range(1):  # one thread: the walk is sequential, the work ~26 reads per cell
             for r in range(roots.shape[0]):
-                R = ti.Vector([0] * self.K)
-                for k in ti.static(range(self.K)):
-                    R[k] = roots[r, k]
+                R = self._cell_index(roots[r])
                 if self.stale[R] == 0 and tail <= limit:
                     self.stale[R] = ti.u8(1)
                     self.queue[tail] = self._flat(R)
@@ -842,8 +852,8 @@ class ActivityField:
         one batch."""
         if roots.size == 0:
             return 0.0
-        idx = np.stack(np.unravel_index(roots, self.cells), axis=1).astype(np.int32) + 1
-        _set_occ(self.stale, idx, 1, self.K)
+        roots = _flat_cells(roots)
+        self._mark_cells(self.stale, roots, 1)
         hits = taken = 0
         while taken < samples:
             n = min(samples - taken, batch if decide_at is not None else samples)
@@ -855,7 +865,7 @@ class ActivityField:
             error = math.sqrt(max(share * (1.0 - share), 1.0 / taken) / taken)
             if decide_at is not None and abs(share - decide_at) > 2.5 * error:
                 break
-        _set_occ(self.stale, idx, 0, self.K)
+        self._mark_cells(self.stale, roots, 0)
         return hits / taken
 
     @ti.kernel
@@ -864,7 +874,10 @@ class ActivityField:
         """How many of the start cells have a stale cell on their ascent chain, the chain
         ``_mark_parents`` and ``_jump`` follow (argmax of positive activity)."""
         hits = 0
-        for s in range(starts.shape[0]):
+        for g in range(starts.shape[0] * self.worker_stride):  # a chain per CPU task
+            if g % self.worker_stride != 0:
+                continue
+            s = g // self.worker_stride
             cur = ti.Vector([0] * self.K)
             for k in ti.static(range(self.K)):
                 cur[k] = starts[s, k] + 1
@@ -893,8 +906,7 @@ class ActivityField:
     def zero_cells(self, flat: np.ndarray) -> None:
         """Reset cells to x = 0 in both buffers (freed cells drop their obstacle activity)."""
         if flat.size:
-            idx = np.stack(np.unravel_index(flat, self.cells), axis=1).astype(np.int32) + 1
-            _set_occ(self.stale, idx, 1, self.K)
+            self._mark_cells(self.stale, _flat_cells(flat), 1)
             self._clear_stale(self.buffers[0], self.buffers[1])
 
     # ------------------------------------------------------------------ API
@@ -954,13 +966,9 @@ class ActivityField:
         return full[tuple(slice(1, c + 1) for c in self.cells)]
 
 
-@ti.kernel
-def _set_occ(occ: ti.template(), idx: ti.types.ndarray(), value: ti.u8, K: ti.template()):
-    for n in range(idx.shape[0]):
-        cell = ti.Vector([0] * K)
-        for k in ti.static(range(K)):
-            cell[k] = idx[n, k]
-        occ[cell] = value
+def _flat_cells(flat: np.ndarray) -> np.ndarray:
+    """Flat cell indices as the kernels take them (one dtype: one compiled instance)."""
+    return np.ascontiguousarray(flat, dtype=np.int64)
 
 
 @ti.kernel

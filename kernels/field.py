@@ -119,9 +119,9 @@ class ActivityField:
         self.n_todo = ti.field(ti.i32, shape=())
         on_cpu = runtime.started() in (None, "cpu", "x64", "arm64")
         self.n_workers = min(self.n_blocks, 64 if on_cpu else 16384)
-        # Taichi's CPU backend hands a range-for out in chunks of up to 512 iterations (a
-        # 64-iteration loop ran on one thread, measured), so a worker is the first iteration
-        # of a 512-long stride; the others return at once.
+        # Taichi's CPU backend hands a range-for out in chunks of up to 512 iterations (loops
+        # of 64 and 512 ran on one thread, 1024 on two, measured), so a worker is the first
+        # iteration of a 512-long stride; the others return at once.
         self.worker_stride = 512 if on_cpu else 1
         self.tile = block + 2
         self.tile_cells = self.tile**K
@@ -135,9 +135,9 @@ class ActivityField:
         self.box_stage = [((0,) * k + (1,) * (K - k), (self.tile,) * k + (block + 1,) * (K - k))
                           for k in range(K)]
         self.box_block = ((0,) * K, (block,) * K)
-        # Active set: a block is computed only while it or a neighbour block still changes.
-        # pend: the block changed by more than the quiet tolerance when last computed, or a
-        # change touched it; its neighbourhood computes at the next iteration (dirty, todo).
+        # Active set. pend: the block's positive activity changed by more than the quiet
+        # tolerance when last computed, or a change touched it; its neighbourhood computes at
+        # the next iteration (dirty, listed in todo).
         self.pend = ti.field(ti.u8, shape=nb)
         self.dirty = ti.field(ti.u8, shape=nb)
         self._every_block = False  # quiet < 0: the active set is off
@@ -262,8 +262,7 @@ class ActivityField:
     @ti.kernel
     def _schedule(self):
         """todo = the blocks next to a pending one (information moves one cell per iteration,
-        so no farther). Scattering from the pending blocks costs what the active region costs,
-        not a pass over every block's neighbours."""
+        so no farther): a flag pass over the blocks, and 27 writes for each pending one only."""
         for B in ti.grouped(self.pend):
             if self.pend[B] != 0:
                 self.pend[B] = ti.u8(0)
@@ -299,7 +298,8 @@ class ActivityField:
 
     @ti.kernel
     def _touch_cells(self, flat: ti.types.ndarray()):
-        """Make the blocks around these cells (flat indices) compute at the next iteration."""
+        """Make these cells' blocks pending: their neighbourhoods compute at the next iteration
+        (a change touches only the blocks around the cells it changed)."""
         for n in range(flat.shape[0]):
             self.pend[self._cell_index(flat[n]) // self.block] = ti.u8(1)
 

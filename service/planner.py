@@ -88,11 +88,11 @@ class FieldParams:
             raise ValueError("layout must be 'auto', 'sparse' or 'dense'")
 
 
-# Measured in benchmarks/bench_field.py (2 CPU cores, 32^3 to 128^3, three runs): dense is faster
-# per full iteration (64^3: 7.6-12.4 vs 22-33 ms) and while the wave is young (3.2-4.0 vs
-# 5.4-7.1 ms); the cold seed plan is even within noise (0.17-0.26 vs 0.19-0.22 s). The active set
-# skips quiet blocks in either layout, so sparse saves no work, and each read of a pointer-SNode
-# cell costs more than the update.
+# Measured in benchmarks/bench_field.py (2 CPU cores, interleaved rounds, three runs of the
+# block-tile kernel): dense is faster per full iteration (64^3: 8.7-9.9 vs 11.6-13.4 ms; 128^3:
+# 68-72 vs 85-92 ms) and while the field converges (6.2-6.3 vs 7.6-8.1 ms per iteration); the
+# cold seed plan is even (0.13-0.18 vs 0.14-0.16 s). The active set skips quiet blocks in either
+# layout, so sparse saves no work, and each read of a pointer-SNode cell costs more.
 AUTO_LAYOUT = "dense"
 
 

@@ -274,23 +274,24 @@ class ActivityField:
         for B in ti.grouped(self.dirty):
             if self.dirty[B] != 0:
                 self.dirty[B] = ti.u8(0)
-                self.todo[ti.atomic_add(self.n_todo[None], 1)] = self._flat_block(B)
+                self.todo[ti.atomic_add(self.n_todo[None], 1)] = self._ravel(B, self.nb)
 
     @ti.func
-    def _flat_block(self, B):
+    def _ravel(self, I, dims: ti.template()):
+        """The C-order flat index of I in an array of shape dims."""
         f = 0
         for k in ti.static(range(self.K)):
-            f = f * self.nb[k] + B[k]
+            f = f * dims[k] + I[k]
         return f
 
     @ti.func
-    def _unflat_block(self, f):
-        B = ti.Vector([0] * self.K)
+    def _unravel(self, f, dims: ti.template()):
+        I = ti.Vector([0] * self.K)
         rest = f
-        for k in ti.static(range(self.K)):
-            B[self.K - 1 - k] = rest % self.nb[self.K - 1 - k]
-            rest = rest // self.nb[self.K - 1 - k]
-        return B
+        for k in ti.static(range(self.K - 1, -1, -1)):
+            I[k] = ti.cast(rest % dims[k], ti.i32)
+            rest = rest // dims[k]
+        return I
 
     def touch_all(self) -> None:
         """Make every block compute at the next iteration (after any change)."""
@@ -311,12 +312,7 @@ class ActivityField:
     @ti.func
     def _cell_index(self, f):
         """The stored index (with the halo) of flat C-order cell index f."""
-        I = ti.Vector([0] * self.K)
-        rest = ti.cast(f, ti.i64)
-        for k in ti.static(range(self.K)):
-            I[self.K - 1 - k] = ti.cast(rest % self.cells[self.K - 1 - k], ti.i32) + 1
-            rest = rest // self.cells[self.K - 1 - k]
-        return I
+        return self._unravel(ti.cast(f, ti.i64), self.cells) + 1
 
     @ti.func
     def _block_in_range(self, J):
@@ -411,10 +407,7 @@ class ActivityField:
 
     @ti.func
     def _tile_flat(self, t):
-        f = 0
-        for k in ti.static(range(self.K)):
-            f = f * self.tile + t[k]
-        return f
+        return self._ravel(t, self.box_tile[1])
 
     @ti.func
     def _frame(self, B, w, ref: ti.template(), narrow: ti.template()):
@@ -443,11 +436,12 @@ class ActivityField:
         return R, fast
 
     @ti.func
-    def _lead(self, r, box: ti.template()):
-        """Row r of a box ((lo, hi) per axis, row-major): its first K-1 indices, the last 0.
+    def _lead(self, r, z, box: ti.template()):
+        """Row r of a box ((lo, hi) per axis, row-major): its first K-1 indices, the last z.
         Loops over a box are rows of plain ranges along the last axis: Taichi's ti.ndrange
         loops inside a task cost ~4x as much per element (measured)."""
         t = ti.Vector([0] * self.K)
+        t[self.K - 1] = z
         rest = r
         for k in ti.static(range(self.K - 2, -1, -1)):
             n = ti.static(box[1][k] - box[0][k])
@@ -466,7 +460,7 @@ class ActivityField:
         base = B * self.block
         box = ti.static(self.box_tile)
         for r in range(ti.static(_rows(box))):
-            t = self._lead(r, box)
+            t = self._lead(r, 0, box)
             code = 0
             inside = True
             for k in ti.static(range(K - 1)):
@@ -486,7 +480,7 @@ class ActivityField:
             stride = ti.static(T ** (K - 1 - k))
             sbox = ti.static(self.box_stage[k])
             for r in range(ti.static(_rows(sbox))):
-                row = sw + self._tile_flat(self._lead(r, sbox))
+                row = sw + self._tile_flat(self._lead(r, 0, sbox))
                 for z in range(1, T - 1):
                     for m in ti.static(range(2 ** (K - 1 - k))):  # sets of the axes after k
                         i = row + z + ti.static((m << (k + 1)) * TK)
@@ -519,7 +513,7 @@ class ActivityField:
             last = first + per + ti.select(w < extra, 1, 0)
             sw = w * (2**self.K * TK)
             for q in range(first, last):
-                B = self._unflat_block(self.todo[q])
+                B = self._unravel(self.todo[q], self.nb)
                 if not self._block_active(src, B):
                     continue
                 R, fast = self._frame(B, w, ref, narrow)
@@ -535,8 +529,7 @@ class ActivityField:
                 bbox = ti.static(self.box_block)
                 for r in range(ti.static(_rows(bbox))):
                     for z in range(blk):
-                        L = self._lead(r, bbox)
-                        L[self.K - 1] = z
+                        L = self._lead(r, z, bbox)
                         I = base + L
                         cell = w * BK + r * blk + z
                         self.xrw[cell] = -1.0  # lin from exp(s - ref) unless set below
@@ -594,8 +587,7 @@ class ActivityField:
                     scale = ti.exp(gap)
                 for r in range(ti.static(_rows(bbox))):
                     for z in range(blk):
-                        L = self._lead(r, bbox)
-                        L[self.K - 1] = z
+                        L = self._lead(r, z, bbox)
                         I = base + L
                         cell = w * BK + r * blk + z
                         x = 0.0
@@ -676,22 +668,6 @@ class ActivityField:
                 out[i, k] = self.path[i][k] - 1
 
     # ------------------------------------------------------------------ warm start
-    @ti.func
-    def _flat(self, I):
-        f = 0
-        for k in ti.static(range(self.K)):
-            f = f * self.padded[k] + I[k]
-        return f
-
-    @ti.func
-    def _unflat(self, f):
-        I = ti.Vector([0] * self.K)
-        rest = f
-        for k in ti.static(range(self.K)):
-            I[self.K - 1 - k] = rest % self.padded[self.K - 1 - k]
-            rest = rest // self.padded[self.K - 1 - k]
-        return I
-
     @ti.kernel
     def _mark_parents(self, src: ti.template()):
         """parent = the cell's ascent step (itself at a peak); stale seeds from newly occupied."""
@@ -704,7 +680,7 @@ class ActivityField:
                     if self._interior(J) and src[J] > best:
                         best = src[J]
                         p = J
-            self.parent[I] = self._flat(p)
+            self.parent[I] = self._ravel(p, self.padded)
 
     @ti.kernel
     def _jump(self, src: ti.template()) -> ti.i32:
@@ -712,7 +688,7 @@ class ActivityField:
         Rounds double the chain length covered, so a chain of L cells needs log2(L) rounds."""
         changed = 0
         for I in ti.grouped(src):
-            P = self._unflat(self.parent[I])
+            P = self._unravel(self.parent[I], self.padded)
             if self.stale[P] != 0 and self.stale[I] == 0:
                 self.stale[I] = ti.u8(1)
             pp = self.parent[P]
@@ -801,26 +777,26 @@ class ActivityField:
                 R = self._cell_index(roots[r])
                 if self.stale[R] == 0 and tail <= limit:
                     self.stale[R] = ti.u8(1)
-                    self.queue[tail] = self._flat(R)
+                    self.queue[tail] = self._ravel(R, self.padded)
                     tail += 1
             head = 0
             while head < tail and tail <= limit:
                 f = self.queue[head]
-                F = self._unflat(f)
+                F = self._unravel(f, self.padded)
                 head += 1
                 for j in range(self.n_offsets):
                     I = self._neighbour(F, j)
                     if tail <= limit and self._interior(I) and self.stale[I] == 0 and \
                             self.parent[I] == f:
                         self.stale[I] = ti.u8(1)
-                        self.queue[tail] = self._flat(I)
+                        self.queue[tail] = self._ravel(I, self.padded)
                         tail += 1
         return tail
 
     @ti.kernel
     def _reset_queued(self, a: ti.template(), b: ti.template(), n: ti.i32):
         for i in range(n):
-            I = self._unflat(self.queue[i])
+            I = self._unravel(self.queue[i], self.padded)
             a[I] = 0.0
             b[I] = 0.0
             self.lins[0][I] = 0.0
@@ -831,7 +807,7 @@ class ActivityField:
     @ti.kernel
     def _unmark_queued(self, n: ti.i32):
         for i in range(ti.min(n, self.queue.shape[0])):
-            self.stale[self._unflat(self.queue[i])] = ti.u8(0)
+            self.stale[self._unravel(self.queue[i], self.padded)] = ti.u8(0)
 
     @ti.kernel
     def _count_stale(self) -> ti.i32:

@@ -91,8 +91,8 @@ def sphere_inflation(s, half, sph: ND(), K: ti.template()):
 
 
 @ti.kernel
-def refine(K: ti.template(), lower: ND(), widths: ND(), cells: ND(), child: ti.i32,
-           ratio: ND(), origins: ND(), axes: ND(), seg_start: ND(), sph: ND(), prims: ND(),
+def refine(K: ti.template(), widths: ND(), cells: ND(), child: ti.i32,
+           ratio: ND(), steps: ND(), seg_start: ND(), sph: ND(), prims: ND(),
            n_prims: ti.i32, parent_coords: ND(), parent_mask: ND(), parent_full: ND(),
            candidates: ND(), out_coords: ND(), out_mask: ND(), out_full: ND()):
     """Split each candidate parent block into ratio^K children of child^K cells and test them.
@@ -131,15 +131,16 @@ def refine(K: ti.template(), lower: ND(), widths: ND(), cells: ND(), child: ti.i
         if inside and full == 0 and any_parent != 0:
             half = ti.Vector([0.0] * K)
             cell_half = ti.Vector([0.0] * K)
-            q = ti.Vector([0.0] * K)
             for k in ti.static(range(K)):
                 half[k] = widths[k] * child * 0.5
                 cell_half[k] = widths[k] * 0.5
-                q[k] = lower[k] + (coords[k] * child + child * 0.5) * widths[k]
             F = ti.Matrix.identity(ti.f64, 4)
             for j in ti.static(range(K + 1)):
-                if ti.static(j > 0):
-                    F = segment_step(F, origins, axes, j - 1, q[j - 1])
+                if ti.static(j > 0):  # the joint at the child's centre value, from the table
+                    M = ti.Matrix.identity(ti.f64, 4)
+                    for r, c in ti.static(ti.ndrange(4, 4)):
+                        M[r, c] = steps[j - 1, coords[j - 1], r, c]
+                    F = F @ M
                 for s in range(seg_start[j], seg_start[j + 1]):
                     if full == 1:
                         break
@@ -167,6 +168,19 @@ def sphere_centres_kernel(K: ti.template(), origins: ND(), axes: ND(), seg_start
                 c = F @ ti.Vector([sph[s, 0], sph[s, 1], sph[s, 2], 1.0])
                 for d in ti.static(range(3)):
                     out[n, s, d] = c[d]
+
+
+def _rotations(axis, angles: np.ndarray) -> np.ndarray:
+    """Homogeneous rotations about a unit axis, one per angle (Rodrigues; as rotation4)."""
+    x, y, z = axis
+    c, s = np.cos(angles), np.sin(angles)
+    C = 1.0 - c
+    out = np.zeros((len(angles), 4, 4))
+    out[:, 0] = np.stack([c + x * x * C, x * y * C - z * s, x * z * C + y * s, 0 * c], axis=1)
+    out[:, 1] = np.stack([y * x * C + z * s, c + y * y * C, y * z * C - x * s, 0 * c], axis=1)
+    out[:, 2] = np.stack([z * x * C - y * s, z * y * C + x * s, c + z * z * C, 0 * c], axis=1)
+    out[:, 3, 3] = 1.0
+    return out
 
 
 class OccupancyRaster:
@@ -197,6 +211,18 @@ class OccupancyRaster:
             self.sph[:S, 3] = sphere_radius
             self.sph[:S, 4:] = sphere_lever
         self.words = max(1, -(-S // 32))
+        # Per level, per joint and per block coordinate: origin_j @ Rot(axis_j, q) at the
+        # block's centre value, so a test multiplies by a table entry instead of building the
+        # rotation (trigonometry and a second matrix product) for every block of every obstacle.
+        self._steps = {size: self._segment_table(size) for size in self.LEVELS}
+
+    def _segment_table(self, size: int) -> np.ndarray:
+        n = -(-self.cells // size)
+        table = np.zeros((self.K, int(n.max()), 4, 4))
+        for j in range(self.K):
+            q = self.lower[j] + (np.arange(n[j]) * size + size * 0.5) * self.widths[j]
+            table[j, : n[j]] = self.origins[j] @ _rotations(self.axes[j], q)
+        return table
 
     def rasterize(self, primitives: np.ndarray) -> np.ndarray:
         """Sorted flat C-order indices of the cells this obstacle makes occupied."""
@@ -220,9 +246,9 @@ class OccupancyRaster:
             out_mask = np.zeros((n, self.words), dtype=np.uint32)
             out_full = np.zeros(n, dtype=np.uint8)
             if n:
-                refine(K, self.lower, self.widths, self.cells, size, ratio, self.origins,
-                       self.axes, self.seg_start, self.sph, prims, prims.shape[0], coords, mask,
-                       full, candidates, out_coords, out_mask, out_full)
+                refine(K, self.widths, self.cells, size, ratio, self._steps[size],
+                       self.seg_start, self.sph, prims, prims.shape[0], coords, mask, full,
+                       candidates, out_coords, out_mask, out_full)
             coords, mask, full = out_coords, out_mask, out_full
             candidates = np.flatnonzero(full | mask.any(axis=1)).astype(np.int32)
             parent_size = size

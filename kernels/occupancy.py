@@ -170,17 +170,16 @@ def sphere_centres_kernel(K: ti.template(), origins: ND(), axes: ND(), seg_start
                     out[n, s, d] = c[d]
 
 
-def _rotations(axis, angles: np.ndarray) -> np.ndarray:
-    """Homogeneous rotations about a unit axis, one per angle (Rodrigues; as rotation4)."""
-    x, y, z = axis
-    c, s = np.cos(angles), np.sin(angles)
-    C = 1.0 - c
-    out = np.zeros((len(angles), 4, 4))
-    out[:, 0] = np.stack([c + x * x * C, x * y * C - z * s, x * z * C + y * s, 0 * c], axis=1)
-    out[:, 1] = np.stack([y * x * C + z * s, c + y * y * C, y * z * C - x * s, 0 * c], axis=1)
-    out[:, 2] = np.stack([z * x * C - y * s, z * y * C + x * s, c + z * z * C, 0 * c], axis=1)
-    out[:, 3, 3] = 1.0
-    return out
+@ti.kernel
+def segment_table_kernel(K: ti.template(), lower: ND(), widths: ND(), size: ti.i32,
+                         origins: ND(), axes: ND(), out: ND()):
+    """out[j, i] = origin_j @ Rot(axis_j, q) at the centre value q of block i (size cells) on
+    joint j: what ``refine`` multiplies by instead of building each block's rotation."""
+    for j, i in ti.ndrange(out.shape[0], out.shape[1]):
+        q = lower[j] + (i * size + size * 0.5) * widths[j]
+        M = segment_step(ti.Matrix.identity(ti.f64, 4), origins, axes, j, q)
+        for r, c in ti.static(ti.ndrange(4, 4)):
+            out[j, i, r, c] = M[r, c]
 
 
 class OccupancyRaster:
@@ -217,11 +216,9 @@ class OccupancyRaster:
         self._steps = {size: self._segment_table(size) for size in self.LEVELS}
 
     def _segment_table(self, size: int) -> np.ndarray:
-        n = -(-self.cells // size)
-        table = np.zeros((self.K, int(n.max()), 4, 4))
-        for j in range(self.K):
-            q = self.lower[j] + (np.arange(n[j]) * size + size * 0.5) * self.widths[j]
-            table[j, : n[j]] = self.origins[j] @ _rotations(self.axes[j], q)
+        table = np.zeros((self.K, int(-(-self.cells.max() // size)), 4, 4))
+        segment_table_kernel(self.K, self.lower, self.widths, size, self.origins, self.axes,
+                             table)
         return table
 
     def rasterize(self, primitives: np.ndarray) -> np.ndarray:

@@ -18,9 +18,10 @@ more than FAST_RANGE. No value is ever subnormal: every exp() or product whose r
 is skipped.
 
 Layout. Cells are stored with a one-cell halo (index = cell + 1) so the 26-neighbour loop needs
-no bounds checks. Blocks of block^K cells are computed only while they or a neighbour change
-(the active set), in both layouts. The sparse layout is pointer blocks, activated when activity
-reaches their face, so memory follows the wave; the dense one avoids pointer lookups.
+no bounds checks. Blocks of block^K cells are computed only while positive activity in them or
+a neighbour block still changes (the active set), in both layouts. The sparse layout is
+pointer blocks, activated when activity reaches their face, so memory follows the wave; the
+dense one avoids pointer lookups.
 """
 
 import itertools
@@ -161,7 +162,8 @@ class ActivityField:
     def configure(self, widths_unit, a, b, c, E, floor, quiet: float = 1e-9,
                   fast_range: float = FAST_RANGE) -> None:
         """Weights 1/|d_ij| from the cell widths in the weight unit (degrees by default).
-        ``fast_range`` <= FAST_RANGE; 0 sends every block with a spread down the exact path."""
+        ``fast_range`` <= FAST_RANGE; 0 sends every block with a spread down the exact path.
+        New parameters (the floor is the encoding itself) restart the field from zero."""
         if not 0.0 <= fast_range <= FAST_RANGE:
             raise ValueError(f"fast_range must be in [0, {FAST_RANGE}]")
         w = np.asarray(widths_unit, dtype=float)
@@ -172,9 +174,7 @@ class ActivityField:
                                        for ax in moving]))
         self.par.from_numpy(np.array([a, b, c, E, floor, quiet, fast_range], dtype=float))
         self._every_block = quiet < 0
-        for i in range(2):  # the block scaling depends on the fast range
-            self._rescale(self.buffers[i], self.lins[i], self.refs[i], self.narrows[i])
-        self.touch_all()
+        self.reset()
 
     def set_target(self, cell) -> None:
         if cell is None:
@@ -214,7 +214,7 @@ class ActivityField:
         # never reached; [x]+ and paths are the same).
         self.pend.fill(0)
         if self.has_target[None]:
-            _seed_target(self.buffers[0], self.target, self.pend, self.block)
+            self._seed_target(self.buffers[0])
 
     # ------------------------------------------------------------------ kernels
     @ti.func
@@ -224,33 +224,6 @@ class ActivityField:
             if I[k] < 1 or I[k] > self.cells[k]:
                 ok = False
         return ok
-
-    @ti.kernel
-    def _rescale(self, src: ti.template(), lin: ti.template(), ref: ti.template(),
-                 narrow: ti.template()):
-        """The block scaling of a whole buffer from its values (the step keeps it up to date
-        for the blocks it writes; this is for a changed fast range)."""
-        fast_range = self.par[6]
-        for B in ti.grouped(ref):
-            m = -1e300
-            lo = 1e300
-            base = B * self.block
-            active = self._block_active(src, B)
-            if active:
-                for L in ti.grouped(ti.ndrange(*([self.block] * self.K))):
-                    v = src[base + L]
-                    if v > 0:
-                        m = ti.max(m, v)
-                        lo = ti.min(lo, v)
-            for L in ti.grouped(ti.ndrange(*([self.block] * self.K))):
-                x = 0.0
-                if active:
-                    v = src[base + L]
-                    if v > 0 and v - m >= -fast_range:
-                        x = ti.exp(v - m)
-                lin[base + L] = x
-            ref[B] = m
-            narrow[B] = ti.u8(1 if m - lo <= fast_range or m < 0 else 0)
 
     @ti.func
     def _block_active(self, src: ti.template(), B):
@@ -296,6 +269,11 @@ class ActivityField:
     def touch_all(self) -> None:
         """Make every block compute at the next iteration (after any change)."""
         self.pend.fill(1)
+
+    @ti.kernel
+    def _seed_target(self, f: ti.template()):
+        f[self.target[None]] = 0.0  # touching the cell activates its block
+        self.pend[self.target[None] // self.block] = ti.u8(1)
 
     @ti.kernel
     def _touch_cells(self, flat: ti.types.ndarray()):
@@ -702,14 +680,20 @@ class ActivityField:
         n = 0
         for I in ti.grouped(self.stale):
             if self.stale[I] != 0:
-                a[I] = 0.0
-                b[I] = 0.0
-                self.lins[0][I] = 0.0  # the blocks' refs may now be high: still consistent
-                self.lins[1][I] = 0.0
-                self.pend[I // self.block] = ti.u8(1)
-                self.stale[I] = ti.u8(0)
+                self._zero_cell(a, b, I)
                 n += 1
         return n
+
+    @ti.func
+    def _zero_cell(self, a: ti.template(), b: ti.template(), I):
+        """x = 0 in both buffers, its block pending. The blocks' refs may now be higher than
+        their largest cell: lin and ref stay consistent, only less tightly scaled."""
+        a[I] = 0.0
+        b[I] = 0.0
+        self.lins[0][I] = 0.0
+        self.lins[1][I] = 0.0
+        self.pend[I // self.block] = ti.u8(1)
+        self.stale[I] = ti.u8(0)
 
     @ti.kernel
     def _drop_empty_blocks(self, a: ti.template(), b: ti.template()):
@@ -796,13 +780,7 @@ class ActivityField:
     @ti.kernel
     def _reset_queued(self, a: ti.template(), b: ti.template(), n: ti.i32):
         for i in range(n):
-            I = self._unravel(self.queue[i], self.padded)
-            a[I] = 0.0
-            b[I] = 0.0
-            self.lins[0][I] = 0.0
-            self.lins[1][I] = 0.0
-            self.pend[I // self.block] = ti.u8(1)
-            self.stale[I] = ti.u8(0)
+            self._zero_cell(a, b, self._unravel(self.queue[i], self.padded))
 
     @ti.kernel
     def _unmark_queued(self, n: ti.i32):
@@ -945,12 +923,6 @@ class ActivityField:
 def _flat_cells(flat: np.ndarray) -> np.ndarray:
     """Flat cell indices as the kernels take them (one dtype: one compiled instance)."""
     return np.ascontiguousarray(flat, dtype=np.int64)
-
-
-@ti.kernel
-def _seed_target(f: ti.template(), target: ti.template(), pend: ti.template(), block: ti.i32):
-    f[target[None]] = 0.0  # touching the cell activates its block
-    pend[target[None] // block] = ti.u8(1)
 
 
 @ti.kernel

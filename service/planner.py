@@ -222,7 +222,7 @@ class Planner:
             if self.params.warm_start:
                 t0 = time.perf_counter()
                 # Measured: a change that stales more than warm_max_stale of the grid refills
-                # slower than a cold start. Sampled ascent chains predict that in 1-5 ms; the
+                # slower than a cold start. Sampled ascent chains predict that in 1-2 ms; the
                 # invalidation (6-10 ms at 64^3) then stops at the limit if the sample erred.
                 limit = int(self.params.warm_max_stale * self.grid.size)
                 self.last_predicted_stale = self.field.predict_stale_share(

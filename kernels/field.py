@@ -36,6 +36,7 @@ LOG_GUARD = -50.0  # exp() of anything below is < 2e-22: dropped instead of comp
 # Log range the block-linear sums hold: products of two factors >= e^-300 stay normal floats.
 # Blocks whose activity spans more are updated exactly (an exp per neighbour).
 FAST_RANGE = 300.0
+SERIAL_BLOCKS = 1 << 16  # up to this many blocks, a CPU schedules the active set on one thread
 
 
 def neighbour_offsets(K: int) -> list[tuple[int, ...]]:
@@ -96,6 +97,8 @@ class ActivityField:
             self.buffers.append(f)
         nb = tuple(p // block for p in padded)
         self.nb = nb
+        # The blocks that hold cells or their halo (the sparse layout pads nb to powers of two)
+        self.nb_used = tuple(-(-(c + 2) // block) for c in self.cells)
         self.n_blocks = int(np.prod(nb))
         # Block floating point, one set per buffer, written by the step that writes the buffer:
         # lin = exp(s - ref[block]) (0 where s <= 0 or more than the fast range below ref), ref
@@ -119,6 +122,7 @@ class ActivityField:
         self.todo = ti.field(ti.i32, shape=self.n_blocks)
         self.n_todo = ti.field(ti.i32, shape=())
         on_cpu = runtime.started() in (None, "cpu", "x64", "arm64")
+        self.serial_schedule = on_cpu and int(np.prod(self.nb_used)) <= SERIAL_BLOCKS
         self.n_workers = min(self.n_blocks, 64 if on_cpu else 16384)
         # Taichi's CPU backend hands a range-for out in chunks of up to 512 iterations (loops
         # of 64 and 512 ran on one thread, 1024 on two, measured), so a worker is the first
@@ -233,10 +237,20 @@ class ActivityField:
         return active
 
     @ti.kernel
-    def _schedule(self):
+    def _schedule(self, src: ti.template()):
         """todo = the blocks next to a pending one (information moves one cell per iteration,
-        so no farther): a flag pass over the blocks, and 27 writes for each pending one only."""
-        for B in ti.grouped(self.pend):
+        so no farther), after activating the sparse blocks the last step's wave reached. Flag
+        passes over the blocks, and 27 writes for each pending one only; on a CPU they run on
+        one thread below SERIAL_BLOCKS blocks: a parallel loop costs ~60 us to dispatch here,
+        a serial pass over 17^3 flags ~10 us (measured)."""
+        if ti.static(self.layout == "sparse"):
+            ti.loop_config(serialize=ti.static(self.serial_schedule))
+            for B in ti.grouped(ti.ndrange(*self.nb_used)):
+                if self.wanted[B] != 0:
+                    ti.activate(src.parent().parent(), B)
+                    self.wanted[B] = ti.u8(0)
+        ti.loop_config(serialize=ti.static(self.serial_schedule))
+        for B in ti.grouped(ti.ndrange(*self.nb_used)):
             if self.pend[B] != 0:
                 self.pend[B] = ti.u8(0)
                 for c in range(self.n_blocks_around):
@@ -244,7 +258,8 @@ class ActivityField:
                     if self._block_in_range(J):
                         self.dirty[J] = ti.u8(1)
         self.n_todo[None] = 0
-        for B in ti.grouped(self.dirty):
+        ti.loop_config(serialize=ti.static(self.serial_schedule))
+        for B in ti.grouped(ti.ndrange(*self.nb_used)):
             if self.dirty[B] != 0:
                 self.dirty[B] = ti.u8(0)
                 self.todo[ti.atomic_add(self.n_todo[None], 1)] = self._ravel(B, self.nb)
@@ -296,7 +311,7 @@ class ActivityField:
     def _block_in_range(self, J):
         ok = True
         for k in ti.static(range(self.K)):
-            if J[k] < 0 or J[k] >= self.nb[k]:
+            if J[k] < 0 or J[k] >= self.nb_used[k]:
                 ok = False
         return ok
 
@@ -588,8 +603,8 @@ class ActivityField:
     @ti.func
     def _want_around(self, B, lo, hi, s1):
         """Flag the blocks a positive cell on a face of block B (lo/hi: its faces) touches;
-        activated after the step, since a struct-for must not race with structural changes of
-        its tree."""
+        activated by the next schedule, since a struct-for must not race with structural
+        changes of its tree."""
         if s1 > 0 and lo.sum() + hi.sum() > 0:
             for j in ti.static(range(len(self.offsets))):
                 o = ti.static(self.offsets[j])
@@ -602,13 +617,6 @@ class ActivityField:
                 J = B + ti.Vector(o)
                 if hit != 0 and self._block_in_range(J):
                     self.wanted[J] = ti.u8(1)
-
-    @ti.kernel
-    def _activate_wanted(self, dst: ti.template()):
-        for B in ti.grouped(self.wanted):
-            if self.wanted[B] != 0:
-                ti.activate(dst.parent().parent(), B)
-                self.wanted[B] = ti.u8(0)
 
     @ti.kernel
     def _ascend(self, src: ti.template(), start: ti.types.ndarray(), max_steps: ti.i32,
@@ -874,11 +882,9 @@ class ActivityField:
         c, d = self.current, 1 - self.current
         if self._every_block:
             self.touch_all()
-        self._schedule()
+        self._schedule(self.buffers[c])
         delta = self._step(self.buffers[c], self.buffers[d], self.lins[c], self.lins[d],
                            self.refs[c], self.refs[d], self.narrows[c], self.narrows[d], mu)
-        if self.layout == "sparse":
-            self._activate_wanted(self.buffers[d])
         self.current = 1 - self.current
         return float(delta)
 

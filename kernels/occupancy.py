@@ -185,13 +185,15 @@ def segment_table_kernel(K: ti.template(), lower: ND(), widths: ND(), size: ti.i
 class OccupancyRaster:
     """Rasterizes obstacles for one planning chain on one grid.
 
-    Blocks of 8^K, then 2^K cells, then single cells: each level tests only the children of the
+    Blocks of 16^K, 4^K, 2^K cells, then single cells: each level tests only the children of the
     blocks the previous level flagged, and only the spheres flagged there, so the work follows
     the obstacle's C-space surface, not the grid. All data travel as ndarrays, so the kernels
     compile once per joint count K, not once per grid or robot.
     """
 
-    LEVELS = (8, 2, 1)  # cells per block edge at each level
+    # Cells per block edge at each level. Measured on the seed world (same cells): 8, 2, 1 took
+    # 1.00; 8, 4, 2, 1 0.90; 16, 4, 2, 1 0.82-0.91 at 64^3 (0.96 at 32^3, 0.88 at 128^3).
+    LEVELS = (16, 4, 2, 1)
 
     def __init__(self, lower, widths, cells, origins, axes, sphere_segment, sphere_center,
                  sphere_radius, sphere_lever):

@@ -74,12 +74,11 @@ class ActivityField:
         self.cells = tuple(int(c) for c in cells)
         self.layout = layout
         self.block = block
-        blocks = [-(-(c + 2) // block) for c in self.cells]
-        if layout == "sparse":
-            # Taichi 1.7.4 (CPU) skips cells in struct-fors over pointer arrays of some
-            # non-power-of-two sizes (3 or 5 blocks per axis, measured); powers of two are safe.
-            blocks = [1 << max(1, (n - 1).bit_length()) for n in blocks]
-        padded = tuple(n * block for n in blocks)
+        # The blocks that hold the cells and their halo; every array but the sparse buffers
+        # has exactly this shape.
+        nb = tuple(-(-(c + 2) // block) for c in self.cells)
+        self.nb = nb
+        padded = tuple(n * block for n in nb)
         self.padded = padded
         axes = ti.axes(*range(K))
         self.offsets = neighbour_offsets(K)
@@ -89,16 +88,15 @@ class ActivityField:
         for _ in range(2):  # the state before and after an iteration
             f = ti.field(ti.f64)
             if layout == "sparse":
-                blk = ti.root.pointer(axes, tuple(p // block for p in padded))
+                # Taichi 1.7.4 (CPU) skips cells in struct-fors over pointer arrays of some
+                # non-power-of-two sizes (3 or 5 blocks per axis, measured); powers of two are
+                # safe. Blocks past nb are never activated.
+                blk = ti.root.pointer(axes, tuple(1 << max(1, (n - 1).bit_length()) for n in nb))
                 blk.dense(axes, block).place(f)
                 self.block_snodes.append(blk)
             else:
                 ti.root.dense(axes, padded).place(f)
             self.buffers.append(f)
-        nb = tuple(p // block for p in padded)
-        self.nb = nb
-        # The blocks that hold cells or their halo (the sparse layout pads nb to powers of two)
-        self.nb_used = tuple(-(-(c + 2) // block) for c in self.cells)
         self.n_blocks = int(np.prod(nb))
         # Block floating point, one set per buffer, written by the step that writes the buffer:
         # lin = exp(s - ref[block]) (0 where s <= 0 or more than the fast range below ref), ref
@@ -122,7 +120,7 @@ class ActivityField:
         self.todo = ti.field(ti.i32, shape=self.n_blocks)
         self.n_todo = ti.field(ti.i32, shape=())
         on_cpu = runtime.started() in (None, "cpu", "x64", "arm64")
-        self.serial_schedule = on_cpu and int(np.prod(self.nb_used)) <= SERIAL_BLOCKS
+        self.serial_schedule = on_cpu and int(np.prod(self.nb)) <= SERIAL_BLOCKS
         self.n_workers = min(self.n_blocks, 64 if on_cpu else 16384)
         # Taichi's CPU backend hands a range-for out in chunks of up to 512 iterations (loops
         # of 64 and 512 ran on one thread, 1024 on two, measured), so a worker is the first
@@ -208,8 +206,7 @@ class ActivityField:
                 self.block_snodes[i].deactivate_all()
             else:
                 f.fill(0.0)
-        for i in range(2):
-            self.lins[i].fill(0.0)
+        for i in range(2):  # lin is read only where its block has a ref, and written with it
             self.refs[i].fill(-1e300)
             self.narrows[i].fill(1)
         self.current = 0
@@ -242,15 +239,16 @@ class ActivityField:
         so no farther), after activating the sparse blocks the last step's wave reached. Flag
         passes over the blocks, and 27 writes for each pending one only; on a CPU they run on
         one thread below SERIAL_BLOCKS blocks: a parallel loop costs ~60 us to dispatch here,
-        a serial pass over 17^3 flags ~10 us (measured)."""
+        a serial pass over 17^3 flags ~10 us (measured; the passes are ndrange loops because
+        struct-fors over the flag fields took 3x as long)."""
         if ti.static(self.layout == "sparse"):
             ti.loop_config(serialize=ti.static(self.serial_schedule))
-            for B in ti.grouped(ti.ndrange(*self.nb_used)):
+            for B in ti.grouped(ti.ndrange(*self.nb)):
                 if self.wanted[B] != 0:
                     ti.activate(src.parent().parent(), B)
                     self.wanted[B] = ti.u8(0)
         ti.loop_config(serialize=ti.static(self.serial_schedule))
-        for B in ti.grouped(ti.ndrange(*self.nb_used)):
+        for B in ti.grouped(ti.ndrange(*self.nb)):
             if self.pend[B] != 0:
                 self.pend[B] = ti.u8(0)
                 for c in range(self.n_blocks_around):
@@ -259,7 +257,7 @@ class ActivityField:
                         self.dirty[J] = ti.u8(1)
         self.n_todo[None] = 0
         ti.loop_config(serialize=ti.static(self.serial_schedule))
-        for B in ti.grouped(ti.ndrange(*self.nb_used)):
+        for B in ti.grouped(ti.ndrange(*self.nb)):
             if self.dirty[B] != 0:
                 self.dirty[B] = ti.u8(0)
                 self.todo[ti.atomic_add(self.n_todo[None], 1)] = self._ravel(B, self.nb)
@@ -311,7 +309,7 @@ class ActivityField:
     def _block_in_range(self, J):
         ok = True
         for k in ti.static(range(self.K)):
-            if J[k] < 0 or J[k] >= self.nb_used[k]:
+            if J[k] < 0 or J[k] >= self.nb[k]:
                 ok = False
         return ok
 

@@ -86,7 +86,8 @@ class Pair:
         row["pred_stale"] = w.last_predicted_stale if world_changed else None
         row["restarted"] = int(w.last_restarted_cold) if world_changed else None
         row["decide_ms"] = w.last_invalidate_s * 1e3 if world_changed else None
-        row["stale"] = w.last_invalidated / w.grid.size if world_changed else None
+        row["stale"] = (w.last_invalidated / max(1.0, w.last_reached_share * w.grid.size)
+                        if world_changed else None)  # of the reached cells, as pred_stale
         row["it_ratio"] = row["warm_it"] / max(row["cold_it"], 1)
         row["ms_ratio"] = row["warm_ms"] / row["cold_ms"]
         row["cpu_ratio"] = row["warm_cpu_ms"] / row["cold_cpu_ms"]

@@ -72,8 +72,9 @@ class FieldParams:
     active_set: bool = True  # skip blocks whose neighbourhood changed less than quiet_tol
     quiet_tol: float = 1e-5  # log-activity change under which a block counts as settled
     refine_radius: int = 2  # straighten the ascent within this many cells of it (0: off)
-    warm_max_stale: float = 0.3  # restart cold when a change invalidates more than this share
-    # of the grid: refilling most of the field warm costs more than a cold wave (bench_warm)
+    warm_max_stale: float = 0.35  # restart cold when a change would invalidate more than this
+    # share of the cells the field has reached: refilling most of it warm costs more than a
+    # cold wave (measured, README "Warm start")
     warm_goal_cells: int = 2  # goal moves up to this many cells (Chebyshev) keep the field;
     # farther ones restart cold (measured: benchmarks/bench_warm.py)
 
@@ -165,7 +166,8 @@ class Planner:
         self.changed_at = 0  # iteration of the last change (world or goal)
         self.last_invalidated = 0
         self.last_invalidate_s = 0.0
-        self.last_predicted_stale = 0.0
+        self.last_predicted_stale = 0.0  # of the reached cells, at the last world change
+        self.last_reached_share = 0.0  # of the grid, sampled at the last world change
         self.last_restarted_cold = False  # the last world change exceeded warm_max_stale
         self._labels: np.ndarray | None = None
         self.field.set_target(None)
@@ -221,12 +223,15 @@ class Planner:
         if not change.empty:
             if self.params.warm_start:
                 t0 = time.perf_counter()
-                # Measured: a change that stales more than warm_max_stale of the grid refills
-                # slower than a cold start. Sampled ascent chains predict that in 1-2 ms; the
-                # invalidation (6-10 ms at 64^3) then stops at the limit if the sample erred.
-                limit = int(self.params.warm_max_stale * self.grid.size)
+                # Measured: a change that stales more than warm_max_stale of the reached cells
+                # refills slower than a cold start. Sampled ascent chains predict that in 1-2 ms;
+                # the invalidation (6-10 ms at 64^3) then stops, if the sample erred far, at
+                # 1.5x the share decided on.
                 self.last_predicted_stale = self.field.predict_stale_share(
                     change.occupied, decide_at=self.params.warm_max_stale)
+                self.last_reached_share = self.field.last_reached_share
+                reached = self.last_reached_share * self.grid.size
+                limit = int(1.5 * self.params.warm_max_stale * reached) + change.occupied.size
                 reset = None
                 if self.last_predicted_stale <= self.params.warm_max_stale:
                     reset = self.field.invalidate(change.occupied, limit=limit)

@@ -2,12 +2,15 @@
 
     python -m benchmarks.bench_warm [--random-moves 50] [--repeats 3] [--cases seed,random]
 
-Each case starts both planners from the same converged state, applies one change, and
-measures iterations, wall time and process CPU time to the first valid path and to
-convergence, and the converged path length. Every returned path is checked against the
-occupancy it names. Single changes (random moves included) are timed ``--repeats`` times in
-alternating order and reported as medians; the crossing obstacle's 20 steps run once, each from
-the field the previous step left, as they would under a moving obstacle.
+Each case starts the planners from the same converged state, applies one change, and
+measures iterations, blocks computed (the field's work), wall time and process CPU time to the
+first valid path and to convergence, and the converged path length. Every returned path is
+checked against the occupancy it names. A control, a second cold planner timed in the same
+rotation, shows what ratio this machine's noise alone gives (two identical cold planners
+measured 0.93-1.12x each other over 15 alternating repeats). Single changes (random moves
+included) are timed ``--repeats`` times in rotating order and reported as medians; the
+crossing obstacle's 20 steps run once, each from the field the previous step left, as they
+would under a moving obstacle.
 """
 
 from __future__ import annotations
@@ -28,18 +31,25 @@ OFF_PATH = {"shape": "sphere", "center": [0.6, -0.6, 1.3], "radius": 0.05}
 REPEATS = 3  # for the single-change cases
 
 
-class Pair:
+class Trio:
+    """The warm planner, the cold one, and a control: a second cold planner timed in the same
+    rotation, whose ratio to the cold one is what this machine's noise alone produces."""
+
     def __init__(self, cells: int):
         self.warm = Planner("puma560", cells=cells, params=FieldParams(warm_start=True))
         self.cold = Planner("puma560", cells=cells, params=FieldParams(warm_start=False))
+        self.control = Planner("puma560", cells=cells, params=FieldParams(warm_start=False))
         self.invalid = 0
 
-    def both(self, fn):
-        for p in (self.warm, self.cold):
+    def all(self):
+        return {"warm": self.warm, "cold": self.cold, "control": self.control}
+
+    def each(self, fn):
+        for p in self.all().values():
             fn(p)
 
     def settle(self, start):
-        self.both(lambda p: p.plan(start, until="converged"))
+        self.each(lambda p: p.plan(start, until="converged"))
 
     def check(self, p: Planner, r) -> None:
         if r.world_version != p.world_version or any(p.occupied[tuple(c)] for c in r.cells):
@@ -47,22 +57,28 @@ class Pair:
 
     def measure(self, name: str, start, change, converge: bool = True, undo=None,
                 repeats: int = 1) -> dict:
-        """Apply ``change`` to both planners and time the first valid path. With ``undo``,
-        repeat ``repeats`` times from the same converged state, alternating which planner goes
-        first, and report medians: one timing of a ~150 ms plan on this machine is noise."""
+        """Apply ``change`` to the planners and time the first valid path. With ``undo``,
+        repeat ``repeats`` times from the same converged state, rotating which planner goes
+        first, and report medians: one timing of a ~150 ms plan on this machine is noise.
+        Blocks computed to the first path are the field's work, which noise does not touch."""
         row = {"case": name}
-        times: dict[str, list[float]] = {"warm": [], "cold": []}
-        cpu: dict[str, list[float]] = {"warm": [], "cold": []}
+        labels = list(self.all())
+        times: dict[str, list[float]] = {k: [] for k in labels}
+        cpu: dict[str, list[float]] = {k: [] for k in labels}
+        blocks: dict[str, list[int]] = {k: [] for k in labels}
         for rep in range(repeats):
-            order = [("warm", self.warm), ("cold", self.cold)]
-            for label, p in order if rep % 2 == 0 else order[::-1]:
+            order = labels[rep % 3:] + labels[:rep % 3]
+            for label in order:
+                p = self.all()[label]
                 version = p.world_version
+                b0 = int(p.field.blocks_computed[None])
                 t0, c0 = time.perf_counter(), time.process_time()
                 change(p)
                 world_changed = p.world_version != version
                 r = p.plan(start)
                 times[label].append((time.perf_counter() - t0) * 1e3)
                 cpu[label].append((time.process_time() - c0) * 1e3)
+                blocks[label].append(int(p.field.blocks_computed[None]) - b0)
                 row[f"{label}_it"] = r.iterations_to_valid
                 self.check(p, r)
                 if rep == repeats - 1 and converge:
@@ -71,17 +87,19 @@ class Pair:
                     row[f"{label}_conv_it"] = rc.iterations - p.changed_at
                     row[f"{label}_len"] = rc.length
             if rep < repeats - 1:
-                self.both(undo)
+                self.each(undo)
                 self.settle(start)
-        for label in ("warm", "cold"):
+        for label in labels:
             row[f"{label}_ms"] = statistics.median(times[label])
             row[f"{label}_min_ms"] = min(times[label])  # the least disturbed of the repeats
             # CPU time of the process (all Taichi threads): what the planner itself spent,
             # less disturbed than wall time by whatever else this machine runs
             row[f"{label}_cpu_ms"] = statistics.median(cpu[label])
-        # the warm planner's decision on a world change: the predicted stale share, what the
-        # invalidation reset, or a cold restart when it would have reset more than
-        # warm_max_stale (a goal move leaves these describing the last world change: blank)
+            row[f"{label}_blocks"] = statistics.median(blocks[label])
+        # the warm planner's decision on a world change: the predicted stale share (of the
+        # reached cells), what the invalidation reset, or a cold restart when it would have
+        # reset more than warm_max_stale (a goal move leaves these describing the last world
+        # change: blank)
         w = self.warm
         row["pred_stale"] = w.last_predicted_stale if world_changed else None
         row["restarted"] = int(w.last_restarted_cold) if world_changed else None
@@ -89,7 +107,9 @@ class Pair:
         row["stale"] = (w.last_invalidated / max(1.0, w.last_reached_share * w.grid.size)
                         if world_changed else None)  # of the reached cells, as pred_stale
         row["it_ratio"] = row["warm_it"] / max(row["cold_it"], 1)
+        row["blocks_ratio"] = row["warm_blocks"] / max(row["cold_blocks"], 1)
         row["ms_ratio"] = row["warm_ms"] / row["cold_ms"]
+        row["control_ratio"] = row["control_ms"] / row["cold_ms"]
         row["cpu_ratio"] = row["warm_cpu_ms"] / row["cold_cpu_ms"]
         row["min_ms_ratio"] = row["warm_min_ms"] / row["cold_min_ms"]
         if converge:
@@ -97,79 +117,79 @@ class Pair:
         return row
 
 
-def seed_cases(pair: Pair) -> list[dict]:
+def seed_cases(trio: Trio) -> list[dict]:
     sc = seed_scenario(False)
     start, goal = np.asarray(sc.start), np.asarray(sc.goal)
     rows = []
-    pair.both(lambda p: (p.set_world({}), p.set_goal(goal)))
-    pair.settle(start)
+    trio.each(lambda p: (p.set_world({}), p.set_goal(goal)))
+    trio.settle(start)
     steps = []
     track = seed_crossing(steps=20)
     for k in range(21):  # a sphere crossing the path in 20 steps
         (oid, obstacle), = track(k).items()
-        steps.append(pair.measure("moving", start,
+        steps.append(trio.measure("moving", start,
                                   lambda p, i=oid, o=obstacle: p.put_obstacle(i, o),
                                   converge=False))
     rows.append(_aggregate("obstacle crossing the path (20 steps)", steps))
-    pair.both(lambda p: p.remove_obstacle("crossing"))
-    pair.settle(start)
+    trio.each(lambda p: p.remove_obstacle("crossing"))
+    trio.settle(start)
     put_wall, remove_wall = (lambda p: p.put_obstacle("wall", WALL),
                              lambda p: p.remove_obstacle("wall"))
-    rows.append(pair.measure("wall appears across the path", start, put_wall,
+    rows.append(trio.measure("wall appears across the path", start, put_wall,
                              undo=remove_wall, repeats=REPEATS))
-    rows.append(pair.measure("that wall removed", start, remove_wall, undo=put_wall,
+    rows.append(trio.measure("that wall removed", start, remove_wall, undo=put_wall,
                              repeats=REPEATS))
-    rows.append(pair.measure("obstacle appears off the path", start,
+    rows.append(trio.measure("obstacle appears off the path", start,
                              lambda p: p.put_obstacle("off", OFF_PATH),
                              undo=lambda p: p.remove_obstacle("off"), repeats=REPEATS))
-    grid = pair.warm.grid
+    grid = trio.warm.grid
     g = np.array(grid.cell_of(goal))
     for label, delta in (("goal moved by 1 cell", (0, 0, -1)),
                          ("goal moved by 10 cells", (0, 0, -10))):
-        pair.both(lambda p: p.set_goal(goal))
-        pair.settle(start)
+        trio.each(lambda p: p.set_goal(goal))
+        trio.settle(start)
         target = grid.centre(g + np.array(delta))
-        rows.append(pair.measure(label, start, lambda p, t=target: p.set_goal(t),
+        rows.append(trio.measure(label, start, lambda p, t=target: p.set_goal(t),
                                  undo=lambda p: p.set_goal(goal), repeats=REPEATS))
-    pair.both(lambda p: p.set_goal(goal))
-    pair.settle(start)
+    trio.each(lambda p: p.set_goal(goal))
+    trio.settle(start)
     across = np.radians([-120.0, 150.0, -80.0])
-    rows.append(pair.measure("goal moved across the space", start,
+    rows.append(trio.measure("goal moved across the space", start,
                              lambda p: p.set_goal(across), undo=lambda p: p.set_goal(goal),
                              repeats=REPEATS))
     return rows
 
 
-def random_moves(pair: Pair, n: int, repeats: int) -> dict:
+def random_moves(trio: Trio, n: int, repeats: int) -> dict:
     rng = np.random.default_rng(3)
     sc = seed_scenario(False)
     start, goal = np.asarray(sc.start), np.asarray(sc.goal)
-    grid = pair.warm.grid
+    grid = trio.warm.grid
     while True:  # six spheres that leave the start and the goal free
         centres = {f"r{i}": np.array([rng.uniform(-0.8, 0.8), rng.uniform(-0.8, 0.8),
                                       rng.uniform(0.2, 1.4)]) for i in range(6)}
-        pair.both(lambda p, c=centres: p.set_world({k: _sphere(v) for k, v in c.items()}))
-        occ = pair.warm.occupied
+        trio.each(lambda p, c=centres: p.set_world({k: _sphere(v) for k, v in c.items()}))
+        occ = trio.warm.occupied
         if not (occ[grid.cell_of(start)] or occ[grid.cell_of(goal)]):
             break
-    pair.both(lambda p: p.set_goal(goal))
-    pair.settle(start)
+    trio.each(lambda p: p.set_goal(goal))
+    trio.settle(start)
     steps = []
     retried = 0
     while len(steps) < n and retried < 10 * n:
         key = f"r{rng.integers(0, 6)}"
         moved = centres[key] + rng.normal(scale=0.03, size=3)
         try:  # each move from the converged field, so that its repeats start alike
-            pair.settle(start)
-            steps.append(pair.measure(
+            trio.settle(start)
+            steps.append(trio.measure(
                 "random", start, lambda p, k=key, c=moved: p.put_obstacle(k, _sphere(c)),
                 converge=False, repeats=repeats,
                 undo=lambda p, k=key, c=centres[key]: p.put_obstacle(k, _sphere(c))))
             centres[key] = moved
         except Exception:  # the move covered the start or the goal: undo it, draw another
             retried += 1
-            pair.both(lambda p, k=key: p.put_obstacle(k, _sphere(centres[k])))
-            pair.settle(start)
+            trio.each(lambda p, k=key: p.put_obstacle(k, _sphere(centres[k])))
+            trio.settle(start)
     return _aggregate(f"{len(steps)} random small obstacle moves ({retried} redrawn: start or "
                       "goal covered)", steps)
 
@@ -180,18 +200,21 @@ def _sphere(c) -> dict:
 
 def _aggregate(name: str, steps: list[dict]) -> dict:
     out = {"case": name}
-    for k in ("warm_it", "cold_it", "warm_ms", "cold_ms", "warm_cpu_ms", "cold_cpu_ms"):
+    for k in ("warm_it", "cold_it", "warm_blocks", "cold_blocks", "warm_ms", "cold_ms",
+              "control_ms", "warm_cpu_ms", "cold_cpu_ms"):
         out[k] = statistics.median(s[k] for s in steps)
-    for k in ("it_ratio", "ms_ratio", "cpu_ratio", "min_ms_ratio"):
+    for k in ("it_ratio", "blocks_ratio", "ms_ratio", "control_ratio", "cpu_ratio",
+              "min_ms_ratio"):
         out[k] = statistics.median(s[k] for s in steps)
-    for k in ("it_ratio", "cpu_ratio", "min_ms_ratio"):
+    for k in ("it_ratio", "blocks_ratio", "cpu_ratio", "min_ms_ratio", "control_ratio"):
         out[f"max_{k}"] = max(s[k] for s in steps)
     worst = max(steps, key=lambda s: s["ms_ratio"])
     out["max_ms_ratio"] = worst["ms_ratio"]
-    out["worst_step"] = {k: worst[k] for k in ("warm_it", "cold_it", "warm_ms", "cold_ms",
-                                               "warm_cpu_ms", "cold_cpu_ms", "warm_min_ms",
-                                               "cold_min_ms", "pred_stale", "restarted", "stale",
-                                               "decide_ms")}
+    out["worst_step"] = {k: worst[k] for k in ("warm_it", "cold_it", "warm_blocks",
+                                               "cold_blocks", "warm_ms", "cold_ms",
+                                               "control_ms", "warm_cpu_ms", "cold_cpu_ms",
+                                               "warm_min_ms", "cold_min_ms", "pred_stale",
+                                               "restarted", "stale", "decide_ms")}
     return out
 
 
@@ -203,30 +226,39 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=REPEATS,
                     help="timings per random move (alternating order, median)")
     args = ap.parse_args()
-    pair = Pair(args.cells)
-    pair.both(lambda p: p.warm_up())
+    trio = Trio(args.cells)
+    trio.each(lambda p: p.warm_up())
     sc = seed_scenario(False)
-    pair.both(lambda p: p.set_goal(sc.goal))
+    trio.each(lambda p: p.set_goal(sc.goal))
     for _ in range(2):  # compile every kernel for both buffer orders before measuring
-        pair.both(lambda p: p.plan(sc.start, until="converged"))
-        pair.both(lambda p: p.put_obstacle("warmup", WALL))
-        pair.both(lambda p: p.plan(sc.start))
-        pair.both(lambda p: p.step(1))
-        pair.both(lambda p: p.remove_obstacle("warmup"))
-    rows = seed_cases(pair) if "seed" in args.cases else []
+        trio.each(lambda p: p.plan(sc.start, until="converged"))
+        trio.each(lambda p: p.put_obstacle("warmup", WALL))
+        trio.each(lambda p: p.plan(sc.start))
+        trio.each(lambda p: p.step(1))
+        trio.each(lambda p: p.remove_obstacle("warmup"))
+    rows = seed_cases(trio) if "seed" in args.cases else []
     if "random" in args.cases:
-        rows.append(random_moves(pair, args.random_moves, args.repeats))
+        rows.append(random_moves(trio, args.random_moves, args.repeats))
     print_table(f"warm vs cold, seed preset {args.cells}^3 (medians over steps where "
-                "a case has several)", rows)
+                "a case has several; control: a second cold planner, the noise floor)",
+                [{k: v for k, v in r.items() if k != "worst_step"} for r in rows])
+    for r in rows:
+        if "worst_step" in r:
+            print(f"worst step of {r['case']}: {r['worst_step']}")
     ratios = [r["it_ratio"] for r in rows]
     summary = {
         "median_it_ratio": statistics.median(ratios),
         "worst_it_ratio": max(r.get("max_it_ratio", r["it_ratio"]) for r in rows),
+        "worst_blocks_ratio": max(r.get("max_blocks_ratio", r["blocks_ratio"]) for r in rows),
         "worst_ms_ratio": max(r.get("max_ms_ratio", r["ms_ratio"]) for r in rows),
+        "worst_control_ratio": max(r.get("max_control_ratio", r["control_ratio"])
+                                   for r in rows),
+        "control_ratio_range": [min(r["control_ratio"] for r in rows),
+                                max(r["control_ratio"] for r in rows)],
         "worst_cpu_ratio": max(r.get("max_cpu_ratio", r["cpu_ratio"]) for r in rows),
         "worst_min_ms_ratio": max(r.get("max_min_ms_ratio", r["min_ms_ratio"]) for r in rows),
         "worst_len_ratio": max(r.get("len_ratio", 1.0) for r in rows),
-        "invalid_paths": pair.invalid,
+        "invalid_paths": trio.invalid,
     }
     for k, v in summary.items():
         print(f"{k}: {v:.4g}" if isinstance(v, float) else f"{k}: {v}")

@@ -151,6 +151,9 @@ class ActivityField:
         self.has_target = ti.field(ti.i32, shape=())
         self.delta = ti.field(ti.f64, shape=())
         self.sampled_reached = ti.field(ti.i32, shape=())
+        # Blocks computed by all steps so far: the field's work, free of the timing noise
+        # (benchmarks compare it between planners)
+        self.blocks_computed = ti.field(ti.i64, shape=())
         self.last_reached_share = 0.0  # of the grid, at the last predict_stale_share
         self.max_path = int(np.prod(self.cells)) + 1
         self.path = ti.Vector.field(K, ti.i32, shape=self.max_path)
@@ -495,6 +498,7 @@ class ActivityField:
         TK = ti.static(self.tile_cells)
         BK = ti.static(self.block**self.K)
         n = self.n_todo[None]
+        self.blocks_computed[None] += ti.cast(n, ti.i64)
         nw = self.n_workers
         per = n // nw
         extra = n % nw

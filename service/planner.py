@@ -89,11 +89,12 @@ class FieldParams:
             raise ValueError("layout must be 'auto', 'sparse' or 'dense'")
 
 
-# Measured in benchmarks/bench_field.py (2 CPU cores, interleaved rounds, three runs of the
-# block-tile kernel): dense is faster per full iteration (64^3: 8.7-9.9 vs 11.6-13.4 ms; 128^3:
-# 68-72 vs 85-92 ms) and while the field converges (6.2-6.3 vs 7.6-8.1 ms per iteration); the
-# cold seed plan is even (0.13-0.18 vs 0.14-0.16 s). The active set skips quiet blocks in either
-# layout, so sparse saves no work, and each read of a pointer-SNode cell costs more.
+# Measured in benchmarks/bench_field.py (2 CPU cores, interleaved rounds, three runs): dense is
+# faster per full iteration (64^3: 7.6-10.2 vs 9.5-11.5 ms; 128^3: 47-54 vs 70-77 ms) and while
+# the field converges (4.6-5.4 vs 5.2-5.7 ms per iteration); sparse is slightly faster over the
+# young wave of a cold seed plan (0.090-0.098 vs 0.100-0.118 s). The active set skips quiet
+# blocks in either layout, so sparse saves little work, and each read of a pointer-SNode cell
+# costs more.
 AUTO_LAYOUT = "dense"
 
 

@@ -1,6 +1,6 @@
 """Warm vs cold replanning on the dynamic suite of issue 4, in the same run.
 
-    python -m benchmarks.bench_warm [--random-moves 50] [--repeats 3] [--cases seed,random]
+    python -m benchmarks.bench_warm [--random-moves 50] [--repeats 3] [--cases seed,world,random]
 
 Each case starts the planners from the same converged state, applies one change, and
 measures iterations, blocks computed (the field's work), wall time and process CPU time to the
@@ -20,7 +20,8 @@ import statistics
 import time
 
 import numpy as np
-from neuroplan.clients.scenarios import seed_crossing, seed_scenario
+from neuroplan.clients.scenarios import crossing_sphere, seed_crossing, seed_scenario
+from neuroplan.service.obstacles import parse_obstacle
 from neuroplan.service.planner import FieldParams, Planner
 
 from .common import print_table, write_json
@@ -117,61 +118,124 @@ class Trio:
         return row
 
 
-def seed_cases(trio: Trio) -> list[dict]:
-    sc = seed_scenario(False)
-    start, goal = np.asarray(sc.start), np.asarray(sc.goal)
+def dynamic_suite(trio: Trio, name: str, start, goal, world: dict, track, wall: dict,
+                  off_path: dict, goal_steps, across) -> list[dict]:
+    """The issue's cases in one world: an obstacle crossing the path in 20 steps, a wall across
+    the path, that wall removed, an obstacle off the path, and goal moves (``goal_steps``: one
+    cell and ten cells away, then ``across``)."""
     rows = []
-    trio.each(lambda p: (p.set_world({}), p.set_goal(goal)))
+    trio.each(lambda p: (p.set_world(world), p.set_goal(goal)))
     trio.settle(start)
     steps = []
-    track = seed_crossing(steps=20)
-    for k in range(21):  # a sphere crossing the path in 20 steps
+    for k in range(21):
         (oid, obstacle), = track(k).items()
         steps.append(trio.measure("moving", start,
                                   lambda p, i=oid, o=obstacle: p.put_obstacle(i, o),
                                   converge=False))
-    rows.append(_aggregate("obstacle crossing the path (20 steps)", steps))
-    trio.each(lambda p: p.remove_obstacle("crossing"))
+    rows.append(_aggregate(f"{name}: obstacle crossing the path (20 steps)", steps))
+    trio.each(lambda p: p.remove_obstacle(oid))
     trio.settle(start)
-    put_wall, remove_wall = (lambda p: p.put_obstacle("wall", WALL),
+    put_wall, remove_wall = (lambda p: p.put_obstacle("wall", wall),
                              lambda p: p.remove_obstacle("wall"))
-    rows.append(trio.measure("wall appears across the path", start, put_wall,
+    rows.append(trio.measure(f"{name}: wall appears across the path", start, put_wall,
                              undo=remove_wall, repeats=REPEATS))
-    rows.append(trio.measure("that wall removed", start, remove_wall, undo=put_wall,
+    rows.append(trio.measure(f"{name}: that wall removed", start, remove_wall, undo=put_wall,
                              repeats=REPEATS))
-    rows.append(trio.measure("obstacle appears off the path", start,
-                             lambda p: p.put_obstacle("off", OFF_PATH),
+    rows.append(trio.measure(f"{name}: obstacle appears off the path", start,
+                             lambda p: p.put_obstacle("off", off_path),
                              undo=lambda p: p.remove_obstacle("off"), repeats=REPEATS))
-    grid = trio.warm.grid
-    g = np.array(grid.cell_of(goal))
-    for label, delta in (("goal moved by 1 cell", (0, 0, -1)),
-                         ("goal moved by 10 cells", (0, 0, -10))):
+    trio.each(lambda p: p.remove_obstacle("off"))
+    for label, target in zip(("goal moved by 1 cell", "goal moved by 10 cells",
+                              "goal moved across the space"), (*goal_steps, across),
+                             strict=True):
         trio.each(lambda p: p.set_goal(goal))
         trio.settle(start)
-        target = grid.centre(g + np.array(delta))
-        rows.append(trio.measure(label, start, lambda p, t=target: p.set_goal(t),
+        rows.append(trio.measure(f"{name}: {label}", start, lambda p, t=target: p.set_goal(t),
                                  undo=lambda p: p.set_goal(goal), repeats=REPEATS))
     trio.each(lambda p: p.set_goal(goal))
-    trio.settle(start)
-    across = np.radians([-120.0, 150.0, -80.0])
-    rows.append(trio.measure("goal moved across the space", start,
-                             lambda p: p.set_goal(across), undo=lambda p: p.set_goal(goal),
-                             repeats=REPEATS))
     return rows
+
+
+def seed_cases(trio: Trio) -> list[dict]:
+    sc = seed_scenario(False)
+    grid = trio.warm.grid
+    g = np.array(grid.cell_of(sc.goal))
+    return dynamic_suite(trio, "seed", np.asarray(sc.start), np.asarray(sc.goal), {},
+                         seed_crossing(steps=20), WALL, OFF_PATH,
+                         [grid.centre(g + np.array(d)) for d in ((0, 0, -1), (0, 0, -10))],
+                         np.radians([-120.0, 150.0, -80.0]))
+
+
+def random_world_cases(trio: Trio) -> list[dict]:
+    """The same suite in a world of six random spheres, its obstacles placed from the path the
+    planner found there: the wall on the wrist's position half way along it, the off-path
+    sphere far from every link along it, the crossing sphere moving onto the wall's place."""
+    rng = np.random.default_rng(5)
+    sc = seed_scenario(False)
+    start, goal = np.asarray(sc.start), np.asarray(sc.goal)
+    w = trio.warm
+    centres = _random_world(trio, rng, start, goal)
+    world = {k: _sphere(v) for k, v in centres.items()}
+    w.set_goal(goal)
+    path = w.plan(start, until="converged").waypoints
+    links = np.concatenate([w.chain.sphere_centers(q) for q in path])
+    ends = {w.grid.flat(w.grid.cell_of(start)), w.grid.flat(w.grid.cell_of(goal))}
+
+    def clear_of_ends(obstacle: dict) -> bool:
+        return not ends & set(w.cspace.raster.rasterize(
+            parse_obstacle(obstacle).primitives).tolist())
+
+    for frac in (0.5, 0.4, 0.6, 0.3, 0.7):
+        centre = w.chain.sphere_centers(path[int(frac * (len(path) - 1))])[-1]
+        wall = {"shape": "sphere", "center": centre.tolist(), "radius": 0.1}
+        if clear_of_ends(wall):
+            break
+    while True:
+        c = np.array([rng.uniform(-0.8, 0.8), rng.uniform(-0.8, 0.8), rng.uniform(0.2, 1.4)])
+        if np.min(np.linalg.norm(links - c, axis=1)) > 0.35:
+            off_path = {"shape": "sphere", "center": c.tolist(), "radius": 0.05}
+            break
+    for d in rng.normal(size=(50, 3)):  # a crossing whose 21 positions leave both ends free
+        track = crossing_sphere(centre + 0.5 * d / np.linalg.norm(d), centre, 0.08, 20)
+        if all(clear_of_ends(o) for k in range(21) for o in track(k).values()):
+            break
+    labels = w.component_labels()
+    g = np.array(w.grid.cell_of(goal))
+    free = labels == labels[tuple(g)]
+
+    def free_cell(offsets) -> np.ndarray:
+        for o in offsets:
+            c = g + np.array(o)
+            if np.all(c >= 0) and np.all(c < free.shape) and free[tuple(c)]:
+                return w.grid.centre(c)
+        raise RuntimeError("no free goal cell at that distance")
+
+    steps = [(0, 0, -1), (0, 0, 1), (0, -1, 0), (0, 1, 0), (-1, 0, 0), (1, 0, 0)]
+    far = np.argwhere(free & (np.abs(np.indices(free.shape) - g[:, None, None, None])
+                              .max(axis=0) >= 30))
+    across = w.grid.centre(far[rng.integers(len(far))])
+    return dynamic_suite(trio, "random world", start, goal, world, track, wall, off_path,
+                         [free_cell(steps), free_cell([tuple(10 * v for v in s)
+                                                       for s in steps])], across)
+
+
+def _random_world(trio: Trio, rng, start, goal) -> dict[str, np.ndarray]:
+    """Six spheres that leave the start and the goal free, set on every planner."""
+    grid = trio.warm.grid
+    while True:
+        centres = {f"r{i}": np.array([rng.uniform(-0.8, 0.8), rng.uniform(-0.8, 0.8),
+                                      rng.uniform(0.2, 1.4)]) for i in range(6)}
+        trio.each(lambda p, c=centres: p.set_world({k: _sphere(v) for k, v in c.items()}))
+        occ = trio.warm.occupied
+        if not (occ[grid.cell_of(start)] or occ[grid.cell_of(goal)]):
+            return centres
 
 
 def random_moves(trio: Trio, n: int, repeats: int) -> dict:
     rng = np.random.default_rng(3)
     sc = seed_scenario(False)
     start, goal = np.asarray(sc.start), np.asarray(sc.goal)
-    grid = trio.warm.grid
-    while True:  # six spheres that leave the start and the goal free
-        centres = {f"r{i}": np.array([rng.uniform(-0.8, 0.8), rng.uniform(-0.8, 0.8),
-                                      rng.uniform(0.2, 1.4)]) for i in range(6)}
-        trio.each(lambda p, c=centres: p.set_world({k: _sphere(v) for k, v in c.items()}))
-        occ = trio.warm.occupied
-        if not (occ[grid.cell_of(start)] or occ[grid.cell_of(goal)]):
-            break
+    centres = _random_world(trio, rng, start, goal)
     trio.each(lambda p: p.set_goal(goal))
     trio.settle(start)
     steps = []
@@ -222,7 +286,9 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--cells", type=int, default=64)
     ap.add_argument("--random-moves", type=int, default=50)
-    ap.add_argument("--cases", default="seed,random", help="seed, random or both")
+    ap.add_argument("--cases", default="seed,world,random",
+                    help="seed (the seed's start and goal, no obstacles), world (the same suite "
+                    "in a random world), random (small moves); comma-separated")
     ap.add_argument("--repeats", type=int, default=REPEATS,
                     help="timings per random move (alternating order, median)")
     args = ap.parse_args()
@@ -237,6 +303,8 @@ def main() -> None:
         trio.each(lambda p: p.step(1))
         trio.each(lambda p: p.remove_obstacle("warmup"))
     rows = seed_cases(trio) if "seed" in args.cases else []
+    if "world" in args.cases:
+        rows += random_world_cases(trio)
     if "random" in args.cases:
         rows.append(random_moves(trio, args.random_moves, args.repeats))
     print_table(f"warm vs cold, seed preset {args.cells}^3 (medians over steps where "

@@ -190,6 +190,8 @@ def random_world_cases(trio: Trio) -> list[dict]:
         wall = {"shape": "sphere", "center": centre.tolist(), "radius": 0.1}
         if clear_of_ends(wall):
             break
+    else:
+        raise RuntimeError("every wall along the path covers the start or the goal")
     while True:
         c = np.array([rng.uniform(-0.8, 0.8), rng.uniform(-0.8, 0.8), rng.uniform(0.2, 1.4)])
         if np.min(np.linalg.norm(links - c, axis=1)) > 0.35:
@@ -199,6 +201,8 @@ def random_world_cases(trio: Trio) -> list[dict]:
         track = crossing_sphere(centre + 0.5 * d / np.linalg.norm(d), centre, 0.08, 20)
         if all(clear_of_ends(o) for k in range(21) for o in track(k).values()):
             break
+    else:
+        raise RuntimeError("every crossing drawn covers the start or the goal")
     labels = w.component_labels()
     g = np.array(w.grid.cell_of(goal))
     free = labels == labels[tuple(g)]

@@ -192,7 +192,8 @@ def main() -> None:
                 "the plain-float ceiling", rows)
     seed = [cold_seed_plan(layout, args.rounds) for layout in ("dense", "sparse")]
     print_table("cold seed plan (rasterize + evolve + extract) vs SciPy Dijkstra (build + search);"
-                " a plan's iterations (field step + head ascent) vs one NumPy iteration", seed)
+                " a plan's iterations (field step, head ascent, and its share of the plan's"
+                " reachability check) vs one NumPy iteration", seed)
     quality, firsts = path_quality(args.worlds, args.world_cells)
     print_table("path length / Dijkstra optimum on random box worlds", [quality])
     ratio = [f["iterations_to_valid"] / f["path_cells"] for f in firsts]

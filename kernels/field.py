@@ -120,7 +120,7 @@ class ActivityField:
         self.todo = ti.field(ti.i32, shape=self.n_blocks)
         self.n_todo = ti.field(ti.i32, shape=())
         on_cpu = runtime.started() in (None, "cpu", "x64", "arm64")
-        self.serial_schedule = on_cpu and int(np.prod(self.nb)) <= SERIAL_BLOCKS
+        self.serial_schedule = on_cpu and self.n_blocks <= SERIAL_BLOCKS
         self.n_workers = min(self.n_blocks, 64 if on_cpu else 16384)
         # Taichi's CPU backend hands a range-for out in chunks of up to 512 iterations (loops
         # of 64 and 512 ran on one thread, 1024 on two, measured), so a worker is the first
@@ -711,7 +711,7 @@ class ActivityField:
     def _drop_empty_blocks(self, a: ti.template(), b: ti.template()):
         """Deactivate blocks left without positive activity, so the refill after an
         invalidation costs what a cold wave over the same region costs."""
-        for B in ti.grouped(self.dirty):
+        for B in ti.grouped(ti.ndrange(*self.nb)):
             if self._block_active(a, B) and self._block_active(b, B):
                 base = B * self.block
                 m = 0.0

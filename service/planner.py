@@ -97,6 +97,10 @@ class FieldParams:
 # costs more.
 AUTO_LAYOUT = "dense"
 
+# Reached cells the warm-or-cold decision samples at most: 2.5 standard errors are then at
+# most 5.5% of the reached cells, so only shares that close to warm_max_stale take that many.
+DECISION_SAMPLES = 512
+
 
 @dataclass
 class PlanResult:
@@ -225,12 +229,12 @@ class Planner:
             if self.params.warm_start:
                 t0 = time.perf_counter()
                 # Measured: a change that stales more than warm_max_stale of the reached cells
-                # refills slower than a cold start. Sampled ascent chains predict that in ~1 ms
-                # (512 chains at most: within ~5% of the threshold either choice costs about
-                # the same); the invalidation (6-10 ms at 64^3) then stops, if the sample erred
-                # far, at 1.5x the share decided on.
+                # refills slower than a cold start. Sampled ascent chains predict that in ~1 ms;
+                # the invalidation (6-10 ms at 64^3) then stops, if the sample erred far, at
+                # 1.5x the share decided on (a safety margin, not a measured optimum).
                 self.last_predicted_stale = self.field.predict_stale_share(
-                    change.occupied, samples=512, decide_at=self.params.warm_max_stale)
+                    change.occupied, samples=DECISION_SAMPLES,
+                    decide_at=self.params.warm_max_stale)
                 self.last_reached_share = self.field.last_reached_share
                 reached = self.last_reached_share * self.grid.size
                 limit = int(1.5 * self.params.warm_max_stale * reached) + change.occupied.size

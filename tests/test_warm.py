@@ -5,7 +5,7 @@ import pytest
 from neuroplan.clients.scenarios import seed_crossing, seed_scenario
 from neuroplan.service.bullet import BulletWorld
 from neuroplan.service.obstacles import parse_obstacle
-from neuroplan.service.planner import FieldParams, Planner
+from neuroplan.service.planner import DECISION_SAMPLES, FieldParams, Planner
 from neuroplan.service.simulation import follow
 
 from .conftest import random_world
@@ -97,9 +97,9 @@ def test_search_and_pointer_jumping_reset_the_same_cells(seed_pair):
 def test_predicted_stale_share_matches_the_invalidation(seed_pair):
     """The warm-or-cold decision samples ascent chains instead of invalidating first; the
     sample must estimate the share of the reached cells the invalidation then resets (1024
-    samples: sd <= 1.6%), and the sequential sample the planner draws (batches of 128 until
-    the estimate is 2.5 sd from the share decided on) must side with the invalidation
-    wherever that is clear of it."""
+    samples: sd <= 1.6%), and the sequential sample the planner draws (batches of 128, up to
+    DECISION_SAMPLES, until the estimate is 2.5 sd from the share decided on) must side with
+    the invalidation wherever that is clear of it."""
     warm, _ = seed_pair
     sc = seed_scenario(False)
     obstacles = _stale_cases(warm, sc)
@@ -112,7 +112,8 @@ def test_predicted_stale_share_matches_the_invalidation(seed_pair):
         warm.plan(sc.start, until="converged")
         reached = int((warm.field.encoded() > 0).sum())
         full = warm.field.predict_stale_share(roots)
-        sides = {t: warm.field.predict_stale_share(roots, decide_at=t) > t
+        sides = {t: warm.field.predict_stale_share(roots, samples=DECISION_SAMPLES,
+                                                   decide_at=t) > t
                  for t in (0.1, 0.3, 0.5)}
         warm.put_obstacle(f"o{k}", o)  # warm_max_stale=1: always invalidates
         actual = warm.last_invalidated / reached

@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import json
 import queue
+import threading
 import time
+from collections import OrderedDict
 from collections.abc import Callable, Iterator
+from typing import Any
 
 import numpy as np
 import zenoh
@@ -42,6 +45,9 @@ def client_config(connect: list[str] | None, listen: list[str] | None = None,
     return conf
 
 
+MAX_ROUTES = 256
+
+
 class PlannerClient:
     def __init__(self, robot: str = proto.DEFAULT_ROBOT, connect: list[str] | None = None,
                  listen: list[str] | None = None, zenoh_config: str | None = None,
@@ -50,11 +56,19 @@ class PlannerClient:
         self.timeout = timeout
         self.session = zenoh.open(client_config(connect, listen, zenoh_config))
         self._subs: list = []
+        self._routes: OrderedDict[tuple, Any] = OrderedDict()
+        self._routes_lock = threading.Lock()
+        self._source = str(self.session.zid())
+        self._sent = 0  # messages to the service so far: the next one's number
+        self._send_lock = threading.Lock()
 
     def close(self) -> None:
         for s in self._subs:
             s.undeclare()
         self._subs.clear()
+        for r in self._routes.values():
+            r.undeclare()
+        self._routes.clear()
         self.session.close()
 
     def __enter__(self):
@@ -63,9 +77,50 @@ class PlannerClient:
     def __exit__(self, *exc):
         self.close()
 
+    # ------------------------------------------------------------------ routes
+    def _matched(self, route: tuple, declare: Callable[[], Any], what: str, timeout: float):
+        """A publisher or querier the service is known to match, so nothing goes nowhere.
+
+        A Zenoh put or get reaches only the subscribers and queryables this session already
+        knows of, and a fresh session learns the service's asynchronously: a put right after
+        opening (each CLI command does that) could be dropped silently, a get could find no
+        one. Waiting for the match turns that into delivery, or into ``PlannerUnavailable``
+        when no service is there. Publishers are kept (one per obstacle id, the most recent
+        ``MAX_ROUTES``), since declaring one per message would cost a round of declarations."""
+        with self._routes_lock:  # a client may be shared by threads (a writer, a reader)
+            entity = self._routes.pop(route, None)
+            if entity is None:
+                entity = declare()
+            self._routes[route] = entity
+            while len(self._routes) > MAX_ROUTES:
+                self._routes.popitem(last=False)[1].undeclare()
+        deadline = time.monotonic() + timeout
+        while not entity.matching_status.matching:
+            if time.monotonic() > deadline:
+                raise PlannerUnavailable(f"no neuroplan service {what} (waited {timeout:g} s)")
+            time.sleep(0.005)
+        return entity
+
     # ------------------------------------------------------------------ inputs
+    def _publisher(self, key: str) -> zenoh.Publisher:
+        return self._matched(("put", key), lambda: self.session.declare_publisher(
+            key, encoding=zenoh.Encoding.APPLICATION_JSON), f"subscribes to {key}", self.timeout)
+
+    def _numbered(self, send: Callable[[bytes], Any]) -> Any:
+        """Send with this client's next number (``protocol.pack_order``), numbers in the
+        order the messages leave, whichever threads send them."""
+        with self._send_lock:
+            order = proto.pack_order(self._source, self._sent)
+            self._sent += 1
+            return send(order)
+
     def _put(self, key: str, payload: dict) -> None:
-        self.session.put(key, proto.encode(payload), encoding=zenoh.Encoding.APPLICATION_JSON)
+        pub = self._publisher(key)
+        self._numbered(lambda order: pub.put(proto.encode(payload), attachment=order))
+
+    def _delete(self, key: str) -> None:
+        pub = self._publisher(key)
+        self._numbered(lambda order: pub.delete(attachment=order))
 
     def set_goal(self, q, goal_id: str | None = None) -> None:
         msg = {"q": [float(v) for v in q]}
@@ -74,7 +129,7 @@ class PlannerClient:
         self._put(self.keys.goal, msg)
 
     def clear_goal(self) -> None:
-        self.session.delete(self.keys.goal)
+        self._delete(self.keys.goal)
 
     def report_state(self, q) -> None:
         self._put(self.keys.state, {"q": [float(v) for v in q]})
@@ -83,7 +138,7 @@ class PlannerClient:
         self._put(self.keys.obstacle(obstacle_id), obstacle)
 
     def remove_obstacle(self, obstacle_id: str) -> None:
-        self.session.delete(self.keys.obstacle(obstacle_id))
+        self._delete(self.keys.obstacle(obstacle_id))
 
     def set_world(self, obstacles: dict[str, dict]) -> None:
         self._put(self.keys.world, {"obstacles": obstacles})
@@ -91,8 +146,10 @@ class PlannerClient:
     # ------------------------------------------------------------------ queries
     def _get(self, key: str, payload: dict | None = None, timeout: float | None = None) -> dict:
         timeout = self.timeout if timeout is None else timeout
-        replies = self.session.get(key, payload=None if payload is None else proto.encode(payload),
-                                   timeout=timeout)
+        querier = self._matched(("get", key, timeout), lambda: self.session.declare_querier(
+            key, timeout=timeout), f"answers on {key}", timeout)
+        body = None if payload is None else proto.encode(payload)
+        replies = self._numbered(lambda order: querier.get(payload=body, attachment=order))
         for reply in replies:
             if reply.ok is not None:
                 return json.loads(reply.ok.payload.to_bytes())

@@ -67,6 +67,31 @@ def validate_obstacle_id(obstacle_id: str) -> str:
     return obstacle_id
 
 
+def pack_order(source: str, seq: int) -> bytes:
+    """The attachment that says where a message stands in its sender's sequence.
+
+    Zenoh keeps order per publisher, not across keys or between puts and queries, and a
+    receiver hands each of its subscriptions and queryables to a thread of its own. With
+    ``<source>/<seq>`` (a sender id, a count from 0 over all its puts, deletes and queries)
+    the service restores one client's order: a query sees the writes sent before it, and an
+    obstacle written after a world PUT is not replaced by it."""
+    return f"{source}/{seq}".encode()
+
+
+def parse_order(attachment: bytes | None) -> tuple[str, int] | None:
+    """``(source, seq)``, or None for a message without one (any plain Zenoh program's) or
+    with one that is not ours: ordering is a courtesy, never a reason to refuse input."""
+    if not attachment or len(attachment) > 128:
+        return None
+    try:
+        source, _, seq = attachment.decode().rpartition("/")
+    except UnicodeDecodeError:
+        return None
+    if not source or not (seq.isascii() and seq.isdigit()):
+        return None
+    return source, int(seq)
+
+
 def encode(payload: Any) -> bytes:
     return json.dumps(payload, separators=(",", ":"), allow_nan=False).encode()
 

@@ -5,7 +5,9 @@ written again before the loop took it keeps only its newest payload: nothing tha
 final world is lost, and memory is bounded by the number of keys, itself bounded. A world PUT
 supersedes obstacle writes still waiting. Each key is handed over at most ``rate_hz`` times a
 second; faster writes are coalesced, and the loop is told once per second per key so it can say
-so on ``events``. Queries wait in a bounded FIFO.
+so on ``events``. Queries wait in a bounded FIFO, each until every write that arrived before it
+has been handed over (at most one rate period). Numbered messages are first put back in their
+sender's order (``Resequencer``): a client that PUTs and then asks sees its PUT.
 """
 
 from __future__ import annotations
@@ -19,6 +21,9 @@ from typing import Any
 from neuroplan.clients.protocol import MAX_PAYLOAD_BYTES
 
 from .obstacles import DEFAULT_MAX_POINTS
+from .resequencer import Resequencer
+
+Order = tuple[str, int] | None  # (sender, seq) from the message's attachment, if it has one
 
 
 @dataclass(frozen=True)
@@ -58,6 +63,7 @@ class Query:
     key: str
     payload: bytes | None
     handle: Any  # the transport's query object
+    after: int = 0  # how many writes had arrived before it (set by the inbox)
 
 
 class Inbox:
@@ -67,7 +73,10 @@ class Inbox:
         self.obstacles_prefix = obstacles_prefix
         self._cond = threading.Condition()
         self._pending: OrderedDict[str, bytes | None] = OrderedDict()
+        self._arrived = 0  # writes accepted so far: their sequence numbers
+        self._oldest: dict[str, int] = {}  # per pending key, its oldest write not handed over
         self._queries: deque[Query] = deque()
+        self._order: Resequencer[tuple[str, Any, Any]] = Resequencer()
         self._notices: list[Notice] = []
         self._last_taken: dict[str, float] = {}
         self._window_start = time.monotonic()
@@ -78,26 +87,26 @@ class Inbox:
         self._max_keys = limits.max_obstacles + 8
 
     # ------------------------------------------------------------------ producers (any thread)
-    def put_sample(self, key: str, payload: bytes | None) -> None:
+    def put_sample(self, key: str, payload: bytes | None, order: Order = None) -> None:
         with self._cond:
-            now = time.monotonic()
-            self._count(key, now)
-            if payload is not None and len(payload) > self.limits.max_payload_bytes:
-                self._notices.append(Notice(key, "too_large", f"payload of {len(payload)} bytes "
-                                            f"exceeds the limit of "
-                                            f"{self.limits.max_payload_bytes}"))
-            elif key not in self._pending and len(self._pending) >= self._max_keys:
-                self._notices.append(Notice(key, "too_large", f"more than {self._max_keys} "
-                                            "input keys waiting; this write was dropped"))
-            else:
-                if key == self.world_key:  # the whole world is replaced: drop what it replaces
-                    for k in [k for k in self._pending if k.startswith(self.obstacles_prefix)]:
-                        del self._pending[k]
-                        self.coalesced += 1
-                if key in self._pending:
-                    del self._pending[key]  # re-inserted at the end: order of last writes
-                    self.coalesced += 1
-                self._pending[key] = payload
+            self._arrive(order, ("sample", key, payload))
+            self._cond.notify()
+
+    def put_query(self, query: Query, order: Order = None) -> bool:
+        """False when too many queries wait: the caller answers ``busy`` at once."""
+        with self._cond:
+            held = sum(kind == "query" for kind, _, _ in self._order.held())
+            if len(self._queries) + held >= self.limits.max_pending_queries:
+                self._arrive(order, ("skip", None, None))
+                return False
+            self._arrive(order, ("query", query, None))
+            self._cond.notify()
+            return True
+
+    def skip(self, order: Order) -> None:
+        """A numbered message the transport refused: later ones need not wait for it."""
+        with self._cond:
+            self._arrive(order, ("skip", None, None))
             self._cond.notify()
 
     def notice(self, notice: Notice) -> None:
@@ -105,14 +114,41 @@ class Inbox:
             self._notices.append(notice)
             self._cond.notify()
 
-    def put_query(self, query: Query) -> bool:
-        """False when too many queries wait: the caller answers ``busy`` at once."""
-        with self._cond:
-            if len(self._queries) >= self.limits.max_pending_queries:
-                return False
-            self._queries.append(query)
-            self._cond.notify()
-            return True
+    # ------------------------------------------------------------------ under the lock
+    def _arrive(self, order: Order, item: tuple[str, Any, Any]) -> None:
+        for ready in self._order.arrive(order, item, time.monotonic()):
+            self._admit(ready)
+
+    def _admit(self, item: tuple[str, Any, Any]) -> None:
+        kind, a, b = item
+        if kind == "sample":
+            self._admit_sample(a, b)
+        elif kind == "query":
+            a.after = self._arrived
+            self._queries.append(a)
+
+    def _admit_sample(self, key: str, payload: bytes | None) -> None:
+        now = time.monotonic()
+        self._count(key, now)
+        if payload is not None and len(payload) > self.limits.max_payload_bytes:
+            self._notices.append(Notice(key, "too_large", f"payload of {len(payload)} bytes "
+                                        f"exceeds the limit of "
+                                        f"{self.limits.max_payload_bytes}"))
+        elif key not in self._pending and len(self._pending) >= self._max_keys:
+            self._notices.append(Notice(key, "too_large", f"more than {self._max_keys} "
+                                        "input keys waiting; this write was dropped"))
+        else:
+            if key == self.world_key:  # the whole world is replaced: drop what it replaces
+                for k in [k for k in self._pending if k.startswith(self.obstacles_prefix)]:
+                    del self._pending[k]
+                    del self._oldest[k]
+                    self.coalesced += 1
+            if key in self._pending:
+                del self._pending[key]  # re-inserted at the end: order of last writes
+                self.coalesced += 1
+            self._pending[key] = payload
+            self._oldest.setdefault(key, self._arrived)
+            self._arrived += 1
 
     def _count(self, key: str, now: float) -> None:
         if now - self._window_start >= 1.0:
@@ -135,22 +171,33 @@ class Inbox:
         with self._cond:
             while True:
                 now = time.monotonic()
+                for item in self._order.expired(now):
+                    self._admit(item)
                 samples, next_ready = self._ready(now)
-                if samples or self._queries or self._notices:
+                taken = {key for key, _ in samples}
+                waiting = min((n for k, n in self._oldest.items() if k not in taken),
+                              default=self._arrived)
+                answerable = 0  # queries are FIFO and their ``after`` never decreases
+                while (answerable < len(self._queries)
+                       and self._queries[answerable].after <= waiting):
+                    answerable += 1
+                if samples or answerable or self._notices:
                     break
                 wait = deadline - now
-                if next_ready is not None:
-                    wait = min(wait, next_ready - now)
+                for at in (next_ready, self._order.next_expiry()):
+                    if at is not None:
+                        wait = min(wait, at - now)
                 if wait <= 0:
                     break
                 self._cond.wait(wait)
             for key, _ in samples:
                 del self._pending[key]
+                del self._oldest[key]
                 self._last_taken[key] = now
             if len(self._last_taken) > 2 * self._max_keys:  # forget keys idle for a while
                 self._last_taken = {k: t for k, t in self._last_taken.items()
                                     if now - t < 1.0 / self.limits.rate_hz}
-            queries, self._queries = list(self._queries), deque()
+            queries = [self._queries.popleft() for _ in range(answerable)]
             notices, self._notices = self._notices, []
         return samples, queries, notices
 

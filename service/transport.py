@@ -41,6 +41,10 @@ def session_config(listen: list[str], connect: list[str], config_file: str | Non
     return conf
 
 
+def _order(attachment: zenoh.ZBytes | None) -> tuple[str, int] | None:
+    return proto.parse_order(None if attachment is None else attachment.to_bytes())
+
+
 class ZenohTransport:
     def __init__(self, robot: str, conf: zenoh.Config, inbox: Inbox,
                  watch_routers: bool = False):
@@ -79,15 +83,17 @@ class ZenohTransport:
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         payload = None if sample.kind == zenoh.SampleKind.DELETE else sample.payload.to_bytes()
-        self.inbox.put_sample(str(sample.key_expr), payload)
+        self.inbox.put_sample(str(sample.key_expr), payload, _order(sample.attachment))
 
     def _on_query(self, query: zenoh.Query) -> None:
         key = str(query.key_expr)
         payload = query.payload.to_bytes() if query.payload is not None else None
+        order = _order(query.attachment)
         limit = self.inbox.limits.max_payload_bytes
         if payload is not None and len(payload) > limit:
+            self.inbox.skip(order)
             problem = ("too_large", f"query payload of {len(payload)} bytes exceeds {limit}")
-        elif not self.inbox.put_query(Query(key, payload, query)):
+        elif not self.inbox.put_query(Query(key, payload, query), order):
             problem = ("busy", f"more than {self.inbox.limits.max_pending_queries} queries "
                                "are waiting; try again")
         else:

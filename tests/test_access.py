@@ -46,7 +46,8 @@ def test_acl_only_the_operator_changes_the_world(tmp_path):
             # anonymous and wrong-password sessions do not even get a session with the service
             with PlannerClient(connect=[endpoint], timeout=2) as anonymous:
                 assert not anonymous.alive(timeout=1.0)
-                anonymous.put_obstacle("intruder", BALL)
+                with pytest.raises(PlannerUnavailable, match="subscribes"):
+                    anonymous.put_obstacle("intruder", BALL)
                 with pytest.raises(PlannerUnavailable):
                     anonymous.world()
             wrong = tmp_path / "wrong.json5"
@@ -54,7 +55,8 @@ def test_acl_only_the_operator_changes_the_world(tmp_path):
                 "change-me-operator", "guess"))
             with PlannerClient(connect=[endpoint], zenoh_config=str(wrong), timeout=2) as bad:
                 assert not bad.alive(timeout=1.0)
-                bad.set_goal(GOAL)
+                with pytest.raises(PlannerUnavailable, match="subscribes"):
+                    bad.set_goal(GOAL)
             assert _settled_world(viewer) == before
             with as_user("operator") as operator:
                 paths = viewer.subscribe("path")

@@ -7,7 +7,7 @@ import threading
 import time
 
 import numpy as np
-from neuroplan.clients import PlannerClient
+from neuroplan.clients import PlannerClient, PlannerUnavailable
 
 from benchmarks.bench_load import burst
 
@@ -53,8 +53,11 @@ def test_kill_9_during_updates_loses_no_published_version(tmp_path):
             k = 0
             while not stop_writing.is_set():
                 oid = f"o{k % 5}"
-                c.put_obstacle(oid, {"shape": "sphere", "center": [0.6, -0.6, 1.3],
-                                     "radius": 0.01 + 0.0001 * k})
+                try:
+                    c.put_obstacle(oid, {"shape": "sphere", "center": [0.6, -0.6, 1.3],
+                                         "radius": 0.01 + 0.0001 * k})
+                except PlannerUnavailable:  # the service is gone: this write was refused
+                    return
                 written.setdefault(oid, []).append(k)
                 k += 1
                 time.sleep(0.004)

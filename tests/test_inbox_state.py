@@ -56,6 +56,44 @@ def test_a_waiting_world_holds_back_writes_after_it():
     assert box.take(1.0)[0] == [(WORLD, b"w1"), (f"{OBST}a", b"1")]
 
 
+def test_a_query_waits_for_the_writes_that_arrived_before_it_only():
+    box = Inbox(Limits(rate_hz=20), WORLD, OBST)
+    key = f"{OBST}x"
+    box.put_sample(key, b"0")
+    box.take(0)
+    early = Query("np/world", None, "early")
+    assert box.put_query(early)
+    box.put_sample(key, b"1")  # rate-limited: held for a period
+    late = Query("np/world", None, "late")
+    assert box.put_query(late)
+    box.put_sample(key, b"2")  # coalesced with 1: still older than the late query
+    samples, queries, _ = box.take(0)
+    assert samples == [] and queries == [early]  # the early one is not held back
+    samples, queries, _ = box.take(1.0)
+    assert samples == [(key, b"2")] and queries == [late]  # answered after the write
+
+
+def test_numbered_messages_are_taken_in_their_senders_order():
+    """The obstacle PUT sent after a world PUT arrives first (another Zenoh thread): it must
+    not be superseded, and the query sent last must see both."""
+    box = Inbox(Limits(rate_hz=1e6), WORLD, OBST)
+    query = Query("np/world", None, "q")
+    assert box.put_query(query, ("c", 2))
+    box.put_sample(f"{OBST}a", b"1", ("c", 1))
+    assert box.take(0) == ([], [], [])  # both wait for message 0
+    box.put_sample(WORLD, b"w", ("c", 0))
+    samples, queries, _ = box.take(0)
+    assert samples == [(WORLD, b"w"), (f"{OBST}a", b"1")] and queries == [query]
+
+
+def test_a_lost_numbered_message_delays_the_next_ones_briefly():
+    box = Inbox(Limits(rate_hz=1e6), WORLD, OBST)
+    box.put_sample("np/goal", b"g", ("c", 1))  # message 0 was refused on the way
+    t0 = time.monotonic()
+    samples, _, _ = box.take(5.0)
+    assert samples == [("np/goal", b"g")] and 0.2 < time.monotonic() - t0 < 2.0
+
+
 def test_limits_bound_memory_and_name_the_problem():
     box = Inbox(Limits(max_payload_bytes=100, max_obstacles=4, rate_hz=1e6,
                        max_pending_queries=2), WORLD, OBST)

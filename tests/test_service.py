@@ -44,16 +44,30 @@ def test_config_world_cspace_queries(client):
     assert "<robot" in cfg["urdf"] and len(cfg["lower"]) == 3
     v0 = client.world()["world_version"]
     client.put_obstacle("ball", SMALL)
-    time.sleep(0.3)
-    w = client.world()
+    w = client.world()  # a query sees the writes sent before it
     assert w["world_version"] == v0 + 1 and w["obstacles"]["ball"]["shape"] == "sphere"
     occ, version = client.cspace()
     assert occ.shape == (16, 16, 16) and version == v0 + 1 and 0 < occ.mean() < 1
     client.remove_obstacle("ball")  # DELETE
-    time.sleep(0.3)
     w = client.world()
     assert "ball" not in w["obstacles"] and w["world_version"] == v0 + 2
     assert client.cspace()[0].sum() == 0
+
+
+def test_a_fresh_client_is_heard_at_once_and_in_the_order_it_wrote(service):
+    """What every CLI command does: open a session, write, leave. A Zenoh put from a session
+    that has not yet learnt the service's subscriptions goes nowhere, and the service's
+    callbacks must not reorder one client's messages (a world PUT supersedes waiting
+    obstacle writes, so an obstacle written after it must arrive after it)."""
+    for k in range(25):
+        radius = 0.01 + 0.001 * k
+        with PlannerClient(connect=[ENDPOINT], timeout=5.0) as c:
+            c.set_world({"w": {**SMALL, "radius": radius}})
+            c.put_obstacle("after", {**SMALL, "center": [0.6, 0.6, 1.3]})
+            c.remove_obstacle("w")
+            c.put_obstacle("w2", {**SMALL, "radius": radius})
+            assert c.world()["obstacles"] == {"after": {**SMALL, "center": [0.6, 0.6, 1.3]},
+                                              "w2": {**SMALL, "radius": radius}}, k
 
 
 def test_goal_state_path_and_status_streams(client):
@@ -172,9 +186,11 @@ def test_port_taken_fails_with_a_distinct_code_and_sigterm_exits_zero(service, t
 
 
 def test_no_service_is_a_clear_error():
-    with PlannerClient(connect=["tcp/127.0.0.1:17999"], timeout=1.0) as c, \
-            pytest.raises(PlannerUnavailable, match="no neuroplan service"):
-        c.config()
+    with PlannerClient(connect=["tcp/127.0.0.1:17999"], timeout=1.0) as c:
+        with pytest.raises(PlannerUnavailable, match="no neuroplan service answers"):
+            c.config()
+        with pytest.raises(PlannerUnavailable, match="no neuroplan service subscribes"):
+            c.set_goal([0.0, 0.0, 0.0])  # not dropped silently
 
 
 def test_sigterm_during_start_up_stops_cleanly(tmp_path):

@@ -107,6 +107,9 @@ class Trio:
         row["decide_ms"] = w.last_invalidate_s * 1e3 if world_changed else None
         row["stale"] = (w.last_invalidated / max(1.0, w.last_reached_share * w.grid.size)
                         if world_changed else None)  # of the reached cells, as pred_stale
+        # the refill's predicted blocks against the last cold start's (restart when more)
+        row["refill_est"] = w.last_refill_estimate if world_changed else None
+        row["cold_ref"] = w.cold_blocks_to_valid if world_changed else None
         row["it_ratio"] = row["warm_it"] / max(row["cold_it"], 1)
         row["blocks_ratio"] = row["warm_blocks"] / max(row["cold_blocks"], 1)
         row["ms_ratio"] = row["warm_ms"] / row["cold_ms"]
@@ -276,13 +279,15 @@ def _aggregate(name: str, steps: list[dict]) -> dict:
         out[k] = statistics.median(s[k] for s in steps)
     for k in ("it_ratio", "blocks_ratio", "cpu_ratio", "min_ms_ratio", "control_ratio"):
         out[f"max_{k}"] = max(s[k] for s in steps)
+    out["restarted_steps"] = sum(s["restarted"] or 0 for s in steps)
     worst = max(steps, key=lambda s: s["ms_ratio"])
     out["max_ms_ratio"] = worst["ms_ratio"]
     out["worst_step"] = {k: worst[k] for k in ("warm_it", "cold_it", "warm_blocks",
                                                "cold_blocks", "warm_ms", "cold_ms",
                                                "control_ms", "warm_cpu_ms", "cold_cpu_ms",
                                                "warm_min_ms", "cold_min_ms", "pred_stale",
-                                               "restarted", "stale", "decide_ms")}
+                                               "restarted", "stale", "decide_ms",
+                                               "refill_est", "cold_ref")}
     return out
 
 

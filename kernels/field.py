@@ -807,6 +807,62 @@ class ActivityField:
                 n += 1
         return n
 
+    def scheduled_blocks(self) -> int:
+        """The blocks the next iteration computes: what each refill iteration costs while the
+        change's stale cells are still pending."""
+        if self._every_block:
+            return self.n_blocks
+        return int(self._count_scheduled())
+
+    @ti.kernel
+    def _count_scheduled(self) -> ti.i32:
+        """``_schedule``'s todo count, leaving pend as it was (dirty is all zero between
+        iterations and is left so)."""
+        ti.loop_config(serialize=ti.static(self.serial_schedule))
+        for B in ti.grouped(ti.ndrange(*self.nb)):
+            if self.pend[B] != 0:
+                for c in range(self.n_blocks_around):
+                    J = self._block_around(B, c)
+                    if self._block_in_range(J):
+                        self.dirty[J] = ti.u8(1)
+        n = 0
+        ti.loop_config(serialize=ti.static(self.serial_schedule))
+        for B in ti.grouped(ti.ndrange(*self.nb)):
+            if self.dirty[B] != 0:
+                self.dirty[B] = ti.u8(0)
+                n += 1
+        return n
+
+    def reach_distance(self, cell, radius: int) -> int:
+        """Chebyshev distance from ``cell`` to the nearest cell with positive activity
+        (0: the cell itself has some), ``radius + 1`` when none is that close. After an
+        invalidation, a refill wave moves one cell per iteration: the start's ascent is
+        valid again after about this many iterations, minus one (measured in the random
+        world's crossing, 5-7 iterations at distances 6-8)."""
+        return int(self._reach_distance(self.src, np.asarray(cell, dtype=np.int32),
+                                        int(radius)))
+
+    @ti.kernel
+    def _reach_distance(self, src: ti.template(), cell: ti.types.ndarray(),
+                        r: ti.i32) -> ti.i32:
+        best = r + 1
+        for _ in range(1):  # one thread: one read when the cell has activity (a change that
+            # left the start's ascent alone), else (2r + 1)^K
+            C = ti.Vector([0] * self.K)
+            for k in ti.static(range(self.K)):
+                C[k] = cell[k] + 1
+            if src[C] > 0:
+                best = 0
+            else:
+                for J in ti.grouped(ti.ndrange(*([(-r, r + 1)] * self.K))):
+                    I = C + J
+                    if self._interior(I) and src[I] > 0:
+                        d = 0
+                        for k in ti.static(range(self.K)):
+                            d = ti.max(d, ti.abs(J[k]))
+                        best = ti.min(best, d)
+        return best
+
     def predict_stale_share(self, roots: np.ndarray, samples: int = 1024,
                             decide_at: float | None = None, batch: int = 128) -> float:
         """The share of the cells the field has reached (positive activity) that

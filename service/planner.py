@@ -75,6 +75,8 @@ class FieldParams:
     warm_max_stale: float = 0.35  # restart cold when a change would invalidate more than this
     # share of the cells the field has reached: refilling most of it warm costs more than a
     # cold wave (measured, README "Warm start")
+    warm_refill_check: bool = True  # also restart cold when the refill is predicted to
+    # compute more blocks than the last cold start did (Planner._refill_costs_more)
     warm_goal_cells: int = 2  # goal moves up to this many cells (Chebyshev) keep the field;
     # farther ones restart cold (measured: benchmarks/bench_warm.py)
 
@@ -100,6 +102,12 @@ AUTO_LAYOUT = "dense"
 # Reached cells the warm-or-cold decision samples at most: 2.5 standard errors are then at
 # most 5.5% of the reached cells, so only shares that close to warm_max_stale take that many.
 DECISION_SAMPLES = 512
+
+
+# The refill estimate looks this far (cells) for the start's nearest reached cell: a one-thread
+# scan of (2r + 1)^3 cells, 1.5 ms at 24 and 16 ms at 64 (measured at 64^3 on 2 cores); a
+# start farther than this from every reached cell counts as this far.
+REFILL_SEARCH_RADIUS = 24
 
 
 @dataclass
@@ -173,7 +181,12 @@ class Planner:
         self.last_invalidate_s = 0.0
         self.last_predicted_stale = 0.0  # of the reached cells, at the last world change
         self.last_reached_share = 0.0  # of the grid, sampled at the last world change
-        self.last_restarted_cold = False  # the last world change exceeded warm_max_stale
+        self.last_restarted_cold = False  # the last world change restarted the field
+        self.last_refill_estimate: int | None = None  # blocks, at the last warm world change
+        self.cold_blocks_to_valid: int | None = None  # what the last cold start cost
+        self.last_start_cell: tuple[int, ...] | None = None  # of the last plan
+        self._cold_unrecorded = True  # a cold start whose cost to a valid path is not known
+        self._blocks_at_restart = 0
         self._labels: np.ndarray | None = None
         self.field.set_target(None)
         self.field.reset()
@@ -199,6 +212,8 @@ class Planner:
                 self.field.ascend(cell)
                 self.field.predict_stale_share(np.array([self.grid.flat(cell)]))
                 self.field.invalidate(np.array([self.grid.flat(cell)]))
+                self.field.scheduled_blocks()
+                self.field.reach_distance(cell, 1)
                 self.field.zero_cells(np.array([self.grid.flat(cell)]))
                 self.field.encoded_slice(cell[0])
         self.goal, self.goal_cell = goal, goal_cell
@@ -239,20 +254,42 @@ class Planner:
                 reached = self.last_reached_share * self.grid.size
                 limit = int(1.5 * self.params.warm_max_stale * reached) + change.occupied.size
                 reset = None
+                self.last_refill_estimate = None
                 if self.last_predicted_stale <= self.params.warm_max_stale:
                     reset = self.field.invalidate(change.occupied, limit=limit)
-                self.last_restarted_cold = reset is None
                 self.last_invalidated = reset or 0
+                if reset is not None:
+                    self.field.zero_cells(change.freed)
+                    reset = None if self._refill_costs_more() else reset
+                self.last_restarted_cold = reset is None
                 if reset is None:
                     self._restart()
                 else:
-                    self.field.zero_cells(change.freed)
+                    self._cold_unrecorded = False
                     self.last_delta = math.inf
                     self.changed_at = self.iterations
                 self.last_invalidate_s = time.perf_counter() - t0
             else:
                 self._restart()
         return change
+
+    def _refill_costs_more(self) -> bool:
+        """After an invalidation: would refilling reach the last start's path with more
+        blocks than the last cold start needed? A share of stale cells under warm_max_stale
+        can still cost more when the stale cells lie scattered over most blocks of a field
+        that has not settled (measured: the random world's crossing refilled at 1.4-1.6x the
+        cold blocks): each refill iteration computes about the blocks now scheduled (0.84-1.04
+        of them, measured there), and it takes about the start's distance to the nearest
+        reached cell, less one, iterations."""
+        if not self.params.warm_refill_check or self.last_start_cell is None or \
+                self.cold_blocks_to_valid is None:
+            return False
+        per_iteration = max(self.field.scheduled_blocks(), 1)
+        most = self.cold_blocks_to_valid // per_iteration + 1  # iterations cold can afford
+        distance = self.field.reach_distance(self.last_start_cell,
+                                             min(most + 1, REFILL_SEARCH_RADIUS))
+        self.last_refill_estimate = max(distance - 1, 0) * per_iteration
+        return self.last_refill_estimate > self.cold_blocks_to_valid
 
     def put_obstacle(self, obstacle_id: str, obstacle) -> CSpaceChange:
         return self._world_changed(self.cspace.put(obstacle_id, obstacle))
@@ -298,6 +335,7 @@ class Planner:
             self.params.warm_goal_cells
         if self.params.warm_start and near:
             # The old target now decays like any free cell; nothing else changed.
+            self._cold_unrecorded = False
             self.last_delta = math.inf
             self.changed_at = self.iterations
         else:
@@ -310,6 +348,8 @@ class Planner:
         self._restart()
 
     def _restart(self) -> None:
+        self._cold_unrecorded = True
+        self._blocks_at_restart = int(self.field.blocks_computed[None])
         self.field.reset()
         self.iterations = 0
         self.changed_at = 0
@@ -371,6 +411,7 @@ class Planner:
         if not self.reachable(start_cell):
             raise Unreachable(f"the goal cell {list(self.goal_cell)} is not connected to the "
                               f"start cell {list(start_cell)} through free cells")
+        self.last_start_cell = start_cell
         limit = max_iterations or 4 * self.grid.size + 100
         _, head = self.field.ascend_head(start_cell)
         e_prev = self._error(head)
@@ -389,6 +430,10 @@ class Planner:
             valid = self._valid_head(head, e)
             if valid and first_valid is None:
                 first_valid = self.iterations - self.changed_at
+                if self._cold_unrecorded:
+                    self._cold_unrecorded = False
+                    self.cold_blocks_to_valid = (int(self.field.blocks_computed[None])
+                                                 - self._blocks_at_restart)
         t1 = time.perf_counter()
         result = self.path_from(start, start_cell)
         result.iterations_to_valid = first_valid

@@ -17,8 +17,10 @@ WALL = {"shape": "box", "center": [0.12, 0.32, 0.45], "half_extents": [0.15, 0.0
 
 @pytest.fixture(scope="module")
 def seed_pair(puma):
-    # warm_max_stale=1: always refill warm, to test the invalidation itself on a big change
-    warm = Planner(chain=puma, cells=64, params=FieldParams(warm_start=True, warm_max_stale=1.0))
+    # warm_max_stale=1 and no refill check: always refill warm, to test the invalidation
+    # itself on a big change
+    warm = Planner(chain=puma, cells=64, params=FieldParams(
+        warm_start=True, warm_max_stale=1.0, warm_refill_check=False))
     cold = Planner(chain=puma, cells=64, params=FieldParams(warm_start=False))
     yield warm, cold
     warm.close()
@@ -140,6 +142,49 @@ def test_big_change_restarts_cold_without_invalidating(seed_pair):
         assert warm.last_invalidated == 0 and warm.iterations == 0  # restarted, none reset
         r = warm.plan(sc.start)
         assert r.reached and not any(warm.occupied[tuple(c)] for c in r.cells)
+    finally:
+        warm.params = rule
+
+
+def test_refill_cost_inputs_match_numpy_and_decide_the_restart(seed_pair):
+    """The refill estimate's two inputs against NumPy on the field right after an
+    invalidation (the blocks next to a pending one; the Chebyshev distance from the start to
+    the nearest cell with activity), and the rule itself: restart cold exactly when the
+    estimate exceeds the last cold start's blocks, which the planner recorded."""
+    warm, _ = seed_pair
+    sc = seed_scenario(False)
+    start = warm.grid.cell_of(sc.start)
+    rule = warm.params
+    warm.params = replace(rule, warm_refill_check=True)
+    try:
+        for cold_blocks, restarts in ((10**9, False), (1, True)):
+            warm.set_world({})
+            warm.set_goal(sc.goal)
+            warm.plan(sc.start, until="converged")
+            warm.cold_blocks_to_valid = cold_blocks
+            warm.put_obstacle("wall", WALL)
+            assert warm.last_invalidated > 0 and warm.last_restarted_cold == restarts
+            if not restarts:  # the field as the estimate saw it
+                pend = warm.field.pend.to_numpy().astype(bool)
+                padded = np.pad(pend, 1)
+                near = np.zeros_like(pend)
+                for o in np.ndindex(3, 3, 3):
+                    near |= padded[tuple(slice(d, d + n) for d, n in
+                                         zip(o, pend.shape, strict=True))]
+                blocks = warm.field.scheduled_blocks()
+                assert blocks == near.sum() > 0
+                assert (warm.field.pend.to_numpy().astype(bool) == pend).all()  # left so
+                reached = np.argwhere(warm.field.encoded() > 0)
+                distance = np.abs(reached - np.array(start)).max(axis=1).min()
+                assert distance > 1, "the wall must leave the start stale"
+                assert warm.field.reach_distance(start, 40) == distance
+                assert warm.field.reach_distance(start, distance - 1) == distance  # none
+                assert warm.last_refill_estimate == (distance - 1) * blocks
+            b0 = int(warm.field.blocks_computed[None])
+            r = warm.plan(sc.start)
+            assert r.reached and not any(warm.occupied[tuple(c)] for c in r.cells)
+            if restarts:  # a cold start, whose cost the planner records for the next time
+                assert warm.cold_blocks_to_valid == int(warm.field.blocks_computed[None]) - b0
     finally:
         warm.params = rule
 

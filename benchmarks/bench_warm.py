@@ -40,13 +40,11 @@ class Trio:
         self.warm = Planner("puma560", cells=cells, params=FieldParams(warm_start=True))
         self.cold = Planner("puma560", cells=cells, params=FieldParams(warm_start=False))
         self.control = Planner("puma560", cells=cells, params=FieldParams(warm_start=False))
+        self.planners = {"warm": self.warm, "cold": self.cold, "control": self.control}
         self.invalid = 0
 
-    def all(self):
-        return {"warm": self.warm, "cold": self.cold, "control": self.control}
-
     def each(self, fn):
-        for p in self.all().values():
+        for p in self.planners.values():
             fn(p)
 
     def settle(self, start):
@@ -63,14 +61,14 @@ class Trio:
         first, and report medians: one timing of a ~150 ms plan on this machine is noise.
         Blocks computed to the first path are the field's work, which noise does not touch."""
         row = {"case": name}
-        labels = list(self.all())
+        labels = list(self.planners)
         times: dict[str, list[float]] = {k: [] for k in labels}
         cpu: dict[str, list[float]] = {k: [] for k in labels}
         blocks: dict[str, list[int]] = {k: [] for k in labels}
         for rep in range(repeats):
             order = labels[rep % 3:] + labels[:rep % 3]
             for label in order:
-                p = self.all()[label]
+                p = self.planners[label]
                 version = p.world_version
                 b0 = int(p.field.blocks_computed[None])
                 t0, c0 = time.perf_counter(), time.process_time()
@@ -82,8 +80,10 @@ class Trio:
                 blocks[label].append(int(p.field.blocks_computed[None]) - b0)
                 row[f"{label}_it"] = r.iterations_to_valid
                 self.check(p, r)
-                if rep == repeats - 1 and converge:
+                if rep == repeats - 1 and converge:  # on to convergence, from the change
+                    t1 = time.perf_counter()
                     rc = p.plan(start, until="converged")
+                    row[f"{label}_conv_ms"] = times[label][-1] + (time.perf_counter() - t1) * 1e3
                     self.check(p, rc)
                     row[f"{label}_conv_it"] = rc.iterations - p.changed_at
                     row[f"{label}_len"] = rc.length
@@ -117,6 +117,7 @@ class Trio:
         row["cpu_ratio"] = row["warm_cpu_ms"] / row["cold_cpu_ms"]
         row["min_ms_ratio"] = row["warm_min_ms"] / row["cold_min_ms"]
         if converge:
+            row["conv_ms_ratio"] = row["warm_conv_ms"] / row["cold_conv_ms"]
             row["len_ratio"] = row["warm_len"] / row["cold_len"]
         return row
 
@@ -272,10 +273,8 @@ def _sphere(c) -> dict:
 def _aggregate(name: str, steps: list[dict]) -> dict:
     out = {"case": name}
     for k in ("warm_it", "cold_it", "warm_blocks", "cold_blocks", "warm_ms", "cold_ms",
-              "control_ms", "warm_cpu_ms", "cold_cpu_ms"):
-        out[k] = statistics.median(s[k] for s in steps)
-    for k in ("it_ratio", "blocks_ratio", "ms_ratio", "control_ratio", "cpu_ratio",
-              "min_ms_ratio"):
+              "control_ms", "warm_cpu_ms", "cold_cpu_ms", "it_ratio", "blocks_ratio",
+              "ms_ratio", "control_ratio", "cpu_ratio", "min_ms_ratio"):
         out[k] = statistics.median(s[k] for s in steps)
     for k in ("it_ratio", "blocks_ratio", "cpu_ratio", "min_ms_ratio", "control_ratio"):
         out[f"max_{k}"] = max(s[k] for s in steps)
@@ -334,6 +333,9 @@ def main() -> None:
                                 max(r["control_ratio"] for r in rows)],
         "worst_cpu_ratio": max(r.get("max_cpu_ratio", r["cpu_ratio"]) for r in rows),
         "worst_min_ms_ratio": max(r.get("max_min_ms_ratio", r["min_ms_ratio"]) for r in rows),
+        # to convergence: one timing per case (the last repeat), so single-sample noise
+        "conv_ms_ratio_range": [min(r["conv_ms_ratio"] for r in rows if "conv_ms_ratio" in r),
+                                max(r["conv_ms_ratio"] for r in rows if "conv_ms_ratio" in r)],
         "worst_len_ratio": max(r.get("len_ratio", 1.0) for r in rows),
         "invalid_paths": trio.invalid,
     }

@@ -252,20 +252,26 @@ class ActivityField:
                 if self.wanted[B] != 0:
                     ti.activate(src.parent().parent(), B)
                     self.wanted[B] = ti.u8(0)
-        ti.loop_config(serialize=ti.static(self.serial_schedule))
-        for B in ti.grouped(ti.ndrange(*self.nb)):
-            if self.pend[B] != 0:
-                self.pend[B] = ti.u8(0)
-                for c in range(self.n_blocks_around):
-                    J = self._block_around(B, c)
-                    if self._block_in_range(J):
-                        self.dirty[J] = ti.u8(1)
+        self._dirty_around_pending(True)
         self.n_todo[None] = 0
         ti.loop_config(serialize=ti.static(self.serial_schedule))
         for B in ti.grouped(ti.ndrange(*self.nb)):
             if self.dirty[B] != 0:
                 self.dirty[B] = ti.u8(0)
                 self.todo[ti.atomic_add(self.n_todo[None], 1)] = self._ravel(B, self.nb)
+
+    @ti.func
+    def _dirty_around_pending(self, clear: ti.template()):
+        """dirty = the blocks next to a pending one; ``clear`` consumes pend."""
+        ti.loop_config(serialize=ti.static(self.serial_schedule))
+        for B in ti.grouped(ti.ndrange(*self.nb)):
+            if self.pend[B] != 0:
+                if ti.static(clear):
+                    self.pend[B] = ti.u8(0)
+                for c in range(self.n_blocks_around):
+                    J = self._block_around(B, c)
+                    if self._block_in_range(J):
+                        self.dirty[J] = ti.u8(1)
 
     @ti.func
     def _ravel(self, I, dims: ti.template()):
@@ -818,13 +824,7 @@ class ActivityField:
     def _count_scheduled(self) -> ti.i32:
         """``_schedule``'s todo count, leaving pend as it was (dirty is all zero between
         iterations and is left so)."""
-        ti.loop_config(serialize=ti.static(self.serial_schedule))
-        for B in ti.grouped(ti.ndrange(*self.nb)):
-            if self.pend[B] != 0:
-                for c in range(self.n_blocks_around):
-                    J = self._block_around(B, c)
-                    if self._block_in_range(J):
-                        self.dirty[J] = ti.u8(1)
+        self._dirty_around_pending(False)
         n = 0
         ti.loop_config(serialize=ti.static(self.serial_schedule))
         for B in ti.grouped(ti.ndrange(*self.nb)):

@@ -180,7 +180,6 @@ class Planner:
         self.last_invalidated = 0
         self.last_invalidate_s = 0.0
         self.last_predicted_stale = 0.0  # of the reached cells, at the last world change
-        self.last_reached_share = 0.0  # of the grid, sampled at the last world change
         self.last_restarted_cold = False  # the last world change restarted the field
         self.last_refill_estimate: int | None = None  # blocks, at the last warm world change
         self.cold_blocks_to_valid: int | None = None  # what the last cold start cost
@@ -250,7 +249,6 @@ class Planner:
                 self.last_predicted_stale = self.field.predict_stale_share(
                     change.occupied, samples=DECISION_SAMPLES,
                     decide_at=self.params.warm_max_stale)
-                self.last_reached_share = self.field.last_reached_share
                 reached = self.last_reached_share * self.grid.size
                 limit = int(1.5 * self.params.warm_max_stale * reached) + change.occupied.size
                 reset = None
@@ -272,6 +270,11 @@ class Planner:
             else:
                 self._restart()
         return change
+
+    @property
+    def last_reached_share(self) -> float:
+        """The share of the grid the field had reached, sampled at the last world change."""
+        return self.field.last_reached_share
 
     def _refill_costs_more(self) -> bool:
         """After an invalidation: would refilling reach the last start's path with more

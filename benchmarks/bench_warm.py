@@ -278,7 +278,11 @@ def _aggregate(name: str, steps: list[dict]) -> dict:
         out[k] = statistics.median(s[k] for s in steps)
     for k in ("it_ratio", "blocks_ratio", "cpu_ratio", "min_ms_ratio", "control_ratio"):
         out[f"max_{k}"] = max(s[k] for s in steps)
-    out["restarted_steps"] = sum(s["restarted"] or 0 for s in steps)
+    restarted = [s for s in steps if s["restarted"]]
+    out["restarted_steps"] = len(restarted)
+    if restarted:  # what deciding cost where the decision was a cold restart
+        out["restart_decide_ms"] = [round(min(s["decide_ms"] for s in restarted), 1),
+                                    round(max(s["decide_ms"] for s in restarted), 1)]
     worst = max(steps, key=lambda s: s["ms_ratio"])
     out["max_ms_ratio"] = worst["ms_ratio"]
     out["worst_step"] = {k: worst[k] for k in ("warm_it", "cold_it", "warm_blocks",

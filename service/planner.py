@@ -280,7 +280,7 @@ class Planner:
         """After an invalidation: would refilling reach the last start's path with more
         blocks than the last cold start needed? A share of stale cells under warm_max_stale
         can still cost more when the stale cells lie scattered over most blocks of a field
-        that has not settled (measured: the random world's crossing refilled at 1.4-1.6x the
+        that has not settled (measured: the random world's crossing refilled at 1.4-1.8x the
         cold blocks): each refill iteration computes about the blocks now scheduled (0.84-1.04
         of them, measured there), and it takes about the start's distance to the nearest
         reached cell, less one, iterations."""

@@ -104,7 +104,7 @@ class Trio:
         w = self.warm
         row["pred_stale"] = w.last_predicted_stale if world_changed else None
         row["restarted"] = int(w.last_restarted_cold) if world_changed else None
-        row["decide_ms"] = w.last_invalidate_s * 1e3 if world_changed else None
+        row["decide_ms"] = w.last_decide_s * 1e3 if world_changed else None
         row["stale"] = (w.last_invalidated / max(1.0, w.last_reached_share * w.grid.size)
                         if world_changed else None)  # of the reached cells, as pred_stale
         # the refill's predicted blocks against the last cold start's (restart when more)

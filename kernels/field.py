@@ -160,6 +160,10 @@ class ActivityField:
         self._head = np.zeros(K + 1, dtype=np.int32)
         self.wanted = ti.field(ti.u8, shape=nb)
         self.parent = ti.field(ti.i32, shape=padded)  # ascent step of each cell (flat index)
+        # the invalidation whose search last computed parent[I] ("search" computes only the
+        # cells it meets, so an epoch per call stands in for clearing the field)
+        self.parent_epoch = ti.field(ti.i32, shape=padded)
+        self._epoch = 0
         self.stale = ti.field(ti.u8, shape=padded)
         self.queue = ti.field(ti.i32, shape=int(np.prod(padded)))  # stale cells, flat, in order
         self._rng = np.random.default_rng(0)
@@ -737,9 +741,11 @@ class ActivityField:
         (the caller restarts cold instead: refilling most of the grid costs more).
 
         ``method`` "search" walks the forest down from the roots, one thread, stopping at the
-        limit: on 2 CPU cores 6-10 ms at 64^3 against 25-35 ms for "jump", pointer jumping over
-        every cell in log2(chain length) parallel rounds, which is what a GPU wants. The default
-        follows the arch; both reset exactly the same cells (tested)."""
+        limit, and computes the ascent step only of the cells it meets: on 2 CPU cores at 64^3
+        1.2-1.4 ms for a change that stales 1,867 cells and 18-20 ms for 158,213, against
+        20-38 ms for either with "jump", which computes every cell's step, then pointer-jumps
+        in log2(chain length) parallel rounds: what a GPU wants. The default follows the arch;
+        both reset exactly the same cells (tested)."""
         if roots.size == 0:
             return 0
         if method is None:
@@ -748,15 +754,20 @@ class ActivityField:
             raise ValueError("method must be 'search' or 'jump'")
         limit = self.max_path if limit is None else int(limit)
         src = self.src
-        self._mark_parents(src)
         roots = _flat_cells(roots)
         if method == "search":
-            n = int(self._search_stale(roots, min(limit, self.queue.shape[0] - 1)))
+            self._epoch += 1
+            if self._epoch == 2**31 - 1:
+                self.parent_epoch.fill(0)
+                self._epoch = 1
+            n = int(self._search_stale(src, roots, min(limit, self.queue.shape[0] - 1),
+                                       self._epoch))
             if n > limit:
                 self._unmark_queued(n)
                 return None
             self._reset_queued(self.buffers[0], self.buffers[1], n)
         else:
+            self._mark_parents(src)
             self._mark_cells(self.stale, roots, 1)
             for _ in range(64):
                 if self._jump(src) == 0:
@@ -770,9 +781,12 @@ class ActivityField:
         return n
 
     @ti.kernel
-    def _search_stale(self, roots: ti.types.ndarray(), limit: ti.i32) -> ti.i32:
+    def _search_stale(self, src: ti.template(), roots: ti.types.ndarray(), limit: ti.i32,
+                      epoch: ti.i32) -> ti.i32:
         """Breadth-first from the roots through the cells whose ascent step is a queued cell;
-        marks them stale and queues them. Returns the count, limit + 1 once it passes limit."""
+        marks them stale and queues them. Returns the count, limit + 1 once it passes limit.
+        Only a lower neighbour with activity can step to a queued cell, and only those get
+        their ascent step computed (once each), so the cost follows the stale region."""
         tail = 0
         for _ in range(1):  # one thread: the walk is sequential, the work ~26 reads per cell
             for r in range(roots.shape[0]):
@@ -786,14 +800,30 @@ class ActivityField:
                 f = self.queue[head]
                 F = self._unravel(f, self.padded)
                 head += 1
+                top = src[F]
                 for j in range(self.n_offsets):
                     I = self._neighbour(F, j)
                     if tail <= limit and self._interior(I) and self.stale[I] == 0 and \
-                            self.parent[I] == f:
+                            0 < src[I] < top and self._ascent_step(src, I, epoch) == f:
                         self.stale[I] = ti.u8(1)
                         self.queue[tail] = self._ravel(I, self.padded)
                         tail += 1
         return tail
+
+    @ti.func
+    def _ascent_step(self, src: ti.template(), I, epoch):
+        """``_mark_parents``' parent of an interior cell with activity, memoised per epoch."""
+        if self.parent_epoch[I] != epoch:
+            p = I
+            best = src[I]
+            for j in ti.static(range(len(self.offsets))):
+                J = I + ti.Vector(self.offsets[j])
+                if self._interior(J) and src[J] > best:
+                    best = src[J]
+                    p = J
+            self.parent[I] = self._ravel(p, self.padded)
+            self.parent_epoch[I] = epoch
+        return self.parent[I]
 
     @ti.kernel
     def _reset_queued(self, a: ti.template(), b: ti.template(), n: ti.i32):
@@ -931,8 +961,8 @@ class ActivityField:
                     break
                 best = src[cur]
                 nxt = cur
-                for j in range(self.n_offsets):
-                    J = self._neighbour(cur, j)
+                for j in ti.static(range(len(self.offsets))):
+                    J = cur + ti.Vector(self.offsets[j])
                     if self._interior(J) and src[J] > best:
                         best = src[J]
                         nxt = J
@@ -946,8 +976,12 @@ class ActivityField:
     def zero_cells(self, flat: np.ndarray) -> None:
         """Reset cells to x = 0 in both buffers (freed cells drop their obstacle activity)."""
         if flat.size:
-            self._mark_cells(self.stale, _flat_cells(flat), 1)
-            self._clear_stale(self.buffers[0], self.buffers[1])
+            self._zero_listed(self.buffers[0], self.buffers[1], _flat_cells(flat))
+
+    @ti.kernel
+    def _zero_listed(self, a: ti.template(), b: ti.template(), flat: ti.types.ndarray()):
+        for n in range(flat.shape[0]):
+            self._zero_cell(a, b, self._cell_index(flat[n]))
 
     # ------------------------------------------------------------------ API
     @property

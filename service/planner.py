@@ -178,7 +178,8 @@ class Planner:
         self.last_delta = math.inf
         self.changed_at = 0  # iteration of the last change (world or goal)
         self.last_invalidated = 0
-        self.last_invalidate_s = 0.0
+        self.last_decide_s = 0.0  # warm or cold, at the last world change (a restart's own
+        # reset excluded: a cold planner pays it too)
         self.last_predicted_stale = 0.0  # of the reached cells, at the last world change
         self.last_restarted_cold = False  # the last world change restarted the field
         self.last_refill_estimate: int | None = None  # blocks, at the last warm world change
@@ -244,7 +245,7 @@ class Planner:
                 t0 = time.perf_counter()
                 # Measured: a change that stales more than warm_max_stale of the reached cells
                 # refills slower than a cold start. Sampled ascent chains predict that in ~1 ms;
-                # the invalidation (6-10 ms at 64^3) then stops, if the sample erred far, at
+                # the invalidation (1-20 ms at 64^3) then stops, if the sample erred far, at
                 # 1.5x the share decided on (a safety margin, not a measured optimum).
                 self.last_predicted_stale = self.field.predict_stale_share(
                     change.occupied, samples=DECISION_SAMPLES,
@@ -260,13 +261,13 @@ class Planner:
                     self.field.zero_cells(change.freed)
                     reset = None if self._refill_costs_more() else reset
                 self.last_restarted_cold = reset is None
+                self.last_decide_s = time.perf_counter() - t0
                 if reset is None:
                     self._restart()
                 else:
                     self._cold_unrecorded = False
                     self.last_delta = math.inf
                     self.changed_at = self.iterations
-                self.last_invalidate_s = time.perf_counter() - t0
             else:
                 self._restart()
         return change

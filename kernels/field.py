@@ -674,13 +674,21 @@ class ActivityField:
         for I in ti.grouped(src):
             p = I
             if self._interior(I) and src[I] > 0:
-                best = src[I]
-                for j in ti.static(range(len(self.offsets))):
-                    J = I + ti.Vector(self.offsets[j])
-                    if self._interior(J) and src[J] > best:
-                        best = src[J]
-                        p = J
+                p = self._steepest(src, I)
             self.parent[I] = self._ravel(p, self.padded)
+
+    @ti.func
+    def _steepest(self, src: ti.template(), I):
+        """The neighbour with the most activity above I's (the first in offset order on a
+        tie), I itself when none: one step of every ascent chain the warm start follows."""
+        p = I
+        best = src[I]
+        for j in ti.static(range(len(self.offsets))):
+            J = I + ti.Vector(self.offsets[j])
+            if self._interior(J) and src[J] > best:
+                best = src[J]
+                p = J
+        return p
 
     @ti.kernel
     def _jump(self, src: ti.template()) -> ti.i32:
@@ -814,14 +822,7 @@ class ActivityField:
     def _ascent_step(self, src: ti.template(), I, epoch):
         """``_mark_parents``' parent of an interior cell with activity, memoised per epoch."""
         if self.parent_epoch[I] != epoch:
-            p = I
-            best = src[I]
-            for j in ti.static(range(len(self.offsets))):
-                J = I + ti.Vector(self.offsets[j])
-                if self._interior(J) and src[J] > best:
-                    best = src[J]
-                    p = J
-            self.parent[I] = self._ravel(p, self.padded)
+            self.parent[I] = self._ravel(self._steepest(src, I), self.padded)
             self.parent_epoch[I] = epoch
         return self.parent[I]
 
@@ -959,13 +960,7 @@ class ActivityField:
                 if self.stale[cur] != 0:
                     stale = 1
                     break
-                best = src[cur]
-                nxt = cur
-                for j in ti.static(range(len(self.offsets))):
-                    J = cur + ti.Vector(self.offsets[j])
-                    if self._interior(J) and src[J] > best:
-                        best = src[J]
-                        nxt = J
+                nxt = self._steepest(src, cur)
                 if (nxt == cur).all():
                     break
                 cur = nxt

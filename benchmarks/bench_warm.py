@@ -55,18 +55,21 @@ class Trio:
             self.invalid += 1
 
     def measure(self, name: str, start, change, converge: bool = True, undo=None,
-                repeats: int = 1) -> dict:
+                repeats: int = 1, first: int = 0) -> dict:
         """Apply ``change`` to the planners and time the first valid path. With ``undo``,
         repeat ``repeats`` times from the same converged state, rotating which planner goes
         first, and report medians: one timing of a ~150 ms plan on this machine is noise.
-        Blocks computed to the first path are the field's work, which noise does not touch."""
+        Blocks computed to the first path are the field's work, which noise does not touch.
+        ``first`` starts the rotation: the crossing's single-run steps pass their index, so
+        that every planner goes first (after the others' work has left the caches) as often."""
         row = {"case": name}
         labels = list(self.planners)
         times: dict[str, list[float]] = {k: [] for k in labels}
         cpu: dict[str, list[float]] = {k: [] for k in labels}
         blocks: dict[str, list[int]] = {k: [] for k in labels}
         for rep in range(repeats):
-            order = labels[rep % 3:] + labels[:rep % 3]
+            turn = (rep + first) % 3  # who goes first, after the others' work left the caches
+            order = labels[turn:] + labels[:turn]
             for label in order:
                 p = self.planners[label]
                 version = p.world_version
@@ -135,7 +138,7 @@ def dynamic_suite(trio: Trio, name: str, start, goal, world: dict, track, wall: 
         (oid, obstacle), = track(k).items()
         steps.append(trio.measure("moving", start,
                                   lambda p, i=oid, o=obstacle: p.put_obstacle(i, o),
-                                  converge=False))
+                                  converge=False, first=k))
     rows.append(_aggregate(f"{name}: obstacle crossing the path (20 steps)", steps))
     trio.each(lambda p: p.remove_obstacle(oid))
     trio.settle(start)

@@ -70,6 +70,7 @@ def test_search_and_pointer_jumping_reset_the_same_cells(seed_pair):
     sc = seed_scenario(False)
     obstacles = _stale_cases(warm, sc)
     shares = []
+    warm.field._epoch = 2**31 - 4  # the search's memo epochs wrap during this test
     for o in obstacles:
         roots = warm.cspace.raster.rasterize(parse_obstacle(o).primitives)
         if warm.grid.flat(warm.goal_cell) in set(roots.tolist()):

@@ -41,6 +41,7 @@ class Trio:
         self.cold = Planner("puma560", cells=cells, params=FieldParams(warm_start=False))
         self.control = Planner("puma560", cells=cells, params=FieldParams(warm_start=False))
         self.planners = {"warm": self.warm, "cold": self.cold, "control": self.control}
+        self.each(lambda p: p.warm_up())  # as the service does: no step times a compilation
         self.invalid = 0
 
     def each(self, fn):

@@ -7,7 +7,7 @@ measures iterations, blocks computed (the field's work), wall time and process C
 first valid path and to convergence, and the converged path length. Every returned path is
 checked against the occupancy it names. A control, a second cold planner timed in the same
 rotation, shows what ratio this machine's noise alone gives (``control_ratio``: its medians
-ran 0.79-1.34 over full runs here). Single changes (random moves
+ran 0.74-1.35 over full runs here). Single changes (random moves
 included) are timed ``--repeats`` times in rotating order and reported as medians; the
 crossing obstacle's 20 steps run once, each from the field the previous step left, as they
 would under a moving obstacle.

@@ -750,10 +750,11 @@ class ActivityField:
 
         ``method`` "search" walks the forest down from the roots, one thread, stopping at the
         limit, and computes the ascent step only of the cells it meets: on 2 CPU cores at 64^3
-        1.2-1.4 ms for a change that stales 1,867 cells and 18-20 ms for 158,213, against
-        20-38 ms for either with "jump", which computes every cell's step, then pointer-jumps
-        in log2(chain length) parallel rounds: what a GPU wants. The default follows the arch;
-        both reset exactly the same cells (tested)."""
+        0.8-1.2 ms for a change that stales 0.7% of the grid and 20-24 ms for 60%, against
+        19-33 ms for either with "jump", which computes every cell's step, then pointer-jumps
+        in log2(chain length) parallel rounds: what a GPU wants (benchmarks/
+        bench_invalidation.py). The default follows the arch; both reset exactly the same cells
+        (tested)."""
         if roots.size == 0:
             return 0
         if method is None:

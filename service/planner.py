@@ -244,9 +244,10 @@ class Planner:
             if self.params.warm_start:
                 t0 = time.perf_counter()
                 # Measured: a change that stales more than warm_max_stale of the reached cells
-                # refills slower than a cold start. Sampled ascent chains predict that in ~1 ms;
-                # the invalidation (1-20 ms at 64^3) then stops, if the sample erred far, at
-                # 1.5x the share decided on (a safety margin, not a measured optimum).
+                # refills slower than a cold start. Sampled ascent chains predict that in
+                # 0.6-4 ms; the invalidation (1-25 ms at 64^3, bench_invalidation) then stops,
+                # if the sample erred far, at 1.5x the share decided on (a safety margin, not a
+                # measured optimum).
                 self.last_predicted_stale = self.field.predict_stale_share(
                     change.occupied, samples=DECISION_SAMPLES,
                     decide_at=self.params.warm_max_stale)

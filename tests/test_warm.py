@@ -70,7 +70,11 @@ def test_search_and_pointer_jumping_reset_the_same_cells(seed_pair):
     sc = seed_scenario(False)
     obstacles = _stale_cases(warm, sc)
     shares = []
-    warm.field._epoch = 2**31 - 4  # the search's memo epochs wrap during this test
+    # The search's memo epochs wrap during this test: every cell stamped as if computed at
+    # the epoch the wrap restarts from, so a wrap that kept old stamps would reuse parents
+    # that pointer jumping has since overwritten, and reset other cells than it.
+    warm.field.parent_epoch.fill(1)
+    warm.field._epoch = 2**31 - 4
     for o in obstacles:
         roots = warm.cspace.raster.rasterize(parse_obstacle(o).primitives)
         if warm.grid.flat(warm.goal_cell) in set(roots.tolist()):

@@ -69,7 +69,7 @@ class Trio:
         cpu: dict[str, list[float]] = {k: [] for k in labels}
         blocks: dict[str, list[int]] = {k: [] for k in labels}
         for rep in range(repeats):
-            turn = (rep + first) % 3  # who goes first, after the others' work left the caches
+            turn = (rep + first) % 3
             order = labels[turn:] + labels[:turn]
             for label in order:
                 p = self.planners[label]

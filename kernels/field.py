@@ -67,9 +67,19 @@ def log_floor(cells, widths_unit, a, b, E, mu_min) -> float:
 
 @ti.data_oriented
 class ActivityField:
-    def __init__(self, cells, layout: str = "sparse", block: int = 4):
+    def __init__(self, cells, layout: str = "sparse", block: int = 4,
+                 schedule: str | None = None):
+        """``schedule`` is how the step spreads its blocks: "host" (a few workers per core over
+        runs of the work list, the flag passes on one thread) or "device" (a worker per block,
+        every pass parallel: what a GPU needs). None: by the arch Taichi started on. Both
+        compute the same field (tested on the CPU, where "device" also runs in parallel)."""
         if layout not in ("sparse", "dense"):
             raise ValueError("layout must be 'sparse' or 'dense'")
+        if schedule is None:
+            schedule = "host" if _on_host() else "device"
+        if schedule not in ("host", "device"):
+            raise ValueError("schedule must be 'host' or 'device'")
+        self.schedule = schedule
         self.K = K = len(cells)
         self.cells = tuple(int(c) for c in cells)
         self.layout = layout
@@ -119,7 +129,7 @@ class ActivityField:
         # runs of the list (the scratch stays in L1); a GPU one worker per block.
         self.todo = ti.field(ti.i32, shape=self.n_blocks)
         self.n_todo = ti.field(ti.i32, shape=())
-        on_cpu = runtime.started() in (None, "cpu", "x64", "arm64")
+        on_cpu = schedule == "host"
         self.serial_schedule = on_cpu and self.n_blocks <= SERIAL_BLOCKS
         self.n_workers = min(self.n_blocks, 64 if on_cpu else 16384)
         # Taichi's CPU backend hands a range-for out in chunks of up to 512 iterations (loops
@@ -223,6 +233,7 @@ class ActivityField:
         # them stay at 0 (obstacle cells keep 0 instead of going negative, as in sparse blocks
         # never reached; [x]+ and paths are the same).
         self.pend.fill(0)
+        self.wanted.fill(0)
         if self.has_target[None]:
             self._seed_target(self.buffers[0])
 
@@ -753,12 +764,12 @@ class ActivityField:
         0.8-1.2 ms for a change that stales 0.7% of the grid and 20-24 ms for 60%, against
         19-33 ms for either with "jump", which computes every cell's step, then pointer-jumps
         in log2(chain length) parallel rounds: what a GPU wants (benchmarks/
-        bench_invalidation.py). The default follows the arch; both reset exactly the same cells
-        (tested)."""
+        bench_invalidation.py). The default follows the schedule; both reset exactly the same
+        cells (tested)."""
         if roots.size == 0:
             return 0
         if method is None:
-            method = "search" if runtime.started() in (None, "cpu", "x64", "arm64") else "jump"
+            method = "search" if self.schedule == "host" else "jump"
         if method not in ("search", "jump"):
             raise ValueError("method must be 'search' or 'jump'")
         limit = self.max_path if limit is None else int(limit)
@@ -1032,6 +1043,10 @@ class ActivityField:
         """The encoded state s of every cell (shape cells), for tests and views."""
         full = self.src.to_numpy()
         return full[tuple(slice(1, c + 1) for c in self.cells)]
+
+
+def _on_host() -> bool:
+    return runtime.started() in (None, "cpu", "x64", "arm64")
 
 
 def _flat_cells(flat: np.ndarray) -> np.ndarray:

@@ -76,6 +76,52 @@ def test_sparse_and_dense_give_the_same_field():
     np.testing.assert_allclose(sparse, dense, rtol=1e-12, atol=0)
 
 
+@pytest.mark.parametrize("layout", ["dense", "sparse"])
+def test_device_schedule_computes_the_same_field(layout):
+    """A GPU runs the step with a worker per block and every flag pass in parallel, and resets
+    stale cells by pointer jumping. No GPU here, but that schedule runs on the CPU's threads
+    too, in parallel: it must give the host schedule's field bit for bit, iteration by
+    iteration, and the same invalidation. The host field is a used one, reset: a cold start
+    is a fresh field."""
+    from neuroplan.kernels.field import ActivityField
+
+    rng = np.random.default_rng(11)
+    cells = (11, 9, 7)  # the other tests' grid: the host kernels are compiled already
+    occ = _random_cells(rng, cells, 0.12)
+    goal, start = (8, 6, 5), (1, 1, 1)
+    occ[goal] = occ[start] = False
+    with Planner("puma560", cells=cells, params=FieldParams(layout=layout)) as p:
+        p.load_occupancy(occ)
+        p.set_goal(p.grid.centre(goal))
+        fp = p.params
+        device = ActivityField(cells, layout=layout, block=fp.block, schedule="device")
+        assert (p.field.schedule, device.schedule) == ("host", "device")
+        assert device.n_workers == device.n_blocks and not device.serial_schedule
+        device.configure(p.widths_unit, fp.a, fp.b, fp.c, fp.E, p.floor, quiet=fp.quiet_tol)
+        device.set_occupancy(occ)
+        device.set_target(goal)
+        device.reset()
+        # A used field: its reset must leave nothing of that use (it once kept the sparse
+        # blocks the last step had asked to activate).
+        p.step(15)
+        p.field.reset()
+        host_blocks = int(p.field.blocks_computed[None])  # a pooled field counts from its start
+        for it in range(70):
+            mu = 0.02 + 0.002 * (it % 7)
+            assert p.field.step(mu) == device.step(mu)
+            if it % 10 == 9:
+                np.testing.assert_array_equal(device.encoded(), p.field.encoded())
+        assert int(device.blocks_computed[None]) == int(p.field.blocks_computed[None]) - host_blocks
+        assert device.active_blocks() == p.field.active_blocks()
+        np.testing.assert_array_equal(device.ascend(start), p.field.ascend(start))
+        wall = np.flatnonzero(~occ & (np.indices(cells)[1] == 4))  # between start and goal
+        for f in (p.field, device):
+            f.set_cells(wall, 1)
+        n_host, n_device = p.field.invalidate(wall), device.invalidate(wall)
+        assert n_host == n_device > 50
+        np.testing.assert_array_equal(device.encoded(), p.field.encoded())
+
+
 def test_sparse_touches_only_the_reached_region():
     with Planner("puma560", cells=64, params=FieldParams(layout="sparse")) as p:
         p.set_goal(p.grid.centre((32, 32, 32)))

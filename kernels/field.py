@@ -176,7 +176,7 @@ class ActivityField:
         self._epoch = 0
         self.stale = ti.field(ti.u8, shape=padded)
         self.queue = ti.field(ti.i32, shape=int(np.prod(padded)))  # stale cells, flat, in order
-        self._rng = np.random.default_rng(0)
+        self._rng = np.random.default_rng(0)  # reseeded by configure
         self.current = 0
 
     # ------------------------------------------------------------------ set-up
@@ -195,6 +195,7 @@ class ActivityField:
                                        for ax in moving]))
         self.par.from_numpy(np.array([a, b, c, E, floor, quiet, fast_range], dtype=float))
         self._every_block = quiet < 0
+        self._rng = np.random.default_rng(0)  # the stale-share draws repeat planner by planner
         self.reset()
 
     def set_target(self, cell) -> None:

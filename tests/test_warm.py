@@ -279,3 +279,59 @@ def test_arm_follows_replanned_paths_past_a_moving_obstacle(puma):
         # the obstacle really crossed the original way
         assert any(p.occupied[tuple(c)] for c in original.cells)
         assert len({s.world_version for s in result.steps}) > 10
+
+
+@pytest.mark.parametrize("layout", ["dense", "sparse"])
+def test_a_reused_field_replans_as_a_fresh_one(puma, layout):
+    """Planners reuse released fields (a new one compiles its kernels): nothing the last user
+    left in one (activation requests, memo epochs, the predictor's draws) may change what the
+    next planner computes, step for step."""
+    from neuroplan.service import planner as planner_module
+
+    rng = np.random.default_rng(29)
+    world = random_world(rng, 5)
+    extra = random_world(np.random.default_rng(30), 3)
+    params = FieldParams(layout=layout)
+
+    def session() -> list:
+        with Planner(chain=puma, cells=24, params=params) as p:
+            p.set_world(world)
+            free = np.argwhere(~p.occupied)
+            start, goal = (p.grid.centre(c) for c in free[[3, len(free) - 4]])
+            p.set_goal(goal)
+            seen = []
+            for change in ("none", "put", "remove", "goal"):
+                if change == "put":
+                    p.put_obstacle("extra", extra["o0"])
+                elif change == "remove":
+                    p.remove_obstacle("extra")
+                elif change == "goal":  # one cell: the field is kept
+                    moved = [np.array(p.goal_cell) + o for o in ([0, -1, 0], [-1, 0, 0])]
+                    p.set_goal(p.grid.centre(next(c for c in moved if not p.occupied[tuple(c)])))
+                blocks = int(p.field.blocks_computed[None])
+                r = p.plan(start, until="converged")
+                seen.append((change, r.cells.tolist(), r.iterations, r.iterations_to_valid,
+                             p.last_restarted_cold, p.last_predicted_stale,
+                             int(p.field.blocks_computed[None]) - blocks,
+                             p.field.encoded().tobytes()))
+            return seen
+
+    key = (planner_module.Grid.for_chain(puma, 24).cells, layout, params.block)
+    kept = planner_module._POOL.pop(key, [])
+    try:
+        fresh = session()
+        # the same field, used on another world and left mid-plan
+        with Planner(chain=puma, cells=24, params=params) as other:
+            other.set_world(extra)
+            free = np.argwhere(~other.occupied)
+            other.set_goal(other.grid.centre(free[-1]))
+            other.plan(other.grid.centre(free[0]))
+            other.put_obstacle("w", world["o1"])
+            other.step(5)
+        assert len(planner_module._POOL[key]) == 1
+        reused = session()
+    finally:
+        planner_module._POOL.setdefault(key, []).extend(kept)
+    assert [s[0] for s in reused] == ["none", "put", "remove", "goal"]
+    for a, b in zip(fresh, reused, strict=True):
+        assert a == b, f"after '{a[0]}' the reused field differs"

@@ -23,7 +23,7 @@ from neuroplan.service.planner import FieldParams, Planner
 from scipy.sparse.csgraph import dijkstra
 
 from .common import print_table, write_json
-from .plain_stencil import plain_stepper
+from .plain_stencil import plain_lane_stepper, plain_stepper
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from tests.oracles import cell_path_length, grid_graph
@@ -76,6 +76,8 @@ def iteration_costs(sizes: list[int], rounds: int) -> list[dict]:
                 # encoding here
                 "plain_f64_ms": plain_stepper(n, widths, ti.f64),
                 "plain_f32_ms": plain_stepper(n, widths, ti.f32),
+                # and vectorized: the grid in 8 lanes (slabs), what SIMD could make of it
+                "plain_f64_lanes_ms": plain_lane_stepper(n, widths),
             }, rounds)
             row["dense_blocks_computed"] = planners["dense"].field.n_todo[None]
         row.update({k: statistics.median(v) * 1e3 for k, v in times.items()})
@@ -83,6 +85,7 @@ def iteration_costs(sizes: list[int], rounds: int) -> list[dict]:
         row["numpy/sparse_full"] = _ratio(times, "numpy_ms", "sparse_full_ms")
         row["numpy/dense_first5"] = row["numpy_ms"] / row["dense_first5_ms"]
         row["numpy/plain_f64"] = _ratio(times, "numpy_ms", "plain_f64_ms")
+        row["numpy/plain_f64_lanes"] = _ratio(times, "numpy_ms", "plain_f64_lanes_ms")
         row["dense_full/plain_f64"] = _ratio(times, "dense_full_ms", "plain_f64_ms")
         rows.append(row)
     return rows

@@ -37,3 +37,58 @@ def plain_stepper(n: int, widths_unit, dtype=ti.f64):
 
     run()  # compile
     return run
+
+
+def plain_lane_stepper(n: int, widths_unit, lanes: int = 8):
+    """The same plain-float update with the grid cut into ``lanes`` slabs along the first axis,
+    slab l in vector lane l: every neighbour read is then one vector read, which Taichi's CPU
+    backend turns into SIMD (its scalar loops it does not vectorize). Each slab has a halo
+    plane on both sides, refreshed from the neighbouring slabs every iteration (timed with
+    it). This is what vectorizing the field's update on a CPU would take: every array of the
+    field in this lane-major layout."""
+    if n % lanes:
+        raise ValueError(f"{n} cells do not split into {lanes} slabs")
+    S = n // lanes
+    offsets = [o for o in itertools.product((-1, 0, 1), repeat=3) if any(o)]
+    weights = [1.0 / float(np.linalg.norm(np.array(o) * widths_unit)) for o in offsets]
+    src = ti.Vector.field(lanes, ti.f64, shape=(S + 2, n + 2, n + 2))
+    dst = ti.Vector.field(lanes, ti.f64, shape=(S + 2, n + 2, n + 2))
+    rng = np.random.default_rng(0)
+    init = np.zeros((S + 2, n + 2, n + 2, lanes))
+    init[:, 1:n + 1, 1:n + 1] = rng.uniform(0.1, 1.0, (S + 2, n, n, lanes))  # no denormals
+    src.from_numpy(init)
+
+    @ti.kernel
+    def halo():
+        for j, k in ti.ndrange(n + 2, n + 2):
+            lo, hi = src[S, j, k], src[1, j, k]
+            for lane in ti.static(range(1, lanes)):
+                src[0, j, k][lane] = lo[lane - 1]
+                src[S + 1, j, k][lane - 1] = hi[lane]
+            src[0, j, k][0] = 0.0
+            src[S + 1, j, k][lanes - 1] = 0.0
+
+    @ti.kernel
+    def step(mu: ti.f64):
+        for i, j in ti.ndrange((1, S + 1), (1, n + 1)):
+            for k in range(1, n + 1):
+                acc = ti.Vector([0.0] * lanes, dt=ti.f64)
+                for q in ti.static(range(len(offsets))):
+                    o = ti.static(offsets[q])
+                    acc += ti.static(weights[q]) * ti.max(src[i + o[0], j + o[1], k + o[2]], 0)
+                x = src[i, j, k]
+                dst[i, j, k] = ti.math.clamp(x + mu * (-10 * x + (1 - x) * acc), -1, 1)
+
+    def run() -> None:
+        halo()
+        step(0.03)
+        ti.sync()
+
+    def as_grid(f) -> np.ndarray:
+        """The n^3 grid in C order from the lane layout (the check against NumPy)."""
+        a = f.to_numpy()[1:S + 1, 1:n + 1, 1:n + 1]  # (S, n, n, lanes)
+        return np.concatenate([a[..., lane] for lane in range(lanes)], axis=0)
+
+    run()  # compile
+    run.check = lambda: (as_grid(src), as_grid(dst))
+    return run

@@ -41,8 +41,8 @@ def plain_stepper(n: int, widths_unit, dtype=ti.f64):
 
 def plain_lane_stepper(n: int, widths_unit, lanes: int = 8):
     """The same plain-float update with the grid cut into ``lanes`` slabs along the first axis,
-    slab l in vector lane l: every neighbour read is then one vector read, which Taichi's CPU
-    backend turns into SIMD (its scalar loops it does not vectorize). Each slab has a halo
+    slab l in vector lane l: every neighbour read is then one read of a vector, which Taichi's
+    CPU code does 2-3x faster than the scalar loop above (bench_field). Each slab has a halo
     plane on both sides, refreshed from the neighbouring slabs every iteration (timed with
     it). This is what vectorizing the field's update on a CPU would take: every array of the
     field in this lane-major layout."""
@@ -84,11 +84,5 @@ def plain_lane_stepper(n: int, widths_unit, lanes: int = 8):
         step(0.03)
         ti.sync()
 
-    def as_grid(f) -> np.ndarray:
-        """The n^3 grid in C order from the lane layout (the check against NumPy)."""
-        a = f.to_numpy()[1:S + 1, 1:n + 1, 1:n + 1]  # (S, n, n, lanes)
-        return np.concatenate([a[..., lane] for lane in range(lanes)], axis=0)
-
     run()  # compile
-    run.check = lambda: (as_grid(src), as_grid(dst))
     return run

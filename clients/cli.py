@@ -80,9 +80,14 @@ def cmd_scenario(args) -> int:
 
 
 def cmd_demo(args) -> int:
+    from neuroplan.kernels.runtime import ArchUnavailable
     from neuroplan.service.demo import run_demo
 
-    return run_demo(out_dir=args.out, cells=args.cells, arch=args.arch)
+    try:
+        return run_demo(out_dir=args.out, cells=args.cells, arch=args.arch)
+    except ArchUnavailable as exc:
+        print(f"neuroplan demo: {exc}", file=sys.stderr)
+        return EXIT_ERROR
 
 
 def cmd_plan(args) -> int:

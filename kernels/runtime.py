@@ -7,7 +7,17 @@ from pathlib import Path
 
 import taichi as ti
 
+HOST_ARCHS = ("cpu", "x64", "arm64")  # "cpu" is Taichi's name for whichever the host is
+# The archs the field may ask Taichi for. Not opengl or gles: Taichi 1.7.4 crashes the process
+# (SIGSEGV) starting either on a machine without them, as it does for its "gpu" list (measured).
+ARCHS = (*HOST_ARCHS, "cuda", "vulkan", "metal", "amdgpu")
+
 _started: str | None = None
+
+
+class ArchUnavailable(ValueError):
+    """An arch this process cannot run on: unknown to Taichi, without its device here, or not
+    the one Taichi already runs on."""
 
 
 def default_cache_dir() -> Path:
@@ -15,18 +25,27 @@ def default_cache_dir() -> Path:
                                Path.home() / ".cache" / "neuroplan" / "taichi"))
 
 
-def init(arch: str = "cpu", threads: int | None = None, debug: bool = False) -> str:
-    """Start Taichi on ``arch`` (cpu, cuda, vulkan, ...); later calls are no-ops.
+def init(arch: str | None = None, threads: int | None = None, debug: bool = False) -> str:
+    """Start Taichi on ``arch`` (cpu, cuda, vulkan, ...; None: whatever runs already, else
+    cpu) and return the arch it runs on. Later calls check that they ask for that arch.
+
+    Taichi itself falls back to the CPU when a GPU arch has no device, with a warning below
+    the log level we run it at: a service asked for cuda would then run on the CPU with the
+    GPU's schedule, slower and labelled cuda. That is an error here instead.
 
     The offline cache keeps compiled kernels across processes: a fresh service starts in about
     2 s instead of 7 s (design.md section 5).
     """
     global _started
+    if arch is not None and arch not in ARCHS:
+        raise ArchUnavailable(f"unknown or unsupported arch {arch!r}; one of {', '.join(ARCHS)}")
     if _started is not None:
+        if arch is not None and not _same_arch(arch, _started):
+            raise ArchUnavailable(f"Taichi already runs on {_started} in this process; arch "
+                                  f"{arch!r} needs a process of its own")
         return _started
-    arch_obj = getattr(ti, arch, None)
-    if arch_obj is None:
-        raise ValueError(f"unknown Taichi arch {arch!r}")
+    arch = arch or "cpu"
+    arch_obj = getattr(ti, arch)
     kwargs = {}
     if threads:
         kwargs["cpu_max_num_threads"] = threads
@@ -34,9 +53,20 @@ def init(arch: str = "cpu", threads: int | None = None, debug: bool = False) -> 
     cache.mkdir(parents=True, exist_ok=True)
     ti.init(arch=arch_obj, default_fp=ti.f64, default_ip=ti.i32, offline_cache=True,
             offline_cache_file_path=str(cache), debug=debug, log_level=ti.ERROR, **kwargs)
-    _started = arch
-    return arch
+    actual = ti.lang.impl.current_cfg().arch.name
+    if arch not in HOST_ARCHS and actual in HOST_ARCHS:
+        ti.reset()  # leaves the process free to start on the CPU when asked to
+        raise ArchUnavailable(f"arch {arch!r} is not available on this machine (Taichi found "
+                              f"no device for it and would run on the CPU, {actual}); use "
+                              f"'cpu'")
+    _started = actual
+    return actual
+
+
+def _same_arch(asked: str, running: str) -> bool:
+    return asked == running or (asked in HOST_ARCHS and running in HOST_ARCHS)
 
 
 def started() -> str | None:
+    """The arch Taichi runs on ("x64", "arm64", "cuda", ...), None before init."""
     return _started

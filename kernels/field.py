@@ -75,6 +75,10 @@ class ActivityField:
         compute the same field (tested on the CPU, where "device" also runs in parallel)."""
         if layout not in ("sparse", "dense"):
             raise ValueError("layout must be 'sparse' or 'dense'")
+        if layout == "sparse" and runtime.started() not in (None, *runtime.SPARSE_ARCHS):
+            raise ValueError(f"the sparse layout needs pointer SNodes, which Taichi has on "
+                             f"{', '.join(runtime.SPARSE_ARCHS)} but not {runtime.started()}; "
+                             f"use the dense layout")
         if schedule is None:
             schedule = "host" if _on_host() else "device"
         if schedule not in ("host", "device"):

@@ -10,7 +10,11 @@ import taichi as ti
 HOST_ARCHS = ("cpu", "x64", "arm64")  # "cpu" is Taichi's name for whichever the host is
 # The archs the field may ask Taichi for. Not opengl or gles: Taichi 1.7.4 crashes the process
 # (SIGSEGV) starting either on a machine without them, as it does for its "gpu" list (measured).
-ARCHS = (*HOST_ARCHS, "cuda", "vulkan", "metal", "amdgpu")
+# Not metal: the field is float64 throughout, which Metal does not have.
+ARCHS = (*HOST_ARCHS, "cuda", "vulkan", "amdgpu")
+# Where Taichi 1.7.4 has pointer SNodes (the sparse layout); its SPIR-V backends (vulkan) have
+# dense ones only.
+SPARSE_ARCHS = (*HOST_ARCHS, "cuda")
 
 _started: str | None = None
 

@@ -46,7 +46,7 @@ print("runs on", got)
             "then: Taichi already runs on arm64" in out.stdout
 
 
-@pytest.mark.parametrize("arch", ["opengl", "gles", "gpu", "x86"])
+@pytest.mark.parametrize("arch", ["opengl", "gles", "gpu", "metal", "x86"])
 def test_archs_taichi_cannot_start_safely_are_refused_before_it_starts(arch):
     with pytest.raises(runtime.ArchUnavailable, match=f"unsupported arch '{arch}'; one of cpu"):
         runtime.init(arch)
@@ -75,3 +75,16 @@ except runtime.ArchUnavailable:
     assert demo.returncode == 1
     assert "neuroplan demo: unknown or unsupported arch 'opengl'" in demo.stderr
     assert "Traceback" not in demo.stderr
+
+
+def test_the_sparse_layout_is_refused_where_taichi_has_no_pointer_snodes(monkeypatch):
+    """Vulkan has no device here: the check is all there is to test, so Taichi's state is
+    stood in for (before any field is allocated, which is where it must fail)."""
+    from neuroplan.kernels.field import ActivityField
+
+    runtime.init()
+    monkeypatch.setattr(runtime, "_started", "vulkan")
+    with pytest.raises(ValueError, match=r"sparse layout needs pointer SNodes.* not vulkan"):
+        ActivityField((8, 8, 8), layout="sparse")
+    monkeypatch.setattr(runtime, "_started", "cuda")
+    assert ActivityField((4, 4), layout="sparse", schedule="host").layout == "sparse"

@@ -1,7 +1,7 @@
 """The activity field: per-iteration cost, cold seed plan vs SciPy Dijkstra, path quality.
 
     python -m benchmarks.bench_field [--sizes 32 64 128] [--rounds 7] [--worlds 50]
-                                     [--world-cells 32]
+                                     [--world-cells 32] [--arch cpu]
 
 Timings are interleaved in rounds (each contender once per round) and ratios are medians of
 per-round ratios: this machine's speed drifts by 2x over minutes.
@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import taichi as ti
 from neuroplan.clients.scenarios import seed_scenario
+from neuroplan.kernels import runtime
 from neuroplan.service.planner import FieldParams, Planner
 from scipy.sparse.csgraph import dijkstra
 
@@ -189,7 +190,13 @@ def main() -> None:
     ap.add_argument("--world-cells", type=int, default=32)
     ap.add_argument("--rounds", type=int, default=7, help="interleaved timing rounds")
     ap.add_argument("--skip-iteration", action="store_true", help="skip the per-iteration table")
+    ap.add_argument("--arch", default="cpu", help="Taichi arch of every contender but NumPy "
+                    "and Dijkstra (cpu, cuda, vulkan, amdgpu)")
     args = ap.parse_args()
+    try:
+        print(f"Taichi runs on {runtime.init(args.arch)}")
+    except runtime.ArchUnavailable as exc:
+        sys.exit(f"bench_field: {exc}")
     rows = [] if args.skip_iteration else iteration_costs(args.sizes, args.rounds)
     print_table("per-iteration time (ms): dense vs sparse vs NumPy (same equation, float64) vs "
                 "the plain-float ceiling", rows)
@@ -203,8 +210,9 @@ def main() -> None:
     first_summary = {"median_iterations_per_path_cell": statistics.median(ratio),
                      "max_iterations_per_path_cell": max(ratio)}
     print_table("iterations to the first valid path / path cells", [first_summary])
-    write_json("field", {"iteration": rows, "seed_plan": seed, "quality": quality,
-                         "first_valid": first_summary, "first_valid_runs": firsts})
+    write_json("field", {"arch": runtime.started(), "iteration": rows, "seed_plan": seed,
+                         "quality": quality, "first_valid": first_summary,
+                         "first_valid_runs": firsts})
 
 
 if __name__ == "__main__":

@@ -141,13 +141,13 @@ def _take_field(cells, layout, block):
 
 class Planner:
     def __init__(self, robot: str = "puma560", cells: int | tuple[int, ...] = 64,
-                 params: FieldParams | None = None, arch: str = "cpu",
+                 params: FieldParams | None = None, arch: str | None = None,
                  chain: PlanningChain | None = None, grid: Grid | None = None,
                  sphere_margin: float = DEFAULT_SPHERE_MARGIN):
         from neuroplan.kernels import runtime
         from neuroplan.kernels.field import log_floor
 
-        runtime.init(arch)
+        runtime.init(arch)  # None: the arch Taichi already runs on in this process, else cpu
         self.params = params or FieldParams()
         self.chain = chain or build_chain(load_robot(robot), sphere_margin=sphere_margin)
         self.grid = grid or Grid.for_chain(self.chain, cells)

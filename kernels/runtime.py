@@ -20,8 +20,8 @@ _started: str | None = None
 
 
 class ArchUnavailable(ValueError):
-    """An arch this process cannot run on: unknown to Taichi, without its device here, or not
-    the one Taichi already runs on."""
+    """An arch this process cannot run on: not one the field can use, without its device
+    here, or not the one Taichi already runs on."""
 
 
 def default_cache_dir() -> Path:
@@ -57,7 +57,7 @@ def init(arch: str | None = None, threads: int | None = None, debug: bool = Fals
     cache.mkdir(parents=True, exist_ok=True)
     ti.init(arch=arch_obj, default_fp=ti.f64, default_ip=ti.i32, offline_cache=True,
             offline_cache_file_path=str(cache), debug=debug, log_level=ti.ERROR, **kwargs)
-    actual = ti.lang.impl.current_cfg().arch.name
+    actual = ti.cfg.arch.name
     if arch not in HOST_ARCHS and actual in HOST_ARCHS:
         ti.reset()  # leaves the process free to start on the CPU when asked to
         raise ArchUnavailable(f"arch {arch!r} is not available on this machine (Taichi found "

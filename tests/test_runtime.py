@@ -1,7 +1,8 @@
 """The arch setting: Taichi runs where it was asked to, or the process says why it cannot.
 
 Taichi falls back to the CPU when a GPU arch has no device, and says so only in a warning we
-do not show; each case here runs in a process of its own, since Taichi starts once per process.
+do not show. Taichi starts once per process: the cases that start it run in processes of
+their own.
 """
 
 import json
@@ -35,7 +36,7 @@ except runtime.ArchUnavailable as exc:
     except runtime.ArchUnavailable as exc:
         print("then:", exc)
 # what the field's schedule follows is where Taichi really runs
-assert runtime.started() == ti.lang.impl.current_cfg().arch.name == got, got
+assert runtime.started() == ti.cfg.arch.name == got, got
 print("runs on", got)
 """
     out = _python(code)

@@ -80,7 +80,7 @@ class ActivityField:
                              f"{', '.join(runtime.SPARSE_ARCHS)} but not {runtime.started()}; "
                              f"use the dense layout")
         if schedule is None:
-            schedule = "host" if _on_host() else "device"
+            schedule = "host" if runtime.on_host() else "device"
         if schedule not in ("host", "device"):
             raise ValueError("schedule must be 'host' or 'device'")
         self.schedule = schedule
@@ -1048,10 +1048,6 @@ class ActivityField:
         """The encoded state s of every cell (shape cells), for tests and views."""
         full = self.src.to_numpy()
         return full[tuple(slice(1, c + 1) for c in self.cells)]
-
-
-def _on_host() -> bool:
-    return runtime.started() in (None, "cpu", "x64", "arm64")
 
 
 def _flat_cells(flat: np.ndarray) -> np.ndarray:

@@ -71,6 +71,11 @@ def _same_arch(asked: str, running: str) -> bool:
     return asked == running or (asked in HOST_ARCHS and running in HOST_ARCHS)
 
 
+def on_host() -> bool:
+    """Whether Taichi runs (or, not started yet, will by default run) on the CPU."""
+    return _started is None or _started in HOST_ARCHS
+
+
 def started() -> str | None:
     """The arch Taichi runs on ("x64", "arm64", "cuda", ...), None before init."""
     return _started

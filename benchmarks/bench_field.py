@@ -75,10 +75,10 @@ def iteration_costs(sizes: list[int], rounds: int) -> list[dict]:
                 "numpy_ms": lambda x=x, o=occ, t=target, w=widths: numpy_step(x, o, t, w, 0.03),
                 # the same equation in plain floats, which underflow: the ceiling of any
                 # encoding here
-                "plain_f64_ms": plain_stepper(n, widths, ti.f64),
-                "plain_f32_ms": plain_stepper(n, widths, ti.f32),
+                "plain_f64_ms": plain_stepper(n, widths, ti.f64).run,
+                "plain_f32_ms": plain_stepper(n, widths, ti.f32).run,
                 # and vectorized: the grid in 8 lanes (slabs), what SIMD could make of it
-                "plain_f64_lanes_ms": plain_lane_stepper(n, widths),
+                "plain_f64_lanes_ms": plain_lane_stepper(n, widths).run,
             }, rounds)
             row["dense_blocks_computed"] = planners["dense"].field.n_todo[None]
         row.update({k: statistics.median(v) * 1e3 for k, v in times.items()})

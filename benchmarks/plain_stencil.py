@@ -3,24 +3,41 @@ floats on a dense grid, with nothing that keeps activity from underflowing. It i
 (design.md: float32 underflows after ~30-40 cells, float64 after ~150-250); it shows how fast
 any encoding of this equation could be on this machine."""
 
-import itertools
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 import taichi as ti
+from neuroplan.kernels.field import neighbour_offsets
 
 
-def plain_stepper(n: int, widths_unit, dtype=ti.f64):
-    """A function that runs one iteration of the plain-float update on an n^3 grid and waits
-    for it (timed by the caller, interleaved with the contenders it bounds)."""
-    offsets = [o for o in itertools.product((-1, 0, 1), repeat=3) if any(o)]
-    weights = [1.0 / float(np.linalg.norm(np.array(o) * widths_unit)) for o in offsets]
+@dataclass
+class PlainStepper:
+    run: Callable[[], None]  # one iteration, waited for (the caller times it)
+    result: Callable[[], np.ndarray]  # the n^3 grid it computed (the test against NumPy)
+
+
+def _start_grid(n: int) -> np.ndarray:
+    """Activity in [0.1, 1] (no denormals), 0 outside the grid."""
+    x = np.zeros((n + 2,) * 3)
+    x[1:n + 1, 1:n + 1, 1:n + 1] = np.random.default_rng(0).uniform(0.1, 1.0, (n,) * 3)
+    return x
+
+
+def _weights(widths_unit) -> tuple[list, list[float]]:
+    offsets = neighbour_offsets(3)
+    return offsets, [1.0 / float(np.linalg.norm(np.array(o) * widths_unit)) for o in offsets]
+
+
+def plain_stepper(n: int, widths_unit, dtype=ti.f64) -> PlainStepper:
+    """One iteration of the plain-float update on an n^3 grid, a scalar loop over the cells."""
+    offsets, weights = _weights(widths_unit)
     np_dtype = np.float64 if dtype == ti.f64 else np.float32
     src = ti.field(dtype, shape=(n + 2,) * 3)
     dst = ti.field(dtype, shape=(n + 2,) * 3)
     w = ti.field(dtype, shape=len(offsets))
     w.from_numpy(np.array(weights, dtype=np_dtype))
-    rng = np.random.default_rng(0)
-    src.from_numpy(rng.uniform(0.1, 1.0, (n + 2,) * 3).astype(np_dtype))  # no denormals
+    src.from_numpy(_start_grid(n).astype(np_dtype))
 
     @ti.kernel
     def step(mu: ti.f64):
@@ -36,10 +53,10 @@ def plain_stepper(n: int, widths_unit, dtype=ti.f64):
         ti.sync()
 
     run()  # compile
-    return run
+    return PlainStepper(run, lambda: dst.to_numpy()[1:n + 1, 1:n + 1, 1:n + 1])
 
 
-def plain_lane_stepper(n: int, widths_unit, lanes: int = 8):
+def plain_lane_stepper(n: int, widths_unit, lanes: int = 8) -> PlainStepper:
     """The same plain-float update with the grid cut into ``lanes`` slabs along the first axis,
     slab l in vector lane l: every neighbour read is then one read of a vector, which Taichi's
     CPU code does 2-3x faster than the scalar loop above (bench_field). Each slab has a halo
@@ -49,14 +66,13 @@ def plain_lane_stepper(n: int, widths_unit, lanes: int = 8):
     if n % lanes:
         raise ValueError(f"{n} cells do not split into {lanes} slabs")
     S = n // lanes
-    offsets = [o for o in itertools.product((-1, 0, 1), repeat=3) if any(o)]
-    weights = [1.0 / float(np.linalg.norm(np.array(o) * widths_unit)) for o in offsets]
+    offsets, weights = _weights(widths_unit)
     src = ti.Vector.field(lanes, ti.f64, shape=(S + 2, n + 2, n + 2))
     dst = ti.Vector.field(lanes, ti.f64, shape=(S + 2, n + 2, n + 2))
-    rng = np.random.default_rng(0)
-    init = np.zeros((S + 2, n + 2, n + 2, lanes))
-    init[:, 1:n + 1, 1:n + 1] = rng.uniform(0.1, 1.0, (S + 2, n, n, lanes))  # no denormals
-    src.from_numpy(init)
+    grid = _start_grid(n)[1:n + 1]  # slab l: cells l*S .. (l+1)*S - 1 of the first axis
+    lanes_init = np.zeros((S + 2, n + 2, n + 2, lanes))
+    lanes_init[1:S + 1] = np.stack(np.split(grid, lanes), axis=-1)
+    src.from_numpy(lanes_init)
 
     @ti.kernel
     def halo():
@@ -84,5 +100,9 @@ def plain_lane_stepper(n: int, widths_unit, lanes: int = 8):
         step(0.03)
         ti.sync()
 
+    def result() -> np.ndarray:
+        out = dst.to_numpy()[1:S + 1, 1:n + 1, 1:n + 1]  # (S, n, n, lanes)
+        return np.concatenate([out[..., lane] for lane in range(lanes)], axis=0)
+
     run()  # compile
-    return run
+    return PlainStepper(run, result)

@@ -4,7 +4,9 @@
                                      [--world-cells 32] [--arch cpu]
 
 Timings are interleaved in rounds (each contender once per round) and ratios are medians of
-per-round ratios: this machine's speed drifts by 2x over minutes.
+per-round ratios: this machine's speed drifts by 2x over minutes. The process keeps freed heap
+memory (``keep_freed_memory``), so NumPy's temporaries cost no page faults: its fastest mode,
+the strict baseline.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from neuroplan.kernels import runtime
 from neuroplan.service.planner import FieldParams, Planner
 from scipy.sparse.csgraph import dijkstra
 
-from .common import print_table, write_json
+from .common import keep_freed_memory, print_table, write_json
 from .plain_stencil import plain_lane_stepper, plain_stepper
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -193,6 +195,7 @@ def main() -> None:
     ap.add_argument("--arch", default="cpu", help="Taichi arch of every contender but NumPy "
                     "and Dijkstra (cpu, cuda, vulkan, amdgpu)")
     args = ap.parse_args()
+    numpy_heap_kept = keep_freed_memory()
     try:
         print(f"Taichi runs on {runtime.init(args.arch)}")
     except runtime.ArchUnavailable as exc:
@@ -210,7 +213,8 @@ def main() -> None:
     first_summary = {"median_iterations_per_path_cell": statistics.median(ratio),
                      "max_iterations_per_path_cell": max(ratio)}
     print_table("iterations to the first valid path / path cells", [first_summary])
-    write_json("field", {"arch": runtime.started(), "iteration": rows, "seed_plan": seed,
+    write_json("field", {"arch": runtime.started(), "numpy_heap_kept": numpy_heap_kept,
+                         "iteration": rows, "seed_plan": seed,
                          "quality": quality, "first_valid": first_summary,
                          "first_valid_runs": firsts})
 

@@ -19,9 +19,11 @@ is skipped.
 
 Layout. Cells are stored with a one-cell halo (index = cell + 1) so the 26-neighbour loop needs
 no bounds checks. Blocks of block^K cells are computed only while positive activity in them or
-a neighbour block still changes (the active set), in both layouts. The sparse layout is
-pointer blocks, activated when activity reaches their face, so memory follows the wave; the
-dense one avoids pointer lookups.
+a neighbour block still changes (the active set), and only once the wave has reached them
+(activity on a face next to them), in both layouts. The sparse layout holds those blocks as
+pointer blocks, so memory follows the wave; the dense one stores every block and keeps a flag
+per block (``live``) where sparse activates a pointer, avoiding pointer lookups. Both compute
+the same blocks, so they hold the same field.
 """
 
 import itertools
@@ -173,6 +175,9 @@ class ActivityField:
         self.path = ti.Vector.field(K, ti.i32, shape=self.max_path)
         self._head = np.zeros(K + 1, dtype=np.int32)
         self.wanted = ti.field(ti.u8, shape=nb)
+        # dense: the block may hold activity (sparse: its pointer is active). A block that is
+        # not live holds 0 in both buffers and in lin, as an inactive sparse block reads.
+        self.live = ti.field(ti.u8, shape=nb)
         self.parent = ti.field(ti.i32, shape=padded)  # ascent step of each cell (flat index)
         # the invalidation whose search last computed parent[I] ("search" computes only the
         # cells it meets, so an epoch per call stands in for clearing the field)
@@ -230,13 +235,16 @@ class ActivityField:
                 self.block_snodes[i].deactivate_all()
             else:
                 f.fill(0.0)
+        # With the active set off (quiet < 0) a dense field computes every block, so every
+        # cell follows the equation, obstacles' negative activity included (the NumPy test).
+        self.live.fill(1 if self._every_block else 0)
         for i in range(2):  # lin is read only where its block has a ref, and written with it
             self.refs[i].fill(-1e300)
             self.narrows[i].fill(1)
         self.current = 0
         # Only the target's neighbourhood can change: cells without positive activity next to
-        # them stay at 0 (obstacle cells keep 0 instead of going negative, as in sparse blocks
-        # never reached; [x]+ and paths are the same).
+        # them stay at 0 (obstacle cells keep 0 instead of going negative in blocks the wave
+        # has not reached; [x]+ and paths are the same).
         self.pend.fill(0)
         self.wanted.fill(0)
         if self.has_target[None]:
@@ -253,7 +261,7 @@ class ActivityField:
 
     @ti.func
     def _block_active(self, src: ti.template(), B):
-        active = True
+        active = self.live[B] != 0
         if ti.static(self.layout == "sparse"):
             active = ti.is_active(src.parent().parent(), B) != 0
         return active
@@ -261,17 +269,19 @@ class ActivityField:
     @ti.kernel
     def _schedule(self, src: ti.template()):
         """todo = the blocks next to a pending one (information moves one cell per iteration,
-        so no farther), after activating the sparse blocks the last step's wave reached. Flag
+        so no farther), after activating the blocks the last step's wave reached. Flag
         passes over the blocks, and 27 writes for each pending one only; on a CPU they run on
         one thread below SERIAL_BLOCKS blocks: a parallel loop costs ~60 us to dispatch here,
         a serial pass over 17^3 flags ~10 us (measured; the passes are ndrange loops because
         struct-fors over the flag fields took 3x as long)."""
-        if ti.static(self.layout == "sparse"):
-            ti.loop_config(serialize=ti.static(self.serial_schedule))
-            for B in ti.grouped(ti.ndrange(*self.nb)):
-                if self.wanted[B] != 0:
+        ti.loop_config(serialize=ti.static(self.serial_schedule))
+        for B in ti.grouped(ti.ndrange(*self.nb)):
+            if self.wanted[B] != 0:
+                if ti.static(self.layout == "sparse"):
                     ti.activate(src.parent().parent(), B)
-                    self.wanted[B] = ti.u8(0)
+                else:
+                    self.live[B] = ti.u8(1)
+                self.wanted[B] = ti.u8(0)
         self._dirty_around_pending(True)
         self.n_todo[None] = 0
         ti.loop_config(serialize=ti.static(self.serial_schedule))
@@ -316,7 +326,8 @@ class ActivityField:
 
     @ti.kernel
     def _seed_target(self, f: ti.template()):
-        f[self.target[None]] = 0.0  # touching the cell activates its block
+        f[self.target[None]] = 0.0  # touching the cell activates its sparse block
+        self.live[self.target[None] // self.block] = ti.u8(1)
         self.pend[self.target[None] // self.block] = ti.u8(1)
 
     @ti.kernel
@@ -597,13 +608,8 @@ class ActivityField:
                         if s1 > 0:
                             m1 = ti.max(m1, s1)
                             lo1 = ti.min(lo1, s1)
-                        if ti.static(self.layout == "sparse"):
-                            lo = ti.Vector([0] * self.K)  # 1 on the block's low face, per axis
-                            hi = ti.Vector([0] * self.K)  # 1 on its high face
-                            for k in ti.static(range(self.K)):
-                                lo[k] = ti.select(L[k] == 0, 1, 0)
-                                hi[k] = ti.select(L[k] == blk - 1, 1, 0)
-                            self._want_around(B, lo, hi, s1)
+                if self._may_reach_new_blocks(B):
+                    self._want_from_faces(B, dst)
                 gap = R - m1  # x' / e^ref1 = (x' / e^R) e^gap
                 scale = 0.0
                 if m1 > -1e299 and ti.abs(gap) < 700.0:
@@ -629,6 +635,38 @@ class ActivityField:
                     self.pend[B] = ti.u8(1)
                 ti.atomic_max(self.delta[None], bd)
         return self.delta[None]
+
+    @ti.func
+    def _may_reach_new_blocks(self, B):
+        """Whether a block around B is still to be reached: a dense field that the wave has
+        covered around B skips the face checks. Sparse: always (each buffer activates its
+        blocks on its own)."""
+        new = 1
+        if ti.static(self.layout == "dense"):
+            new = 0
+            for c in ti.static(range(self.n_blocks_around)):
+                J = B + ti.Vector(self.block_offsets[c])
+                if self._block_in_range(J):
+                    new |= ti.cast(self.live[J] == 0, ti.i32)
+        return new
+
+    @ti.func
+    def _want_from_faces(self, B, dst: ti.template()):
+        """``_want_around`` for the block's cells just written (a loop of its own: inside the
+        update's loop the face checks cost 1.35x a full iteration, measured)."""
+        base = B * self.block
+        bbox = ti.static(self.box_block)
+        for r in range(ti.static(_rows(bbox))):
+            for z in range(self.block):
+                L = self._lead(r, z, bbox)
+                I = base + L
+                if self._interior(I):
+                    lo = ti.Vector([0] * self.K)  # 1 on the block's low face, per axis
+                    hi = ti.Vector([0] * self.K)  # 1 on its high face
+                    for k in ti.static(range(self.K)):
+                        lo[k] = ti.select(L[k] == 0, 1, 0)
+                        hi[k] = ti.select(L[k] == self.block - 1, 1, 0)
+                    self._want_around(B, lo, hi, dst[I])
 
     @ti.func
     def _want_around(self, B, lo, hi, s1):
@@ -744,7 +782,8 @@ class ActivityField:
     @ti.kernel
     def _drop_empty_blocks(self, a: ti.template(), b: ti.template()):
         """Deactivate blocks left without positive activity, so the refill after an
-        invalidation costs what a cold wave over the same region costs."""
+        invalidation costs what a cold wave over the same region costs. A dense block is
+        zeroed (its obstacle cells' negative activity too), as a deactivated one reads."""
         for B in ti.grouped(ti.ndrange(*self.nb)):
             if self._block_active(a, B) and self._block_active(b, B):
                 base = B * self.block
@@ -754,8 +793,16 @@ class ActivityField:
                 holds_target = self.has_target[None] == 1 and \
                     (self.target[None] // self.block == B).all()
                 if m <= 0 and not holds_target:
-                    ti.deactivate(a.parent().parent(), B)
-                    ti.deactivate(b.parent().parent(), B)
+                    if ti.static(self.layout == "sparse"):
+                        ti.deactivate(a.parent().parent(), B)
+                        ti.deactivate(b.parent().parent(), B)
+                    else:
+                        for L in ti.grouped(ti.ndrange(*([self.block] * self.K))):
+                            a[base + L] = 0.0
+                            b[base + L] = 0.0
+                            self.lins[0][base + L] = 0.0
+                            self.lins[1][base + L] = 0.0
+                        self.live[B] = ti.u8(0)
 
     def invalidate(self, roots: np.ndarray, limit: int | None = None,
                    method: str | None = None) -> int | None:
@@ -801,7 +848,7 @@ class ActivityField:
                 self.stale.fill(0)
                 return None
             n = int(self._clear_stale(self.buffers[0], self.buffers[1]))
-        if self.layout == "sparse":
+        if not (self.layout == "dense" and self._every_block):
             self._drop_empty_blocks(self.buffers[0], self.buffers[1])
         return n
 
@@ -1025,9 +1072,17 @@ class ActivityField:
         return out
 
     def active_blocks(self) -> int:
-        if self.layout == "dense":
-            return int(np.prod([p // self.block for p in self.padded]))
-        return int(_count_cells(self.src)) // self.block**self.K
+        """The blocks the wave has reached, those the step may compute (a sparse block is
+        activated in one buffer by the schedule, in the other by the step that writes it)."""
+        return int(self._count_reached(self.buffers[0], self.buffers[1]))
+
+    @ti.kernel
+    def _count_reached(self, a: ti.template(), b: ti.template()) -> ti.i32:
+        n = 0
+        for B in ti.grouped(ti.ndrange(*self.nb)):
+            if self._block_active(a, B) or self._block_active(b, B):
+                n += 1
+        return n
 
     def encoded_slice(self, first_index: int) -> np.ndarray:
         """The encoded state on the plane first joint = cell ``first_index``: a view without
@@ -1053,11 +1108,3 @@ class ActivityField:
 def _flat_cells(flat: np.ndarray) -> np.ndarray:
     """Flat cell indices as the kernels take them (one dtype: one compiled instance)."""
     return np.ascontiguousarray(flat, dtype=np.int64)
-
-
-@ti.kernel
-def _count_cells(f: ti.template()) -> ti.i32:
-    n = 0
-    for _ in ti.grouped(f):
-        n += 1
-    return n

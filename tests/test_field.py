@@ -58,22 +58,25 @@ def test_sparse_and_dense_give_the_same_field():
     occ = _random_cells(rng, cells, 0.2)
     occ[3, 4, 5] = False
     occ[0, 0, 0] = False
-    fields = []
+    young, fields, reached = [], [], []
     for layout in ("dense", "sparse"):
         with Planner("puma560", cells=cells, params=FieldParams(layout=layout)) as p:
             p.load_occupancy(occ)
             p.set_goal(p.grid.centre((3, 4, 5)))
-            p.step(60)
+            p.step(3)
+            young.append(p.field.encoded())
+            reached.append(p.field.active_blocks())
+            p.step(57)
             fields.append(p.field.encoded())
             for i in (0, 3, cells[0] - 1):  # the Rerun view's one-plane copy
                 np.testing.assert_array_equal(p.field.encoded_slice(i), fields[-1][i])
-            if layout == "sparse":
-                assert p.field.active_blocks() > 1
-    # Positive activity is the whole state that matters ([x]+ drives neighbours and paths);
-    # obstacle cells of blocks the wave has not reached stay 0 instead of going negative.
-    dense, sparse = (np.maximum(f, 0) for f in fields)
-    assert np.count_nonzero(dense) > 300
-    np.testing.assert_allclose(sparse, dense, rtol=1e-12, atol=0)
+    # Both compute the blocks the wave has reached and no others, so every cell is the same,
+    # bit for bit, obstacle cells' negative activity included.
+    assert reached[0] == reached[1] and 1 < reached[0] < 36
+    np.testing.assert_array_equal(young[1], young[0])
+    dense, sparse = fields
+    assert np.count_nonzero(dense > 0) > 300 and np.count_nonzero(dense < 0) > 10
+    np.testing.assert_array_equal(sparse, dense)
 
 
 @pytest.mark.parametrize("layout", ["dense", "sparse"])

@@ -91,12 +91,11 @@ class FieldParams:
             raise ValueError("layout must be 'auto', 'sparse' or 'dense'")
 
 
-# Measured in benchmarks/bench_field.py (2 CPU cores, interleaved rounds, three runs): dense is
-# faster per full iteration (64^3: 7.6-10.2 vs 9.5-11.5 ms; 128^3: 47-54 vs 70-77 ms) and while
-# the field converges (4.6-5.4 vs 5.2-5.7 ms per iteration); sparse is slightly faster over the
-# young wave of a cold seed plan (0.090-0.098 vs 0.100-0.118 s). The active set skips quiet
-# blocks in either layout, so sparse saves little work, and each read of a pointer-SNode cell
-# costs more.
+# Measured in benchmarks/bench_field.py (2 CPU cores, interleaved rounds, two runs): both
+# layouts compute the same blocks (those the wave reached, while they change), so they differ
+# only in what a cell read costs. Dense is faster per full iteration at 128^3 (44-71 vs 57-83
+# ms; 64^3: 9.5-11.1 vs 10.3-11.9) and while the field converges (4.5-5.4 vs 5.0-6.2 ms per
+# iteration); the cold seed plan is a draw (0.086-0.115 vs 0.099-0.105 s).
 AUTO_LAYOUT = "dense"
 
 # Reached cells the warm-or-cold decision samples at most: 2.5 standard errors are then at

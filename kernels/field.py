@@ -213,6 +213,7 @@ class ActivityField:
         else:
             self.target[None] = [int(v) + 1 for v in cell]
             self.has_target[None] = 1
+            self._reach_target()
         self.touch_all()
 
     def set_occupancy(self, occupied: np.ndarray) -> None:
@@ -261,9 +262,11 @@ class ActivityField:
 
     @ti.func
     def _block_active(self, src: ti.template(), B):
-        active = self.live[B] != 0
+        active = False
         if ti.static(self.layout == "sparse"):
             active = ti.is_active(src.parent().parent(), B) != 0
+        else:
+            active = self.live[B] != 0
         return active
 
     @ti.kernel
@@ -323,6 +326,17 @@ class ActivityField:
     def touch_all(self) -> None:
         """Make every block compute at the next iteration (after any change)."""
         self.pend.fill(1)
+
+    @ti.kernel
+    def _reach_target(self):
+        """The target's block is reached, whatever the wave has reached so far: a goal moved
+        within a warm field into a block no activity had reached would otherwise never be
+        computed (found: two goal messages before the first iteration left the field at 0)."""
+        B = self.target[None] // self.block
+        if ti.static(self.layout == "sparse"):
+            for i in ti.static(range(2)):
+                ti.activate(self.buffers[i].parent().parent(), B)
+        self.live[B] = ti.u8(1)
 
     @ti.kernel
     def _seed_target(self, f: ti.template()):

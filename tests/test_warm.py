@@ -335,3 +335,22 @@ def test_a_reused_field_replans_as_a_fresh_one(puma):
     assert [s[0] for s in reused] == ["none", "put", "remove", "goal"]
     for a, b in zip(fresh, reused, strict=True):
         assert a == b, f"after '{a[0]}' the reused field differs"
+
+
+@pytest.mark.parametrize("layout", ["dense", "sparse"])
+def test_a_goal_moved_where_no_activity_reached_still_plans(planar, layout):
+    """A goal message followed at once by one a cell or two away, across a block boundary:
+    the field keeps (a warm goal move), and the new target's block must be computed although
+    no activity reached it. It was not: the field stayed at 0 and plans said unreachable."""
+    with Planner(chain=planar, cells=(32, 32), params=FieldParams(layout=layout)) as p, \
+            Planner(chain=planar, cells=(32, 32), params=FieldParams(layout=layout,
+                                                                     warm_start=False)) as cold:
+        start = p.grid.centre((2, 2))
+        for first, second in (((10, 10), (11, 10)), ((14, 14), (15, 15)), ((15, 15), (16, 16))):
+            p.set_goal(p.grid.centre(first))
+            p.set_goal(p.grid.centre(second))
+            r = p.plan(start)
+            assert r.reached, (first, second)
+            assert tuple(r.cells[-1]) == second
+            cold.set_goal(cold.grid.centre(second))
+            assert r.iterations_to_valid <= cold.plan(start).iterations_to_valid + 2

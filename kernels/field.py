@@ -622,7 +622,7 @@ class ActivityField:
                         if s1 > 0:
                             m1 = ti.max(m1, s1)
                             lo1 = ti.min(lo1, s1)
-                if self._may_reach_new_blocks(B):
+                if self._may_reach_new_blocks(B, dst):
                     self._want_from_faces(B, dst)
                 gap = R - m1  # x' / e^ref1 = (x' / e^R) e^gap
                 scale = 0.0
@@ -651,54 +651,44 @@ class ActivityField:
         return self.delta[None]
 
     @ti.func
-    def _may_reach_new_blocks(self, B):
-        """Whether a block around B is still to be reached: a dense field that the wave has
-        covered around B skips the face checks. Sparse: always (each buffer activates its
-        blocks on its own)."""
-        new = 1
-        if ti.static(self.layout == "dense"):
-            new = 0
-            for c in ti.static(range(self.n_blocks_around)):
-                J = B + ti.Vector(self.block_offsets[c])
-                if self._block_in_range(J):
-                    new |= ti.cast(self.live[J] == 0, ti.i32)
+    def _may_reach_new_blocks(self, B, dst: ti.template()):
+        """Whether a block around B is still to be reached (in dst, the next iteration's
+        source): where the wave has covered every block around, the face checks are skipped."""
+        new = 0
+        for c in range(self.n_blocks_around):
+            J = self._block_around(B, c)
+            if self._block_in_range(J) and not self._block_active(dst, J):
+                new = 1
         return new
 
     @ti.func
     def _want_from_faces(self, B, dst: ti.template()):
-        """``_want_around`` for the block's cells just written (a loop of its own: inside the
-        update's loop the face checks cost 1.35x a full iteration, measured)."""
+        """Flag the blocks that a positive cell on a face of block B (just written) touches;
+        activated by the next schedule, since a struct-for must not race with structural
+        changes of its tree. A loop of its own: inside the update's loop these checks cost
+        1.35x a full iteration; and runtime loops over the offsets: unrolled, they took the
+        dense step 3-7x as long to compile (measured)."""
         base = B * self.block
         bbox = ti.static(self.box_block)
+        last = self.block - 1
         for r in range(ti.static(_rows(bbox))):
             for z in range(self.block):
                 L = self._lead(r, z, bbox)
                 I = base + L
-                if self._interior(I):
-                    lo = ti.Vector([0] * self.K)  # 1 on the block's low face, per axis
-                    hi = ti.Vector([0] * self.K)  # 1 on its high face
-                    for k in ti.static(range(self.K)):
-                        lo[k] = ti.select(L[k] == 0, 1, 0)
-                        hi[k] = ti.select(L[k] == self.block - 1, 1, 0)
-                    self._want_around(B, lo, hi, dst[I])
-
-    @ti.func
-    def _want_around(self, B, lo, hi, s1):
-        """Flag the blocks a positive cell on a face of block B (lo/hi: its faces) touches;
-        activated by the next schedule, since a struct-for must not race with structural
-        changes of its tree."""
-        if s1 > 0 and lo.sum() + hi.sum() > 0:
-            for j in ti.static(range(len(self.offsets))):
-                o = ti.static(self.offsets[j])
-                hit = 1
+                on_face = False
                 for k in ti.static(range(self.K)):
-                    if ti.static(o[k] < 0):
-                        hit *= lo[k]
-                    if ti.static(o[k] > 0):
-                        hit *= hi[k]
-                J = B + ti.Vector(o)
-                if hit != 0 and self._block_in_range(J):
-                    self.wanted[J] = ti.u8(1)
+                    if L[k] == 0 or L[k] == last:
+                        on_face = True
+                if on_face and self._interior(I) and dst[I] > 0:
+                    for j in range(self.n_offsets):
+                        hit = True
+                        for k in ti.static(range(self.K)):
+                            o = self.off[j, k]
+                            if (o < 0 and L[k] != 0) or (o > 0 and L[k] != last):
+                                hit = False
+                        J = self._neighbour(B, j)
+                        if hit and self._block_in_range(J):
+                            self.wanted[J] = ti.u8(1)
 
     @ti.kernel
     def _ascend(self, src: ti.template(), start: ti.types.ndarray(), max_steps: ti.i32,

@@ -23,7 +23,7 @@ def keep_freed_memory() -> bool:
     faults for its temporaries. By default glibc hands large freed blocks back to the kernel
     and its threshold for doing so moves with what else the process allocated, so NumPy's
     64^3 iteration took 5.9 ms in one run and 11.6 ms in the next, with ~1,600 page faults
-    per iteration in the slow mode against ~120 with this (measured). Applies to blocks up to
+    per iteration in the slow mode against 120-250 with this (measured). Applies to blocks up to
     32 MiB (a 128^3 float64 array is 16 MiB). False where it cannot be set (not glibc)."""
     name = ctypes.util.find_library("c")
     if platform.system() != "Linux" or name is None:

@@ -65,14 +65,14 @@ def test_sparse_and_dense_give_the_same_field():
             p.set_goal(p.grid.centre((3, 4, 5)))
             p.step(3)
             young.append(p.field.encoded())
-            reached.append(p.field.active_blocks())
+            reached.append((p.field.active_blocks(), p.field.n_blocks))
             p.step(57)
             fields.append(p.field.encoded())
             for i in (0, 3, cells[0] - 1):  # the Rerun view's one-plane copy
                 np.testing.assert_array_equal(p.field.encoded_slice(i), fields[-1][i])
     # Both compute the blocks the wave has reached and no others, so every cell is the same,
     # bit for bit, obstacle cells' negative activity included.
-    assert reached[0] == reached[1] and 1 < reached[0] < 36
+    assert reached[0] == reached[1] and 1 < reached[0][0] < reached[0][1]
     np.testing.assert_array_equal(young[1], young[0])
     dense, sparse = fields
     assert np.count_nonzero(dense > 0) > 300 and np.count_nonzero(dense < 0) > 10

@@ -249,7 +249,7 @@ class ActivityField:
         self.pend.fill(0)
         self.wanted.fill(0)
         if self.has_target[None]:
-            self._seed_target(self.buffers[0])
+            self._reach_target()
 
     # ------------------------------------------------------------------ kernels
     @ti.func
@@ -329,20 +329,15 @@ class ActivityField:
 
     @ti.kernel
     def _reach_target(self):
-        """The target's block is reached, whatever the wave has reached so far: a goal moved
-        within a warm field into a block no activity had reached would otherwise never be
-        computed (found: two goal messages before the first iteration left the field at 0)."""
+        """The target's block is reached and computes at the next iteration, whatever the
+        wave has reached so far: the cold start's seed, and a goal moved within a warm field
+        into a block no activity had reached, which would otherwise never be computed."""
         B = self.target[None] // self.block
         if ti.static(self.layout == "sparse"):
             for i in ti.static(range(2)):
                 ti.activate(self.buffers[i].parent().parent(), B)
         self.live[B] = ti.u8(1)
-
-    @ti.kernel
-    def _seed_target(self, f: ti.template()):
-        f[self.target[None]] = 0.0  # touching the cell activates its sparse block
-        self.live[self.target[None] // self.block] = ti.u8(1)
-        self.pend[self.target[None] // self.block] = ti.u8(1)
+        self.pend[B] = ti.u8(1)
 
     @ti.kernel
     def _touch_cells(self, flat: ti.types.ndarray()):

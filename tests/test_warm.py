@@ -281,17 +281,17 @@ def test_arm_follows_replanned_paths_past_a_moving_obstacle(puma):
         assert len({s.world_version for s in result.steps}) > 10
 
 
-def test_a_reused_field_replans_as_a_fresh_one(puma):
+@pytest.mark.parametrize("layout", ["dense", "sparse"])
+def test_a_reused_field_replans_as_a_fresh_one(puma, layout):
     """Planners reuse released fields (a new one compiles its kernels): nothing the last user
-    left in one (memo epochs, flags, the predictor's draws) may change what the next planner
-    computes, step for step. The default layout; the sparse one's activation requests are
-    test_device_schedule_computes_the_same_field's (35 s more here, compiling)."""
+    left in one (memo epochs, flags, block activations, the predictor's draws) may change what
+    the next planner computes, step for step."""
     from neuroplan.service import planner as planner_module
 
     rng = np.random.default_rng(29)
     world = random_world(rng, 5)
     extra = random_world(np.random.default_rng(30), 3)
-    params = FieldParams(layout="dense")
+    params = FieldParams(layout=layout)
 
     def session() -> list:
         with Planner(chain=puma, cells=24, params=params) as p:
@@ -316,7 +316,7 @@ def test_a_reused_field_replans_as_a_fresh_one(puma):
                              p.field.encoded().tobytes()))
             return seen
 
-    key = (planner_module.Grid.for_chain(puma, 24).cells, "dense", params.block)
+    key = (planner_module.Grid.for_chain(puma, 24).cells, layout, params.block)
     kept = planner_module._POOL.pop(key, [])
     try:
         fresh = session()

@@ -59,10 +59,10 @@ def plain_stepper(n: int, widths_unit, dtype=ti.f64) -> PlainStepper:
 def plain_lane_stepper(n: int, widths_unit, lanes: int = 8) -> PlainStepper:
     """The same plain-float update with the grid cut into ``lanes`` slabs along the first axis,
     slab l in vector lane l: every neighbour read is then one read of a vector, which Taichi's
-    CPU code does 2-3x faster than the scalar loop above (bench_field). Each slab has a halo
-    plane on both sides, refreshed from the neighbouring slabs every iteration (timed with
-    it). This is what vectorizing the field's update on a CPU would take: every array of the
-    field in this lane-major layout."""
+    CPU code does 1.7-3.5x faster than the scalar loop above (bench_field, five runs). Each
+    slab has a halo plane on both sides, refreshed from the neighbouring slabs every iteration
+    (timed with it). This is what vectorizing the field's update on a CPU would take: every
+    array of the field in this lane-major layout."""
     if n % lanes:
         raise ValueError(f"{n} cells do not split into {lanes} slabs")
     S = n // lanes

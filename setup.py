@@ -22,5 +22,5 @@ for folder in FOLDERS:
 setup(
     packages=packages,
     package_dir=package_dir,
-    package_data={"neuroplan.service": ["robots/*.urdf"]},
+    package_data={"neuroplan.service.robot": ["models/*.urdf"]},
 )

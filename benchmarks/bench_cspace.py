@@ -1,6 +1,6 @@
 """Rasterizing the seed preset (64^3 = 262,144 cells) against the seed obstacles, vs PyBullet.
 
-    python -m benchmarks.bench_cspace [--samples 3000]
+python -m benchmarks.bench_cspace [--samples 3000]
 """
 
 from __future__ import annotations
@@ -10,11 +10,11 @@ import time
 
 import numpy as np
 from neuroplan.clients.scenarios import seed_scenario
-from neuroplan.service.bullet import BulletWorld
-from neuroplan.service.chain import build_chain
-from neuroplan.service.cspace import CSpace
-from neuroplan.service.grid import Grid
-from neuroplan.service.robot import load_robot
+from neuroplan.service.cspace.grid import Grid
+from neuroplan.service.cspace.occupancy import CSpace
+from neuroplan.service.robot.chain import build_chain
+from neuroplan.service.robot.urdf import load_robot
+from neuroplan.service.view.bullet_world import BulletWorld
 
 from .common import median_time, print_table, write_json
 
@@ -58,22 +58,40 @@ def main() -> None:
         t0 = time.perf_counter()
         verdict = np.array([bullet.in_collision(grid.centre(grid.unflat(c))) for c in sample])
         bullet_s = time.perf_counter() - t0
-        occ_cells = rng.choice(np.flatnonzero(occ), min(args.samples, int(occ.sum())),
-                               replace=False)
-        centre_free = np.array([not bullet.in_collision(grid.centre(grid.unflat(c)))
-                                for c in occ_cells])
+        occ_cells = rng.choice(
+            np.flatnonzero(occ), min(args.samples, int(occ.sum())), replace=False
+        )
+        centre_free = np.array(
+            [not bullet.in_collision(grid.centre(grid.unflat(c))) for c in occ_cells]
+        )
     bullet_rate = args.samples / bullet_s
     bullet_full = grid.size / bullet_rate
     missed = int(np.sum(verdict & ~occ[sample]))  # PyBullet collides at a centre we call free
     rows = [
-        {"what": "taichi rasterize (all 5 obstacles)", "cells": grid.size,
-         "seconds": full, "configs_per_s": grid.size / full},
-        {"what": "pybullet cell centres (extrapolated)", "cells": grid.size,
-         "seconds": bullet_full, "configs_per_s": bullet_rate},
-        {"what": "taichi re-rasterize one moved wall", "cells": grid.size,
-         "seconds": move, "configs_per_s": grid.size / move},
-        {"what": "taichi re-rasterize a moved 5 cm sphere", "cells": grid.size,
-         "seconds": small, "configs_per_s": grid.size / small},
+        {
+            "what": "taichi rasterize (all 5 obstacles)",
+            "cells": grid.size,
+            "seconds": full,
+            "configs_per_s": grid.size / full,
+        },
+        {
+            "what": "pybullet cell centres (extrapolated)",
+            "cells": grid.size,
+            "seconds": bullet_full,
+            "configs_per_s": bullet_rate,
+        },
+        {
+            "what": "taichi re-rasterize one moved wall",
+            "cells": grid.size,
+            "seconds": move,
+            "configs_per_s": grid.size / move,
+        },
+        {
+            "what": "taichi re-rasterize a moved 5 cm sphere",
+            "cells": grid.size,
+            "seconds": small,
+            "configs_per_s": grid.size / small,
+        },
     ]
     print_table(f"C-space of the seed preset ({args.cells}^3) against the seed obstacles", rows)
     summary = {

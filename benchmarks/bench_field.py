@@ -22,7 +22,7 @@ import numpy as np
 import taichi as ti
 from neuroplan.clients.scenarios import seed_scenario
 from neuroplan.kernels import runtime
-from neuroplan.service.planner import FieldParams, Planner
+from neuroplan.service import FieldParams, Planner
 from scipy.sparse.csgraph import dijkstra
 
 from .common import keep_freed_memory, print_table, write_json
@@ -56,8 +56,9 @@ def iteration_costs(sizes: list[int], rounds: int) -> list[dict]:
         with contextlib.ExitStack() as stack:
             planners = {}
             for layout in ("dense", "sparse"):
-                p = stack.enter_context(Planner("puma560", cells=n,
-                                                params=FieldParams(layout=layout)))
+                p = stack.enter_context(
+                    Planner("puma560", cells=n, params=FieldParams(layout=layout))
+                )
                 p.set_goal(p.grid.centre((n // 2,) * 3))
                 p.step(2)  # compile (each buffer order is its own kernel instance)
                 p._restart()
@@ -71,17 +72,20 @@ def iteration_costs(sizes: list[int], rounds: int) -> list[dict]:
             x = np.zeros((n,) * 3)
             for _ in range(3):
                 x = numpy_step(x, occ, target, widths, 0.03)
-            times = _interleaved({
-                "dense_full_ms": planners["dense"].step,
-                "sparse_full_ms": planners["sparse"].step,
-                "numpy_ms": lambda x=x, o=occ, t=target, w=widths: numpy_step(x, o, t, w, 0.03),
-                # the same equation in plain floats, which underflow: the ceiling of any
-                # encoding here
-                "plain_f64_ms": plain_stepper(n, widths, ti.f64).run,
-                "plain_f32_ms": plain_stepper(n, widths, ti.f32).run,
-                # and vectorized: the grid in 8 lanes (slabs), what SIMD could make of it
-                "plain_f64_lanes_ms": plain_lane_stepper(n, widths).run,
-            }, rounds)
+            times = _interleaved(
+                {
+                    "dense_full_ms": planners["dense"].step,
+                    "sparse_full_ms": planners["sparse"].step,
+                    "numpy_ms": lambda x=x, o=occ, t=target, w=widths: numpy_step(x, o, t, w, 0.03),
+                    # the same equation in plain floats, which underflow: the ceiling of any
+                    # encoding here
+                    "plain_f64_ms": plain_stepper(n, widths, ti.f64).run,
+                    "plain_f32_ms": plain_stepper(n, widths, ti.f32).run,
+                    # and vectorized: the grid in 8 lanes (slabs), what SIMD could make of it
+                    "plain_f64_lanes_ms": plain_lane_stepper(n, widths).run,
+                },
+                rounds,
+            )
             row["dense_blocks_computed"] = planners["dense"].field.n_todo[None]
         row.update({k: statistics.median(v) * 1e3 for k, v in times.items()})
         row["numpy/dense_full"] = _ratio(times, "numpy_ms", "dense_full_ms")
@@ -98,8 +102,7 @@ def cold_seed_plan(layout: str, rounds: int) -> dict:
     """Rounds of: the cold seed plan (rasterize + evolve + extract) continued to convergence,
     SciPy's Dijkstra with its graph build, and one NumPy iteration on the same occupancy."""
     sc = seed_scenario()
-    with Planner("puma560", cells=64, params=FieldParams(warm_start=False,
-                                                        layout=layout)) as p:
+    with Planner("puma560", cells=64, params=FieldParams(warm_start=False, layout=layout)) as p:
         p.set_world(sc.obstacles)
         p.set_goal(sc.goal)
         p.plan(sc.start)  # compile everything once
@@ -125,20 +128,31 @@ def cold_seed_plan(layout: str, rounds: int) -> dict:
             t5 = time.perf_counter()
             numpy_step(x, occ, g_cell, p.widths_unit, 0.03)
             t6 = time.perf_counter()
-            runs.append({"rasterize_s": t1 - t0, "total_s": t2 - t0, "iterations": r.iterations,
-                         "cells": len(r.cells), "dijkstra_build_s": t4 - t3,
-                         "dijkstra_search_s": t5 - t4, "dijkstra_total_s": t5 - t3,
-                         "plan_iteration_ms": r.timings["evolve"] / r.iterations * 1e3,
-                         "converge_iterations": rc.iterations - r.iterations,
-                         "converge_iteration_ms": rc.timings["evolve"] /
-                         max(1, rc.iterations - r.iterations) * 1e3,
-                         "numpy_ms": (t6 - t5) * 1e3})
+            runs.append(
+                {
+                    "rasterize_s": t1 - t0,
+                    "total_s": t2 - t0,
+                    "iterations": r.iterations,
+                    "cells": len(r.cells),
+                    "dijkstra_build_s": t4 - t3,
+                    "dijkstra_search_s": t5 - t4,
+                    "dijkstra_total_s": t5 - t3,
+                    "plan_iteration_ms": r.timings["evolve"] / r.iterations * 1e3,
+                    "converge_iterations": rc.iterations - r.iterations,
+                    "converge_iteration_ms": rc.timings["evolve"]
+                    / max(1, rc.iterations - r.iterations)
+                    * 1e3,
+                    "numpy_ms": (t6 - t5) * 1e3,
+                }
+            )
     out = {"layout": layout, "rounds": rounds}
     out.update({k: statistics.median(run[k] for run in runs) for k in runs[0]})
     out["dijkstra_length"] = float(dist[np.ravel_multi_index(s_cell, occ.shape)])
-    for name, num, den in (("dijkstra/neuroplan", "dijkstra_total_s", "total_s"),
-                           ("numpy/plan_iteration", "numpy_ms", "plan_iteration_ms"),
-                           ("numpy/converge_iteration", "numpy_ms", "converge_iteration_ms")):
+    for name, num, den in (
+        ("dijkstra/neuroplan", "dijkstra_total_s", "total_s"),
+        ("numpy/plan_iteration", "numpy_ms", "plan_iteration_ms"),
+        ("numpy/converge_iteration", "numpy_ms", "converge_iteration_ms"),
+    ):
         out[name] = statistics.median(run[num] / run[den] for run in runs)
     return out
 
@@ -148,7 +162,7 @@ def random_box_world(rng, n: int, boxes: int) -> np.ndarray:
     for _ in range(boxes):
         lo = rng.integers(0, n - 2, 3)
         size = rng.integers(2, max(3, n // 4), 3)
-        occ[lo[0]:lo[0] + size[0], lo[1]:lo[1] + size[1], lo[2]:lo[2] + size[2]] = True
+        occ[lo[0] : lo[0] + size[0], lo[1] : lo[1] + size[1], lo[2] : lo[2] + size[2]] = True
     return occ
 
 
@@ -175,13 +189,19 @@ def path_quality(worlds: int, n: int) -> tuple[dict, list[dict]]:
             # what the service publishes: the ascent shortened through free boxes (straight
             # segments, so it can beat the 26-connected optimum)
             published.append(r.length / optimum)
-            firsts.append({"path_cells": len(r.cells), "iterations_to_valid":
-                           r.iterations_to_valid})
+            firsts.append(
+                {"path_cells": len(r.cells), "iterations_to_valid": r.iterations_to_valid}
+            )
             done += 1
-    summary = {"worlds": worlds, "grid": f"{n}^3", "median_ratio": statistics.median(ratios),
-               "max_ratio": max(ratios), "mean_ratio": statistics.fmean(ratios),
-               "published_median_ratio": statistics.median(published),
-               "published_max_ratio": max(published)}
+    summary = {
+        "worlds": worlds,
+        "grid": f"{n}^3",
+        "median_ratio": statistics.median(ratios),
+        "max_ratio": max(ratios),
+        "mean_ratio": statistics.fmean(ratios),
+        "published_median_ratio": statistics.median(published),
+        "published_max_ratio": max(published),
+    }
     return summary, firsts
 
 
@@ -192,8 +212,11 @@ def main() -> None:
     ap.add_argument("--world-cells", type=int, default=32)
     ap.add_argument("--rounds", type=int, default=7, help="interleaved timing rounds")
     ap.add_argument("--skip-iteration", action="store_true", help="skip the per-iteration table")
-    ap.add_argument("--arch", default="cpu", help="Taichi arch of every contender but NumPy "
-                    "and Dijkstra (cpu, cuda, vulkan, amdgpu)")
+    ap.add_argument(
+        "--arch",
+        default="cpu",
+        help="Taichi arch of every contender but NumPy and Dijkstra (cpu, cuda, vulkan, amdgpu)",
+    )
     args = ap.parse_args()
     numpy_heap_kept = keep_freed_memory()
     try:
@@ -201,22 +224,38 @@ def main() -> None:
     except runtime.ArchUnavailable as exc:
         sys.exit(f"bench_field: {exc}")
     rows = [] if args.skip_iteration else iteration_costs(args.sizes, args.rounds)
-    print_table("per-iteration time (ms): dense vs sparse vs NumPy (same equation, float64) vs "
-                "the plain-float ceiling", rows)
+    print_table(
+        "per-iteration time (ms): dense vs sparse vs NumPy (same equation, float64) vs "
+        "the plain-float ceiling",
+        rows,
+    )
     seed = [cold_seed_plan(layout, args.rounds) for layout in ("dense", "sparse")]
-    print_table("cold seed plan (rasterize + evolve + extract) vs SciPy Dijkstra (build + search);"
-                " a plan's iterations (field step, head ascent, and its share of the plan's"
-                " reachability check) vs one NumPy iteration", seed)
+    print_table(
+        "cold seed plan (rasterize + evolve + extract) vs SciPy Dijkstra (build + search);"
+        " a plan's iterations (field step, head ascent, and its share of the plan's"
+        " reachability check) vs one NumPy iteration",
+        seed,
+    )
     quality, firsts = path_quality(args.worlds, args.world_cells)
     print_table("path length / Dijkstra optimum on random box worlds", [quality])
     ratio = [f["iterations_to_valid"] / f["path_cells"] for f in firsts]
-    first_summary = {"median_iterations_per_path_cell": statistics.median(ratio),
-                     "max_iterations_per_path_cell": max(ratio)}
+    first_summary = {
+        "median_iterations_per_path_cell": statistics.median(ratio),
+        "max_iterations_per_path_cell": max(ratio),
+    }
     print_table("iterations to the first valid path / path cells", [first_summary])
-    write_json("field", {"arch": runtime.started(), "numpy_heap_kept": numpy_heap_kept,
-                         "iteration": rows, "seed_plan": seed,
-                         "quality": quality, "first_valid": first_summary,
-                         "first_valid_runs": firsts})
+    write_json(
+        "field",
+        {
+            "arch": runtime.started(),
+            "numpy_heap_kept": numpy_heap_kept,
+            "iteration": rows,
+            "seed_plan": seed,
+            "quality": quality,
+            "first_valid": first_summary,
+            "first_valid_runs": firsts,
+        },
+    )
 
 
 if __name__ == "__main__":

@@ -18,8 +18,8 @@ import time
 
 import numpy as np
 from neuroplan.clients.scenarios import seed_scenario
-from neuroplan.service.obstacles import parse_obstacle
-from neuroplan.service.planner import FieldParams, Planner
+from neuroplan.service import FieldParams, Planner
+from neuroplan.service.cspace.obstacles import parse_obstacle
 
 from .bench_warm import OFF_PATH, WALL
 from .common import print_table, write_json
@@ -30,13 +30,19 @@ METHODS = ("search", "jump")
 def changes(planner: Planner, path: np.ndarray) -> dict[str, dict]:
     def on_path(fraction: float, radius: float) -> dict:
         q = path[int(fraction * (len(path) - 1))]
-        return {"shape": "sphere", "radius": radius,
-                "center": planner.chain.link_frames(q)["flange"][:3, 3].tolist()}
+        return {
+            "shape": "sphere",
+            "radius": radius,
+            "center": planner.chain.link_frames(q)["flange"][:3, 3].tolist(),
+        }
 
-    return {"sphere off the path": OFF_PATH, "wall across the path": WALL,
-            "sphere r 0.02 at 1/10 of the path": on_path(0.1, 0.02),
-            "sphere r 0.05 at 1/3 of the path": on_path(1 / 3, 0.05),
-            "sphere r 0.12 at 1/2 of the path": on_path(1 / 2, 0.12)}
+    return {
+        "sphere off the path": OFF_PATH,
+        "wall across the path": WALL,
+        "sphere r 0.02 at 1/10 of the path": on_path(0.1, 0.02),
+        "sphere r 0.05 at 1/3 of the path": on_path(1 / 3, 0.05),
+        "sphere r 0.12 at 1/2 of the path": on_path(1 / 2, 0.12),
+    }
 
 
 def main() -> None:
@@ -66,8 +72,12 @@ def main() -> None:
                     times[method].append((time.perf_counter() - t0) * 1e3)
         if reset["search"] != reset["jump"]:
             raise RuntimeError(f"{name}: the methods reset {reset} cells")
-        row = {"change": name, "roots": int(roots.size), "stale_cells": reset["search"],
-               "stale_share": reset["search"] / planner.grid.size}
+        row = {
+            "change": name,
+            "roots": int(roots.size),
+            "stale_cells": reset["search"],
+            "stale_share": reset["search"] / planner.grid.size,
+        }
         for method in METHODS:
             row[f"{method}_ms"] = statistics.median(times[method])
         row["jump/search"] = row["jump_ms"] / row["search_ms"]

@@ -31,7 +31,8 @@ PUBLISHER = Path(__file__).resolve().parent / "load_publisher.py"
 
 def same_world(got: dict, want: dict) -> bool:
     return set(got) == set(want) and all(
-        np.allclose(got[k]["center"], want[k]["center"]) for k in want)
+        np.allclose(got[k]["center"], want[k]["center"]) for k in want
+    )
 
 
 def one_run(label: str, extra: list[str], args, tmp: Path, port: int) -> dict:
@@ -39,24 +40,39 @@ def one_run(label: str, extra: list[str], args, tmp: Path, port: int) -> dict:
     cfg = tmp / "planner.json"
     cfg.write_text(json.dumps({"cells": args.cells}))
     log = open(tmp / f"service-{label}.log", "w")  # noqa: SIM115
-    proc = subprocess.Popen([sys.executable, "-m", "neuroplan.clients.cli", "--log-level",
-                             "WARNING", "serve", "--listen", endpoint, "--config", str(cfg),
-                             *extra], stdout=log, stderr=subprocess.STDOUT)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "neuroplan.clients.cli",
+            "--log-level",
+            "WARNING",
+            "serve",
+            "--listen",
+            endpoint,
+            "--config",
+            str(cfg),
+            *extra,
+        ],
+        stdout=log,
+        stderr=subprocess.STDOUT,
+    )
     try:
         with PlannerClient(connect=[endpoint], timeout=10) as c:
             deadline = time.time() + 300
             while not c.alive(timeout=0.5):
                 if time.time() > deadline:
                     raise SystemExit("service did not start")
-        return {"service": label, **burst(endpoint, proc.pid, args.publishers, args.rate,
-                                          args.seconds)}
+        return {
+            "service": label,
+            **burst(endpoint, proc.pid, args.publishers, args.rate, args.seconds),
+        }
     finally:
         proc.terminate()
         proc.wait(timeout=60)
 
 
-def burst(endpoint: str, service_pid: int, publishers: int, rate: float,
-          seconds: float) -> dict:
+def burst(endpoint: str, service_pid: int, publishers: int, rate: float, seconds: float) -> dict:
     """Drive a running service with ``publishers`` load publishers; the figures of one run.
     Raises RuntimeError if the world never reaches the last write of every id."""
     with PlannerClient(connect=[endpoint], timeout=10) as c:
@@ -67,9 +83,14 @@ def burst(endpoint: str, service_pid: int, publishers: int, rate: float,
         v0 = c.world()["world_version"]
         service = psutil.Process(service_pid)
         rss = [service.memory_info().rss]
-        pubs = [subprocess.Popen([sys.executable, str(PUBLISHER), endpoint, f"p{i}",
-                                  str(seconds), str(rate)], stdout=subprocess.PIPE, text=True)
-                for i in range(publishers)]
+        pubs = [
+            subprocess.Popen(
+                [sys.executable, str(PUBLISHER), endpoint, f"p{i}", str(seconds), str(rate)],
+                stdout=subprocess.PIPE,
+                text=True,
+            )
+            for i in range(publishers)
+        ]
         t0 = time.monotonic()
         while any(p.poll() is None for p in pubs):
             rss.append(service.memory_info().rss)
@@ -90,14 +111,18 @@ def burst(endpoint: str, service_pid: int, publishers: int, rate: float,
         path_ms = (time.perf_counter() - t_ask) * 1e3
     gaps = np.diff([t for t in status_at if t0 + 1 <= t <= t_end])
     sent = sum(r["sent"] for r in results)
-    return {"sent": sent, "sent_per_s": sent / max(r["seconds"] for r in results),
-            "versions_applied": version - v0,
-            "status_messages": len(gaps) + 1,
-            "status_gap_median_ms": float(np.median(gaps)) * 1e3,
-            "status_gap_max_ms": float(gaps.max()) * 1e3,
-            "rss_growth_mib": (max(rss) - rss[0]) / 2**20,
-            "settle_s": settle, "path_after_ms": path_ms,
-            "path_reaches_goal": bool(np.allclose(path["waypoints"][-1], GOAL))}
+    return {
+        "sent": sent,
+        "sent_per_s": sent / max(r["seconds"] for r in results),
+        "versions_applied": version - v0,
+        "status_messages": len(gaps) + 1,
+        "status_gap_median_ms": float(np.median(gaps)) * 1e3,
+        "status_gap_max_ms": float(gaps.max()) * 1e3,
+        "rss_growth_mib": (max(rss) - rss[0]) / 2**20,
+        "settle_s": settle,
+        "path_after_ms": path_ms,
+        "path_reaches_goal": bool(np.allclose(path["waypoints"][-1], GOAL)),
+    }
 
 
 def main() -> None:
@@ -109,11 +134,15 @@ def main() -> None:
     ap.add_argument("--port", type=int, default=17521)
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        rows = [one_run("in memory", [], args, Path(tmp), args.port),
-                one_run("--state-dir", ["--state-dir", f"{tmp}/state"], args, Path(tmp),
-                        args.port)]
-    print_table(f"{args.publishers} publishers x {args.rate:g} obstacle puts/s for "
-                f"{args.seconds:g} s ({args.cells}^3)", rows)
+        rows = [
+            one_run("in memory", [], args, Path(tmp), args.port),
+            one_run("--state-dir", ["--state-dir", f"{tmp}/state"], args, Path(tmp), args.port),
+        ]
+    print_table(
+        f"{args.publishers} publishers x {args.rate:g} obstacle puts/s for "
+        f"{args.seconds:g} s ({args.cells}^3)",
+        rows,
+    )
     write_json("load", {"rows": rows, **vars(args)})
 
 

@@ -44,24 +44,45 @@ def main() -> None:
         cfg.write_text(json.dumps({"cells": args.cells}))
         # The same changes with the service headless, then streaming to Rerun with PyBullet
         # playback: the view runs on its own thread and must not slow planning.
-        for label, extra in (("headless", []),
-                             ("rerun-save + playback", ["--rerun-save", f"{tmp}/bench.rrd"])):
+        for label, extra in (
+            ("headless", []),
+            ("rerun-save + playback", ["--rerun-save", f"{tmp}/bench.rrd"]),
+        ):
             log = open(Path(tmp) / "service.log", "a")  # noqa: SIM115
-            proc = subprocess.Popen([sys.executable, "-m", "neuroplan.clients.cli",
-                                     "--log-level", "WARNING", "serve", "--listen", endpoint,
-                                     "--config", str(cfg), *extra],
-                                    stdout=log, stderr=subprocess.STDOUT)
+            proc = subprocess.Popen(
+                [
+                    sys.executable,
+                    "-m",
+                    "neuroplan.clients.cli",
+                    "--log-level",
+                    "WARNING",
+                    "serve",
+                    "--listen",
+                    endpoint,
+                    "--config",
+                    str(cfg),
+                    *extra,
+                ],
+                stdout=log,
+                stderr=subprocess.STDOUT,
+            )
             try:
                 rows += [{"service": label, **r} for r in run(endpoint, args.changes)]
             finally:
                 proc.terminate()
                 proc.wait(timeout=60)
     e2e = [r["median_ms"] for r in rows if r["measure"].startswith("end to end")]
-    print_table(f"obstacle PUT -> new path received ({args.cells}^3, {args.changes} changes)",
-                rows)
+    print_table(f"obstacle PUT -> new path received ({args.cells}^3, {args.changes} changes)", rows)
     print(f"\nend-to-end median with Rerun + playback / headless: {e2e[1] / e2e[0]:.2f}")
-    write_json("service", {"rows": rows, "cells": args.cells, "changes": args.changes,
-                           "rerun_over_headless": e2e[1] / e2e[0]})
+    write_json(
+        "service",
+        {
+            "rows": rows,
+            "cells": args.cells,
+            "changes": args.changes,
+            "rerun_over_headless": e2e[1] / e2e[0],
+        },
+    )
 
 
 def run(endpoint: str, changes: int) -> list[dict]:
@@ -87,13 +108,16 @@ def run(endpoint: str, changes: int) -> list[dict]:
             if k >= 3:
                 e2e.append((time.perf_counter() - t0) * 1e3)
                 planned.append(msg["planned_ms"])
-            paths.wait(lambda m, v=version: m["world_version"] >= v and m["converged"],
-                       timeout=60)
+            paths.wait(lambda m, v=version: m["world_version"] >= v and m["converged"], timeout=60)
         overhead = [a - b for a, b in zip(e2e, planned, strict=True)]
-    return [{"measure": name, "median_ms": statistics.median(v), "p99_ms": percentile(v, 99)}
-            for name, v in (("end to end (PUT -> path)", e2e),
-                            ("planner compute (planned_ms)", planned),
-                            ("overhead: transport, decode, publish", overhead))]
+    return [
+        {"measure": name, "median_ms": statistics.median(v), "p99_ms": percentile(v, 99)}
+        for name, v in (
+            ("end to end (PUT -> path)", e2e),
+            ("planner compute (planned_ms)", planned),
+            ("overhead: transport, decode, publish", overhead),
+        )
+    ]
 
 
 if __name__ == "__main__":

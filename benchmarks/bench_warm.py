@@ -21,13 +21,17 @@ import time
 
 import numpy as np
 from neuroplan.clients.scenarios import crossing_sphere, seed_crossing, seed_scenario
-from neuroplan.service.obstacles import parse_obstacle
-from neuroplan.service.planner import FieldParams, Planner
+from neuroplan.service import FieldParams, Planner
+from neuroplan.service.cspace.obstacles import parse_obstacle
 
 from .common import print_table, write_json
 
-WALL = {"shape": "box", "center": [0.12, 0.32, 0.45], "half_extents": [0.15, 0.02, 0.2],
-        "quat": [0, 0, 0, 1]}
+WALL = {
+    "shape": "box",
+    "center": [0.12, 0.32, 0.45],
+    "half_extents": [0.15, 0.02, 0.2],
+    "quat": [0, 0, 0, 1],
+}
 OFF_PATH = {"shape": "sphere", "center": [0.6, -0.6, 1.3], "radius": 0.05}
 REPEATS = 3  # for the single-change cases
 
@@ -55,8 +59,16 @@ class Trio:
         if r.world_version != p.world_version or any(p.occupied[tuple(c)] for c in r.cells):
             self.invalid += 1
 
-    def measure(self, name: str, start, change, converge: bool = True, undo=None,
-                repeats: int = 1, first: int = 0) -> dict:
+    def measure(
+        self,
+        name: str,
+        start,
+        change,
+        converge: bool = True,
+        undo=None,
+        repeats: int = 1,
+        first: int = 0,
+    ) -> dict:
         """Apply ``change`` to the planners and time the first valid path. With ``undo``,
         repeat ``repeats`` times from the same converged state, rotating which planner goes
         first, and report medians: one timing of a ~150 ms plan on this machine is noise.
@@ -106,14 +118,17 @@ class Trio:
         # reset more than warm_max_stale (a goal move leaves these describing the last world
         # change: blank)
         w = self.warm
-        row["pred_stale"] = w.last_predicted_stale if world_changed else None
-        row["restarted"] = int(w.last_restarted_cold) if world_changed else None
-        row["decide_ms"] = w.last_decide_s * 1e3 if world_changed else None
-        row["stale"] = (w.last_invalidated / max(1.0, w.last_reached_share * w.grid.size)
-                        if world_changed else None)  # of the reached cells, as pred_stale
+        row["pred_stale"] = w.warm.last_predicted_stale if world_changed else None
+        row["restarted"] = int(w.warm.last_restarted_cold) if world_changed else None
+        row["decide_ms"] = w.warm.last_decide_s * 1e3 if world_changed else None
+        row["stale"] = (
+            w.warm.last_invalidated / max(1.0, w.last_reached_share * w.grid.size)
+            if world_changed
+            else None
+        )  # of the reached cells, as pred_stale
         # the refill's predicted blocks against the last cold start's (restart when more)
-        row["refill_est"] = w.last_refill_estimate if world_changed else None
-        row["cold_ref"] = w.cold_blocks_to_valid if world_changed else None
+        row["refill_est"] = w.warm.last_refill_estimate if world_changed else None
+        row["cold_ref"] = w.warm.cold_blocks_to_valid if world_changed else None
         row["it_ratio"] = row["warm_it"] / max(row["cold_it"], 1)
         row["blocks_ratio"] = row["warm_blocks"] / max(row["cold_blocks"], 1)
         row["ms_ratio"] = row["warm_ms"] / row["cold_ms"]
@@ -126,8 +141,18 @@ class Trio:
         return row
 
 
-def dynamic_suite(trio: Trio, name: str, start, goal, world: dict, track, wall: dict,
-                  off_path: dict, goal_steps, across) -> list[dict]:
+def dynamic_suite(
+    trio: Trio,
+    name: str,
+    start,
+    goal,
+    world: dict,
+    track,
+    wall: dict,
+    off_path: dict,
+    goal_steps,
+    across,
+) -> list[dict]:
     """The issue's cases in one world: an obstacle crossing the path in 20 steps, a wall across
     the path, that wall removed, an obstacle off the path, and goal moves (``goal_steps``: one
     cell and ten cells away, then ``across``)."""
@@ -136,30 +161,63 @@ def dynamic_suite(trio: Trio, name: str, start, goal, world: dict, track, wall: 
     trio.settle(start)
     steps = []
     for k in range(21):
-        (oid, obstacle), = track(k).items()
-        steps.append(trio.measure("moving", start,
-                                  lambda p, i=oid, o=obstacle: p.put_obstacle(i, o),
-                                  converge=False, first=k))
+        ((oid, obstacle),) = track(k).items()
+        steps.append(
+            trio.measure(
+                "moving",
+                start,
+                lambda p, i=oid, o=obstacle: p.put_obstacle(i, o),
+                converge=False,
+                first=k,
+            )
+        )
     rows.append(_aggregate(f"{name}: obstacle crossing the path (20 steps)", steps))
     trio.each(lambda p: p.remove_obstacle(oid))
     trio.settle(start)
-    put_wall, remove_wall = (lambda p: p.put_obstacle("wall", wall),
-                             lambda p: p.remove_obstacle("wall"))
-    rows.append(trio.measure(f"{name}: wall appears across the path", start, put_wall,
-                             undo=remove_wall, repeats=REPEATS))
-    rows.append(trio.measure(f"{name}: that wall removed", start, remove_wall, undo=put_wall,
-                             repeats=REPEATS))
-    rows.append(trio.measure(f"{name}: obstacle appears off the path", start,
-                             lambda p: p.put_obstacle("off", off_path),
-                             undo=lambda p: p.remove_obstacle("off"), repeats=REPEATS))
+    put_wall, remove_wall = (
+        lambda p: p.put_obstacle("wall", wall),
+        lambda p: p.remove_obstacle("wall"),
+    )
+    rows.append(
+        trio.measure(
+            f"{name}: wall appears across the path",
+            start,
+            put_wall,
+            undo=remove_wall,
+            repeats=REPEATS,
+        )
+    )
+    rows.append(
+        trio.measure(
+            f"{name}: that wall removed", start, remove_wall, undo=put_wall, repeats=REPEATS
+        )
+    )
+    rows.append(
+        trio.measure(
+            f"{name}: obstacle appears off the path",
+            start,
+            lambda p: p.put_obstacle("off", off_path),
+            undo=lambda p: p.remove_obstacle("off"),
+            repeats=REPEATS,
+        )
+    )
     trio.each(lambda p: p.remove_obstacle("off"))
-    for label, target in zip(("goal moved by 1 cell", "goal moved by 10 cells",
-                              "goal moved across the space"), (*goal_steps, across),
-                             strict=True):
+    for label, target in zip(
+        ("goal moved by 1 cell", "goal moved by 10 cells", "goal moved across the space"),
+        (*goal_steps, across),
+        strict=True,
+    ):
         trio.each(lambda p: p.set_goal(goal))
         trio.settle(start)
-        rows.append(trio.measure(f"{name}: {label}", start, lambda p, t=target: p.set_goal(t),
-                                 undo=lambda p: p.set_goal(goal), repeats=REPEATS))
+        rows.append(
+            trio.measure(
+                f"{name}: {label}",
+                start,
+                lambda p, t=target: p.set_goal(t),
+                undo=lambda p: p.set_goal(goal),
+                repeats=REPEATS,
+            )
+        )
     trio.each(lambda p: p.set_goal(goal))
     return rows
 
@@ -168,10 +226,18 @@ def seed_cases(trio: Trio) -> list[dict]:
     sc = seed_scenario(False)
     grid = trio.warm.grid
     g = np.array(grid.cell_of(sc.goal))
-    return dynamic_suite(trio, "seed", np.asarray(sc.start), np.asarray(sc.goal), {},
-                         seed_crossing(steps=20), WALL, OFF_PATH,
-                         [grid.centre(g + np.array(d)) for d in ((0, 0, -1), (0, 0, -10))],
-                         np.radians([-120.0, 150.0, -80.0]))
+    return dynamic_suite(
+        trio,
+        "seed",
+        np.asarray(sc.start),
+        np.asarray(sc.goal),
+        {},
+        seed_crossing(steps=20),
+        WALL,
+        OFF_PATH,
+        [grid.centre(g + np.array(d)) for d in ((0, 0, -1), (0, 0, -10))],
+        np.radians([-120.0, 150.0, -80.0]),
+    )
 
 
 def random_world_cases(trio: Trio) -> list[dict]:
@@ -190,8 +256,9 @@ def random_world_cases(trio: Trio) -> list[dict]:
     ends = {w.grid.flat(w.grid.cell_of(start)), w.grid.flat(w.grid.cell_of(goal))}
 
     def clear_of_ends(obstacle: dict) -> bool:
-        return not ends & set(w.cspace.raster.rasterize(
-            parse_obstacle(obstacle).primitives).tolist())
+        return not ends & set(
+            w.cspace.raster.rasterize(parse_obstacle(obstacle).primitives).tolist()
+        )
 
     for frac in (0.5, 0.4, 0.6, 0.3, 0.7):
         centre = w.chain.sphere_centers(path[int(frac * (len(path) - 1))])[-1]
@@ -223,20 +290,34 @@ def random_world_cases(trio: Trio) -> list[dict]:
         raise RuntimeError("no free goal cell at that distance")
 
     steps = [(0, 0, -1), (0, 0, 1), (0, -1, 0), (0, 1, 0), (-1, 0, 0), (1, 0, 0)]
-    far = np.argwhere(free & (np.abs(np.indices(free.shape) - g[:, None, None, None])
-                              .max(axis=0) >= 30))
+    far = np.argwhere(
+        free & (np.abs(np.indices(free.shape) - g[:, None, None, None]).max(axis=0) >= 30)
+    )
     across = w.grid.centre(far[rng.integers(len(far))])
-    return dynamic_suite(trio, "random world", start, goal, world, track, wall, off_path,
-                         [free_cell(steps), free_cell([tuple(10 * v for v in s)
-                                                       for s in steps])], across)
+    return dynamic_suite(
+        trio,
+        "random world",
+        start,
+        goal,
+        world,
+        track,
+        wall,
+        off_path,
+        [free_cell(steps), free_cell([tuple(10 * v for v in s) for s in steps])],
+        across,
+    )
 
 
 def _random_world(trio: Trio, rng, start, goal) -> dict[str, np.ndarray]:
     """Six spheres that leave the start and the goal free, set on every planner."""
     grid = trio.warm.grid
     while True:
-        centres = {f"r{i}": np.array([rng.uniform(-0.8, 0.8), rng.uniform(-0.8, 0.8),
-                                      rng.uniform(0.2, 1.4)]) for i in range(6)}
+        centres = {
+            f"r{i}": np.array(
+                [rng.uniform(-0.8, 0.8), rng.uniform(-0.8, 0.8), rng.uniform(0.2, 1.4)]
+            )
+            for i in range(6)
+        }
         trio.each(lambda p, c=centres: p.set_world({k: _sphere(v) for k, v in c.items()}))
         occ = trio.warm.occupied
         if not (occ[grid.cell_of(start)] or occ[grid.cell_of(goal)]):
@@ -257,17 +338,25 @@ def random_moves(trio: Trio, n: int, repeats: int) -> dict:
         moved = centres[key] + rng.normal(scale=0.03, size=3)
         try:  # each move from the converged field, so that its repeats start alike
             trio.settle(start)
-            steps.append(trio.measure(
-                "random", start, lambda p, k=key, c=moved: p.put_obstacle(k, _sphere(c)),
-                converge=False, repeats=repeats,
-                undo=lambda p, k=key, c=centres[key]: p.put_obstacle(k, _sphere(c))))
+            steps.append(
+                trio.measure(
+                    "random",
+                    start,
+                    lambda p, k=key, c=moved: p.put_obstacle(k, _sphere(c)),
+                    converge=False,
+                    repeats=repeats,
+                    undo=lambda p, k=key, c=centres[key]: p.put_obstacle(k, _sphere(c)),
+                )
+            )
             centres[key] = moved
         except Exception:  # the move covered the start or the goal: undo it, draw another
             retried += 1
             trio.each(lambda p, k=key: p.put_obstacle(k, _sphere(centres[k])))
             trio.settle(start)
-    return _aggregate(f"{len(steps)} random small obstacle moves ({retried} redrawn: start or "
-                      "goal covered)", steps)
+    return _aggregate(
+        f"{len(steps)} random small obstacle moves ({retried} redrawn: start or goal covered)",
+        steps,
+    )
 
 
 def _sphere(c) -> dict:
@@ -276,25 +365,57 @@ def _sphere(c) -> dict:
 
 def _aggregate(name: str, steps: list[dict]) -> dict:
     out = {"case": name}
-    for k in ("warm_it", "cold_it", "warm_blocks", "cold_blocks", "warm_ms", "cold_ms",
-              "control_ms", "warm_cpu_ms", "cold_cpu_ms", "it_ratio", "blocks_ratio",
-              "ms_ratio", "control_ratio", "cpu_ratio", "min_ms_ratio"):
+    for k in (
+        "warm_it",
+        "cold_it",
+        "warm_blocks",
+        "cold_blocks",
+        "warm_ms",
+        "cold_ms",
+        "control_ms",
+        "warm_cpu_ms",
+        "cold_cpu_ms",
+        "it_ratio",
+        "blocks_ratio",
+        "ms_ratio",
+        "control_ratio",
+        "cpu_ratio",
+        "min_ms_ratio",
+    ):
         out[k] = statistics.median(s[k] for s in steps)
     for k in ("it_ratio", "blocks_ratio", "cpu_ratio", "min_ms_ratio", "control_ratio"):
         out[f"max_{k}"] = max(s[k] for s in steps)
     restarted = [s for s in steps if s["restarted"]]
     out["restarted_steps"] = len(restarted)
     if restarted:  # what deciding cost where the decision was a cold restart
-        out["restart_decide_ms"] = [round(min(s["decide_ms"] for s in restarted), 1),
-                                    round(max(s["decide_ms"] for s in restarted), 1)]
+        out["restart_decide_ms"] = [
+            round(min(s["decide_ms"] for s in restarted), 1),
+            round(max(s["decide_ms"] for s in restarted), 1),
+        ]
     worst = max(steps, key=lambda s: s["ms_ratio"])
     out["max_ms_ratio"] = worst["ms_ratio"]
-    out["worst_step"] = {k: worst[k] for k in ("warm_it", "cold_it", "warm_blocks",
-                                               "cold_blocks", "warm_ms", "cold_ms",
-                                               "control_ms", "warm_cpu_ms", "cold_cpu_ms",
-                                               "warm_min_ms", "cold_min_ms", "pred_stale",
-                                               "restarted", "stale", "decide_ms",
-                                               "refill_est", "cold_ref")}
+    out["worst_step"] = {
+        k: worst[k]
+        for k in (
+            "warm_it",
+            "cold_it",
+            "warm_blocks",
+            "cold_blocks",
+            "warm_ms",
+            "cold_ms",
+            "control_ms",
+            "warm_cpu_ms",
+            "cold_cpu_ms",
+            "warm_min_ms",
+            "cold_min_ms",
+            "pred_stale",
+            "restarted",
+            "stale",
+            "decide_ms",
+            "refill_est",
+            "cold_ref",
+        )
+    }
     return out
 
 
@@ -302,11 +423,18 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--cells", type=int, default=64)
     ap.add_argument("--random-moves", type=int, default=50)
-    ap.add_argument("--cases", default="seed,world,random",
-                    help="seed (the seed's start and goal, no obstacles), world (the same suite "
-                    "in a random world), random (small moves); comma-separated")
-    ap.add_argument("--repeats", type=int, default=REPEATS,
-                    help="timings per random move (alternating order, median)")
+    ap.add_argument(
+        "--cases",
+        default="seed,world,random",
+        help="seed (the seed's start and goal, no obstacles), world (the same suite "
+        "in a random world), random (small moves); comma-separated",
+    )
+    ap.add_argument(
+        "--repeats",
+        type=int,
+        default=REPEATS,
+        help="timings per random move (alternating order, median)",
+    )
     args = ap.parse_args()
     trio = Trio(args.cells)
     trio.each(lambda p: p.warm_up())
@@ -323,9 +451,11 @@ def main() -> None:
         rows += random_world_cases(trio)
     if "random" in args.cases:
         rows.append(random_moves(trio, args.random_moves, args.repeats))
-    print_table(f"warm vs cold, seed preset {args.cells}^3 (medians over steps where "
-                "a case has several; control: a second cold planner, the noise floor)",
-                [{k: v for k, v in r.items() if k != "worst_step"} for r in rows])
+    print_table(
+        f"warm vs cold, seed preset {args.cells}^3 (medians over steps where "
+        "a case has several; control: a second cold planner, the noise floor)",
+        [{k: v for k, v in r.items() if k != "worst_step"} for r in rows],
+    )
     for r in rows:
         if "worst_step" in r:
             print(f"worst step of {r['case']}: {r['worst_step']}")
@@ -335,15 +465,18 @@ def main() -> None:
         "worst_it_ratio": max(r.get("max_it_ratio", r["it_ratio"]) for r in rows),
         "worst_blocks_ratio": max(r.get("max_blocks_ratio", r["blocks_ratio"]) for r in rows),
         "worst_ms_ratio": max(r.get("max_ms_ratio", r["ms_ratio"]) for r in rows),
-        "worst_control_ratio": max(r.get("max_control_ratio", r["control_ratio"])
-                                   for r in rows),
-        "control_ratio_range": [min(r["control_ratio"] for r in rows),
-                                max(r["control_ratio"] for r in rows)],
+        "worst_control_ratio": max(r.get("max_control_ratio", r["control_ratio"]) for r in rows),
+        "control_ratio_range": [
+            min(r["control_ratio"] for r in rows),
+            max(r["control_ratio"] for r in rows),
+        ],
         "worst_cpu_ratio": max(r.get("max_cpu_ratio", r["cpu_ratio"]) for r in rows),
         "worst_min_ms_ratio": max(r.get("max_min_ms_ratio", r["min_ms_ratio"]) for r in rows),
         # to convergence: one timing per case (the last repeat), so single-sample noise
-        "conv_ms_ratio_range": [min(r["conv_ms_ratio"] for r in rows if "conv_ms_ratio" in r),
-                                max(r["conv_ms_ratio"] for r in rows if "conv_ms_ratio" in r)],
+        "conv_ms_ratio_range": [
+            min(r["conv_ms_ratio"] for r in rows if "conv_ms_ratio" in r),
+            max(r["conv_ms_ratio"] for r in rows if "conv_ms_ratio" in r),
+        ],
         "worst_len_ratio": max(r.get("len_ratio", 1.0) for r in rows),
         "invalid_paths": trio.invalid,
     }

@@ -24,8 +24,11 @@ def main() -> None:
     while time.monotonic() - t0 < seconds:
         for _ in range(20):
             oid = f"{name}-{sent % 10}"
-            msg = {"shape": "sphere", "center": [0.6 + 0.0001 * (sent % 997), -0.6, 1.3],
-                   "radius": 0.05}
+            msg = {
+                "shape": "sphere",
+                "center": [0.6 + 0.0001 * (sent % 997), -0.6, 1.3],
+                "radius": 0.05,
+            }
             s.put(f"neuroplan/puma560/obstacles/{oid}", json.dumps(msg))
             last[oid] = msg
             sent += 1

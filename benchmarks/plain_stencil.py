@@ -20,7 +20,7 @@ class PlainStepper:
 def _start_grid(n: int) -> np.ndarray:
     """Activity in [0.1, 1] (no denormals), 0 outside the grid."""
     x = np.zeros((n + 2,) * 3)
-    x[1:n + 1, 1:n + 1, 1:n + 1] = np.random.default_rng(0).uniform(0.1, 1.0, (n,) * 3)
+    x[1 : n + 1, 1 : n + 1, 1 : n + 1] = np.random.default_rng(0).uniform(0.1, 1.0, (n,) * 3)
     return x
 
 
@@ -53,7 +53,7 @@ def plain_stepper(n: int, widths_unit, dtype=ti.f64) -> PlainStepper:
         ti.sync()
 
     run()  # compile
-    return PlainStepper(run, lambda: dst.to_numpy()[1:n + 1, 1:n + 1, 1:n + 1])
+    return PlainStepper(run, lambda: dst.to_numpy()[1 : n + 1, 1 : n + 1, 1 : n + 1])
 
 
 def plain_lane_stepper(n: int, widths_unit, lanes: int = 8) -> PlainStepper:
@@ -69,9 +69,9 @@ def plain_lane_stepper(n: int, widths_unit, lanes: int = 8) -> PlainStepper:
     offsets, weights = _weights(widths_unit)
     src = ti.Vector.field(lanes, ti.f64, shape=(S + 2, n + 2, n + 2))
     dst = ti.Vector.field(lanes, ti.f64, shape=(S + 2, n + 2, n + 2))
-    grid = _start_grid(n)[1:n + 1]  # slab l: cells l*S .. (l+1)*S - 1 of the first axis
+    grid = _start_grid(n)[1 : n + 1]  # slab l: cells l*S .. (l+1)*S - 1 of the first axis
     lanes_init = np.zeros((S + 2, n + 2, n + 2, lanes))
-    lanes_init[1:S + 1] = np.stack(np.split(grid, lanes), axis=-1)
+    lanes_init[1 : S + 1] = np.stack(np.split(grid, lanes), axis=-1)
     src.from_numpy(lanes_init)
 
     @ti.kernel
@@ -101,7 +101,7 @@ def plain_lane_stepper(n: int, widths_unit, lanes: int = 8) -> PlainStepper:
         ti.sync()
 
     def result() -> np.ndarray:
-        out = dst.to_numpy()[1:S + 1, 1:n + 1, 1:n + 1]  # (S, n, n, lanes)
+        out = dst.to_numpy()[1 : S + 1, 1 : n + 1, 1 : n + 1]  # (S, n, n, lanes)
         return np.concatenate([out[..., lane] for lane in range(lanes)], axis=0)
 
     run()  # compile

@@ -32,31 +32,47 @@ def _fmt(q, deg: bool) -> str:
 def _client(args):
     from .client import PlannerClient
 
-    return PlannerClient(args.robot, connect=args.connect or None,
-                         zenoh_config=args.zenoh_config, timeout=args.timeout)
+    return PlannerClient(
+        args.robot,
+        connect=args.connect or None,
+        zenoh_config=args.zenoh_config,
+        timeout=args.timeout,
+    )
 
 
 def _print_path(msg: dict, args) -> None:
     if args.json:
         print(json.dumps(msg))
         return
-    print(f"path seq {msg.get('seq')} world v{msg['world_version']}: {len(msg['waypoints'])} "
-          f"waypoints, length {msg['length']:.3f} rad, {msg['iterations']} iterations, "
-          f"{'converged' if msg['converged'] else 'improving'}, "
-          f"planned in {msg['planned_ms']:.1f} ms")
+    print(
+        f"path seq {msg.get('seq')} world v{msg['world_version']}: {len(msg['waypoints'])} "
+        f"waypoints, length {msg['length']:.3f} rad, {msg['iterations']} iterations, "
+        f"{'converged' if msg['converged'] else 'improving'}, "
+        f"planned in {msg['planned_ms']:.1f} ms"
+    )
     for w in msg["waypoints"]:
         print("  " + _fmt(w, args.deg))
 
 
 def cmd_serve(args) -> int:
-    from neuroplan.service.server import ServeOptions, serve
+    from neuroplan.service.runtime.server import ServeOptions, serve
 
-    return serve(ServeOptions(args.robot, args.listen or [], args.connect or [],
-                              args.zenoh_config, args.config, args.mode,
-                              rerun_save=args.rerun_save, rerun_serve=args.rerun_serve,
-                              rerun_grpc_port=args.rerun_grpc_port,
-                              rerun_web_port=args.rerun_web_port,
-                              playback=not args.no_playback, state_dir=args.state_dir))
+    return serve(
+        ServeOptions(
+            args.robot,
+            args.listen or [],
+            args.connect or [],
+            args.zenoh_config,
+            args.config,
+            args.mode,
+            rerun_save=args.rerun_save,
+            rerun_serve=args.rerun_serve,
+            rerun_grpc_port=args.rerun_grpc_port,
+            rerun_web_port=args.rerun_web_port,
+            playback=not args.no_playback,
+            state_dir=args.state_dir,
+        )
+    )
 
 
 def cmd_scenario(args) -> int:
@@ -66,22 +82,26 @@ def cmd_scenario(args) -> int:
         deadline = time.monotonic() + args.wait
         while not c.alive(timeout=1.0):  # in compose the service may still be compiling
             if time.monotonic() > deadline:
-                print(f"neuroplan scenario: no service answered in {args.wait:.0f} s",
-                      file=sys.stderr)
+                print(
+                    f"neuroplan scenario: no service answered in {args.wait:.0f} s", file=sys.stderr
+                )
                 return EXIT_ERROR
         failed = 0
         for leg in run_cycles(c, args.cycles, speed=args.speed, dt=args.dt):
             failed += not leg.reached
             outcome = "reached the goal" if leg.reached else "DID NOT REACH the goal"
-            print(f"cycle {leg.cycle} {leg.leg}: {outcome} in {leg.steps} steps "
-                  f"({leg.seconds:.1f} s), {leg.paths} paths adopted, {leg.held_steps} steps "
-                  f"held{'; ' + leg.problem if leg.problem else ''}", flush=True)
+            print(
+                f"cycle {leg.cycle} {leg.leg}: {outcome} in {leg.steps} steps "
+                f"({leg.seconds:.1f} s), {leg.paths} paths adopted, {leg.held_steps} steps "
+                f"held{'; ' + leg.problem if leg.problem else ''}",
+                flush=True,
+            )
     return EXIT_ERROR if failed else 0
 
 
 def cmd_demo(args) -> int:
     from neuroplan.kernels.runtime import ArchUnavailable
-    from neuroplan.service.demo import run_demo
+    from neuroplan.service.sim.demo import run_demo
 
     try:
         return run_demo(out_dir=args.out, cells=args.cells, arch=args.arch)
@@ -179,16 +199,25 @@ def _env_list(name: str) -> list[str] | None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="neuroplan", description=__doc__)
-    parser.add_argument("--log-level", default=_env("LOG_LEVEL", "INFO"),
-                        choices=["DEBUG", "INFO", "WARNING", "ERROR"])
+    parser.add_argument(
+        "--log-level",
+        default=_env("LOG_LEVEL", "INFO"),
+        choices=["DEBUG", "INFO", "WARNING", "ERROR"],
+    )
     sub = parser.add_subparsers(dest="command", required=True)
 
     def common(p, client=True):
         p.add_argument("--robot", default=_env("ROBOT", "puma560"))
-        p.add_argument("--connect", action="append",
-                       help="Zenoh endpoint (repeatable; env NEUROPLAN_CONNECT, comma-separated)")
-        p.add_argument("--zenoh-config", default=_env("ZENOH_CONFIG"),
-                       help="Zenoh JSON5 config (TLS, auth, routers)")
+        p.add_argument(
+            "--connect",
+            action="append",
+            help="Zenoh endpoint (repeatable; env NEUROPLAN_CONNECT, comma-separated)",
+        )
+        p.add_argument(
+            "--zenoh-config",
+            default=_env("ZENOH_CONFIG"),
+            help="Zenoh JSON5 config (TLS, auth, routers)",
+        )
         if client:
             p.add_argument("--deg", action="store_true", help="joint values in degrees")
             p.add_argument("--json", action="store_true", help="print protocol payloads")
@@ -199,25 +228,46 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--listen", action="append", help="endpoint (default tcp/127.0.0.1:7447)")
     s.add_argument("--config", default=_env("CONFIG"), help="planner settings (JSON)")
     s.add_argument("--mode", default=_env("MODE", "peer"), choices=["peer", "client", "router"])
-    s.add_argument("--rerun-save", metavar="FILE.rrd", default=_env("RERUN_SAVE"),
-                   help="record to a Rerun file")
-    s.add_argument("--rerun-serve", action="store_true", default=_env_flag("RERUN_SERVE"),
-                   help="serve the recording over gRPC with the Rerun web viewer")
+    s.add_argument(
+        "--rerun-save",
+        metavar="FILE.rrd",
+        default=_env("RERUN_SAVE"),
+        help="record to a Rerun file",
+    )
+    s.add_argument(
+        "--rerun-serve",
+        action="store_true",
+        default=_env_flag("RERUN_SERVE"),
+        help="serve the recording over gRPC with the Rerun web viewer",
+    )
     s.add_argument("--rerun-grpc-port", type=int, default=int(_env("RERUN_GRPC_PORT", 9876)))
     s.add_argument("--rerun-web-port", type=int, default=int(_env("RERUN_WEB_PORT", 9090)))
-    s.add_argument("--no-playback", action="store_true", default=_env_flag("NO_PLAYBACK"),
-                   help="no PyBullet playback and contact monitor in the Rerun view")
-    s.add_argument("--state-dir", default=_env("STATE_DIR"),
-                   help="keep the world and the goal here; reloaded on start")
+    s.add_argument(
+        "--no-playback",
+        action="store_true",
+        default=_env_flag("NO_PLAYBACK"),
+        help="no PyBullet playback and contact monitor in the Rerun view",
+    )
+    s.add_argument(
+        "--state-dir",
+        default=_env("STATE_DIR"),
+        help="keep the world and the goal here; reloaded on start",
+    )
     s.set_defaults(func=cmd_serve)
 
-    sc = common(sub.add_parser("scenario", help="drive a running service with a simulated "
-                               "arm: the seed scenario, then a moving obstacle, in cycles"))
+    sc = common(
+        sub.add_parser(
+            "scenario",
+            help="drive a running service with a simulated "
+            "arm: the seed scenario, then a moving obstacle, in cycles",
+        )
+    )
     sc.add_argument("--cycles", type=int, help="stop after this many cycles (default: forever)")
     sc.add_argument("--speed", type=float, default=0.6, help="joint speed, rad/s")
     sc.add_argument("--dt", type=float, default=0.1, help="control step, s")
-    sc.add_argument("--wait", type=float, default=300.0,
-                    help="seconds to wait for the service to come up")
+    sc.add_argument(
+        "--wait", type=float, default=300.0, help="seconds to wait for the service to come up"
+    )
     sc.set_defaults(func=cmd_scenario)
 
     d = sub.add_parser("demo", help="the seed scenario end to end, figures and summary")
@@ -248,7 +298,7 @@ def build_parser() -> argparse.ArgumentParser:
     o.set_defaults(func=cmd_obstacle)
 
     w = common(sub.add_parser("world", help="show the world, or replace it from a file"))
-    w.add_argument("--file", help="JSON {\"obstacles\": {...}} to replace the world with")
+    w.add_argument("--file", help='JSON {"obstacles": {...}} to replace the world with')
     w.set_defaults(func=cmd_world)
 
     wa = common(sub.add_parser("watch", help="print paths, status and events as they come"))
@@ -264,8 +314,11 @@ def main(argv: list[str] | None = None) -> int:
         args.connect = _env_list("CONNECT")
     if getattr(args, "listen", None) is None and hasattr(args, "listen"):
         args.listen = _env_list("LISTEN")
-    logging.basicConfig(level=args.log_level, stream=sys.stderr,
-                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    logging.basicConfig(
+        level=args.log_level,
+        stream=sys.stderr,
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+    )
     try:
         return int(args.func(args) or 0)
     except Exception as exc:  # client commands: a clear message, not a traceback

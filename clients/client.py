@@ -32,8 +32,9 @@ class PlannerUnavailable(PlannerError):
         super().__init__("unavailable", detail)
 
 
-def client_config(connect: list[str] | None, listen: list[str] | None = None,
-                  config_file: str | None = None) -> zenoh.Config:
+def client_config(
+    connect: list[str] | None, listen: list[str] | None = None, config_file: str | None = None
+) -> zenoh.Config:
     conf = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
     if not config_file:
         conf.insert_json5("mode", '"peer"')
@@ -49,9 +50,14 @@ MAX_ROUTES = 256
 
 
 class PlannerClient:
-    def __init__(self, robot: str = proto.DEFAULT_ROBOT, connect: list[str] | None = None,
-                 listen: list[str] | None = None, zenoh_config: str | None = None,
-                 timeout: float = 5.0):
+    def __init__(
+        self,
+        robot: str = proto.DEFAULT_ROBOT,
+        connect: list[str] | None = None,
+        listen: list[str] | None = None,
+        zenoh_config: str | None = None,
+        timeout: float = 5.0,
+    ):
         self.keys = proto.Keys(robot)
         self.timeout = timeout
         self.session = zenoh.open(client_config(connect, listen, zenoh_config))
@@ -103,8 +109,12 @@ class PlannerClient:
 
     # ------------------------------------------------------------------ inputs
     def _publisher(self, key: str) -> zenoh.Publisher:
-        return self._matched(("put", key), lambda: self.session.declare_publisher(
-            key, encoding=zenoh.Encoding.APPLICATION_JSON), f"subscribes to {key}", self.timeout)
+        return self._matched(
+            ("put", key),
+            lambda: self.session.declare_publisher(key, encoding=zenoh.Encoding.APPLICATION_JSON),
+            f"subscribes to {key}",
+            self.timeout,
+        )
 
     def _numbered(self, send: Callable[[bytes], Any]) -> Any:
         """Send with this client's next number (``protocol.pack_order``), numbers in the
@@ -146,8 +156,12 @@ class PlannerClient:
     # ------------------------------------------------------------------ queries
     def _get(self, key: str, payload: dict | None = None, timeout: float | None = None) -> dict:
         timeout = self.timeout if timeout is None else timeout
-        querier = self._matched(("get", key, timeout), lambda: self.session.declare_querier(
-            key, timeout=timeout), f"answers on {key}", timeout)
+        querier = self._matched(
+            ("get", key, timeout),
+            lambda: self.session.declare_querier(key, timeout=timeout),
+            f"answers on {key}",
+            timeout,
+        )
         body = None if payload is None else proto.encode(payload)
         replies = self._numbered(lambda order: querier.get(payload=body, attachment=order))
         for reply in replies:
@@ -182,8 +196,10 @@ class PlannerClient:
         return proto.unpack_occupancy(msg["occupied"], msg["shape"]), msg["world_version"]
 
     def alive(self, timeout: float = 1.0) -> bool:
-        return any(r.ok is not None for r in
-                   self.session.liveliness().get(self.keys.alive, timeout=timeout))
+        return any(
+            r.ok is not None
+            for r in self.session.liveliness().get(self.keys.alive, timeout=timeout)
+        )
 
     # ------------------------------------------------------------------ outputs
     def on(self, stream: str, callback: Callable[[dict], None]):
@@ -192,7 +208,8 @@ class PlannerClient:
         if stream not in ("path", "status", "events"):
             raise ValueError("stream must be 'path', 'status' or 'events'")
         sub = self.session.declare_subscriber(
-            getattr(self.keys, stream), lambda s: callback(json.loads(s.payload.to_bytes())))
+            getattr(self.keys, stream), lambda s: callback(json.loads(s.payload.to_bytes()))
+        )
         self._subs.append(sub)
         return sub
 

@@ -18,9 +18,20 @@ DEFAULT_ROBOT = "puma560"
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 MAX_PAYLOAD_BYTES = 4 * 1024 * 1024
 
-ERROR_CODES = ("invalid", "out_of_range", "start_in_collision", "goal_in_collision",
-               "unreachable", "timeout", "no_goal", "unknown_obstacle", "too_large",
-               "rate_limited", "busy", "contact")
+ERROR_CODES = (
+    "invalid",
+    "out_of_range",
+    "start_in_collision",
+    "goal_in_collision",
+    "unreachable",
+    "timeout",
+    "no_goal",
+    "unknown_obstacle",
+    "too_large",
+    "rate_limited",
+    "busy",
+    "contact",
+)
 STATES = ("no_goal", "planning", "converged", "unreachable")
 
 
@@ -61,8 +72,13 @@ class Keys:
 
 
 def validate_obstacle_id(obstacle_id: str) -> str:
-    if not obstacle_id or any(c in obstacle_id for c in "*$?#") or obstacle_id.startswith("/") \
-            or obstacle_id.endswith("/") or "//" in obstacle_id:
+    if (
+        not obstacle_id
+        or any(c in obstacle_id for c in "*$?#")
+        or obstacle_id.startswith("/")
+        or obstacle_id.endswith("/")
+        or "//" in obstacle_id
+    ):
         raise ProtocolError("invalid", f"obstacle id {obstacle_id!r} is not a valid key chunk")
     return obstacle_id
 

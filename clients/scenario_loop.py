@@ -37,10 +37,19 @@ class LegResult:
     problem: str = ""  # why the leg was given up: the service's events on our inputs
 
 
-def drive_leg(client: PlannerClient, cycle: int, leg: str, start, goal,
-              world: dict[str, dict], moving: Callable[[int], dict[str, dict]] | None = None,
-              speed: float = 0.6, dt: float = 0.1, max_steps: int = 600,
-              path_timeout: float = 10.0) -> LegResult:
+def drive_leg(
+    client: PlannerClient,
+    cycle: int,
+    leg: str,
+    start,
+    goal,
+    world: dict[str, dict],
+    moving: Callable[[int], dict[str, dict]] | None = None,
+    speed: float = 0.6,
+    dt: float = 0.1,
+    max_steps: int = 600,
+    path_timeout: float = 10.0,
+) -> LegResult:
     """Move the simulated arm from start to goal, waiting each step for the service's path
     from the configuration it just reported."""
     t0 = time.monotonic()
@@ -70,9 +79,14 @@ def drive_leg(client: PlannerClient, cycle: int, leg: str, start, goal,
             client.report_state(q)
             start_q = q.copy()
             try:
-                msg = paths.wait(lambda m, s=start_q, n=last_seq: m["goal_id"] == goal_id
-                                 and m["seq"] > n and np.allclose(m["start"], s, atol=1e-9),
-                                 timeout=path_timeout)
+                msg = paths.wait(
+                    lambda m, s=start_q, n=last_seq: (
+                        m["goal_id"] == goal_id
+                        and m["seq"] > n
+                        and np.allclose(m["start"], s, atol=1e-9)
+                    ),
+                    timeout=path_timeout,
+                )
                 last_seq = msg["seq"]
                 if current is None or msg["world_version"] != version:
                     current, done, version = np.array(msg["waypoints"]), 0.0, msg["world_version"]
@@ -81,8 +95,9 @@ def drive_leg(client: PlannerClient, cycle: int, leg: str, start, goal,
                 current = None
                 problem = refused()
                 if problem:
-                    return LegResult(cycle, leg, False, step + 1, adopted, held,
-                                     time.monotonic() - t0, problem)
+                    return LegResult(
+                        cycle, leg, False, step + 1, adopted, held, time.monotonic() - t0, problem
+                    )
             if current is None:
                 held += 1
                 time.sleep(dt)
@@ -90,8 +105,7 @@ def drive_leg(client: PlannerClient, cycle: int, leg: str, start, goal,
             done += speed * dt
             q = advance(current, done)
             if np.linalg.norm(q - np.asarray(goal)) < ARRIVED_RAD:
-                return LegResult(cycle, leg, True, step + 1, adopted, held,
-                                 time.monotonic() - t0)
+                return LegResult(cycle, leg, True, step + 1, adopted, held, time.monotonic() - t0)
             time.sleep(dt)
         return LegResult(cycle, leg, False, max_steps, adopted, held, time.monotonic() - t0)
     finally:
@@ -99,15 +113,16 @@ def drive_leg(client: PlannerClient, cycle: int, leg: str, start, goal,
         events.close()
 
 
-def run_cycles(client: PlannerClient, cycles: int | None = None, speed: float = 0.6,
-               dt: float = 0.1) -> Iterator[LegResult]:
+def run_cycles(
+    client: PlannerClient, cycles: int | None = None, speed: float = 0.6, dt: float = 0.1
+) -> Iterator[LegResult]:
     """Forever (``cycles=None``) or ``cycles`` times: out through the seed world, back past
     the moving sphere."""
     sc = seed_scenario()
     n = 0
     while cycles is None or n < cycles:
-        yield drive_leg(client, n, "seed", sc.start, sc.goal, sc.obstacles,
-                        speed=speed, dt=dt)
-        yield drive_leg(client, n, "moving", sc.goal, sc.start, {}, moving=seed_crossing(),
-                        speed=speed, dt=dt)
+        yield drive_leg(client, n, "seed", sc.start, sc.goal, sc.obstacles, speed=speed, dt=dt)
+        yield drive_leg(
+            client, n, "moving", sc.goal, sc.start, {}, moving=seed_crossing(), speed=speed, dt=dt
+        )
         n += 1

@@ -27,9 +27,12 @@ def open_box(centre, size, wall: float, open_axis: int = 0) -> dict[str, dict]:
             c[axis] += sign * (size[axis] / 2 - wall / 2)
             half = [s / 2 for s in size]
             half[axis] = wall / 2
-            out[f"open_box_{'xyz'[axis]}{side}"] = {"shape": "box", "center": c,
-                                                    "half_extents": half,
-                                                    "quat": [0.0, 0.0, 0.0, 1.0]}
+            out[f"open_box_{'xyz'[axis]}{side}"] = {
+                "shape": "box",
+                "center": c,
+                "half_extents": half,
+                "quat": [0.0, 0.0, 0.0, 1.0],
+            }
     return out
 
 
@@ -44,14 +47,23 @@ def seed_scenario(with_obstacles: bool = True) -> Scenario:
     obstacles: dict[str, dict] = {}
     if with_obstacles:
         obstacles.update(open_box((0.15, 0.45, 0.42), (0.36, 0.34, 0.36), wall=0.03))
-        obstacles["plane"] = {"shape": "plane", "point": [-0.45, 0.0, 0.0],
-                              "normal": [1.0, 0.0, 0.0]}
-    return Scenario("seed" if with_obstacles else "seed-free", "puma560", [0.0, 0.0, 0.0],
-                    [math.radians(170), math.radians(-45), math.radians(80)], obstacles)
+        obstacles["plane"] = {
+            "shape": "plane",
+            "point": [-0.45, 0.0, 0.0],
+            "normal": [1.0, 0.0, 0.0],
+        }
+    return Scenario(
+        "seed" if with_obstacles else "seed-free",
+        "puma560",
+        [0.0, 0.0, 0.0],
+        [math.radians(170), math.radians(-45), math.radians(80)],
+        obstacles,
+    )
 
 
-def crossing_sphere(centre_from, centre_to, radius: float, steps: int,
-                    obstacle_id: str = "crossing") -> Callable[[int], dict[str, dict]]:
+def crossing_sphere(
+    centre_from, centre_to, radius: float, steps: int, obstacle_id: str = "crossing"
+) -> Callable[[int], dict[str, dict]]:
     """A sphere moving in a straight line over ``steps`` control steps, then resting:
     ``world_at(k)`` is what perception reports at step k ({} once it has stopped)."""
 

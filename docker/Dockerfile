@@ -22,7 +22,7 @@ RUN pip install --no-cache-dir . && rm -rf /src
 USER neuroplan
 WORKDIR /home/neuroplan
 # Compile every kernel the service uses at the default 64^3 grid (~1-2 min once, here).
-RUN python -c "from neuroplan.service.planner import Planner; \
+RUN python -c "from neuroplan.service.planning.planner import Planner; \
 print(f'kernels compiled in {Planner(\"puma560\", cells=64).warm_up():.0f} s')"
 
 # Standalone (docker run -p 7447:7447 neuroplan): a peer listening on every interface. The

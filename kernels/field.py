@@ -69,8 +69,7 @@ def log_floor(cells, widths_unit, a, b, E, mu_min) -> float:
 
 @ti.data_oriented
 class ActivityField:
-    def __init__(self, cells, layout: str = "sparse", block: int = 4,
-                 schedule: str | None = None):
+    def __init__(self, cells, layout: str = "sparse", block: int = 4, schedule: str | None = None):
         """``schedule`` is how the step spreads its blocks: "host" (a few workers per core over
         runs of the work list, the flag passes on one thread) or "device" (a worker per block,
         every pass parallel: what a GPU needs). None: by the arch Taichi started on. Both
@@ -78,9 +77,11 @@ class ActivityField:
         if layout not in ("sparse", "dense"):
             raise ValueError("layout must be 'sparse' or 'dense'")
         if layout == "sparse" and runtime.started() not in (None, *runtime.SPARSE_ARCHS):
-            raise ValueError(f"the sparse layout needs pointer SNodes, which Taichi has on "
-                             f"{', '.join(runtime.SPARSE_ARCHS)} but not {runtime.started()}; "
-                             f"use the dense layout")
+            raise ValueError(
+                f"the sparse layout needs pointer SNodes, which Taichi has on "
+                f"{', '.join(runtime.SPARSE_ARCHS)} but not {runtime.started()}; "
+                f"use the dense layout"
+            )
         if schedule is None:
             schedule = "host" if runtime.on_host() else "device"
         if schedule not in ("host", "device"):
@@ -151,8 +152,9 @@ class ActivityField:
         # The boxes the step loops over, (lo, hi) per axis: the tile, the region each axis'
         # pass covers (axes before k whole, k and after inner), the block's cells.
         self.box_tile = ((0,) * K, (self.tile,) * K)
-        self.box_stage = [((0,) * k + (1,) * (K - k), (self.tile,) * k + (block + 1,) * (K - k))
-                          for k in range(K)]
+        self.box_stage = [
+            ((0,) * k + (1,) * (K - k), (self.tile,) * k + (block + 1,) * (K - k)) for k in range(K)
+        ]
         self.box_block = ((0,) * K, (block,) * K)
         # Active set. pend: the block's positive activity changed by more than the quiet
         # tolerance when last computed, or a change touched it; its neighbourhood computes at
@@ -189,8 +191,9 @@ class ActivityField:
         self.current = 0
 
     # ------------------------------------------------------------------ set-up
-    def configure(self, widths_unit, a, b, c, E, floor, quiet: float = 1e-9,
-                  fast_range: float = FAST_RANGE) -> None:
+    def configure(
+        self, widths_unit, a, b, c, E, floor, quiet: float = 1e-9, fast_range: float = FAST_RANGE
+    ) -> None:
         """Weights 1/|d_ij| from the cell widths in the weight unit (degrees by default).
         ``fast_range`` <= FAST_RANGE; 0 sends every block with a spread down the exact path.
         New parameters (the floor is the encoding itself) restart the field from zero."""
@@ -200,8 +203,9 @@ class ActivityField:
         weights = [1.0 / float(np.linalg.norm(np.array(o) * w)) for o in self.offsets]
         self.w.from_numpy(np.array(weights))
         moving = [[k for k in range(self.K) if m >> k & 1] for m in range(2**self.K)]
-        self.wsub.from_numpy(np.array([1.0 / float(np.linalg.norm(w[ax])) if ax else 0.0
-                                       for ax in moving]))
+        self.wsub.from_numpy(
+            np.array([1.0 / float(np.linalg.norm(w[ax])) if ax else 0.0 for ax in moving])
+        )
         self.par.from_numpy(np.array([a, b, c, E, floor, quiet, fast_range], dtype=float))
         self._every_block = quiet < 0
         self._rng = np.random.default_rng(0)  # the stale-share draws repeat planner by planner
@@ -526,13 +530,23 @@ class ActivityField:
                 for z in range(1, T - 1):
                     for m in ti.static(range(2 ** (K - 1 - k))):  # sets of the axes after k
                         i = row + z + ti.static((m << (k + 1)) * TK)
-                        self.scr[i + ti.static((1 << k) * TK)] = \
+                        self.scr[i + ti.static((1 << k) * TK)] = (
                             self.scr[i - stride] + self.scr[i + stride]
+                        )
 
     @ti.kernel
-    def _step(self, src: ti.template(), dst: ti.template(), lin: ti.template(),
-              lin_dst: ti.template(), ref: ti.template(), ref_dst: ti.template(),
-              narrow: ti.template(), narrow_dst: ti.template(), mu: ti.f64) -> ti.f64:
+    def _step(
+        self,
+        src: ti.template(),
+        dst: ti.template(),
+        lin: ti.template(),
+        lin_dst: ti.template(),
+        ref: ti.template(),
+        ref_dst: ti.template(),
+        narrow: ti.template(),
+        narrow_dst: ti.template(),
+        mu: ti.f64,
+    ) -> ti.f64:
         """One Jacobi iteration over the listed blocks. Where a block's neighbourhood is narrow
         (``fast``) a free cell costs one log: with R the neighbourhood's reference,
         x' / e^R = own (1 - mu (a + S)) + mu b acc, own and acc from the scaled tile. The step
@@ -686,8 +700,13 @@ class ActivityField:
                             self.wanted[J] = ti.u8(1)
 
     @ti.kernel
-    def _ascend(self, src: ti.template(), start: ti.types.ndarray(), max_steps: ti.i32,
-                out: ti.types.ndarray()):
+    def _ascend(
+        self,
+        src: ti.template(),
+        start: ti.types.ndarray(),
+        max_steps: ti.i32,
+        out: ti.types.ndarray(),
+    ):
         cur = ti.Vector([0] * self.K)
         for k in ti.static(range(self.K)):
             cur[k] = start[k] + 1
@@ -789,8 +808,9 @@ class ActivityField:
                 m = 0.0
                 for L in ti.grouped(ti.ndrange(*([self.block] * self.K))):
                     m = ti.max(m, a[base + L], b[base + L])
-                holds_target = self.has_target[None] == 1 and \
-                    (self.target[None] // self.block == B).all()
+                holds_target = (
+                    self.has_target[None] == 1 and (self.target[None] // self.block == B).all()
+                )
                 if m <= 0 and not holds_target:
                     if ti.static(self.layout == "sparse"):
                         ti.deactivate(a.parent().parent(), B)
@@ -803,8 +823,9 @@ class ActivityField:
                             self.lins[1][base + L] = 0.0
                         self.live[B] = ti.u8(0)
 
-    def invalidate(self, roots: np.ndarray, limit: int | None = None,
-                   method: str | None = None) -> int | None:
+    def invalidate(
+        self, roots: np.ndarray, limit: int | None = None, method: str | None = None
+    ) -> int | None:
         """Zero the activity that reached cells only through ``roots`` (flat cell indices that
         just became occupied): D* Lite's RAISE wave over the field's ascent forest. Returns how
         many cells were reset, or None, with nothing reset, when more than ``limit`` would be
@@ -831,8 +852,9 @@ class ActivityField:
             if self._epoch == 2**31 - 1:
                 self.parent_epoch.fill(0)
                 self._epoch = 1
-            n = int(self._search_stale(src, roots, min(limit, self.queue.shape[0] - 1),
-                                       self._epoch))
+            n = int(
+                self._search_stale(src, roots, min(limit, self.queue.shape[0] - 1), self._epoch)
+            )
             if n > limit:
                 self._unmark_queued(n)
                 return None
@@ -852,8 +874,9 @@ class ActivityField:
         return n
 
     @ti.kernel
-    def _search_stale(self, src: ti.template(), roots: ti.types.ndarray(), limit: ti.i32,
-                      epoch: ti.i32) -> ti.i32:
+    def _search_stale(
+        self, src: ti.template(), roots: ti.types.ndarray(), limit: ti.i32, epoch: ti.i32
+    ) -> ti.i32:
         """Breadth-first from the roots through the cells whose ascent step is a queued cell;
         marks them stale and queues them. Returns the count, limit + 1 once it passes limit.
         Only a lower neighbour with activity can step to a queued cell, and only those get
@@ -874,8 +897,13 @@ class ActivityField:
                 top = src[F]
                 for j in range(self.n_offsets):
                     I = self._neighbour(F, j)
-                    if tail <= limit and self._interior(I) and self.stale[I] == 0 and \
-                            0 < src[I] < top and self._ascent_step(src, I, epoch) == f:
+                    if (
+                        tail <= limit
+                        and self._interior(I)
+                        and self.stale[I] == 0
+                        and 0 < src[I] < top
+                        and self._ascent_step(src, I, epoch) == f
+                    ):
                         self.stale[I] = ti.u8(1)
                         self.queue[tail] = self._ravel(I, self.padded)
                         tail += 1
@@ -933,12 +961,10 @@ class ActivityField:
         invalidation, a refill wave moves one cell per iteration: the start's ascent is
         valid again after about this many iterations, minus one (measured in the random
         world's crossing, 5-7 iterations at distances 6-8)."""
-        return int(self._reach_distance(self.src, np.asarray(cell, dtype=np.int32),
-                                        int(radius)))
+        return int(self._reach_distance(self.src, np.asarray(cell, dtype=np.int32), int(radius)))
 
     @ti.kernel
-    def _reach_distance(self, src: ti.template(), cell: ti.types.ndarray(),
-                        r: ti.i32) -> ti.i32:
+    def _reach_distance(self, src: ti.template(), cell: ti.types.ndarray(), r: ti.i32) -> ti.i32:
         best = r + 1
         for _ in range(1):  # one thread: one read when the cell has activity (a change that
             # left the start's ascent alone), else (2r + 1)^K
@@ -957,8 +983,13 @@ class ActivityField:
                         best = ti.min(best, d)
         return best
 
-    def predict_stale_share(self, roots: np.ndarray, samples: int = 1024,
-                            decide_at: float | None = None, batch: int = 128) -> float:
+    def predict_stale_share(
+        self,
+        roots: np.ndarray,
+        samples: int = 1024,
+        decide_at: float | None = None,
+        batch: int = 128,
+    ) -> float:
         """The share of the cells the field has reached (positive activity) that
         ``invalidate(roots)`` would reset, estimated from the ascent chains of up to
         ``samples`` reached random cells (binomial error ~1.5% at 1024), in a fraction of the
@@ -981,8 +1012,9 @@ class ActivityField:
             n = batch if decide_at is not None else samples
             if drawn:  # as many draws as should reach another batch (or all samples)
                 n = min(16 * samples - drawn, math.ceil(n * drawn / max(reached, drawn / 16)))
-            starts = np.stack([self._rng.integers(0, c, n) for c in self.cells],
-                              axis=1).astype(np.int32)
+            starts = np.stack([self._rng.integers(0, c, n) for c in self.cells], axis=1).astype(
+                np.int32
+            )
             # the stride spreads a short list over the CPU's threads (see worker_stride)
             stride = self.worker_stride if n < 1024 else 1
             hits += int(self._sample_stale(self.src, starts, self.max_path, stride))
@@ -999,8 +1031,9 @@ class ActivityField:
         return hits / reached if reached else 0.0
 
     @ti.kernel
-    def _sample_stale(self, src: ti.template(), starts: ti.types.ndarray(),
-                      max_steps: ti.i32, stride: ti.i32) -> ti.i32:
+    def _sample_stale(
+        self, src: ti.template(), starts: ti.types.ndarray(), max_steps: ti.i32, stride: ti.i32
+    ) -> ti.i32:
         """How many of the start cells have a stale cell on their ascent chain, the chain
         ``_mark_parents`` and ``_jump`` follow (argmax of positive activity); how many have
         positive activity into ``sampled_reached``."""
@@ -1053,8 +1086,17 @@ class ActivityField:
         if self._every_block:
             self.touch_all()
         self._schedule(self.buffers[c])
-        delta = self._step(self.buffers[c], self.buffers[d], self.lins[c], self.lins[d],
-                           self.refs[c], self.refs[d], self.narrows[c], self.narrows[d], mu)
+        delta = self._step(
+            self.buffers[c],
+            self.buffers[d],
+            self.lins[c],
+            self.lins[d],
+            self.refs[c],
+            self.refs[d],
+            self.narrows[c],
+            self.narrows[d],
+            mu,
+        )
         self.current = 1 - self.current
         return float(delta)
 

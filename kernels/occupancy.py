@@ -19,12 +19,15 @@ def rotation4(axis, angle):
     c, s = ti.cos(angle), ti.sin(angle)
     C = 1.0 - c
     x, y, z = axis[0], axis[1], axis[2]
-    return ti.Matrix([
-        [c + x * x * C, x * y * C - z * s, x * z * C + y * s, 0.0],
-        [y * x * C + z * s, c + y * y * C, y * z * C - x * s, 0.0],
-        [z * x * C - y * s, z * y * C + x * s, c + z * z * C, 0.0],
-        [0.0, 0.0, 0.0, 1.0],
-    ], dt=ti.f64)
+    return ti.Matrix(
+        [
+            [c + x * x * C, x * y * C - z * s, x * z * C + y * s, 0.0],
+            [y * x * C + z * s, c + y * y * C, y * z * C - x * s, 0.0],
+            [z * x * C - y * s, z * y * C + x * s, c + z * z * C, 0.0],
+            [0.0, 0.0, 0.0, 1.0],
+        ],
+        dt=ti.f64,
+    )
 
 
 @ti.func
@@ -49,7 +52,7 @@ def primitive_sdf(p, prims: ti.types.ndarray(), k):
         v = p - ti.Vector([prims[k, 1], prims[k, 2], prims[k, 3]])
         q = ti.Vector([0.0, 0.0, 0.0])
         for j in ti.static(range(3)):
-            q[j] = (prims[k, 4 + j] * v[0] + prims[k, 7 + j] * v[1] + prims[k, 10 + j] * v[2])
+            q[j] = prims[k, 4 + j] * v[0] + prims[k, 7 + j] * v[1] + prims[k, 10 + j] * v[2]
         e = ti.abs(q) - ti.Vector([prims[k, 13], prims[k, 14], prims[k, 15]])
         d = ti.max(e, 0.0).norm() + ti.min(ti.max(e[0], e[1], e[2]), 0.0)
     elif code == PRIM_PLANE:
@@ -91,10 +94,25 @@ def sphere_inflation(s, half, sph: ND(), K: ti.template()):
 
 
 @ti.kernel
-def refine(K: ti.template(), widths: ND(), cells: ND(), child: ti.i32,
-           ratio: ND(), steps: ND(), seg_start: ND(), sph: ND(), prims: ND(),
-           n_prims: ti.i32, parent_coords: ND(), parent_mask: ND(), parent_full: ND(),
-           candidates: ND(), out_coords: ND(), out_mask: ND(), out_full: ND()):
+def refine(
+    K: ti.template(),
+    widths: ND(),
+    cells: ND(),
+    child: ti.i32,
+    ratio: ND(),
+    steps: ND(),
+    seg_start: ND(),
+    sph: ND(),
+    prims: ND(),
+    n_prims: ti.i32,
+    parent_coords: ND(),
+    parent_mask: ND(),
+    parent_full: ND(),
+    candidates: ND(),
+    out_coords: ND(),
+    out_mask: ND(),
+    out_full: ND(),
+):
     """Split each candidate parent block into ratio^K children of child^K cells and test them.
 
     A child gets a bit per sphere that may touch the obstacle from somewhere in it (tested only
@@ -157,8 +175,9 @@ def refine(K: ti.template(), widths: ND(), cells: ND(), child: ti.i32,
 
 
 @ti.kernel
-def sphere_centres_kernel(K: ti.template(), origins: ND(), axes: ND(), seg_start: ND(),
-                          sph: ND(), q: ND(), out: ND()):
+def sphere_centres_kernel(
+    K: ti.template(), origins: ND(), axes: ND(), seg_start: ND(), sph: ND(), q: ND(), out: ND()
+):
     for n in range(q.shape[0]):
         F = ti.Matrix.identity(ti.f64, 4)
         for j in ti.static(range(K + 1)):
@@ -171,8 +190,9 @@ def sphere_centres_kernel(K: ti.template(), origins: ND(), axes: ND(), seg_start
 
 
 @ti.kernel
-def segment_table_kernel(K: ti.template(), lower: ND(), widths: ND(), size: ti.i32,
-                         origins: ND(), axes: ND(), out: ND()):
+def segment_table_kernel(
+    K: ti.template(), lower: ND(), widths: ND(), size: ti.i32, origins: ND(), axes: ND(), out: ND()
+):
     """out[j, i] = origin_j @ Rot(axis_j, q) at the centre value q of block i (size cells) on
     joint j: what ``refine`` multiplies by instead of building each block's rotation."""
     for j, i in ti.ndrange(out.shape[0], out.shape[1]):
@@ -195,8 +215,18 @@ class OccupancyRaster:
     # 1.00; 8, 4, 2, 1 0.90; 16, 4, 2, 1 0.82-0.91 at 64^3 (0.96 at 32^3, 0.88 at 128^3).
     LEVELS = (16, 4, 2, 1)
 
-    def __init__(self, lower, widths, cells, origins, axes, sphere_segment, sphere_center,
-                 sphere_radius, sphere_lever):
+    def __init__(
+        self,
+        lower,
+        widths,
+        cells,
+        origins,
+        axes,
+        sphere_segment,
+        sphere_center,
+        sphere_radius,
+        sphere_lever,
+    ):
         self.K = K = len(cells)
         self.cells = np.asarray(cells, dtype=np.int32)
         self.S = S = len(sphere_radius)
@@ -219,8 +249,7 @@ class OccupancyRaster:
 
     def _segment_table(self, size: int) -> np.ndarray:
         table = np.zeros((self.K, int(-(-self.cells.max() // size)), 4, 4))
-        segment_table_kernel(self.K, self.lower, self.widths, size, self.origins, self.axes,
-                             table)
+        segment_table_kernel(self.K, self.lower, self.widths, size, self.origins, self.axes, table)
         return table
 
     def rasterize(self, primitives: np.ndarray) -> np.ndarray:
@@ -245,9 +274,25 @@ class OccupancyRaster:
             out_mask = np.zeros((n, self.words), dtype=np.uint32)
             out_full = np.zeros(n, dtype=np.uint8)
             if n:
-                refine(K, self.widths, self.cells, size, ratio, self._steps[size],
-                       self.seg_start, self.sph, prims, prims.shape[0], coords, mask, full,
-                       candidates, out_coords, out_mask, out_full)
+                refine(
+                    K,
+                    self.widths,
+                    self.cells,
+                    size,
+                    ratio,
+                    self._steps[size],
+                    self.seg_start,
+                    self.sph,
+                    prims,
+                    prims.shape[0],
+                    coords,
+                    mask,
+                    full,
+                    candidates,
+                    out_coords,
+                    out_mask,
+                    out_full,
+                )
             coords, mask, full = out_coords, out_mask, out_full
             candidates = np.flatnonzero(full | mask.any(axis=1)).astype(np.int32)
             parent_size = size

@@ -25,8 +25,9 @@ class ArchUnavailable(ValueError):
 
 
 def default_cache_dir() -> Path:
-    return Path(os.environ.get("NEUROPLAN_TAICHI_CACHE",
-                               Path.home() / ".cache" / "neuroplan" / "taichi"))
+    return Path(
+        os.environ.get("NEUROPLAN_TAICHI_CACHE", Path.home() / ".cache" / "neuroplan" / "taichi")
+    )
 
 
 def init(arch: str | None = None, threads: int | None = None, debug: bool = False) -> str:
@@ -45,8 +46,10 @@ def init(arch: str | None = None, threads: int | None = None, debug: bool = Fals
         raise ArchUnavailable(f"unknown or unsupported arch {arch!r}; one of {', '.join(ARCHS)}")
     if _started is not None:
         if arch is not None and not _same_arch(arch, _started):
-            raise ArchUnavailable(f"Taichi already runs on {_started} in this process; arch "
-                                  f"{arch!r} needs a process of its own")
+            raise ArchUnavailable(
+                f"Taichi already runs on {_started} in this process; arch "
+                f"{arch!r} needs a process of its own"
+            )
         return _started
     arch = arch or "cpu"
     arch_obj = getattr(ti, arch)
@@ -55,14 +58,24 @@ def init(arch: str | None = None, threads: int | None = None, debug: bool = Fals
         kwargs["cpu_max_num_threads"] = threads
     cache = default_cache_dir()
     cache.mkdir(parents=True, exist_ok=True)
-    ti.init(arch=arch_obj, default_fp=ti.f64, default_ip=ti.i32, offline_cache=True,
-            offline_cache_file_path=str(cache), debug=debug, log_level=ti.ERROR, **kwargs)
+    ti.init(
+        arch=arch_obj,
+        default_fp=ti.f64,
+        default_ip=ti.i32,
+        offline_cache=True,
+        offline_cache_file_path=str(cache),
+        debug=debug,
+        log_level=ti.ERROR,
+        **kwargs,
+    )
     actual = ti.cfg.arch.name
     if arch not in HOST_ARCHS and actual in HOST_ARCHS:
         ti.reset()  # leaves the process free to start on the CPU when asked to
-        raise ArchUnavailable(f"arch {arch!r} is not available on this machine (Taichi found "
-                              f"no device for it and would run on the CPU, {actual}); use "
-                              f"'cpu'")
+        raise ArchUnavailable(
+            f"arch {arch!r} is not available on this machine (Taichi found "
+            f"no device for it and would run on the CPU, {actual}); use "
+            f"'cpu'"
+        )
     _started = actual
     return actual
 

@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
-from neuroplan.service.chain import build_chain
-from neuroplan.service.grid import Grid
-from neuroplan.service.obstacles import primitive_sdf
-from neuroplan.service.robot import load_robot
+from neuroplan.service.cspace.grid import Grid
+from neuroplan.service.cspace.obstacles import primitive_sdf
+from neuroplan.service.robot.chain import build_chain
+from neuroplan.service.robot.urdf import load_robot
 
 
 @pytest.fixture(scope="session")
@@ -37,15 +37,22 @@ def random_world(rng: np.random.Generator, n: int, planar: bool = False) -> dict
         c = [r * np.cos(ang), r * np.sin(ang), z]
         if kind == "box":
             q = rng.normal(size=4)
-            world[f"o{i}"] = {"shape": "box", "center": c,
-                              "half_extents": rng.uniform(0.03, 0.15, 3).tolist(),
-                              "quat": (q / np.linalg.norm(q)).tolist()}
+            world[f"o{i}"] = {
+                "shape": "box",
+                "center": c,
+                "half_extents": rng.uniform(0.03, 0.15, 3).tolist(),
+                "quat": (q / np.linalg.norm(q)).tolist(),
+            }
         elif kind == "sphere":
             world[f"o{i}"] = {"shape": "sphere", "center": c, "radius": rng.uniform(0.03, 0.15)}
         else:
             d = rng.normal(size=3) * 0.15
             if planar:
                 d[2] = 0
-            world[f"o{i}"] = {"shape": "capsule", "p0": (np.array(c) - d).tolist(),
-                              "p1": (np.array(c) + d).tolist(), "radius": rng.uniform(0.02, 0.08)}
+            world[f"o{i}"] = {
+                "shape": "capsule",
+                "p0": (np.array(c) - d).tolist(),
+                "p1": (np.array(c) + d).tolist(),
+                "radius": rng.uniform(0.02, 0.08),
+            }
     return world

@@ -13,16 +13,36 @@ from pathlib import Path
 from neuroplan.clients import PlannerClient
 
 
-def start_service(tmp_path: Path, port: int | None, extra=(), settings: dict | None = None,
-                  listen: bool = True, cwd: Path | None = None) -> subprocess.Popen:
+def start_service(
+    tmp_path: Path,
+    port: int | None,
+    extra=(),
+    settings: dict | None = None,
+    listen: bool = True,
+    cwd: Path | None = None,
+) -> subprocess.Popen:
     cfg = tmp_path / f"planner-{time.monotonic_ns()}.json"
     cfg.write_text(json.dumps({"cells": 16, "plan_timeout_s": 3.0, **(settings or {})}))
     log = open(tmp_path / f"service-{port}-{time.monotonic_ns()}.log", "w+")  # noqa: SIM115
     where = ["--listen", f"tcp/127.0.0.1:{port}"] if listen and port else []
     proc = subprocess.Popen(
-        [sys.executable, "-m", "neuroplan.clients.cli", "--log-level", "INFO", "serve",
-         *where, "--config", str(cfg), *extra],
-        stdout=log, stderr=subprocess.STDOUT, text=True, cwd=cwd)
+        [
+            sys.executable,
+            "-m",
+            "neuroplan.clients.cli",
+            "--log-level",
+            "INFO",
+            "serve",
+            *where,
+            "--config",
+            str(cfg),
+            *extra,
+        ],
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        text=True,
+        cwd=cwd,
+    )
     proc.log = log
     return proc
 
@@ -58,9 +78,17 @@ def start_router(tmp_path: Path, endpoint: str) -> subprocess.Popen:
     """A Zenoh router process with the compose demo's router config on ``endpoint``."""
     root = Path(__file__).resolve().parent.parent
     log = open(tmp_path / f"router-{time.monotonic_ns()}.log", "w+")  # noqa: SIM115
-    proc = subprocess.Popen([sys.executable, str(root / "tests" / "zenoh_router.py"),
-                             str(root / "docker" / "zenoh-router.json5"), endpoint],
-                            stdout=log, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            str(root / "tests" / "zenoh_router.py"),
+            str(root / "docker" / "zenoh-router.json5"),
+            endpoint,
+        ],
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     proc.log = log
     deadline = time.time() + 30
     while "router ready" not in service_output(proc):

@@ -26,8 +26,9 @@ def _settled_world(c: PlannerClient) -> dict:
 def test_acl_only_the_operator_changes_the_world(tmp_path):
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
-    proc = start_service(tmp_path, port, extra=["--zenoh-config", "service-acl.json5"],
-                         cwd=EXAMPLES)
+    proc = start_service(
+        tmp_path, port, extra=["--zenoh-config", "service-acl.json5"], cwd=EXAMPLES
+    )
 
     def as_user(name: str) -> PlannerClient:
         config = EXAMPLES / f"client-{name}.json5"
@@ -51,8 +52,11 @@ def test_acl_only_the_operator_changes_the_world(tmp_path):
                 with pytest.raises(PlannerUnavailable):
                     anonymous.world()
             wrong = tmp_path / "wrong.json5"
-            wrong.write_text((EXAMPLES / "client-operator.json5").read_text().replace(
-                "change-me-operator", "guess"))
+            wrong.write_text(
+                (EXAMPLES / "client-operator.json5")
+                .read_text()
+                .replace("change-me-operator", "guess")
+            )
             with PlannerClient(connect=[endpoint], zenoh_config=str(wrong), timeout=2) as bad:
                 assert not bad.alive(timeout=1.0)
                 with pytest.raises(PlannerUnavailable, match="subscribes"):
@@ -82,20 +86,28 @@ def test_tls_endpoint_with_the_example_configs(tmp_path):
         if name.startswith("client"):  # this process runs elsewhere: an absolute CA path
             text = text.replace('"tls/ca.pem"', f'"{tmp_path}/tls/ca.pem"')
         (tmp_path / name).write_text(text)
-    subprocess.run(["sh", str(tmp_path / "make-dev-certs.sh")], cwd=tmp_path, check=True,
-                   capture_output=True, timeout=60)
-    proc = start_service(tmp_path, None, extra=["--zenoh-config", "service-tls.json5"],
-                         listen=False, cwd=tmp_path)
+    subprocess.run(
+        ["sh", str(tmp_path / "make-dev-certs.sh")],
+        cwd=tmp_path,
+        check=True,
+        capture_output=True,
+        timeout=60,
+    )
+    proc = start_service(
+        tmp_path, None, extra=["--zenoh-config", "service-tls.json5"], listen=False, cwd=tmp_path
+    )
     try:
         tls = f"tls/localhost:{port}"
         wait_alive(proc, tls, zenoh_config=str(tmp_path / "client-tls.json5"))
-        with PlannerClient(connect=[tls], zenoh_config=str(tmp_path / "client-tls.json5"),
-                           timeout=5) as c:
+        with PlannerClient(
+            connect=[tls], zenoh_config=str(tmp_path / "client-tls.json5"), timeout=5
+        ) as c:
             paths = c.subscribe("path")
             c.report_state([0.0, 0.0, 0.0])
             c.set_goal(GOAL)
-            assert np.allclose(paths.wait(lambda m: m["converged"], timeout=60)["waypoints"][-1],
-                               GOAL)
+            assert np.allclose(
+                paths.wait(lambda m: m["converged"], timeout=60)["waypoints"][-1], GOAL
+            )
         with PlannerClient(connect=[f"tcp/127.0.0.1:{port}"], timeout=2) as plain:
             assert not plain.alive(timeout=1.0)  # no clear-text way in
     finally:

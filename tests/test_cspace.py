@@ -1,20 +1,27 @@
 import numpy as np
 import pytest
-from neuroplan.service.bullet import BulletWorld
-from neuroplan.service.cspace import CSpace
-from neuroplan.service.grid import Grid, OutOfRangeError
-from neuroplan.service.obstacles import ObstacleError, parse_obstacle
+from neuroplan.service.cspace.grid import Grid, OutOfRangeError
+from neuroplan.service.cspace.obstacles import ObstacleError, parse_obstacle
+from neuroplan.service.cspace.occupancy import CSpace
+from neuroplan.service.view.bullet_world import BulletWorld
 
 from .conftest import brute_force_occupancy, random_world
 
 SHAPES = [
-    {"shape": "box", "center": [0.5, 0.3, 0.5], "half_extents": [0.1, 0.15, 0.2],
-     "quat": [0, 0, 0.3826834, 0.9238795]},
+    {
+        "shape": "box",
+        "center": [0.5, 0.3, 0.5],
+        "half_extents": [0.1, 0.15, 0.2],
+        "quat": [0, 0, 0.3826834, 0.9238795],
+    },
     {"shape": "sphere", "center": [0.0, -0.6, 0.9], "radius": 0.12},
     {"shape": "capsule", "p0": [0.4, -0.4, 0.2], "p1": [0.4, -0.4, 1.2], "radius": 0.05},
     {"shape": "plane", "point": [-0.55, 0, 0], "normal": [1, 0, 0]},
-    {"shape": "points", "points": [[0.6, 0.0, 0.9], [0.62, 0.05, 0.95], [0.7, -0.1, 1.0]],
-     "radius": 0.04},
+    {
+        "shape": "points",
+        "points": [[0.6, 0.0, 0.9], [0.62, 0.05, 0.95], [0.7, -0.1, 1.0]],
+        "radius": 0.04,
+    },
 ]
 
 
@@ -58,10 +65,12 @@ def test_incremental_equals_from_scratch(puma):
         scratch.replace_all(world)
         np.testing.assert_array_equal(live.occupied, scratch.occupied, err_msg=f"step {step}")
         after = live.occupied.reshape(-1)
-        np.testing.assert_array_equal(np.sort(change.occupied),
-                                      np.flatnonzero(after & ~before.reshape(-1)))
-        np.testing.assert_array_equal(np.sort(change.freed),
-                                      np.flatnonzero(before.reshape(-1) & ~after))
+        np.testing.assert_array_equal(
+            np.sort(change.occupied), np.flatnonzero(after & ~before.reshape(-1))
+        )
+        np.testing.assert_array_equal(
+            np.sort(change.freed), np.flatnonzero(before.reshape(-1) & ~after)
+        )
 
 
 def _conservative_worlds():
@@ -99,24 +108,26 @@ def test_occupied_cells_really_collide_somewhere_near(puma):
     rng = np.random.default_rng(0)
     with BulletWorld(puma) as bullet:
         bullet.put("b", SHAPES[0])
-        hits = sum(bullet.in_collision(grid.centre(grid.unflat(c)))
-                   for c in rng.choice(occ, 300))
+        hits = sum(bullet.in_collision(grid.centre(grid.unflat(c))) for c in rng.choice(occ, 300))
     assert hits > 30
 
 
-@pytest.mark.parametrize("msg, field", [
-    ({"shape": "box", "center": [0, 0, float("nan")], "half_extents": [1, 1, 1]}, "center"),
-    ({"shape": "box", "center": [0, 0, 0], "half_extents": [1, -1, 1]}, "half_extents"),
-    ({"shape": "sphere", "center": [0, 0], "radius": 1}, "center"),
-    ({"shape": "sphere", "center": [0, 0, 0], "radius": 0}, "radius"),
-    ({"shape": "plane", "point": [0, 0, 0], "normal": [0, 0, 0]}, "normal"),
-    ({"shape": "torus"}, "shape"),
-    ({"shape": "capsule", "p0": [0, 0, 0], "p1": [0, 0, "x"], "radius": 1}, "p1"),
-    ({"shape": "points", "points": [[0, 0, 0], [1, 2]], "radius": 0.1}, "points[1]"),
-    ({"shape": "points", "points": [], "radius": 0.1}, "points"),
-    ({"shape": "sphere", "center": [0, 0, 0], "radius": 1, "colour": "red"}, "colour"),
-    ([1, 2, 3], "obstacle"),
-])
+@pytest.mark.parametrize(
+    "msg, field",
+    [
+        ({"shape": "box", "center": [0, 0, float("nan")], "half_extents": [1, 1, 1]}, "center"),
+        ({"shape": "box", "center": [0, 0, 0], "half_extents": [1, -1, 1]}, "half_extents"),
+        ({"shape": "sphere", "center": [0, 0], "radius": 1}, "center"),
+        ({"shape": "sphere", "center": [0, 0, 0], "radius": 0}, "radius"),
+        ({"shape": "plane", "point": [0, 0, 0], "normal": [0, 0, 0]}, "normal"),
+        ({"shape": "torus"}, "shape"),
+        ({"shape": "capsule", "p0": [0, 0, 0], "p1": [0, 0, "x"], "radius": 1}, "p1"),
+        ({"shape": "points", "points": [[0, 0, 0], [1, 2]], "radius": 0.1}, "points[1]"),
+        ({"shape": "points", "points": [], "radius": 0.1}, "points"),
+        ({"shape": "sphere", "center": [0, 0, 0], "radius": 1, "colour": "red"}, "colour"),
+        ([1, 2, 3], "obstacle"),
+    ],
+)
 def test_malformed_obstacles_name_the_field_and_change_nothing(puma, msg, field):
     cs = CSpace(puma, Grid.for_chain(puma, 8))
     cs.put("keep", SHAPES[1])

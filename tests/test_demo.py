@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 from neuroplan.clients.scenarios import seed_scenario
-from neuroplan.service.bullet import BulletWorld
+from neuroplan.service.view.bullet_world import BulletWorld
 from PIL import Image
 
 from .rrd import column, entities
@@ -17,8 +17,12 @@ from .rrd import column, entities
 def demo(tmp_path_factory):
     """One run of ``neuroplan demo`` as a user types it, shared by the checks below."""
     out = tmp_path_factory.mktemp("demo") / "out"
-    proc = subprocess.run([sys.executable, "-m", "neuroplan.clients.cli", "demo", "--out",
-                           str(out)], capture_output=True, text=True, timeout=900)
+    proc = subprocess.run(
+        [sys.executable, "-m", "neuroplan.clients.cli", "demo", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     return out, proc
 
@@ -49,9 +53,16 @@ def test_demo_recording_reads_back(demo):
     out, _ = demo
     summary = json.loads((out / "summary.json").read_text())
     ents = entities(out / summary["files"]["recording"])
-    for name in ("/world/arm/link2", "/cspace/occupied", "/cspace/path", "/joints/q1",
-                 "/world/end_effector_path", "/metrics/iterations", "/world/obstacles/plane",
-                 "/cspace/log_activity_slice"):
+    for name in (
+        "/world/arm/link2",
+        "/cspace/occupied",
+        "/cspace/path",
+        "/joints/q1",
+        "/world/end_effector_path",
+        "/metrics/iterations",
+        "/world/obstacles/plane",
+        "/cspace/log_activity_slice",
+    ):
         assert name in ents, name
     # the arm moves over playback time
     translations = np.array(column(ents["/world/arm/link3"], "Transform3D:translation"))
@@ -59,8 +70,10 @@ def test_demo_recording_reads_back(demo):
     # the obstacle path in the recording is the one the demo reports
     strips = [s for row in column(ents["/cspace/path"], "LineStrips3D:strips") for s in row]
     want = np.array(summary["runs"][1]["waypoints_deg"])
-    assert any(len(s) == len(want) and np.allclose(np.array(s), want, atol=1e-2)  # float32
-               for s in strips)
+    assert any(
+        len(s) == len(want) and np.allclose(np.array(s), want, atol=1e-2)  # float32
+        for s in strips
+    )
     # obstacles as the world holds them
     wall = seed_scenario().obstacles["open_box_ylo"]
     centres = column(ents["/world/obstacles/open_box_ylo"], "Boxes3D:centers")

@@ -77,8 +77,7 @@ def test_compose_parses_and_references_existing_files():
             assert svc["image"] == services["planner"]["image"]
     assert services["scenario"]["depends_on"]["planner"]["condition"] == "service_healthy"
     # the ports the header documents are the ones published
-    published = {substitute(p).split(":")[1] for s in services.values()
-                 for p in s.get("ports", [])}
+    published = {substitute(p).split(":")[1] for s in services.values() for p in s.get("ports", [])}
     assert published == {"7447", "9090", "9876"}
     header = (DOCKER / "compose.yaml").read_text().split("name:")[0]
     assert all(p in header for p in published)
@@ -93,17 +92,19 @@ def test_dockerfile_installs_as_the_readme_does_and_runs_unprivileged():
     runs = [args for word, args in steps if word == "RUN"]
     install = next(r for r in runs if "pip install" in r)
     readme = (ROOT / "README.md").read_text()
-    demo_cmd = next(line for line in readme.splitlines() if "neuroplan demo" in line
-                    and "pip install" in line)
+    demo_cmd = next(
+        line for line in readme.splitlines() if "neuroplan demo" in line and "pip install" in line
+    )
     readme_install = shlex.split(demo_cmd.split("pip install", 1)[1].split("&&")[0])
     docker_install = shlex.split(install.split("pip install", 1)[1].split("&&")[0])
     assert "-e" in readme_install and "-e" not in docker_install  # the image is not editable
-    assert [a for a in docker_install if not a.startswith("-")] == \
-        [a for a in readme_install if not a.startswith("-")]
+    assert [a for a in docker_install if not a.startswith("-")] == [
+        a for a in readme_install if not a.startswith("-")
+    ]
     users = [i for i, (w, _) in enumerate(steps) if w == "USER"]
     assert users and steps[users[-1]][1] not in ("root", "0")
     assert users[-1] > steps.index(("RUN", install))
-    assert any("warm_up()" in r for r in runs[runs.index(install):])  # the cache, as the user
+    assert any("warm_up()" in r for r in runs[runs.index(install) :])  # the cache, as the user
     cmd = healthcheck()
     assert cmd[0] == "neuroplan"
     _parse_cli(cmd[1:], {})
@@ -115,14 +116,21 @@ def _container_env(service: str, router: str, **over) -> dict:
     env = {k: substitute(v) for k, v in compose()["services"][service]["environment"].items()}
     env["NEUROPLAN_CONNECT"] = router  # tcp/zenoh:7447 in compose
     env.update(over)
-    return {**os.environ, **{k: v for k, v in env.items() if v != ""},
-            **{k: "" for k, v in env.items() if v == ""}}
+    return {
+        **os.environ,
+        **{k: v for k, v in env.items() if v != ""},
+        **{k: "" for k, v in env.items() if v == ""},
+    }
 
 
 def _health(env: dict) -> int:
     cmd = healthcheck()
-    return subprocess.run([sys.executable, "-m", "neuroplan.clients.cli", *cmd[1:]], env=env,
-                          capture_output=True, timeout=60).returncode
+    return subprocess.run(
+        [sys.executable, "-m", "neuroplan.clients.cli", *cmd[1:]],
+        env=env,
+        capture_output=True,
+        timeout=60,
+    ).returncode
 
 
 def test_compose_topology_on_loopback(tmp_path):
@@ -133,13 +141,26 @@ def test_compose_topology_on_loopback(tmp_path):
     zenohd = start_router(tmp_path, router)
     planner = scenario = None
     try:
-        env = _container_env("planner", router, NEUROPLAN_RERUN_WEB_PORT=str(free_port()),
-                             NEUROPLAN_RERUN_GRPC_PORT=str(free_port()))
+        env = _container_env(
+            "planner",
+            router,
+            NEUROPLAN_RERUN_WEB_PORT=str(free_port()),
+            NEUROPLAN_RERUN_GRPC_PORT=str(free_port()),
+        )
         assert _health(env) != 0  # no service yet: unhealthy
         plog = open(tmp_path / "planner.log", "w+")  # noqa: SIM115
-        planner = subprocess.Popen([sys.executable, "-m", "neuroplan.clients.cli",
-                                    *compose()["services"]["planner"]["command"][1:]],
-                                   env=env, stdout=plog, stderr=subprocess.STDOUT, text=True)
+        planner = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "neuroplan.clients.cli",
+                *compose()["services"]["planner"]["command"][1:],
+            ],
+            env=env,
+            stdout=plog,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
         planner.log = plog
         deadline = time.time() + 180
         while _health(env) != 0:
@@ -152,9 +173,23 @@ def test_compose_topology_on_loopback(tmp_path):
             paths = watcher.subscribe("path")
             cmd = compose()["services"]["scenario"]["command"][1:]
             scenario = subprocess.run(
-                [sys.executable, "-m", "neuroplan.clients.cli", *cmd, "--cycles", "1",
-                 "--speed", "2.0", "--dt", "0.05"], env=_container_env("scenario", router),
-                capture_output=True, text=True, timeout=300)
+                [
+                    sys.executable,
+                    "-m",
+                    "neuroplan.clients.cli",
+                    *cmd,
+                    "--cycles",
+                    "1",
+                    "--speed",
+                    "2.0",
+                    "--dt",
+                    "0.05",
+                ],
+                env=_container_env("scenario", router),
+                capture_output=True,
+                text=True,
+                timeout=300,
+            )
             assert scenario.returncode == 0, scenario.stdout + scenario.stderr
             assert scenario.stdout.count("reached the goal") == 2, scenario.stdout
             seen = paths.next(timeout=5)  # the watcher got the service's paths via the router
@@ -165,11 +200,14 @@ def test_compose_topology_on_loopback(tmp_path):
         stop(zenohd)
 
 
-@pytest.mark.parametrize("flag, env, value", [
-    ("mode", {"NEUROPLAN_MODE": "client"}, "client"),
-    ("rerun_serve", {"NEUROPLAN_RERUN_SERVE": "1"}, True),
-    ("rerun_web_port", {"NEUROPLAN_RERUN_WEB_PORT": "9191"}, 9191),
-])
+@pytest.mark.parametrize(
+    "flag, env, value",
+    [
+        ("mode", {"NEUROPLAN_MODE": "client"}, "client"),
+        ("rerun_serve", {"NEUROPLAN_RERUN_SERVE": "1"}, True),
+        ("rerun_web_port", {"NEUROPLAN_RERUN_WEB_PORT": "9191"}, 9191),
+    ],
+)
 def test_environment_sets_serve_defaults_and_flags_win(flag, env, value):
     old = dict(os.environ)
     os.environ.update(env)

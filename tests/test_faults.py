@@ -16,7 +16,6 @@ from .service_proc import free_port, service_output, start_router, start_service
 GOAL = [math.radians(170), math.radians(-45), math.radians(80)]
 
 
-
 def test_burst_of_updates_from_several_publishers(tmp_path):
     """3 publisher processes x 2000 obstacle puts/s for 10 s (``benchmarks/bench_load.py``
     measures the same at 64^3): responsive, bounded, and the last writes all applied."""
@@ -54,8 +53,14 @@ def test_kill_9_during_updates_loses_no_published_version(tmp_path):
             while not stop_writing.is_set():
                 oid = f"o{k % 5}"
                 try:
-                    c.put_obstacle(oid, {"shape": "sphere", "center": [0.6, -0.6, 1.3],
-                                         "radius": 0.01 + 0.0001 * k})
+                    c.put_obstacle(
+                        oid,
+                        {
+                            "shape": "sphere",
+                            "center": [0.6, -0.6, 1.3],
+                            "radius": 0.01 + 0.0001 * k,
+                        },
+                    )
                 except PlannerUnavailable:  # the service is gone: this write was refused
                     return
                 written.setdefault(oid, []).append(k)
@@ -92,8 +97,10 @@ def test_kill_9_during_updates_loses_no_published_version(tmp_path):
             assert before is None or o["radius"] >= before["radius"]  # never older
         assert np.allclose(goal["waypoints"][-1], [0.5, 0.2, 0.1])  # the goal survived too
         assert "restored world" in service_output(again)
-        print(f"\ncrash: last answered v{last_version}, last published v{top}, restored "
-              f"v{w['world_version']} with {len(w['obstacles'])} obstacles")
+        print(
+            f"\ncrash: last answered v{last_version}, last published v{top}, restored "
+            f"v{w['world_version']} with {len(w['obstacles'])} obstacles"
+        )
     finally:
         assert stop(again) == 0, service_output(again)
 
@@ -101,8 +108,9 @@ def test_kill_9_during_updates_loses_no_published_version(tmp_path):
 def test_router_restart_and_clients_that_vanish(tmp_path):
     router = f"tcp/127.0.0.1:{free_port()}"
     zenohd = start_router(tmp_path, router)
-    proc = start_service(tmp_path, None, extra=["--mode", "client", "--connect", router],
-                         listen=False)
+    proc = start_service(
+        tmp_path, None, extra=["--mode", "client", "--connect", router], listen=False
+    )
     try:
         wait_alive(proc, router)
         with PlannerClient(connect=[router], timeout=5) as c:
@@ -112,9 +120,11 @@ def test_router_restart_and_clients_that_vanish(tmp_path):
             paths.wait(lambda m: m["converged"], timeout=60)
         # a client that asks and leaves before the answer
         with PlannerClient(connect=[router], timeout=5) as gone:
-            gone.session.get("neuroplan/puma560/plan",
-                             payload=json.dumps({"start": [0.1, 0.0, 0.0]}).encode(),
-                             handler=lambda reply: None)
+            gone.session.get(
+                "neuroplan/puma560/plan",
+                payload=json.dumps({"start": [0.1, 0.0, 0.0]}).encode(),
+                handler=lambda reply: None,
+            )
         stop(zenohd)  # the router goes away ...
         time.sleep(2.0)
         assert proc.poll() is None
@@ -125,8 +135,7 @@ def test_router_restart_and_clients_that_vanish(tmp_path):
                 assert time.time() < deadline, service_output(proc)
             paths = c.subscribe("path")
             version = c.world()["world_version"]
-            c.put_obstacle("after", {"shape": "sphere", "center": [0.6, -0.6, 1.3],
-                                     "radius": 0.05})
+            c.put_obstacle("after", {"shape": "sphere", "center": [0.6, -0.6, 1.3], "radius": 0.05})
             p = paths.wait(lambda m: m["world_version"] > version, timeout=60)
             assert np.allclose(p["waypoints"][-1], GOAL)
         out = service_output(proc)

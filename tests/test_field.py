@@ -1,8 +1,7 @@
 import numpy as np
 import pytest
 from neuroplan.clients.scenarios import seed_scenario
-from neuroplan.service.bullet import BulletWorld
-from neuroplan.service.planner import (
+from neuroplan.service import (
     FieldParams,
     GoalInCollision,
     OutOfRange,
@@ -10,6 +9,7 @@ from neuroplan.service.planner import (
     StartInCollision,
     Unreachable,
 )
+from neuroplan.service.view.bullet_world import BulletWorld
 
 from .oracles import cell_path_length, dijkstra_length
 from .reference_field import decode, numpy_step
@@ -30,8 +30,9 @@ def test_update_equals_numpy(robot, cells, layout, update):
     with Planner(robot, cells=cells, params=FieldParams(layout=layout, active_set=False)) as p:
         if update == "exact":  # a fast range of 0 sends every block with a spread the exact way
             fp = p.params
-            p.field.configure(p.widths_unit, fp.a, fp.b, fp.c, fp.E, p.floor, quiet=-1.0,
-                              fast_range=0.0)
+            p.field.configure(
+                p.widths_unit, fp.a, fp.b, fp.c, fp.E, p.floor, quiet=-1.0, fast_range=0.0
+            )
         for trial in range(3):
             occ = _random_cells(rng, cells, 0.15)
             goal_cell = tuple(rng.integers(0, c) for c in cells)
@@ -135,8 +136,13 @@ def test_the_benchmarks_plain_ceilings_compute_the_update():
     runtime.init()
     n, widths = 16, np.array([5.0, 3.906, 3.281])
     target = (0, 0, 0)  # the plain update has no target bias: that cell is left out
-    want = numpy_step(_start_grid(n)[1:n + 1, 1:n + 1, 1:n + 1], np.zeros((n,) * 3, bool),
-                      target, widths, 0.03)
+    want = numpy_step(
+        _start_grid(n)[1 : n + 1, 1 : n + 1, 1 : n + 1],
+        np.zeros((n,) * 3, bool),
+        target,
+        widths,
+        0.03,
+    )
     for stepper in (plain_stepper(n, widths), plain_lane_stepper(n, widths)):
         got = stepper.result()
         got[target] = want[target]

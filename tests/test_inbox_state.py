@@ -5,8 +5,8 @@ import threading
 import time
 
 import pytest
-from neuroplan.service.inbox import Inbox, Limits, Query
-from neuroplan.service.state_store import StateError, StateStore
+from neuroplan.service.runtime.inbox import Inbox, Limits, Query
+from neuroplan.service.runtime.state_store import StateError, StateStore
 
 WORLD, OBST = "np/world", "np/obstacles/"
 
@@ -17,8 +17,12 @@ def test_last_write_per_key_wins_in_order_of_last_writes():
         box.put_sample(f"{OBST}{k % 3}", str(k).encode())
     box.put_sample("np/goal", b"g")
     samples, queries, notices = box.take(0)
-    assert samples == [(f"{OBST}1", b"997"), (f"{OBST}2", b"998"), (f"{OBST}0", b"999"),
-                       ("np/goal", b"g")]
+    assert samples == [
+        (f"{OBST}1", b"997"),
+        (f"{OBST}2", b"998"),
+        (f"{OBST}0", b"999"),
+        ("np/goal", b"g"),
+    ]
     assert box.coalesced == 997 and not queries and not notices
 
 
@@ -95,8 +99,11 @@ def test_a_lost_numbered_message_delays_the_next_ones_briefly():
 
 
 def test_limits_bound_memory_and_name_the_problem():
-    box = Inbox(Limits(max_payload_bytes=100, max_obstacles=4, rate_hz=1e6,
-                       max_pending_queries=2), WORLD, OBST)
+    box = Inbox(
+        Limits(max_payload_bytes=100, max_obstacles=4, rate_hz=1e6, max_pending_queries=2),
+        WORLD,
+        OBST,
+    )
     box.put_sample(f"{OBST}big", b"x" * 101)
     for k in range(50):
         box.put_sample(f"{OBST}{k}", b"{}")
@@ -117,8 +124,9 @@ def test_take_wakes_on_a_write_from_another_thread():
     assert samples == [("np/goal", b"g")] and time.monotonic() - t0 < 2.0
 
 
-@pytest.mark.parametrize("bad", [{"max_obstacles": 0}, {"rate_hz": "fast"}, {"bogus": 1},
-                                 {"max_points": True}])
+@pytest.mark.parametrize(
+    "bad", [{"max_obstacles": 0}, {"rate_hz": "fast"}, {"bogus": 1}, {"max_points": True}]
+)
 def test_limit_settings_are_checked(bad):
     with pytest.raises(ValueError, match="limits"):
         Limits.from_settings(bad)
@@ -134,12 +142,11 @@ class _Core:
         return (self.version, self.goal, None)
 
     def persistent_state(self):
-        return {"world_version": self.version, "obstacles": {}, "goal": self.goal,
-                "goal_id": None}
+        return {"world_version": self.version, "obstacles": {}, "goal": self.goal, "goal_id": None}
 
 
 def test_state_is_written_once_per_change(tmp_path):
-    from neuroplan.service.server import _persist
+    from neuroplan.service.runtime.server import _persist
 
     store, core = StateStore(tmp_path), _Core()
     key = _persist(store, core, core.persistent_key())
@@ -156,9 +163,12 @@ def test_state_is_written_once_per_change(tmp_path):
 def test_state_store_round_trip_and_refuses_a_corrupt_file(tmp_path):
     store = StateStore(tmp_path / "state")
     assert store.load() is None
-    state = {"world_version": 7, "obstacles": {"a": {"shape": "sphere", "center": [0, 0, 1],
-                                                     "radius": 0.1}},
-             "goal": [0.1, 0.2, 0.3], "goal_id": "g"}
+    state = {
+        "world_version": 7,
+        "obstacles": {"a": {"shape": "sphere", "center": [0, 0, 1], "radius": 0.1}},
+        "goal": [0.1, 0.2, 0.3],
+        "goal_id": "g",
+    }
     store.save(state)
     loaded = StateStore(tmp_path / "state").load()
     assert {k: v for k, v in loaded.items() if k != "format"} == state

@@ -2,7 +2,7 @@
 
 import pytest
 from neuroplan.clients.protocol import pack_order, parse_order
-from neuroplan.service.resequencer import Resequencer
+from neuroplan.service.runtime.resequencer import Resequencer
 
 
 def test_out_of_order_messages_come_out_in_the_senders_order():
@@ -42,8 +42,21 @@ def test_bounds_on_senders_and_held_messages():
     assert sorted(r.held()) == ["c2", "c4"]
 
 
-@pytest.mark.parametrize("attachment", [None, b"", b"nosep", b"a/", b"/3", b"a/-1", b"a/x",
-                                        "a/\u00b2".encode(), b"\xff\xfe/1", b"a/" + b"9" * 200])
+@pytest.mark.parametrize(
+    "attachment",
+    [
+        None,
+        b"",
+        b"nosep",
+        b"a/",
+        b"/3",
+        b"a/-1",
+        b"a/x",
+        "a/\u00b2".encode(),
+        b"\xff\xfe/1",
+        b"a/" + b"9" * 200,
+    ],
+)
 def test_attachments_that_are_not_an_order_are_ignored(attachment):
     assert parse_order(attachment) is None
 

@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 import roboticstoolbox as rtb
-from neuroplan.service.geometry import axis_rotation
-from neuroplan.service.robot import RobotModelError, load_robot, parse_urdf
-from neuroplan.service.spheres import cover_collisions, shape_spheres
+from neuroplan.service.robot.geometry import axis_rotation
+from neuroplan.service.robot.spheres import cover_collisions, shape_spheres
+from neuroplan.service.robot.urdf import RobotModelError, load_robot, parse_urdf
 
 
 def test_fk_matches_roboticstoolbox_puma560():
@@ -22,8 +22,8 @@ def test_fk_matches_roboticstoolbox_puma560():
 
 
 def test_taichi_fk_equals_numpy_fk(puma, planar):
-    from neuroplan.service.cspace import CSpace
-    from neuroplan.service.grid import Grid
+    from neuroplan.service.cspace.grid import Grid
+    from neuroplan.service.cspace.occupancy import CSpace
 
     rng = np.random.default_rng(3)
     for chain in (puma, planar):
@@ -53,10 +53,16 @@ def test_spheres_cover_every_collision_primitive(robot_id):
         if hasattr(shape, "length"):  # cylinder (and capsule body)
             rad = shape.radius * np.sqrt(rng.uniform(0, 1, n))
             ang = rng.uniform(0, 2 * np.pi, n)
-            pts = np.stack([rad * np.cos(ang), rad * np.sin(ang),
-                            rng.uniform(-shape.length / 2, shape.length / 2, n)], axis=1)
+            pts = np.stack(
+                [
+                    rad * np.cos(ang),
+                    rad * np.sin(ang),
+                    rng.uniform(-shape.length / 2, shape.length / 2, n),
+                ],
+                axis=1,
+            )
             # include the rim, where covering is tightest
-            pts[:200, :2] = (shape.radius * np.stack([np.cos(ang[:200]), np.sin(ang[:200])], 1))
+            pts[:200, :2] = shape.radius * np.stack([np.cos(ang[:200]), np.sin(ang[:200])], 1)
         elif hasattr(shape, "size"):
             pts = rng.uniform(-0.5, 0.5, (n, 3)) * np.array(shape.size)
         else:
@@ -86,14 +92,23 @@ def test_lever_arms_bound_displacement(puma):
         assert np.all(moved <= puma.sphere_lever @ (d / 2) + 1e-12)
 
 
-@pytest.mark.parametrize("text, message", [
-    ("<robot", "not valid XML"),
-    ("<robot name='r'><link name='a'/><link name='b'/></robot>", "exactly one root"),
-    ("<robot name='r'><link name='a'/><link name='b'/><joint name='j' type='prismatic'>"
-     "<parent link='a'/><child link='b'/></joint></robot>", "prismatic"),
-    ("<robot name='r'><link name='a'><collision><geometry><mesh filename='x'/></geometry>"
-     "</collision></link></robot>", "mesh"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("<robot", "not valid XML"),
+        ("<robot name='r'><link name='a'/><link name='b'/></robot>", "exactly one root"),
+        (
+            "<robot name='r'><link name='a'/><link name='b'/><joint name='j' type='prismatic'>"
+            "<parent link='a'/><child link='b'/></joint></robot>",
+            "prismatic",
+        ),
+        (
+            "<robot name='r'><link name='a'><collision><geometry><mesh filename='x'/></geometry>"
+            "</collision></link></robot>",
+            "mesh",
+        ),
+    ],
+)
 def test_bad_urdf_is_rejected_with_a_reason(text, message):
     with pytest.raises(RobotModelError, match=message):
         parse_urdf(text)
@@ -101,7 +116,7 @@ def test_bad_urdf_is_rejected_with_a_reason(text, message):
 
 def test_pybullet_link_poses_equal_our_fk(puma):
     """Playback logs PyBullet's link poses; they must be the frames our planner reasons in."""
-    from neuroplan.service.bullet import BulletWorld
+    from neuroplan.service.view.bullet_world import BulletWorld
     from scipy.spatial.transform import Rotation
 
     rng = np.random.default_rng(11)

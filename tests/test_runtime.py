@@ -16,8 +16,7 @@ from .service_proc import free_port
 
 
 def _python(code: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=120)
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
 
 
 def test_a_gpu_arch_runs_there_or_fails_clearly():
@@ -43,8 +42,10 @@ print("runs on", got)
     assert out.returncode == 0, out.stderr[-2000:]
     if "runs on cuda" not in out.stdout:  # no GPU here: refused, with the reason
         assert "refused: arch 'cuda' is not available on this machine" in out.stdout
-        assert "then: Taichi already runs on x64 in this process" in out.stdout or \
-            "then: Taichi already runs on arm64" in out.stdout
+        assert (
+            "then: Taichi already runs on x64 in this process" in out.stdout
+            or "then: Taichi already runs on arm64" in out.stdout
+        )
 
 
 @pytest.mark.parametrize("arch", ["opengl", "gles", "gpu", "metal", "x86"])
@@ -65,14 +66,38 @@ except runtime.ArchUnavailable:
         pytest.skip("this machine has a CUDA device")
     cfg = tmp_path / "planner.json"
     cfg.write_text(json.dumps({"arch": "cuda", "cells": 16}))
-    serve = subprocess.run([sys.executable, "-m", "neuroplan.clients.cli", "serve", "--config",
-                            str(cfg), "--listen", f"tcp/127.0.0.1:{free_port()}"],
-                           capture_output=True, text=True, timeout=120)
+    serve = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "neuroplan.clients.cli",
+            "serve",
+            "--config",
+            str(cfg),
+            "--listen",
+            f"tcp/127.0.0.1:{free_port()}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert serve.returncode == 3, serve.stderr[-2000:]  # EXIT_CONFIG, before any session
     assert "bad configuration: arch 'cuda' is not available on this machine" in serve.stderr
-    demo = subprocess.run([sys.executable, "-m", "neuroplan.clients.cli", "demo", "--arch",
-                           "opengl", "--out", str(tmp_path / "demo")],
-                          capture_output=True, text=True, timeout=120)
+    demo = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "neuroplan.clients.cli",
+            "demo",
+            "--arch",
+            "opengl",
+            "--out",
+            str(tmp_path / "demo"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert demo.returncode == 1
     assert "neuroplan demo: unknown or unsupported arch 'opengl'" in demo.stderr
     assert "Traceback" not in demo.stderr

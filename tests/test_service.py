@@ -66,8 +66,10 @@ def test_a_fresh_client_is_heard_at_once_and_in_the_order_it_wrote(service):
             c.put_obstacle("after", {**SMALL, "center": [0.6, 0.6, 1.3]})
             c.remove_obstacle("w")
             c.put_obstacle("w2", {**SMALL, "radius": radius})
-            assert c.world()["obstacles"] == {"after": {**SMALL, "center": [0.6, 0.6, 1.3]},
-                                              "w2": {**SMALL, "radius": radius}}, k
+            assert c.world()["obstacles"] == {
+                "after": {**SMALL, "center": [0.6, 0.6, 1.3]},
+                "w2": {**SMALL, "radius": radius},
+            }, k
 
 
 def test_goal_state_path_and_status_streams(client):
@@ -159,8 +161,7 @@ while True:
 sub.undeclare()
 s.close()
 """)
-    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
-                         timeout=60)
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     msg = json.loads(out.stdout.strip().splitlines()[-1])
     np.testing.assert_allclose(msg["waypoints"][-1], GOAL)

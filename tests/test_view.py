@@ -7,8 +7,8 @@ import urllib.request
 
 import numpy as np
 from neuroplan.clients import PlannerClient
-from neuroplan.service.grid import Grid
-from neuroplan.service.live_view import LiveView, ViewSettings
+from neuroplan.service.cspace.grid import Grid
+from neuroplan.service.view.live_view import LiveView, ViewSettings
 
 from .rrd import column, entities, rows_with
 from .service_proc import free_port, service_output, start_service, stop, wait_alive
@@ -17,14 +17,19 @@ PORT = 17620
 ENDPOINT = f"tcp/127.0.0.1:{PORT}"
 GOAL = [math.radians(170), math.radians(-45), math.radians(80)]
 BALL = {"shape": "sphere", "center": [0.6, -0.6, 1.3], "radius": 0.05}
-SHELF = {"shape": "box", "center": [-0.3, -0.7, 0.8], "half_extents": [0.2, 0.1, 0.05],
-         "quat": [0, 0, 0.3826834, 0.9238795]}
+SHELF = {
+    "shape": "box",
+    "center": [-0.3, -0.7, 0.8],
+    "half_extents": [0.2, 0.1, 0.05],
+    "quat": [0, 0, 0.3826834, 0.9238795],
+}
 
 
 def test_service_recording_reads_back(tmp_path):
     rrd = tmp_path / "serve.rrd"
-    proc = start_service(tmp_path, PORT, extra=["--rerun-save", str(rrd)],
-                         settings={"playback_speed": 3.0})
+    proc = start_service(
+        tmp_path, PORT, extra=["--rerun-save", str(rrd)], settings={"playback_speed": 3.0}
+    )
     try:
         wait_alive(proc, ENDPOINT)
         with PlannerClient(connect=[ENDPOINT], timeout=5.0) as c:
@@ -39,13 +44,25 @@ def test_service_recording_reads_back(tmp_path):
         assert stop(proc) == 0, service_output(proc)
     assert "recording to" in service_output(proc)
     ents = entities(rrd)
-    for name in ("/world/arm/link2", "/cspace/occupied", "/cspace/path", "/joints/q3",
-                 "/world/end_effector_path", "/metrics/replan_ms", "/metrics/world_version",
-                 "/metrics/mu", "/cspace/log_activity_slice", "/world/obstacles/ball"):
+    for name in (
+        "/world/arm/link2",
+        "/cspace/occupied",
+        "/cspace/path",
+        "/joints/q3",
+        "/world/end_effector_path",
+        "/metrics/replan_ms",
+        "/metrics/world_version",
+        "/metrics/mu",
+        "/cspace/log_activity_slice",
+        "/world/obstacles/ball",
+    ):
         assert name in ents, name
     # the last path in the recording is the last one published, in degrees
-    strips = [s for _, row in rows_with(ents["/cspace/path"], "LineStrips3D:strips",
-                                        "wall_time") for s in row]
+    strips = [
+        s
+        for _, row in rows_with(ents["/cspace/path"], "LineStrips3D:strips", "wall_time")
+        for s in row
+    ]
     np.testing.assert_allclose(np.array(strips[-1]), np.degrees(last["waypoints"]), atol=1e-3)
     # the occupancy logged for the world version the path was planned for
     occ_rows = rows_with(ents["/cspace/occupied"], "Points3D:positions", "world_version")
@@ -60,17 +77,19 @@ def test_service_recording_reads_back(tmp_path):
     moves = rows_with(ents["/world/arm/flange"], "Transform3D:translation", "playback")
     xyz = np.array([np.array(r[1]).reshape(3) for r in moves])
     assert len(xyz) > 10 and np.ptp(xyz, axis=0).max() > 0.3
-    from neuroplan.service.chain import build_chain
-    from neuroplan.service.robot import load_robot
+    from neuroplan.service.robot.chain import build_chain
+    from neuroplan.service.robot.urdf import load_robot
 
     chain = build_chain(load_robot("puma560"))
-    np.testing.assert_allclose(xyz[-1], chain.link_frames(np.array(GOAL))["flange"][:3, 3],
-                               atol=1e-4)
+    np.testing.assert_allclose(
+        xyz[-1], chain.link_frames(np.array(GOAL))["flange"][:3, 3], atol=1e-4
+    )
 
 
 def _path_through(obstacle_centre_q):
-    return np.array([np.array(obstacle_centre_q) - 0.5, obstacle_centre_q,
-                     np.array(obstacle_centre_q) + 0.5])
+    return np.array(
+        [np.array(obstacle_centre_q) - 0.5, obstacle_centre_q, np.array(obstacle_centre_q) + 0.5]
+    )
 
 
 def test_playback_monitor_reports_contacts_and_no_playback_turns_it_off(tmp_path, puma):
@@ -79,47 +98,81 @@ def test_playback_monitor_reports_contacts_and_no_playback_turns_it_off(tmp_path
     hand = puma.link_frames(q_mid)["flange"][:3, 3]
     ball = {"shape": "sphere", "center": hand.tolist(), "radius": 0.1}
     found = []
-    view = LiveView(puma, grid, ViewSettings(save=str(tmp_path / "a.rrd"), speed=2.0),
-                    on_contact=found.append)
+    view = LiveView(
+        puma, grid, ViewSettings(save=str(tmp_path / "a.rrd"), speed=2.0), on_contact=found.append
+    )
     view.world(1, {"ball": ball}, np.zeros(grid.cells, bool))
-    view.path({"seq": 7, "world_version": 1, "waypoints": _path_through(q_mid).tolist(),
-               "iterations": 3, "planned_ms": 1.0})
+    view.path(
+        {
+            "seq": 7,
+            "world_version": 1,
+            "waypoints": _path_through(q_mid).tolist(),
+            "iterations": 3,
+            "planned_ms": 1.0,
+        }
+    )
     clear = np.array([[0.0, -0.5, 0.0], [0.0, -0.4, 0.0]])  # far from the ball
-    view.path({"seq": 8, "world_version": 1, "waypoints": clear.tolist(), "iterations": 3,
-               "planned_ms": 1.0})
+    view.path(
+        {
+            "seq": 8,
+            "world_version": 1,
+            "waypoints": clear.tolist(),
+            "iterations": 3,
+            "planned_ms": 1.0,
+        }
+    )
     view.close()
     # seq 7 was superseded by seq 8 before the worker reached it, or was played: either way
     # the monitor never reports the clear path
     assert all(c.seq == 7 and c.obstacles == ["ball"] for c in found)
 
     found.clear()
-    view = LiveView(puma, grid, ViewSettings(save=str(tmp_path / "b.rrd"), speed=2.0),
-                    on_contact=found.append)
+    view = LiveView(
+        puma, grid, ViewSettings(save=str(tmp_path / "b.rrd"), speed=2.0), on_contact=found.append
+    )
     view.world(1, {"ball": ball}, np.zeros(grid.cells, bool))
-    view.path({"seq": 9, "world_version": 1, "waypoints": _path_through(q_mid).tolist(),
-               "iterations": 3, "planned_ms": 1.0})
+    view.path(
+        {
+            "seq": 9,
+            "world_version": 1,
+            "waypoints": _path_through(q_mid).tolist(),
+            "iterations": 3,
+            "planned_ms": 1.0,
+        }
+    )
     view.close()
     assert len(found) == 1 and found[0].seq == 9 and found[0].obstacles == ["ball"]
     assert np.linalg.norm(np.array(found[0].q) - q_mid) < 0.5
 
-    view = LiveView(puma, grid, ViewSettings(save=str(tmp_path / "c.rrd"), playback=False),
-                    on_contact=found.append)
+    view = LiveView(
+        puma,
+        grid,
+        ViewSettings(save=str(tmp_path / "c.rrd"), playback=False),
+        on_contact=found.append,
+    )
     view.world(1, {"ball": ball}, np.zeros(grid.cells, bool))
-    view.path({"seq": 10, "world_version": 1, "waypoints": _path_through(q_mid).tolist(),
-               "iterations": 3, "planned_ms": 1.0})
+    view.path(
+        {
+            "seq": 10,
+            "world_version": 1,
+            "waypoints": _path_through(q_mid).tolist(),
+            "iterations": 3,
+            "planned_ms": 1.0,
+        }
+    )
     view.close()
     assert len(found) == 1  # nothing new
     ents = entities(tmp_path / "c.rrd")
     assert "/cspace/path" in ents
-    assert not rows_with(ents.get("/world/arm/link2", []), "Transform3D:translation",
-                         "playback")
+    assert not rows_with(ents.get("/world/arm/link2", []), "Transform3D:translation", "playback")
 
 
 def test_serve_hosts_the_web_viewer_and_grpc(puma):
     grid = Grid.for_chain(puma, 16)
     web, grpc = free_port(), free_port()
-    view = LiveView(puma, grid, ViewSettings(serve=True, web_port=web, grpc_port=grpc,
-                                             playback=False))
+    view = LiveView(
+        puma, grid, ViewSettings(serve=True, web_port=web, grpc_port=grpc, playback=False)
+    )
     try:
         assert view.viewer_url.startswith(f"http://localhost:{web}/")
         assert f":{grpc}" in view.grpc_uri

@@ -3,24 +3,32 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from neuroplan.clients.scenarios import seed_crossing, seed_scenario
-from neuroplan.service.bullet import BulletWorld
-from neuroplan.service.obstacles import parse_obstacle
-from neuroplan.service.planner import DECISION_SAMPLES, FieldParams, Planner
-from neuroplan.service.simulation import follow
+from neuroplan.service import FieldParams, Planner
+from neuroplan.service.cspace.obstacles import parse_obstacle
+from neuroplan.service.planning.warm_start import DECISION_SAMPLES
+from neuroplan.service.sim.arm import follow
+from neuroplan.service.view.bullet_world import BulletWorld
 
 from .conftest import random_world
 from .oracles import cell_path_length
 
-WALL = {"shape": "box", "center": [0.12, 0.32, 0.45], "half_extents": [0.15, 0.02, 0.2],
-        "quat": [0, 0, 0, 1]}
+WALL = {
+    "shape": "box",
+    "center": [0.12, 0.32, 0.45],
+    "half_extents": [0.15, 0.02, 0.2],
+    "quat": [0, 0, 0, 1],
+}
 
 
 @pytest.fixture(scope="module")
 def seed_pair(puma):
     # warm_max_stale=1 and no refill check: always refill warm, to test the invalidation
     # itself on a big change
-    warm = Planner(chain=puma, cells=64, params=FieldParams(
-        warm_start=True, warm_max_stale=1.0, warm_refill_check=False))
+    warm = Planner(
+        chain=puma,
+        cells=64,
+        params=FieldParams(warm_start=True, warm_max_stale=1.0, warm_refill_check=False),
+    )
     cold = Planner(chain=puma, cells=64, params=FieldParams(warm_start=False))
     yield warm, cold
     warm.close()
@@ -43,7 +51,7 @@ def test_wall_across_the_path_warm_beats_cold_and_converges_to_the_same_path(see
             assert not any(p.occupied[tuple(c)] for c in r.cells)
         results[name] = (first, last)
         if name == "warm":
-            assert p.last_invalidated > 0
+            assert p.warm.last_invalidated > 0
     (wf, wl), (cf, cl) = results["warm"], results["cold"]
     assert wf.iterations_to_valid < cf.iterations_to_valid
     assert wl.length <= cl.length * 1.01
@@ -57,9 +65,13 @@ def _stale_cases(warm, sc) -> list[dict]:
     path = warm.plan(sc.start, until="converged").waypoints
     off_path = {"shape": "sphere", "center": [0.6, -0.6, 1.3], "radius": 0.05}
     return [WALL, off_path] + [
-        {"shape": "sphere", "radius": r,
-         "center": warm.chain.link_frames(path[i])["flange"][:3, 3].tolist()}
-        for i, r in zip((len(path) // 3, len(path) // 2), (0.05, 0.12), strict=True)]
+        {
+            "shape": "sphere",
+            "radius": r,
+            "center": warm.chain.link_frames(path[i])["flange"][:3, 3].tolist(),
+        }
+        for i, r in zip((len(path) // 3, len(path) // 2), (0.05, 0.12), strict=True)
+    ]
 
 
 def test_search_and_pointer_jumping_reset_the_same_cells(seed_pair):
@@ -119,11 +131,12 @@ def test_predicted_stale_share_matches_the_invalidation(seed_pair):
         warm.plan(sc.start, until="converged")
         reached = int((warm.field.encoded() > 0).sum())
         full = warm.field.predict_stale_share(roots)
-        sides = {t: warm.field.predict_stale_share(roots, samples=DECISION_SAMPLES,
-                                                   decide_at=t) > t
-                 for t in (0.1, 0.3, 0.5)}
+        sides = {
+            t: warm.field.predict_stale_share(roots, samples=DECISION_SAMPLES, decide_at=t) > t
+            for t in (0.1, 0.3, 0.5)
+        }
         warm.put_obstacle(f"o{k}", o)  # warm_max_stale=1: always invalidates
-        actual = warm.last_invalidated / reached
+        actual = warm.warm.last_invalidated / reached
         shares.append((full, actual))
         assert abs(full - actual) < 0.065, (k, shares[-1])
         for t, above in sides.items():
@@ -143,8 +156,11 @@ def test_big_change_restarts_cold_without_invalidating(seed_pair):
         warm.set_goal(sc.goal)
         warm.plan(sc.start, until="converged")
         warm.put_obstacle("wall", WALL)
-        assert warm.last_predicted_stale > warm.params.warm_max_stale and warm.last_restarted_cold
-        assert warm.last_invalidated == 0 and warm.iterations == 0  # restarted, none reset
+        assert (
+            warm.warm.last_predicted_stale > warm.params.warm_max_stale
+            and warm.warm.last_restarted_cold
+        )
+        assert warm.warm.last_invalidated == 0 and warm.iterations == 0  # restarted, none reset
         r = warm.plan(sc.start)
         assert r.reached and not any(warm.occupied[tuple(c)] for c in r.cells)
     finally:
@@ -166,16 +182,17 @@ def test_refill_cost_inputs_match_numpy_and_decide_the_restart(seed_pair):
             warm.set_world({})
             warm.set_goal(sc.goal)
             warm.plan(sc.start, until="converged")
-            warm.cold_blocks_to_valid = cold_blocks
+            warm.warm.cold_blocks_to_valid = cold_blocks
             warm.put_obstacle("wall", WALL)
-            assert warm.last_invalidated > 0 and warm.last_restarted_cold == restarts
+            assert warm.warm.last_invalidated > 0 and warm.warm.last_restarted_cold == restarts
             if not restarts:  # the field as the estimate saw it
                 pend = warm.field.pend.to_numpy().astype(bool)
                 padded = np.pad(pend, 1)
                 near = np.zeros_like(pend)
                 for o in np.ndindex(3, 3, 3):
-                    near |= padded[tuple(slice(d, d + n) for d, n in
-                                         zip(o, pend.shape, strict=True))]
+                    near |= padded[
+                        tuple(slice(d, d + n) for d, n in zip(o, pend.shape, strict=True))
+                    ]
                 blocks = warm.field.scheduled_blocks()
                 assert blocks == near.sum() > 0
                 assert (warm.field.pend.to_numpy().astype(bool) == pend).all()  # left so
@@ -184,12 +201,12 @@ def test_refill_cost_inputs_match_numpy_and_decide_the_restart(seed_pair):
                 assert distance > 1, "the wall must leave the start stale"
                 assert warm.field.reach_distance(start, 40) == distance
                 assert warm.field.reach_distance(start, distance - 1) == distance  # none
-                assert warm.last_refill_estimate == (distance - 1) * blocks
+                assert warm.warm.last_refill_estimate == (distance - 1) * blocks
             b0 = int(warm.field.blocks_computed[None])
             r = warm.plan(sc.start)
             assert r.reached and not any(warm.occupied[tuple(c)] for c in r.cells)
             if restarts:  # a cold start, whose cost the planner records for the next time
-                assert warm.cold_blocks_to_valid == int(warm.field.blocks_computed[None]) - b0
+                assert warm.warm.cold_blocks_to_valid == int(warm.field.blocks_computed[None]) - b0
     finally:
         warm.params = rule
 
@@ -212,8 +229,10 @@ def test_random_change_sequences_converge_like_a_cold_field(puma):
     field started from zero on the same world."""
     rng = np.random.default_rng(13)
     cells = 24
-    with Planner(chain=puma, cells=cells) as warm, \
-            Planner(chain=puma, cells=cells, params=FieldParams(warm_start=False)) as cold:
+    with (
+        Planner(chain=puma, cells=cells) as warm,
+        Planner(chain=puma, cells=cells, params=FieldParams(warm_start=False)) as cold,
+    ):
         world = random_world(rng, 5)
         for p in (warm, cold):
             p.set_world(world)
@@ -257,8 +276,9 @@ def test_every_path_names_its_world_version_and_avoids_known_obstacles(puma):
         p.set_goal(sc.goal)
         versions = []
         for k in range(6):
-            p.put_obstacle("s", {"shape": "sphere", "center": [0.5 - 0.1 * k, -0.6, 1.3],
-                                 "radius": 0.04})
+            p.put_obstacle(
+                "s", {"shape": "sphere", "center": [0.5 - 0.1 * k, -0.6, 1.3], "radius": 0.04}
+            )
             r = p.plan(sc.start)
             assert r.world_version == p.world_version
             assert not any(p.occupied[tuple(c)] for c in r.cells)
@@ -310,10 +330,18 @@ def test_a_reused_field_replans_as_a_fresh_one(puma, layout):
                     p.set_goal(p.grid.centre(next(c for c in moved if not p.occupied[tuple(c)])))
                 blocks = int(p.field.blocks_computed[None])
                 r = p.plan(start, until="converged")
-                seen.append((change, r.cells.tolist(), r.iterations, r.iterations_to_valid,
-                             p.last_restarted_cold, p.last_predicted_stale,
-                             int(p.field.blocks_computed[None]) - blocks,
-                             p.field.encoded().tobytes()))
+                seen.append(
+                    (
+                        change,
+                        r.cells.tolist(),
+                        r.iterations,
+                        r.iterations_to_valid,
+                        p.warm.last_restarted_cold,
+                        p.warm.last_predicted_stale,
+                        int(p.field.blocks_computed[None]) - blocks,
+                        p.field.encoded().tobytes(),
+                    )
+                )
             return seen
 
     key = (planner_module.Grid.for_chain(puma, 24).cells, layout, params.block)
@@ -342,9 +370,12 @@ def test_a_goal_moved_where_no_activity_reached_still_plans(planar, layout):
     """A goal message followed at once by one a cell or two away, across a block boundary:
     the field keeps (a warm goal move), and the new target's block must be computed although
     no activity reached it. It was not: the field stayed at 0 and plans said unreachable."""
-    with Planner(chain=planar, cells=(32, 32), params=FieldParams(layout=layout)) as p, \
-            Planner(chain=planar, cells=(32, 32), params=FieldParams(layout=layout,
-                                                                     warm_start=False)) as cold:
+    with (
+        Planner(chain=planar, cells=(32, 32), params=FieldParams(layout=layout)) as p,
+        Planner(
+            chain=planar, cells=(32, 32), params=FieldParams(layout=layout, warm_start=False)
+        ) as cold,
+    ):
         start = p.grid.centre((2, 2))
         for first, second in (((10, 10), (11, 10)), ((14, 14), (15, 15)), ((15, 15), (16, 16))):
             p.set_goal(p.grid.centre(first))

@@ -12,10 +12,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
-from .geometry import axis_rotation
-from .robot import Robot
-from .spheres import cover_collisions
+from neuroplan.service.robot.geometry import axis_rotation
+from neuroplan.service.robot.spheres import cover_collisions
+from neuroplan.service.robot.urdf import Robot
 
 DEFAULT_SPHERE_MARGIN = 0.01  # metres of clearance the planner keeps
 
@@ -67,9 +66,13 @@ def _perpendicular(axis: np.ndarray, p: np.ndarray) -> float:
     return float(np.linalg.norm(p - np.dot(p, axis) * axis))
 
 
-def build_chain(robot: Robot, dof: int | None = None, planned: list[str] | None = None,
-                held: dict[str, float] | None = None,
-                sphere_margin: float = DEFAULT_SPHERE_MARGIN) -> PlanningChain:
+def build_chain(
+    robot: Robot,
+    dof: int | None = None,
+    planned: list[str] | None = None,
+    held: dict[str, float] | None = None,
+    sphere_margin: float = DEFAULT_SPHERE_MARGIN,
+) -> PlanningChain:
     movable = robot.movable_joints
     if planned is None:
         k = dof if dof is not None else min(3, len(movable))
@@ -124,7 +127,18 @@ def build_chain(robot: Robot, dof: int | None = None, planned: list[str] | None 
                 lever[s, j - 1] = _perpendicular(axis, c)
             else:
                 first = _perpendicular(axis, origins_arr[j][:3, 3])
-                lever[s, j - 1] = first + sum(hop[j + 1: seg]) + float(np.linalg.norm(c))
-    return PlanningChain(robot, tuple(planned), held_values, origins_arr, np.array(axes),
-                         link_segment, seg_arr, centre_arr, radius_arr, lever,
-                         np.array(lower), np.array(upper))
+                lever[s, j - 1] = first + sum(hop[j + 1 : seg]) + float(np.linalg.norm(c))
+    return PlanningChain(
+        robot,
+        tuple(planned),
+        held_values,
+        origins_arr,
+        np.array(axes),
+        link_segment,
+        seg_arr,
+        centre_arr,
+        radius_arr,
+        lever,
+        np.array(lower),
+        np.array(upper),
+    )

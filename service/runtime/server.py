@@ -46,20 +46,33 @@ def load_planner_settings(path: str | None) -> dict:
         settings = json.loads(Path(path).read_text())
     except (OSError, ValueError) as exc:
         raise ValueError(f"cannot read planner config {path}: {exc}") from exc
-    unknown = set(settings) - {"cells", "arch", "sphere_margin", "params", "tick_iterations",
-                               "plan_timeout_s", "playback_speed", "playback_dt", "limits"}
+    unknown = set(settings) - {
+        "cells",
+        "arch",
+        "sphere_margin",
+        "params",
+        "tick_iterations",
+        "plan_timeout_s",
+        "playback_speed",
+        "playback_dt",
+        "limits",
+    }
     if unknown:
         raise ValueError(f"planner config {path}: unknown settings {sorted(unknown)}")
     return settings
 
 
 def serve(opts: ServeOptions, stop: threading.Event | None = None) -> int:
-    from .core import ServiceCore
-    from .inbox import Inbox, Limits
-    from .live_view import ViewError
-    from .planner import FieldParams, Planner
-    from .state_store import StateError, StateStore
-    from .transport import StartupError, ZenohTransport, session_config
+    from neuroplan.service.planning.planner import FieldParams, Planner
+    from neuroplan.service.runtime.core import ServiceCore
+    from neuroplan.service.runtime.inbox import Inbox, Limits
+    from neuroplan.service.runtime.state_store import StateError, StateStore
+    from neuroplan.service.view.live_view import ViewError
+    from neuroplan.service.zenoh_adapter.transport import (
+        StartupError,
+        ZenohTransport,
+        session_config,
+    )
 
     stop = stop or threading.Event()
     if threading.current_thread() is threading.main_thread():
@@ -72,17 +85,25 @@ def serve(opts: ServeOptions, stop: threading.Event | None = None) -> int:
         params = FieldParams(**settings.get("params", {}))
         limits = Limits.from_settings(settings.get("limits", {}))
         t0 = time.perf_counter()
-        planner = Planner(opts.robot, cells=settings.get("cells", 64), params=params,
-                          arch=settings.get("arch", "cpu"),
-                          sphere_margin=settings.get("sphere_margin", 0.01))
+        planner = Planner(
+            opts.robot,
+            cells=settings.get("cells", 64),
+            params=params,
+            arch=settings.get("arch", "cpu"),
+            sphere_margin=settings.get("sphere_margin", 0.01),
+        )
     except (ValueError, TypeError) as exc:
         log.error("bad configuration: %s", exc)
         return EXIT_CONFIG
     log.info("compiling kernels (cached after the first start) ...")
     log.info("kernels ready in %.1f s", planner.warm_up())
-    core = ServiceCore(planner, opts.robot,
-                       tick_iterations=settings.get("tick_iterations", 25),
-                       plan_timeout_s=settings.get("plan_timeout_s", 5.0), limits=limits)
+    core = ServiceCore(
+        planner,
+        opts.robot,
+        tick_iterations=settings.get("tick_iterations", 25),
+        plan_timeout_s=settings.get("plan_timeout_s", 5.0),
+        limits=limits,
+    )
     store = None
     if opts.state_dir:
         try:
@@ -90,21 +111,27 @@ def serve(opts: ServeOptions, stop: threading.Event | None = None) -> int:
             saved = store.load()
             if saved is not None:  # before the session opens: nobody sees an older world
                 core.restore(saved)
-                log.info("restored world v%d (%d obstacles) and goal %s from %s",
-                         planner.world_version, len(planner.cspace.obstacles),
-                         saved.get("goal"), store.path)
+                log.info(
+                    "restored world v%d (%d obstacles) and goal %s from %s",
+                    planner.world_version,
+                    len(planner.cspace.obstacles),
+                    saved.get("goal"),
+                    store.path,
+                )
         except (StateError, ValueError, KeyError, TypeError) as exc:
             log.error("state directory: %s", exc)
             planner.close()
             return EXIT_CONFIG
-    listen = opts.listen or ([] if opts.connect or opts.zenoh_config else
-                             [proto.DEFAULT_ENDPOINT])
+    listen = opts.listen or ([] if opts.connect or opts.zenoh_config else [proto.DEFAULT_ENDPOINT])
     keys = proto.Keys(opts.robot)
     inbox = Inbox(limits, keys.world, keys.obstacles + "/")
     try:
-        transport = ZenohTransport(opts.robot, session_config(listen, opts.connect,
-                                                              opts.zenoh_config, opts.mode),
-                                   inbox, watch_routers=opts.mode == "client")
+        transport = ZenohTransport(
+            opts.robot,
+            session_config(listen, opts.connect, opts.zenoh_config, opts.mode),
+            inbox,
+            watch_routers=opts.mode == "client",
+        )
     except StartupError as exc:
         log.error("%s", exc)
         planner.close()
@@ -117,8 +144,14 @@ def serve(opts: ServeOptions, stop: threading.Event | None = None) -> int:
         planner.close()
         return EXIT_STARTUP
     where = listen or opts.connect or f"the endpoints of {opts.zenoh_config}"
-    log.info("serving %s on %s (grid %s, %s layout) after %.1f s start-up", opts.robot, where,
-             planner.grid.cells, planner.layout, time.perf_counter() - t0)
+    log.info(
+        "serving %s on %s (grid %s, %s layout) after %.1f s start-up",
+        opts.robot,
+        where,
+        planner.grid.cells,
+        planner.layout,
+        time.perf_counter() - t0,
+    )
     publish = transport.publish
     saved_key = core.persistent_key()
     outputs = core.tick()
@@ -166,36 +199,44 @@ def _guarded(core, key: str, handle) -> list:
         return handle()
     except Exception as exc:
         log.exception("unexpected error handling %s", key)
-        return [core.event(key, "invalid", f"could not be handled: {type(exc).__name__}: "
-                                           f"{exc}")]
+        return [core.event(key, "invalid", f"could not be handled: {type(exc).__name__}: {exc}")]
 
 
 def _open_view(opts: ServeOptions, settings: dict, planner, transport):
     """Rerun streaming and PyBullet playback, when asked for (off by default: headless)."""
-    from .live_view import LiveView, ViewSettings
+    from neuroplan.service.view.live_view import LiveView, ViewSettings
 
-    vs = ViewSettings(save=opts.rerun_save, serve=opts.rerun_serve,
-                      grpc_port=opts.rerun_grpc_port, web_port=opts.rerun_web_port,
-                      playback=opts.playback, speed=settings.get("playback_speed", 0.6),
-                      dt=settings.get("playback_dt", 0.05))
+    vs = ViewSettings(
+        save=opts.rerun_save,
+        serve=opts.rerun_serve,
+        grpc_port=opts.rerun_grpc_port,
+        web_port=opts.rerun_web_port,
+        playback=opts.playback,
+        speed=settings.get("playback_speed", 0.6),
+        dt=settings.get("playback_dt", 0.05),
+    )
     if not vs.enabled:
         return None
     key = proto.Keys(opts.robot).path
 
     def report(contact) -> None:
-        transport.publish("events", {
-            "key": key, "code": "contact",
-            "detail": f"safety monitor: PyBullet finds path seq {contact.seq} (world "
-                      f"v{contact.world_version}) touching {', '.join(contact.obstacles)} "
-                      f"{contact.t:.2f} s into playback at q = "
-                      f"{[round(v, 4) for v in contact.q]} rad"})
+        transport.publish(
+            "events",
+            {
+                "key": key,
+                "code": "contact",
+                "detail": f"safety monitor: PyBullet finds path seq {contact.seq} (world "
+                f"v{contact.world_version}) touching {', '.join(contact.obstacles)} "
+                f"{contact.t:.2f} s into playback at q = "
+                f"{[round(v, 4) for v in contact.q]} rad",
+            },
+        )
 
     view = LiveView(planner.chain, planner.grid, vs, on_contact=report)
     if vs.save:
         log.info("recording to %s (open it with: rerun %s)", vs.save, vs.save)
     if view.viewer_url:
-        log.info("Rerun web viewer at %s (native viewer: rerun %s)", view.viewer_url,
-                 view.grpc_uri)
+        log.info("Rerun web viewer at %s (native viewer: rerun %s)", view.viewer_url, view.grpc_uri)
     return view
 
 
@@ -204,8 +245,11 @@ def _answer(core, transport, msg) -> list:
     reply = lambda ok, payload, q=msg.handle: transport.reply(q, ok, payload)  # noqa: E731
     if msg.key == keys.plan:
         return core.query_plan(msg.payload, reply)
-    answers = {keys.world: core.query_world, keys.config: core.query_config,
-               keys.cspace: core.query_cspace}
+    answers = {
+        keys.world: core.query_world,
+        keys.config: core.query_config,
+        keys.cspace: core.query_cspace,
+    }
     fn = answers.get(msg.key)
     if fn is None:
         reply(False, {"code": "invalid", "detail": f"no queryable {msg.key}"})

@@ -12,10 +12,9 @@ from collections.abc import Sequence
 
 import numpy as np
 import rerun as rr
-
-from .chain import PlanningChain
-from .geometry import Box, Capsule, Cylinder, Sphere
-from .grid import Grid
+from neuroplan.service.cspace.grid import Grid
+from neuroplan.service.robot.chain import PlanningChain
+from neuroplan.service.robot.geometry import Box, Capsule, Cylinder, Sphere
 
 OBSTACLES = "world/obstacles"
 ARM = "world/arm"
@@ -36,8 +35,14 @@ OBSTACLE_COLOR = (220, 70, 60, 160)
 
 
 class RerunView:
-    def __init__(self, chain: PlanningChain, grid: Grid, save: str | None = None,
-                 app: str = "neuroplan", sinks: Sequence = ()):
+    def __init__(
+        self,
+        chain: PlanningChain,
+        grid: Grid,
+        save: str | None = None,
+        app: str = "neuroplan",
+        sinks: Sequence = (),
+    ):
         self.chain, self.grid = chain, grid
         self.rec = rr.RecordingStream(app)
         if sinks:
@@ -56,12 +61,14 @@ class RerunView:
         for i, col in enumerate(self.chain.robot.collisions):
             path = f"{ARM}/{col.link}/geometry_{i}"
             T = col.origin
-            self.rec.log(path, rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]),
-                         static=True)
+            self.rec.log(path, rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]), static=True)
             shape = col.shape
             if isinstance(shape, (Cylinder, Capsule)):
-                arch = rr.Capsules3D(lengths=[shape.length], radii=[shape.radius],
-                                     translations=[[0, 0, -shape.length / 2]])
+                arch = rr.Capsules3D(
+                    lengths=[shape.length],
+                    radii=[shape.radius],
+                    translations=[[0, 0, -shape.length / 2]],
+                )
             elif isinstance(shape, Sphere):
                 arch = rr.Ellipsoids3D(half_sizes=[[shape.radius] * 3])
             elif isinstance(shape, Box):
@@ -83,15 +90,16 @@ class RerunView:
     def arm_pose(self, q: np.ndarray) -> dict[str, np.ndarray]:
         frames = self.chain.link_frames(q)
         for link, T in frames.items():
-            self.rec.log(f"{ARM}/{link}", rr.Transform3D(translation=T[:3, 3],
-                                                        mat3x3=T[:3, :3]))
+            self.rec.log(f"{ARM}/{link}", rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]))
         return frames
 
     def link_poses(self, poses: dict[str, tuple[np.ndarray, np.ndarray]]) -> None:
         """Link frames as PyBullet has them (position, quaternion x, y, z, w)."""
         for link, (pos, quat) in poses.items():
-            self.rec.log(f"{ARM}/{link}", rr.Transform3D(translation=pos,
-                                                        quaternion=rr.Quaternion(xyzw=quat)))
+            self.rec.log(
+                f"{ARM}/{link}",
+                rr.Transform3D(translation=pos, quaternion=rr.Quaternion(xyzw=quat)),
+            )
 
     def obstacles(self, obstacles: dict, version: int) -> None:
         self.at(world_version=version)
@@ -100,27 +108,42 @@ class RerunView:
             m = o.to_message() if hasattr(o, "to_message") else o
             path = f"{OBSTACLES}/{oid}"
             if m["shape"] == "box":
-                self.rec.log(path, rr.Boxes3D(centers=[m["center"]], half_sizes=[m["half_extents"]],
-                                              quaternions=[m["quat"]], colors=[OBSTACLE_COLOR]))
+                self.rec.log(
+                    path,
+                    rr.Boxes3D(
+                        centers=[m["center"]],
+                        half_sizes=[m["half_extents"]],
+                        quaternions=[m["quat"]],
+                        colors=[OBSTACLE_COLOR],
+                    ),
+                )
             elif m["shape"] == "sphere":
-                self.rec.log(path, rr.Ellipsoids3D(centers=[m["center"]],
-                                                   half_sizes=[[m["radius"]] * 3],
-                                                   colors=[OBSTACLE_COLOR]))
+                self.rec.log(
+                    path,
+                    rr.Ellipsoids3D(
+                        centers=[m["center"]],
+                        half_sizes=[[m["radius"]] * 3],
+                        colors=[OBSTACLE_COLOR],
+                    ),
+                )
             elif m["shape"] == "capsule":
                 p0, p1 = np.array(m["p0"]), np.array(m["p1"])
-                self.rec.log(path, rr.LineStrips3D([[p0, p1]], radii=[m["radius"]],
-                                                   colors=[OBSTACLE_COLOR]))
+                self.rec.log(
+                    path, rr.LineStrips3D([[p0, p1]], radii=[m["radius"]], colors=[OBSTACLE_COLOR])
+                )
             elif m["shape"] == "points":
-                self.rec.log(path, rr.Points3D(m["points"], radii=[m["radius"]],
-                                               colors=[OBSTACLE_COLOR]))
+                self.rec.log(
+                    path, rr.Points3D(m["points"], radii=[m["radius"]], colors=[OBSTACLE_COLOR])
+                )
             elif m["shape"] == "plane":  # a 2 m square patch of the plane
                 n = np.array(m["normal"])
                 u = np.cross(n, [0, 0, 1] if abs(n[2]) < 0.9 else [1, 0, 0])
                 u /= np.linalg.norm(u)
                 v = np.cross(n, u)
                 c = np.array(m["point"])
-                corners = [c + a * u + b * v for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1),
-                                                          (-1, -1))]
+                corners = [
+                    c + a * u + b * v for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1), (-1, -1))
+                ]
                 self.rec.log(path, rr.LineStrips3D([corners], colors=[OBSTACLE_COLOR]))
 
     # ------------------------------------------------------------------ configuration space
@@ -128,11 +151,14 @@ class RerunView:
         """Occupied cell centres in degrees (only on world changes: it is the big one)."""
         self.at(world_version=version)
         cells = np.argwhere(occupied)
-        self.rec.log(OCCUPIED, rr.Points3D(np.degrees(self.grid.centre(cells)),
-                                           radii=[0.8], colors=[(120, 120, 140, 60)]))
+        self.rec.log(
+            OCCUPIED,
+            rr.Points3D(
+                np.degrees(self.grid.centre(cells)), radii=[0.8], colors=[(120, 120, 140, 60)]
+            ),
+        )
 
-    def activity_slice(self, s: np.ndarray, floor: float, iteration: int,
-                       q1_index: int) -> None:
+    def activity_slice(self, s: np.ndarray, floor: float, iteration: int, q1_index: int) -> None:
         """log10 of the activity on the q1 slice (encoded state ``s``, q2 x q3) through the path
         head: an image, since the activity spans thousands of decades."""
         self.at(iteration=iteration)
@@ -140,16 +166,23 @@ class RerunView:
         self.rec.log(ACTIVITY_Q1, rr.Scalars([float(np.degrees(q1))]))
         with np.errstate(invalid="ignore"):
             log10 = np.where(s > 0, (s + floor) / np.log(10), np.nan)
-        self.rec.log(ACTIVITY, rr.Tensor(np.nan_to_num(log10, nan=np.nanmin(log10)
-                                                       if np.isfinite(log10).any() else 0.0),
-                                         dim_names=["q2", "q3"]))
+        self.rec.log(
+            ACTIVITY,
+            rr.Tensor(
+                np.nan_to_num(log10, nan=np.nanmin(log10) if np.isfinite(log10).any() else 0.0),
+                dim_names=["q2", "q3"],
+            ),
+        )
 
     # ------------------------------------------------------------------ paths
-    def path(self, waypoints: np.ndarray, world_version: int, iterations: int,
-             replan_ms: float) -> None:
+    def path(
+        self, waypoints: np.ndarray, world_version: int, iterations: int, replan_ms: float
+    ) -> None:
         self.at(world_version=world_version, iteration=iterations)
-        self.rec.log(JOINT_PATH, rr.LineStrips3D([np.degrees(waypoints)], radii=[0.6],
-                                                 colors=[(40, 160, 255)]))
+        self.rec.log(
+            JOINT_PATH,
+            rr.LineStrips3D([np.degrees(waypoints)], radii=[0.6], colors=[(40, 160, 255)]),
+        )
         ee = np.array([self.chain.link_frames(q)["flange"][:3, 3] for q in waypoints])
         self.rec.log(EE_PATH, rr.LineStrips3D([ee], radii=[0.006], colors=[(40, 160, 255)]))
         self.rec.log(METRIC_ITERATIONS, rr.Scalars([float(iterations)]))
@@ -166,8 +199,9 @@ class RerunView:
         self.rec.log(METRIC_FIELD_ITERATION, rr.Scalars([float(status["iteration"])]))
         self.rec.log(METRIC_MU, rr.Scalars([float(status["mu"])]))
 
-    def playback(self, waypoints: np.ndarray, speed: float, dt: float, t0: float = 0.0,
-                 bullet=None) -> tuple[float, list[tuple[float, list[float], list[str]]]]:
+    def playback(
+        self, waypoints: np.ndarray, speed: float, dt: float, t0: float = 0.0, bullet=None
+    ) -> tuple[float, list[tuple[float, list[float], list[str]]]]:
         """Move the arm along the path at ``speed`` rad/s on the ``playback`` timeline. With a
         BulletWorld the poses logged are PyBullet's and every frame is checked for contact.
         Returns the end time and, per frame in contact, (seconds into the path, q, obstacle

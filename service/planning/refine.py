@@ -16,8 +16,9 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 
-def shortest_in_tube(occupied: np.ndarray, cells: np.ndarray, widths: np.ndarray,
-                     radius: int = 2) -> np.ndarray:
+def shortest_in_tube(
+    occupied: np.ndarray, cells: np.ndarray, widths: np.ndarray, radius: int = 2
+) -> np.ndarray:
     """The shortest free cell path from ``cells[0]`` to ``cells[-1]`` within ``radius``
     (Chebyshev) of ``cells``; ``cells`` itself when it is already the shortest."""
     cells = np.asarray(cells, dtype=np.int64)
@@ -51,8 +52,10 @@ def shortest_in_tube(occupied: np.ndarray, cells: np.ndarray, widths: np.ndarray
         rows.append(np.flatnonzero(ok))
         cols.append(j[ok])
         data.append(np.full(ok.sum(), float(np.linalg.norm(np.array(off) * widths))))
-    graph = coo_matrix((np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))),
-                       shape=(len(nodes), len(nodes))).tocsr()
+    graph = coo_matrix(
+        (np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))),
+        shape=(len(nodes), len(nodes)),
+    ).tocsr()
     s, g = index[tuple(cells[0] - lo)], index[tuple(cells[-1] - lo)]
     dist, pred = dijkstra(graph, indices=s, return_predecessors=True)
     if not np.isfinite(dist[g]):

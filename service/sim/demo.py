@@ -18,16 +18,18 @@ def _progress(msg: str) -> None:
 
 
 def run_demo(out_dir: str | Path = "neuroplan-demo", cells: int = 64, arch: str = "cpu") -> int:
-    from .bullet import BulletWorld
-    from .figures import joint_trajectories, pose_sequence
-    from .planner import Planner
-    from .rerun_view import RerunView
+    from neuroplan.service import Planner
+    from neuroplan.service.view.bullet_world import BulletWorld
+    from neuroplan.service.view.figures import joint_trajectories, pose_sequence
+    from neuroplan.service.view.rerun_log import RerunView
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
-    _progress(f"starting Taichi ({arch}) and the PUMA 560 planner on a {cells}^3 grid "
-              "(first run compiles kernels, later runs use the offline cache)")
+    _progress(
+        f"starting Taichi ({arch}) and the PUMA 560 planner on a {cells}^3 grid "
+        "(first run compiles kernels, later runs use the offline cache)"
+    )
     planner = Planner("puma560", cells=cells, arch=arch)
     recording = out / "neuroplan-demo.rrd"
     view = RerunView(planner.chain, planner.grid, save=str(recording))
@@ -48,11 +50,16 @@ def run_demo(out_dir: str | Path = "neuroplan-demo", cells: int = 64, arch: str 
             contacts = bullet.path_contacts(result.waypoints)
             view.obstacles(planner.cspace.obstacles, planner.world_version)
             view.cspace(planner.occupied, planner.world_version)
-            view.path(result.waypoints, planner.world_version, result.iterations,
-                      result.timings["evolve"] * 1e3)
+            view.path(
+                result.waypoints,
+                planner.world_version,
+                result.iterations,
+                result.timings["evolve"] * 1e3,
+            )
             head = int(result.cells[-1][0])
-            view.activity_slice(planner.field.encoded_slice(head), planner.floor,
-                                result.iterations, head)
+            view.activity_slice(
+                planner.field.encoded_slice(head), planner.floor, result.iterations, head
+            )
             playback_t, _ = view.playback(result.waypoints, speed=0.6, dt=0.05, t0=playback_t)
             playback_t += 1.0
             run = {
@@ -72,36 +79,56 @@ def run_demo(out_dir: str | Path = "neuroplan-demo", cells: int = 64, arch: str 
                 "waypoints_deg": np.degrees(result.waypoints).round(3).tolist(),
             }
             runs.append((sc, result, run))
-            _progress(f"{sc.name}: {'path found' if result.reached else 'NO PATH'} with "
-                      f"{run['path_cells']} cells, length {result.length:.3f} rad, valid after "
-                      f"{result.iterations_to_valid} iterations, converged after "
-                      f"{result.iterations} ({run['evolve_ms']:.0f} ms), PyBullet contacts "
-                      f"{contacts}")
+            _progress(
+                f"{sc.name}: {'path found' if result.reached else 'NO PATH'} with "
+                f"{run['path_cells']} cells, length {result.length:.3f} rad, valid after "
+                f"{result.iterations_to_valid} iterations, converged after "
+                f"{result.iterations} ({run['evolve_ms']:.0f} ms), PyBullet contacts "
+                f"{contacts}"
+            )
         # Fig. 3: poses along the obstacle path, rendered by PyBullet
         with_obstacles = runs[1][1].waypoints
         picks = np.linspace(0, len(with_obstacles) - 1, 6).round().astype(int)
-        frames = [(f"{np.degrees(with_obstacles[i]).round(0).astype(int).tolist()} deg",
-                   bullet.render(with_obstacles[i])) for i in picks]
+        frames = [
+            (
+                f"{np.degrees(with_obstacles[i]).round(0).astype(int).tolist()} deg",
+                bullet.render(with_obstacles[i]),
+            )
+            for i in picks
+        ]
         moving = _moving_obstacle(planner, bullet, view, playback_t)
     view.close()
-    fig2 = joint_trajectories([("(a) without obstacles", runs[0][1].waypoints),
-                               ("(b) with the open box and the plane", runs[1][1].waypoints)],
-                              out / "fig2_joint_trajectories.png")
+    fig2 = joint_trajectories(
+        [
+            ("(a) without obstacles", runs[0][1].waypoints),
+            ("(b) with the open box and the plane", runs[1][1].waypoints),
+        ],
+        out / "fig2_joint_trajectories.png",
+    )
     fig3 = pose_sequence(frames, out / "fig3_arm_poses.png")
     files = {"fig2": fig2.name, "fig3": fig3.name, "recording": recording.name}
-    summary = {"robot": "puma560", "grid": list(planner.grid.cells),
-               "seconds": time.perf_counter() - t_start,
-               "runs": [r for _, _, r in runs], "moving_obstacle": moving,
-               "files": files}
+    summary = {
+        "robot": "puma560",
+        "grid": list(planner.grid.cells),
+        "seconds": time.perf_counter() - t_start,
+        "runs": [r for _, _, r in runs],
+        "moving_obstacle": moving,
+        "files": files,
+    }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     planner.close()
     _print_table([r for _, _, r in runs])
     _progress(f"wrote {fig2}, {fig3} and {out / 'summary.json'} in {summary['seconds']:.1f} s")
     _progress(f"open the recording with: rerun {recording}")
-    _progress(f"or serve it to a browser: rerun --serve-web {recording}  "
-              "(then open http://localhost:9090)")
-    ok = all(r["reached"] and r["pybullet_contacts"] == 0 for _, _, r in runs) and \
-        moving["reached"] and moving["pybullet_contacts"] == 0
+    _progress(
+        f"or serve it to a browser: rerun --serve-web {recording}  "
+        "(then open http://localhost:9090)"
+    )
+    ok = (
+        all(r["reached"] and r["pybullet_contacts"] == 0 for _, _, r in runs)
+        and moving["reached"]
+        and moving["pybullet_contacts"] == 0
+    )
     return 0 if ok else 1
 
 
@@ -109,15 +136,16 @@ def _moving_obstacle(planner, bullet, view, t0: float) -> dict:
     """The seed's dynamic claim: a sphere crosses the way while the arm moves; the planner
     replans (warm) from the arm's configuration every 0.1 s step."""
     from neuroplan.clients.scenarios import seed_crossing
-
-    from .simulation import follow
+    from neuroplan.service.sim.arm import follow
 
     sc = seed_scenario(False)
     planner.set_world({})
     for k in list(bullet.bodies):
         bullet.remove(k)
-    _progress("moving obstacle: a 8 cm sphere crosses the arm's way while it moves at "
-              "0.6 rad/s, replanning every 0.1 s")
+    _progress(
+        "moving obstacle: a 8 cm sphere crosses the arm's way while it moves at "
+        "0.6 rad/s, replanning every 0.1 s"
+    )
     track = seed_crossing()
     last = {"version": -1}
 
@@ -129,27 +157,39 @@ def _moving_obstacle(planner, bullet, view, t0: float) -> dict:
             view.obstacles(planner.cspace.obstacles, step.world_version)
             view.path(path, step.world_version, planner.iterations, step.replan_ms)
 
-    result = follow(planner, sc.start, sc.goal, track, bullet=bullet, speed=0.6, dt=0.1,
-                    on_step=record)
+    result = follow(
+        planner, sc.start, sc.goal, track, bullet=bullet, speed=0.6, dt=0.1, on_step=record
+    )
     replan = [s.replan_ms for s in result.steps[1:]]
-    out = {"reached": result.reached, "steps": len(result.steps),
-           "pybullet_contacts": result.collisions,
-           "held_steps": sum(s.held for s in result.steps),
-           "world_versions": len({s.world_version for s in result.steps}),
-           "replan_ms_median": float(np.median(replan)) if replan else 0.0,
-           "replan_ms_max": float(np.max(replan)) if replan else 0.0,
-           "trajectory_deg": np.degrees(result.trajectory).round(3).tolist()}
-    _progress(f"moving obstacle: {'reached the goal' if result.reached else 'DID NOT REACH'} "
-              f"in {out['steps']} steps, {out['pybullet_contacts']} contacts, replanning "
-              f"median {out['replan_ms_median']:.1f} ms, max {out['replan_ms_max']:.1f} ms")
+    out = {
+        "reached": result.reached,
+        "steps": len(result.steps),
+        "pybullet_contacts": result.collisions,
+        "held_steps": sum(s.held for s in result.steps),
+        "world_versions": len({s.world_version for s in result.steps}),
+        "replan_ms_median": float(np.median(replan)) if replan else 0.0,
+        "replan_ms_max": float(np.max(replan)) if replan else 0.0,
+        "trajectory_deg": np.degrees(result.trajectory).round(3).tolist(),
+    }
+    _progress(
+        f"moving obstacle: {'reached the goal' if result.reached else 'DID NOT REACH'} "
+        f"in {out['steps']} steps, {out['pybullet_contacts']} contacts, replanning "
+        f"median {out['replan_ms_median']:.1f} ms, max {out['replan_ms_max']:.1f} ms"
+    )
     return out
 
 
 def _print_table(rows: list[dict]) -> None:
-    cols = [("scenario", "scenario", "{}"), ("obstacles", "obst", "{}"),
-            ("path_cells", "cells", "{}"), ("path_length_rad", "length", "{:.3f}"),
-            ("iterations_to_valid", "it.valid", "{}"), ("iterations_to_converge", "it.conv", "{}"),
-            ("evolve_ms", "ms", "{:.0f}"), ("pybullet_contacts", "contacts", "{}")]
+    cols = [
+        ("scenario", "scenario", "{}"),
+        ("obstacles", "obst", "{}"),
+        ("path_cells", "cells", "{}"),
+        ("path_length_rad", "length", "{:.3f}"),
+        ("iterations_to_valid", "it.valid", "{}"),
+        ("iterations_to_converge", "it.conv", "{}"),
+        ("evolve_ms", "ms", "{:.0f}"),
+        ("pybullet_contacts", "contacts", "{}"),
+    ]
     print("  ".join(f"{h:>10}" for _, h, _ in cols))
     for r in rows:
         print("  ".join(f"{fmt.format(r[k]):>10}" for k, _, fmt in cols))

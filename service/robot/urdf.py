@@ -12,8 +12,15 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
-
-from .geometry import Box, Capsule, Collision, Cylinder, Sphere, axis_rotation, transform
+from neuroplan.service.robot.geometry import (
+    Box,
+    Capsule,
+    Collision,
+    Cylinder,
+    Sphere,
+    axis_rotation,
+    transform,
+)
 
 
 class RobotModelError(ValueError):
@@ -104,8 +111,9 @@ def _shape(geom: ET.Element, where: str):
             return Box(tuple(float(s) for s in size))
     except TypeError as exc:
         raise RobotModelError(f"{where}: <{tag}> lacks a size attribute") from exc
-    raise RobotModelError(f"{where}: geometry <{tag}> is not supported (use cylinder, capsule, "
-                          "sphere or box)")
+    raise RobotModelError(
+        f"{where}: geometry <{tag}> is not supported (use cylinder, capsule, sphere or box)"
+    )
 
 
 def parse_urdf(text: str) -> Robot:
@@ -135,12 +143,17 @@ def parse_urdf(text: str) -> Robot:
         kind = el.get("type")
         where = f"joint {name!r}"
         if kind not in ("revolute", "continuous", "fixed"):
-            raise RobotModelError(f"{where}: type {kind!r} is not supported (revolute, continuous, "
-                                  "fixed)")
+            raise RobotModelError(
+                f"{where}: type {kind!r} is not supported (revolute, continuous, fixed)"
+            )
         parent = el.find("parent").get("link")
         child = el.find("child").get("link")
-        axis = _floats(el.find("axis").get("xyz") if el.find("axis") is not None else None, 3, 0.0,
-                       f"{where} axis")
+        axis = _floats(
+            el.find("axis").get("xyz") if el.find("axis") is not None else None,
+            3,
+            0.0,
+            f"{where} axis",
+        )
         if el.find("axis") is None:
             axis = np.array([1.0, 0.0, 0.0])
         norm = np.linalg.norm(axis)
@@ -152,10 +165,19 @@ def parse_urdf(text: str) -> Robot:
             lower = float(limit.get("lower", -np.pi))
             upper = float(limit.get("upper", np.pi))
         if parent in by_parent:
-            raise RobotModelError(f"{where}: link {parent!r} has two child joints; only serial "
-                                  "chains are supported")
-        by_parent[parent] = Joint(name, kind, parent, child, _origin(el.find("origin"), where),
-                                  axis / (norm if norm else 1.0), lower, upper)
+            raise RobotModelError(
+                f"{where}: link {parent!r} has two child joints; only serial chains are supported"
+            )
+        by_parent[parent] = Joint(
+            name,
+            kind,
+            parent,
+            child,
+            _origin(el.find("origin"), where),
+            axis / (norm if norm else 1.0),
+            lower,
+            upper,
+        )
         children.add(child)
 
     roots = [n for n in links if n not in children]
@@ -175,7 +197,8 @@ BUILTIN_ROBOTS = ("puma560", "planar2")
 def builtin_urdf(robot_id: str) -> str:
     if robot_id not in BUILTIN_ROBOTS:
         raise RobotModelError(f"unknown robot {robot_id!r}; built in: {', '.join(BUILTIN_ROBOTS)}")
-    return resources.files("neuroplan.service").joinpath(f"robots/{robot_id}.urdf").read_text()
+    models = resources.files("neuroplan.service.robot").joinpath("models")
+    return models.joinpath(f"{robot_id}.urdf").read_text()
 
 
 def load_robot(robot: str | Path) -> Robot:
@@ -184,6 +207,7 @@ def load_robot(robot: str | Path) -> Robot:
         return parse_urdf(builtin_urdf(robot))
     path = Path(robot)
     if not path.is_file():
-        raise RobotModelError(f"robot {robot!r} is neither built in ({', '.join(BUILTIN_ROBOTS)}) "
-                              "nor a URDF file")
+        raise RobotModelError(
+            f"robot {robot!r} is neither built in ({', '.join(BUILTIN_ROBOTS)}) nor a URDF file"
+        )
     return parse_urdf(path.read_text())

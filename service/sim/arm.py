@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from neuroplan.clients.motion import advance, polyline_length
-
-from .planner import Planner, PlanningError
+from neuroplan.service.planning.errors import PlanningError
+from neuroplan.service.planning.planner import Planner
 
 
 @dataclass
@@ -44,10 +44,18 @@ class FollowResult:
         return np.array([s.q for s in self.steps])
 
 
-def follow(planner: Planner, start, goal, world_at: Callable[[int], dict[str, dict]],
-           bullet=None, speed: float = 0.6, dt: float = 0.1, max_steps: int = 400,
-           max_iterations: int = 2000, on_step: Callable[[Step, np.ndarray], None] | None = None
-           ) -> FollowResult:
+def follow(
+    planner: Planner,
+    start,
+    goal,
+    world_at: Callable[[int], dict[str, dict]],
+    bullet=None,
+    speed: float = 0.6,
+    dt: float = 0.1,
+    max_steps: int = 400,
+    max_iterations: int = 2000,
+    on_step: Callable[[Step, np.ndarray], None] | None = None,
+) -> FollowResult:
     """Drive the arm from start to goal; ``world_at(step)`` gives obstacles that changed."""
     q = np.asarray(start, dtype=float)
     planner.set_goal(goal)
@@ -72,8 +80,11 @@ def follow(planner: Planner, start, goal, world_at: Callable[[int], dict[str, di
         remaining = None if current is None else _remaining(current, done)
         # Like a controller: keep executing the path in hand unless the world changed under it
         # or the planner found a clearly shorter one; a new path starts at the arm's q.
-        if fresh is not None and (current is None or fresh.world_version != version
-                                  or fresh.length < 0.99 * polyline_length(remaining)):
+        if fresh is not None and (
+            current is None
+            or fresh.world_version != version
+            or fresh.length < 0.99 * polyline_length(remaining)
+        ):
             current, done, version = fresh.waypoints, 0.0, fresh.world_version
         elif fresh is None and planner.world_version != version:
             current = None  # the path in hand was planned for an older world: stop
@@ -83,8 +94,9 @@ def follow(planner: Planner, start, goal, world_at: Callable[[int], dict[str, di
             q = advance(current, done)
         contact = bool(bullet is not None and bullet.in_collision(q))
         length = polyline_length(_remaining(current, done)) if current is not None else 0.0
-        step = Step(k * dt, q.copy(), planner.world_version, length, iterations, replan_ms,
-                    held, contact)
+        step = Step(
+            k * dt, q.copy(), planner.world_version, length, iterations, replan_ms, held, contact
+        )
         out.steps.append(step)
         if on_step is not None:
             on_step(step, current if current is not None else np.array([q]))
@@ -100,6 +112,6 @@ def _remaining(path: np.ndarray, done: float) -> np.ndarray:
         seg = float(np.linalg.norm(b - a))
         if done <= seg:
             here = a + (b - a) * (done / seg if seg > 0 else 0.0)
-            return np.vstack([here, path[i + 1:]])
+            return np.vstack([here, path[i + 1 :]])
         done -= seg
     return path[-1:].copy()

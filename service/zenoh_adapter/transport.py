@@ -11,8 +11,7 @@ import logging
 
 import zenoh
 from neuroplan.clients import protocol as proto
-
-from .inbox import Inbox, Notice, Query
+from neuroplan.service.runtime.inbox import Inbox, Notice, Query
 
 log = logging.getLogger(__name__)
 
@@ -21,8 +20,9 @@ class StartupError(RuntimeError):
     """The Zenoh session could not be opened (port taken, bad config, ...)."""
 
 
-def session_config(listen: list[str], connect: list[str], config_file: str | None = None,
-                   mode: str = "peer") -> zenoh.Config:
+def session_config(
+    listen: list[str], connect: list[str], config_file: str | None = None, mode: str = "peer"
+) -> zenoh.Config:
     """Peer mode, multicast scouting off, explicit endpoints, unless the config file says
     otherwise (design.md section 3)."""
     if config_file:
@@ -46,8 +46,7 @@ def _order(attachment: zenoh.ZBytes | None) -> tuple[str, int] | None:
 
 
 class ZenohTransport:
-    def __init__(self, robot: str, conf: zenoh.Config, inbox: Inbox,
-                 watch_routers: bool = False):
+    def __init__(self, robot: str, conf: zenoh.Config, inbox: Inbox, watch_routers: bool = False):
         self.keys = proto.Keys(robot)
         self.inbox = inbox
         try:
@@ -55,18 +54,26 @@ class ZenohTransport:
         except Exception as exc:
             raise StartupError(f"cannot open the Zenoh session: {exc}") from exc
         k = self.keys
-        self._subs = [self.session.declare_subscriber(key, self._on_sample)
-                      for key in (k.goal, k.state, k.obstacle_any, k.world)]
-        self._queryables = [self.session.declare_queryable(key, self._on_query)
-                            for key in (k.plan, k.world, k.config, k.cspace)]
-        self._pubs = {name: self.session.declare_publisher(
-            getattr(k, name), encoding=zenoh.Encoding.APPLICATION_JSON)
-            for name in ("path", "status", "events")}
+        self._subs = [
+            self.session.declare_subscriber(key, self._on_sample)
+            for key in (k.goal, k.state, k.obstacle_any, k.world)
+        ]
+        self._queryables = [
+            self.session.declare_queryable(key, self._on_query)
+            for key in (k.plan, k.world, k.config, k.cspace)
+        ]
+        self._pubs = {
+            name: self.session.declare_publisher(
+                getattr(k, name), encoding=zenoh.Encoding.APPLICATION_JSON
+            )
+            for name in ("path", "status", "events")
+        }
         self._token = self.session.liveliness().declare_token(k.alive)
         self._events = None
         if watch_routers:
             self._events = self.session.info.declare_transport_events_listener(
-                self._on_transport, history=True)
+                self._on_transport, history=True
+            )
             if not self.session.info.routers_zid():
                 log.warning("no Zenoh router reachable yet; retrying")
 
@@ -94,8 +101,10 @@ class ZenohTransport:
             self.inbox.skip(order)
             problem = ("too_large", f"query payload of {len(payload)} bytes exceeds {limit}")
         elif not self.inbox.put_query(Query(key, payload, query), order):
-            problem = ("busy", f"more than {self.inbox.limits.max_pending_queries} queries "
-                               "are waiting; try again")
+            problem = (
+                "busy",
+                f"more than {self.inbox.limits.max_pending_queries} queries are waiting; try again",
+            )
         else:
             return
         self.inbox.notice(Notice(key, *problem))
@@ -107,8 +116,9 @@ class ZenohTransport:
     def reply(self, query, ok: bool, payload: dict) -> None:
         try:
             if ok:
-                query.reply(query.key_expr, proto.encode(payload),
-                            encoding=zenoh.Encoding.APPLICATION_JSON)
+                query.reply(
+                    query.key_expr, proto.encode(payload), encoding=zenoh.Encoding.APPLICATION_JSON
+                )
             else:
                 query.reply_err(proto.encode(payload), encoding=zenoh.Encoding.APPLICATION_JSON)
         except Exception as exc:  # the querier may have gone away: not our problem

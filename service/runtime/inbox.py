@@ -19,9 +19,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from neuroplan.clients.protocol import MAX_PAYLOAD_BYTES
-
-from .obstacles import DEFAULT_MAX_POINTS
-from .resequencer import Resequencer
+from neuroplan.service.cspace.obstacles import DEFAULT_MAX_POINTS
+from neuroplan.service.runtime.resequencer import Resequencer
 
 Order = tuple[str, int] | None  # (sender, seq) from the message's attachment, if it has one
 
@@ -131,12 +130,23 @@ class Inbox:
         now = time.monotonic()
         self._count(key, now)
         if payload is not None and len(payload) > self.limits.max_payload_bytes:
-            self._notices.append(Notice(key, "too_large", f"payload of {len(payload)} bytes "
-                                        f"exceeds the limit of "
-                                        f"{self.limits.max_payload_bytes}"))
+            self._notices.append(
+                Notice(
+                    key,
+                    "too_large",
+                    f"payload of {len(payload)} bytes "
+                    f"exceeds the limit of "
+                    f"{self.limits.max_payload_bytes}",
+                )
+            )
         elif key not in self._pending and len(self._pending) >= self._max_keys:
-            self._notices.append(Notice(key, "too_large", f"more than {self._max_keys} "
-                                        "input keys waiting; this write was dropped"))
+            self._notices.append(
+                Notice(
+                    key,
+                    "too_large",
+                    f"more than {self._max_keys} input keys waiting; this write was dropped",
+                )
+            )
         else:
             if key == self.world_key:  # the whole world is replaced: drop what it replaces
                 for k in [k for k in self._pending if k.startswith(self.obstacles_prefix)]:
@@ -159,13 +169,20 @@ class Inbox:
         self._window_counts[key] = n
         if n > self.limits.rate_hz and key not in self._reported:
             self._reported.add(key)
-            self._notices.append(Notice(key, "rate_limited", f"more than "
-                                        f"{self.limits.rate_hz:g} writes per second; they are "
-                                        "coalesced and the latest one is applied"))
+            self._notices.append(
+                Notice(
+                    key,
+                    "rate_limited",
+                    f"more than "
+                    f"{self.limits.rate_hz:g} writes per second; they are "
+                    "coalesced and the latest one is applied",
+                )
+            )
 
     # ------------------------------------------------------------------ the loop
-    def take(self, timeout: float) -> tuple[list[tuple[str, bytes | None]], list[Query],
-                                            list[Notice]]:
+    def take(
+        self, timeout: float
+    ) -> tuple[list[tuple[str, bytes | None]], list[Query], list[Notice]]:
         """Everything ready now, waiting up to ``timeout`` s for something to be."""
         deadline = time.monotonic() + timeout
         with self._cond:
@@ -175,11 +192,13 @@ class Inbox:
                     self._admit(item)
                 samples, next_ready = self._ready(now)
                 taken = {key for key, _ in samples}
-                waiting = min((n for k, n in self._oldest.items() if k not in taken),
-                              default=self._arrived)
+                waiting = min(
+                    (n for k, n in self._oldest.items() if k not in taken), default=self._arrived
+                )
                 answerable = 0  # queries are FIFO and their ``after`` never decreases
-                while (answerable < len(self._queries)
-                       and self._queries[answerable].after <= waiting):
+                while (
+                    answerable < len(self._queries) and self._queries[answerable].after <= waiting
+                ):
                     answerable += 1
                 if samples or answerable or self._notices:
                     break
@@ -195,8 +214,9 @@ class Inbox:
                 del self._oldest[key]
                 self._last_taken[key] = now
             if len(self._last_taken) > 2 * self._max_keys:  # forget keys idle for a while
-                self._last_taken = {k: t for k, t in self._last_taken.items()
-                                    if now - t < 1.0 / self.limits.rate_hz}
+                self._last_taken = {
+                    k: t for k, t in self._last_taken.items() if now - t < 1.0 / self.limits.rate_hz
+                }
             queries = [self._queries.popleft() for _ in range(answerable)]
             notices, self._notices = self._notices, []
         return samples, queries, notices

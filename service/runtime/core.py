@@ -15,10 +15,11 @@ from typing import Any
 
 import numpy as np
 from neuroplan.clients import protocol as proto
-
-from .inbox import Limits
-from .obstacles import ObstacleError, parse_obstacle
-from .planner import Planner, PlanningError, PlanResult, Unreachable
+from neuroplan.service.cspace.obstacles import ObstacleError, parse_obstacle
+from neuroplan.service.planning.errors import PlanningError, Unreachable
+from neuroplan.service.planning.planner import Planner
+from neuroplan.service.planning.result import PlanResult
+from neuroplan.service.runtime.inbox import Limits
 
 log = logging.getLogger(__name__)
 
@@ -84,13 +85,14 @@ class ServiceCore:
                 else:
                     q = np.array(proto.parse_state(msg, dof))
                     if not self.planner.grid.contains(q):
-                        raise proto.ProtocolError("out_of_range",
-                                                  f"state {q.round(4).tolist()} rad is outside "
-                                                  "the joint ranges")
+                        raise proto.ProtocolError(
+                            "out_of_range",
+                            f"state {q.round(4).tolist()} rad is outside the joint ranges",
+                        )
                     self.state = q
                     self._unreachable = False
             elif key.startswith(keys.obstacles + "/"):
-                oid = proto.validate_obstacle_id(key[len(keys.obstacles) + 1:])
+                oid = proto.validate_obstacle_id(key[len(keys.obstacles) + 1 :])
                 if deleted:
                     if oid not in self.planner.cspace.obstacles:
                         raise proto.ProtocolError("unknown_obstacle", f"no obstacle {oid!r}")
@@ -99,22 +101,27 @@ class ServiceCore:
                     obstacle = parse_obstacle(msg, self.limits.max_points)
                     held = self.planner.cspace.obstacles
                     if oid not in held and len(held) >= self.limits.max_obstacles:
-                        raise proto.ProtocolError("too_large", f"the world already holds "
-                                                  f"{len(held)} obstacles, the limit")
+                        raise proto.ProtocolError(
+                            "too_large", f"the world already holds {len(held)} obstacles, the limit"
+                        )
                     self.planner.put_obstacle(oid, obstacle)
                 self._changed(arrived)
             elif key == keys.world:
                 if deleted:
-                    raise proto.ProtocolError("invalid", "world cannot be deleted; PUT "
-                                                         "{\"obstacles\": {}} to clear it")
+                    raise proto.ProtocolError(
+                        "invalid", 'world cannot be deleted; PUT {"obstacles": {}} to clear it'
+                    )
                 msg = proto.expect_object(msg, "world", {"obstacles"})
                 obstacles = msg.get("obstacles")
                 if not isinstance(obstacles, dict):
                     raise proto.ProtocolError("invalid", "world.obstacles: expected an object")
                 if len(obstacles) > self.limits.max_obstacles:
-                    raise proto.ProtocolError("too_large", f"world.obstacles: {len(obstacles)} "
-                                              f"obstacles exceed the limit of "
-                                              f"{self.limits.max_obstacles}")
+                    raise proto.ProtocolError(
+                        "too_large",
+                        f"world.obstacles: {len(obstacles)} "
+                        f"obstacles exceed the limit of "
+                        f"{self.limits.max_obstacles}",
+                    )
                 parsed = {}
                 for oid, o in obstacles.items():
                     proto.validate_obstacle_id(oid)
@@ -140,10 +147,12 @@ class ServiceCore:
         """What must survive a crash: the world with its version, and the goal (the arm's
         state is live data and is not kept)."""
         p = self.planner
-        return {"world_version": p.world_version,
-                "obstacles": {k: o.to_message() for k, o in p.cspace.obstacles.items()},
-                "goal": None if p.goal is None else [float(v) for v in p.goal],
-                "goal_id": self.goal_id}
+        return {
+            "world_version": p.world_version,
+            "obstacles": {k: o.to_message() for k, o in p.cspace.obstacles.items()},
+            "goal": None if p.goal is None else [float(v) for v in p.goal],
+            "goal_id": self.goal_id,
+        }
 
     def persistent_key(self) -> tuple:
         """Changes exactly when ``persistent_state`` does, and costs nothing to compute."""
@@ -153,8 +162,9 @@ class ServiceCore:
     def restore(self, saved: dict) -> None:
         """Back to a saved state; versions continue from the saved one."""
         p = self.planner
-        p.set_world({k: parse_obstacle(o, self.limits.max_points)
-                     for k, o in saved["obstacles"].items()})
+        p.set_world(
+            {k: parse_obstacle(o, self.limits.max_points) for k, o in saved["obstacles"].items()}
+        )
         p.world_version = int(saved["world_version"])
         if saved.get("goal") is not None:
             try:
@@ -167,19 +177,29 @@ class ServiceCore:
     # ------------------------------------------------------------------ queries
     def query_config(self) -> dict:
         p = self.planner
-        return {"robot": self.robot_id, "protocol": proto.PROTOCOL_VERSION,
-                "urdf": p.chain.robot.urdf, "joints": list(p.chain.planned),
-                "lower": p.grid.lower.tolist(), "upper": p.grid.upper.tolist(),
-                "cells": list(p.grid.cells), "params": {**p.params.__dict__}}
+        return {
+            "robot": self.robot_id,
+            "protocol": proto.PROTOCOL_VERSION,
+            "urdf": p.chain.robot.urdf,
+            "joints": list(p.chain.planned),
+            "lower": p.grid.lower.tolist(),
+            "upper": p.grid.upper.tolist(),
+            "cells": list(p.grid.cells),
+            "params": {**p.params.__dict__},
+        }
 
     def query_world(self) -> dict:
-        return {"world_version": self.planner.world_version,
-                "obstacles": {k: o.to_message() for k, o in self.planner.cspace.obstacles.items()}}
+        return {
+            "world_version": self.planner.world_version,
+            "obstacles": {k: o.to_message() for k, o in self.planner.cspace.obstacles.items()},
+        }
 
     def query_cspace(self) -> dict:
-        return {"shape": list(self.planner.grid.cells),
-                "world_version": self.planner.world_version,
-                "occupied": proto.pack_occupancy(self.planner.occupied)}
+        return {
+            "shape": list(self.planner.grid.cells),
+            "world_version": self.planner.world_version,
+            "occupied": proto.pack_occupancy(self.planner.occupied),
+        }
 
     def query_plan(self, payload: bytes | None, reply) -> list[Output]:
         """Answer at once from the live field, or when a valid path exists (or time out)."""
@@ -189,8 +209,9 @@ class ServiceCore:
             start, goal = proto.parse_plan_request(msg, self.planner.grid.dof)
             start = np.array(start)
             self.planner.start_cell(start)  # in range and free, or a typed error
-            if goal is not None and (self.planner.goal is None
-                                     or not np.allclose(goal, self.planner.goal)):
+            if goal is not None and (
+                self.planner.goal is None or not np.allclose(goal, self.planner.goal)
+            ):
                 self.planner.set_goal(goal)
                 self.goal_id = None
                 self._changed(time.perf_counter())
@@ -216,19 +237,28 @@ class ServiceCore:
             if r.reached:
                 q.reply(True, self._path_payload(r, q.start))
             elif now > q.deadline:
-                q.reply(False, {"code": "timeout", "detail": "no valid path within "
-                                                             f"{self.plan_timeout_s} s"})
+                q.reply(
+                    False,
+                    {"code": "timeout", "detail": f"no valid path within {self.plan_timeout_s} s"},
+                )
             else:
                 still.append(q)
         self._pending = still
 
     # ------------------------------------------------------------------ loop
     def _path_payload(self, r: PlanResult, start) -> dict:
-        return {"seq": self.seq, "world_version": r.world_version, "goal": r.goal.tolist(),
-                "goal_id": self.goal_id, "start": list(map(float, start)),
-                "waypoints": r.waypoints.tolist(), "length": r.length,
-                "iterations": r.iterations, "converged": r.converged,
-                "planned_ms": (time.perf_counter() - self._changed_at) * 1e3}
+        return {
+            "seq": self.seq,
+            "world_version": r.world_version,
+            "goal": r.goal.tolist(),
+            "goal_id": self.goal_id,
+            "start": list(map(float, start)),
+            "waypoints": r.waypoints.tolist(),
+            "length": r.length,
+            "iterations": r.iterations,
+            "converged": r.converged,
+            "planned_ms": (time.perf_counter() - self._changed_at) * 1e3,
+        }
 
     def state_name(self) -> str:
         if self.planner.goal is None:
@@ -242,12 +272,25 @@ class ServiceCore:
         p = self.planner
         key = (self.state_name(), p.world_version, len(p.cspace.obstacles))
         now = time.perf_counter()
-        if not self._status_due and key == self._last_status and \
-                now - self._last_status_t < self.status_period_s:
+        if (
+            not self._status_due
+            and key == self._last_status
+            and now - self._last_status_t < self.status_period_s
+        ):
             return []
         self._last_status, self._last_status_t, self._status_due = key, now, False
-        return [("status", {"state": key[0], "world_version": p.world_version,
-                            "iteration": p.iterations, "mu": p.mu, "obstacles": key[2]})]
+        return [
+            (
+                "status",
+                {
+                    "state": key[0],
+                    "world_version": p.world_version,
+                    "iteration": p.iterations,
+                    "mu": p.mu,
+                    "obstacles": key[2],
+                },
+            )
+        ]
 
     @property
     def idle(self) -> bool:
@@ -276,12 +319,10 @@ class ServiceCore:
                     out += self._maybe_publish(r, start)
                 except Unreachable as exc:
                     self._unreachable = True
-                    out.append(self.event(proto.Keys(self.robot_id).state, exc.code,
-                                           exc.detail))
+                    out.append(self.event(proto.Keys(self.robot_id).state, exc.code, exc.detail))
                 except PlanningError as exc:
                     self.state = None  # e.g. the arm's state is inside an obstacle
-                    out.append(self.event(proto.Keys(self.robot_id).state, exc.code,
-                                           exc.detail))
+                    out.append(self.event(proto.Keys(self.robot_id).state, exc.code, exc.detail))
         elif p.goal is not None and self.state is not None and not self._unreachable:
             with contextlib.suppress(PlanningError):
                 out += self._maybe_publish(p.path_from(self.state), self.state)
@@ -292,8 +333,13 @@ class ServiceCore:
     def _maybe_publish(self, r: PlanResult, start) -> list[Output]:
         if not r.reached:
             return []
-        key = (r.world_version, tuple(r.goal.round(12)), tuple(np.asarray(start).round(12)),
-               r.cells.tobytes(), r.converged)
+        key = (
+            r.world_version,
+            tuple(r.goal.round(12)),
+            tuple(np.asarray(start).round(12)),
+            r.cells.tobytes(),
+            r.converged,
+        )
         if key == self._last_path:
             return []
         self._last_path = key

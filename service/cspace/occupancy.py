@@ -13,10 +13,9 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-
-from .chain import PlanningChain
-from .grid import Grid
-from .obstacles import Obstacle, parse_obstacle
+from neuroplan.service.cspace.grid import Grid
+from neuroplan.service.cspace.obstacles import Obstacle, parse_obstacle
+from neuroplan.service.robot.chain import PlanningChain
 
 log = logging.getLogger(__name__)
 
@@ -42,9 +41,17 @@ class CSpace:
         runtime.init()
         self.chain = chain
         self.grid = grid
-        self.raster = OccupancyRaster(grid.lower, grid.widths, grid.cells, chain.origins,
-                                      chain.axes, chain.sphere_segment, chain.sphere_center,
-                                      chain.sphere_radius, chain.sphere_lever)
+        self.raster = OccupancyRaster(
+            grid.lower,
+            grid.widths,
+            grid.cells,
+            chain.origins,
+            chain.axes,
+            chain.sphere_segment,
+            chain.sphere_center,
+            chain.sphere_radius,
+            chain.sphere_lever,
+        )
         self.count = np.zeros(grid.size, dtype=np.int32)
         self.obstacles: dict[str, Obstacle] = {}
         self._cells: dict[str, np.ndarray] = {}
@@ -70,13 +77,20 @@ class CSpace:
         t0 = time.perf_counter()
         new = self.raster.rasterize(obstacle.primitives)
         old = self._cells.get(obstacle_id, np.empty(0, dtype=np.int64))
-        change = self._apply(np.setdiff1d(new, old, assume_unique=True),
-                             np.setdiff1d(old, new, assume_unique=True))
+        change = self._apply(
+            np.setdiff1d(new, old, assume_unique=True), np.setdiff1d(old, new, assume_unique=True)
+        )
         self.obstacles[obstacle_id] = obstacle
         self._cells[obstacle_id] = new
         change.seconds = time.perf_counter() - t0
-        log.debug("obstacle %s: %d cells, +%d -%d in %.1f ms", obstacle_id, new.size,
-                  change.occupied.size, change.freed.size, change.seconds * 1e3)
+        log.debug(
+            "obstacle %s: %d cells, +%d -%d in %.1f ms",
+            obstacle_id,
+            new.size,
+            change.occupied.size,
+            change.freed.size,
+            change.seconds * 1e3,
+        )
         return change
 
     def remove(self, obstacle_id: str) -> CSpaceChange:
@@ -91,8 +105,9 @@ class CSpace:
 
     def replace_all(self, obstacles: dict[str, Obstacle | dict]) -> CSpaceChange:
         """Replace the whole world: parse everything first, so a bad entry changes nothing."""
-        parsed = {k: o if isinstance(o, Obstacle) else parse_obstacle(o)
-                  for k, o in obstacles.items()}
+        parsed = {
+            k: o if isinstance(o, Obstacle) else parse_obstacle(o) for k, o in obstacles.items()
+        }
         t0 = time.perf_counter()
         before = self.count > 0
         self.count[:] = 0
@@ -103,8 +118,11 @@ class CSpace:
             self.obstacles[k] = o
             self._cells[k] = cells
         after = self.count > 0
-        return CSpaceChange(np.flatnonzero(after & ~before), np.flatnonzero(before & ~after),
-                            time.perf_counter() - t0)
+        return CSpaceChange(
+            np.flatnonzero(after & ~before),
+            np.flatnonzero(before & ~after),
+            time.perf_counter() - t0,
+        )
 
     def load_grid(self, occupied: np.ndarray) -> CSpaceChange:
         """Replace the world by a raw occupancy grid (synthetic worlds: mazes, benchmarks)."""

@@ -12,9 +12,8 @@ import tempfile
 
 import numpy as np
 import pybullet as pb
-
-from .chain import PlanningChain
-from .obstacles import Obstacle, parse_obstacle
+from neuroplan.service.cspace.obstacles import Obstacle, parse_obstacle
+from neuroplan.service.robot.chain import PlanningChain
 
 PLANE_EXTENT = 50.0  # metres: a half-space is a box this deep behind its plane
 OBSTACLE_RGBA = (0.85, 0.25, 0.25, 0.6)
@@ -28,12 +27,17 @@ class BulletWorld:
         with os.fdopen(fd, "w") as f:
             f.write(chain.robot.urdf)
         try:
-            self.robot = pb.loadURDF(path, useFixedBase=True, physicsClientId=self.client,
-                                     )
+            self.robot = pb.loadURDF(
+                path,
+                useFixedBase=True,
+                physicsClientId=self.client,
+            )
         finally:
             os.unlink(path)
-        names = [pb.getJointInfo(self.robot, i, physicsClientId=self.client)[1].decode()
-                 for i in range(pb.getNumJoints(self.robot, physicsClientId=self.client))]
+        names = [
+            pb.getJointInfo(self.robot, i, physicsClientId=self.client)[1].decode()
+            for i in range(pb.getNumJoints(self.robot, physicsClientId=self.client))
+        ]
         self.joint_index = {n: i for i, n in enumerate(names)}
         self.movable = [self.joint_index[j.name] for j in chain.robot.movable_joints]
         self.bodies: dict[str, list[int]] = {}
@@ -54,11 +58,12 @@ class BulletWorld:
         vis_kw = dict(kw)
         if "height" in vis_kw:  # collision capsules say height, visual ones length
             vis_kw["length"] = vis_kw.pop("height")
-        vis = pb.createVisualShape(shape, rgbaColor=rgba or OBSTACLE_RGBA,
-                                   physicsClientId=self.client,
-                                   **vis_kw)
-        return pb.createMultiBody(0, col, vis, list(position), list(orientation),
-                                  physicsClientId=self.client)
+        vis = pb.createVisualShape(
+            shape, rgbaColor=rgba or OBSTACLE_RGBA, physicsClientId=self.client, **vis_kw
+        )
+        return pb.createMultiBody(
+            0, col, vis, list(position), list(orientation), physicsClientId=self.client
+        )
 
     def put(self, obstacle_id: str, obstacle: Obstacle | dict) -> None:
         if not isinstance(obstacle, Obstacle):
@@ -67,8 +72,9 @@ class BulletWorld:
         m = obstacle.message
         bodies = []
         if m["shape"] == "box":
-            bodies.append(self._body(pb.GEOM_BOX, m["center"], m["quat"],
-                                     halfExtents=m["half_extents"]))
+            bodies.append(
+                self._body(pb.GEOM_BOX, m["center"], m["quat"], halfExtents=m["half_extents"])
+            )
         elif m["shape"] == "sphere":
             bodies.append(self._body(pb.GEOM_SPHERE, m["center"], radius=m["radius"]))
         elif m["shape"] == "points":
@@ -81,14 +87,23 @@ class BulletWorld:
                 bodies.append(self._body(pb.GEOM_SPHERE, p0, radius=m["radius"]))
             else:
                 quat = _quat_from_z(axis / length)
-                bodies.append(self._body(pb.GEOM_CAPSULE, (p0 + p1) / 2, quat,
-                                         radius=m["radius"], height=length))
+                bodies.append(
+                    self._body(
+                        pb.GEOM_CAPSULE, (p0 + p1) / 2, quat, radius=m["radius"], height=length
+                    )
+                )
         elif m["shape"] == "plane":
             n = np.array(m["normal"])
             centre = np.array(m["point"]) - n * PLANE_EXTENT
-            bodies.append(self._body(pb.GEOM_BOX, centre, _quat_from_z(n),
-                                     rgba=(0.78, 0.82, 0.9, 1.0),
-                                     halfExtents=[PLANE_EXTENT] * 3))
+            bodies.append(
+                self._body(
+                    pb.GEOM_BOX,
+                    centre,
+                    _quat_from_z(n),
+                    rgba=(0.78, 0.82, 0.9, 1.0),
+                    halfExtents=[PLANE_EXTENT] * 3,
+                )
+            )
         self.bodies[obstacle_id] = bodies
 
     def remove(self, obstacle_id: str) -> None:
@@ -106,8 +121,9 @@ class BulletWorld:
         base = pb.getBasePositionAndOrientation(self.robot, physicsClientId=self.client)
         out[self.chain.robot.root] = (np.array(base[0]), np.array(base[1]))
         for name, i in self.joint_index.items():
-            st = pb.getLinkState(self.robot, i, computeForwardKinematics=True,
-                                 physicsClientId=self.client)
+            st = pb.getLinkState(
+                self.robot, i, computeForwardKinematics=True, physicsClientId=self.client
+            )
             child = next(j.child for j in self.chain.robot.joints if j.name == name)
             out[child] = (np.array(st[4]), np.array(st[5]))
         return out
@@ -128,16 +144,23 @@ class BulletWorld:
     def in_collision(self, q: np.ndarray) -> bool:
         return bool(self.contacts(q))
 
-    def render(self, q: np.ndarray, width: int = 320, height: int = 240,
-               eye=(1.6, 1.2, 1.3), target=(0.0, 0.05, 0.6)) -> np.ndarray:
+    def render(
+        self,
+        q: np.ndarray,
+        width: int = 320,
+        height: int = 240,
+        eye=(1.6, 1.2, 1.3),
+        target=(0.0, 0.05, 0.6),
+    ) -> np.ndarray:
         """An RGB image of the arm at q (PyBullet's CPU renderer, no display needed)."""
         self.set_configuration(q)
         view = pb.computeViewMatrix(eye, target, (0, 0, 1), physicsClientId=self.client)
-        proj = pb.computeProjectionMatrixFOV(50, width / height, 0.05, 20,
-                                             physicsClientId=self.client)
-        _, _, rgba, _, _ = pb.getCameraImage(width, height, view, proj,
-                                             renderer=pb.ER_TINY_RENDERER,
-                                             physicsClientId=self.client)
+        proj = pb.computeProjectionMatrixFOV(
+            50, width / height, 0.05, 20, physicsClientId=self.client
+        )
+        _, _, rgba, _, _ = pb.getCameraImage(
+            width, height, view, proj, renderer=pb.ER_TINY_RENDERER, physicsClientId=self.client
+        )
         return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3]
 
     def path_contacts(self, waypoints: np.ndarray, step: float = 0.01) -> int:

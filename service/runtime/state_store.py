@@ -41,10 +41,15 @@ class StateStore:
         try:
             saved = json.loads(self.path.read_text())
         except (OSError, ValueError) as exc:
-            raise StateError(f"cannot read {self.path}: {exc}; move it away to start with an "
-                             "empty world") from exc
-        if not isinstance(saved, dict) or saved.get("format") != FORMAT or not isinstance(
-                saved.get("obstacles"), dict) or not isinstance(saved.get("world_version"), int):
+            raise StateError(
+                f"cannot read {self.path}: {exc}; move it away to start with an empty world"
+            ) from exc
+        if (
+            not isinstance(saved, dict)
+            or saved.get("format") != FORMAT
+            or not isinstance(saved.get("obstacles"), dict)
+            or not isinstance(saved.get("world_version"), int)
+        ):
             raise StateError(f"{self.path} is not a neuroplan state file (format {FORMAT})")
         return saved
 

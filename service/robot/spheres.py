@@ -11,8 +11,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
-from .geometry import Box, Capsule, Collision, Cylinder, Sphere
+from neuroplan.service.robot.geometry import Box, Capsule, Collision, Cylinder, Sphere
 
 
 @dataclass(frozen=True)

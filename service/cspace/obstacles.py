@@ -10,8 +10,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
-from .geometry import quat_matrix
+from neuroplan.clients.protocol import ProtocolError
+from neuroplan.service.robot.geometry import quat_matrix
 
 SHAPES = ("box", "sphere", "capsule", "plane", "points")
 
@@ -24,13 +24,18 @@ DEFAULT_MAX_POINTS = 20_000
 MAX_COORDINATE = 1000.0
 
 
-class ObstacleError(ValueError):
-    """An obstacle message is malformed; ``field`` names the offending part."""
+class ObstacleError(ProtocolError):
+    """An obstacle message is malformed; ``field`` names the offending part, ``reason`` says
+    what is wrong with it."""
 
-    def __init__(self, field: str, detail: str):
-        super().__init__(f"{field}: {detail}")
+    def __init__(self, field: str, reason: str):
+        super().__init__("invalid", f"{field}: {reason}")
         self.field = field
-        self.detail = detail
+        self.reason = reason
+
+    def within(self, prefix: str) -> ObstacleError:
+        """The same error for an obstacle nested in a larger message (``world``)."""
+        return ObstacleError(f"{prefix}.{self.field}", self.reason)
 
 
 def _vector(msg: dict, key: str, n: int = 3) -> np.ndarray:
@@ -79,7 +84,7 @@ class Obstacle:
 def _row(code: int, *values: float) -> np.ndarray:
     row = np.zeros(PRIMITIVE_WIDTH)
     row[0] = code
-    row[1: 1 + len(values)] = values
+    row[1 : 1 + len(values)] = values
     return row
 
 
@@ -89,8 +94,9 @@ def parse_obstacle(msg: object, max_points: int = DEFAULT_MAX_POINTS) -> Obstacl
         raise ObstacleError("obstacle", f"expected a JSON object, got {type(msg).__name__}")
     shape = msg.get("shape")
     if shape not in SHAPES:
-        raise ObstacleError("shape",
-                            f"unknown shape {shape!r}; expected one of {', '.join(SHAPES)}")
+        raise ObstacleError(
+            "shape", f"unknown shape {shape!r}; expected one of {', '.join(SHAPES)}"
+        )
     if shape == "box":
         centre = _vector(msg, "center")
         half = _vector(msg, "half_extents")
@@ -102,8 +108,12 @@ def parse_obstacle(msg: object, max_points: int = DEFAULT_MAX_POINTS) -> Obstacl
             raise ObstacleError("quat", "zero quaternion")
         quat = quat / norm
         R = quat_matrix(quat)
-        clean = {"shape": "box", "center": centre.tolist(), "half_extents": half.tolist(),
-                 "quat": quat.tolist()}
+        clean = {
+            "shape": "box",
+            "center": centre.tolist(),
+            "half_extents": half.tolist(),
+            "quat": quat.tolist(),
+        }
         prims = _row(PRIM_BOX, *centre, *R.ravel(), *half)[None]
     elif shape == "sphere":
         centre = _vector(msg, "center")
@@ -163,8 +173,7 @@ def primitive_sdf(prims: np.ndarray, p: np.ndarray) -> np.ndarray:
             R = row[4:13].reshape(3, 3)
             q = (p - row[1:4]) @ R
             e = np.abs(q) - row[13:16]
-            d = (np.linalg.norm(np.maximum(e, 0), axis=-1)
-                 + np.minimum(e.max(axis=-1), 0))
+            d = np.linalg.norm(np.maximum(e, 0), axis=-1) + np.minimum(e.max(axis=-1), 0)
         else:
             d = (p - row[1:4]) @ row[4:7]
         best = np.minimum(best, d)

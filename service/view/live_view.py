@@ -22,9 +22,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-
-from .chain import PlanningChain
-from .grid import Grid
+from neuroplan.service.cspace.grid import Grid
+from neuroplan.service.robot.chain import PlanningChain
 
 log = logging.getLogger(__name__)
 
@@ -64,16 +63,24 @@ class Contact:
 
 
 class LiveView:
-    def __init__(self, chain: PlanningChain, grid: Grid, settings: ViewSettings,
-                 on_contact: Callable[[Contact], None] | None = None):
+    def __init__(
+        self,
+        chain: PlanningChain,
+        grid: Grid,
+        settings: ViewSettings,
+        on_contact: Callable[[Contact], None] | None = None,
+    ):
         self.settings = settings
         self.on_contact = on_contact
         ctx = mp.get_context("spawn")  # never fork a process that runs Taichi's threads
         self._inbox = ctx.Queue()
         self._outbox = ctx.Queue()
-        self._proc = ctx.Process(target=_worker_main, name="neuroplan-view", daemon=True,
-                                 args=(chain, grid, settings, self._inbox, self._outbox,
-                                       os.getpid()))
+        self._proc = ctx.Process(
+            target=_worker_main,
+            name="neuroplan-view",
+            daemon=True,
+            args=(chain, grid, settings, self._inbox, self._outbox, os.getpid()),
+        )
         self._proc.start()
         kind, detail = "error", f"no answer in {START_TIMEOUT_S} s"
         deadline = time.monotonic() + START_TIMEOUT_S
@@ -89,12 +96,12 @@ class LiveView:
             self._proc.join(5)
             raise ViewError(f"the Rerun view did not start: {detail}")
         self.grpc_uri = detail
-        self.viewer_url = (f"http://localhost:{settings.web_port}/?url={detail}"
-                           if detail else None)
+        self.viewer_url = f"http://localhost:{settings.web_port}/?url={detail}" if detail else None
         self._seen_version = -1
         self._world_t = self._activity_t = 0.0
-        self._reader = threading.Thread(target=self._read_contacts, name="neuroplan-view-out",
-                                        daemon=True)
+        self._reader = threading.Thread(
+            target=self._read_contacts, name="neuroplan-view-out", daemon=True
+        )
         self._reader.start()
 
     # ------------------------------------------------------------------ called by the loop
@@ -106,21 +113,25 @@ class LiveView:
         now = time.monotonic()
         has_path = any(name == "path" for name, _ in outputs)
         if planner.world_version != self._seen_version and (
-                has_path or now - self._world_t >= WORLD_PERIOD_S):
+            has_path or now - self._world_t >= WORLD_PERIOD_S
+        ):
             # at most ten world snapshots a second (the occupancy is the big log), but always
             # the world a published path was planned in; a burst's last world goes next turn
             self._seen_version, self._world_t = planner.world_version, now
-            self.world(planner.world_version,
-                       {k: o.to_message() for k, o in planner.cspace.obstacles.items()},
-                       planner.occupied)
+            self.world(
+                planner.world_version,
+                {k: o.to_message() for k, o in planner.cspace.obstacles.items()},
+                planner.occupied,
+            )
         for name, payload in outputs:
             if name == "path":
                 self.path(payload)
                 if payload["converged"] or now - self._activity_t > ACTIVITY_PERIOD_S:
                     self._activity_t = now
                     i = planner.grid.cell_of(payload["start"])[0]
-                    self.activity(planner.field.encoded_slice(i), planner.floor, i,
-                                  planner.iterations)
+                    self.activity(
+                        planner.field.encoded_slice(i), planner.floor, i, planner.iterations
+                    )
             elif name == "status":
                 self.status(payload)
 
@@ -130,8 +141,9 @@ class LiveView:
     def path(self, payload: dict) -> None:
         self._inbox.put(("path", payload))
 
-    def activity(self, encoded_slice: np.ndarray, floor: float, q1_index: int,
-                 iteration: int) -> None:
+    def activity(
+        self, encoded_slice: np.ndarray, floor: float, q1_index: int, iteration: int
+    ) -> None:
         self._inbox.put(("activity", encoded_slice, floor, q1_index, iteration))
 
     def status(self, payload: dict) -> None:
@@ -175,26 +187,27 @@ def _worker_main(chain, grid, settings: ViewSettings, inbox, outbox, service_pid
 class _ViewWorker:
     def __init__(self, chain: PlanningChain, grid: Grid, settings: ViewSettings, outbox):
         import rerun as rr
-
-        from .rerun_view import RerunView
+        from neuroplan.service.view.rerun_log import RerunView
 
         self.settings, self.outbox = settings, outbox
         sinks = [rr.FileSink(settings.save)] if settings.save else []
         self.grpc_uri = None
         if settings.serve:
-            server = rr.GrpcServerSink(port=settings.grpc_port,
-                                       server_memory_limit=settings.server_memory_limit)
+            server = rr.GrpcServerSink(
+                port=settings.grpc_port, server_memory_limit=settings.server_memory_limit
+            )
             sinks.append(server)
             # it binds every interface; a browser on this host (or a published container
             # port) reaches it as localhost
             self.grpc_uri = server.uri.replace("0.0.0.0", "localhost")
         self.view = RerunView(chain, grid, sinks=sinks, app="neuroplan-serve")
         if settings.serve:
-            rr.serve_web_viewer(web_port=settings.web_port, open_browser=False,
-                                connect_to=self.grpc_uri)
+            rr.serve_web_viewer(
+                web_port=settings.web_port, open_browser=False, connect_to=self.grpc_uri
+            )
         self.bullet = None
         if settings.playback:
-            from .bullet import BulletWorld
+            from neuroplan.service.view.bullet_world import BulletWorld
 
             self.bullet = BulletWorld(chain)
         self._mirror: dict[str, dict] = {}
@@ -259,8 +272,9 @@ class _ViewWorker:
 
     def _play(self, p: dict, waypoints: np.ndarray) -> None:
         s = self.settings
-        end, contacts = self.view.playback(waypoints, s.speed, s.dt, self._playback_t,
-                                           bullet=self.bullet)
+        end, contacts = self.view.playback(
+            waypoints, s.speed, s.dt, self._playback_t, bullet=self.bullet
+        )
         self._playback_t = end + 0.5
         if contacts:
             t, q, _ = contacts[0]

@@ -11,11 +11,13 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 
-def joint_trajectories(panels: list[tuple[str, np.ndarray]], path: Path,
-                       joint_names=("θ1", "θ2", "θ3")) -> Path:
+def joint_trajectories(
+    panels: list[tuple[str, np.ndarray]], path: Path, joint_names=("θ1", "θ2", "θ3")
+) -> Path:
     """The seed's Fig. 2: each joint's angle (degrees) along the path, one panel per run."""
-    fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 4), sharey=True,
-                             squeeze=False)
+    fig, axes = plt.subplots(
+        1, len(panels), figsize=(5.5 * len(panels), 4), sharey=True, squeeze=False
+    )
     for ax, (title, waypoints) in zip(axes[0], panels, strict=True):
         deg = np.degrees(waypoints)
         seg = np.linalg.norm(np.diff(waypoints, axis=0), axis=1)

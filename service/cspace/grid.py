@@ -47,8 +47,9 @@ class Grid:
 
     def centres(self) -> np.ndarray:
         """(*cells, K) centres of every cell, C order."""
-        axes = [self.lower[k] + (np.arange(g) + 0.5) * self.widths[k]
-                for k, g in enumerate(self.cells)]
+        axes = [
+            self.lower[k] + (np.arange(g) + 0.5) * self.widths[k] for k, g in enumerate(self.cells)
+        ]
         return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)
 
     def contains(self, q) -> bool:
@@ -62,7 +63,8 @@ class Grid:
         if not self.contains(q):
             raise OutOfRangeError(
                 f"configuration {np.round(q, 4).tolist()} rad is outside the joint ranges "
-                f"{np.round(self.lower, 4).tolist()} .. {np.round(self.upper, 4).tolist()}")
+                f"{np.round(self.lower, 4).tolist()} .. {np.round(self.upper, 4).tolist()}"
+            )
         idx = np.floor((q - self.lower) / self.widths).astype(int)
         return tuple(int(v) for v in np.minimum(idx, np.array(self.cells) - 1))
 

@@ -1,0 +1,393 @@
+"""The planner library: a robot, a grid, obstacles, a goal, and the live activity field.
+
+This is the pure core the service wraps: no transport, no viewer. Joint values are radians.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+
+import numpy as np
+from neuroplan.clients.motion import polyline_length
+from neuroplan.service.cspace.grid import Grid, OutOfRangeError
+from neuroplan.service.cspace.obstacles import parse_obstacle
+from neuroplan.service.cspace.occupancy import CSpace, CSpaceChange
+from neuroplan.service.planning.errors import (
+    GoalInCollision,
+    NoGoal,
+    OutOfRange,
+    PlanningError,
+    StartInCollision,
+    Unreachable,
+)
+from neuroplan.service.planning.paths import waypoints_along
+from neuroplan.service.planning.result import PlanResult
+from neuroplan.service.planning.settings import FieldParams, PlannerSettings
+from neuroplan.service.planning.warm_start import WarmStart
+from neuroplan.service.robot.chain import DEFAULT_SPHERE_MARGIN, PlanningChain, build_chain
+from neuroplan.service.robot.urdf import load_robot
+from scipy import ndimage
+
+log = logging.getLogger(__name__)
+
+__all__ = ["PlanResult", "Planner", "PlanningError", "Unreachable"]
+
+
+_POOL: dict[tuple, list] = {}
+
+
+def _take_field(cells, layout, block):
+    """Reuse a released field of the same shape: each new Taichi field compiles its kernels."""
+    from neuroplan.kernels.field import ActivityField
+
+    key = (tuple(cells), layout, block)
+    free = _POOL.get(key)
+    if free:
+        return free.pop()
+    return ActivityField(cells, layout=layout, block=block)
+
+
+class Planner:
+    """One robot's configuration space and live activity field; not thread-safe (one loop
+    owns it)."""
+
+    def __init__(
+        self,
+        robot: str = "puma560",
+        cells: int | tuple[int, ...] = 64,
+        params: FieldParams | None = None,
+        arch: str | None = None,
+        chain: PlanningChain | None = None,
+        grid: Grid | None = None,
+        sphere_margin: float = DEFAULT_SPHERE_MARGIN,
+    ):
+        from neuroplan.kernels import runtime
+        from neuroplan.kernels.field import log_floor, neighbour_offsets
+
+        runtime.init(arch)  # None: the arch Taichi already runs on in this process, else cpu
+        self.params = params or FieldParams()
+        self.chain = chain or build_chain(load_robot(robot), sphere_margin=sphere_margin)
+        self.grid = grid or Grid.for_chain(self.chain, cells)
+        self.cspace = CSpace(self.chain, self.grid)
+        p = self.params
+        self.layout = layout = p.resolved_layout
+        self.field = _take_field(self.grid.cells, layout, p.block)
+        self.widths_unit = (
+            np.degrees(self.grid.widths) if p.unit == "deg" else self.grid.widths.copy()
+        )
+        weight_sum = sum(
+            1.0 / np.linalg.norm(np.array(o) * self.widths_unit)
+            for o in neighbour_offsets(self.grid.dof)
+        )
+        # Explicit Euler keeps free cells positive and contracting while mu (a + b sum w) <= 1.
+        self.mu_max = 1.0 / (p.a + p.b * weight_sum)
+        if p.mu1 > self.mu_max:
+            raise ValueError(f"mu1 = {p.mu1} exceeds the stability bound {self.mu_max:.4f}")
+        self.floor = log_floor(self.grid.cells, self.widths_unit, p.a, p.b, p.E, p.d_mu)
+        self.field.configure(
+            self.widths_unit,
+            p.a,
+            p.b,
+            p.c,
+            p.E,
+            self.floor,
+            quiet=p.quiet_tol if p.active_set else -1.0,
+        )
+        self.field.set_occupancy(self.cspace.occupied)
+        self.world_version = 0
+        self.goal: np.ndarray | None = None
+        self.goal_cell: tuple[int, ...] | None = None
+        self.mu = p.mu1
+        self.iterations = 0
+        self.last_delta = math.inf
+        self.changed_at = 0  # iteration of the last change (world or goal)
+        self.warm = WarmStart(p)
+        self._labels: np.ndarray | None = None
+        self.field.set_target(None)
+        self.field.reset()
+
+    @classmethod
+    def from_settings(cls, settings: PlannerSettings) -> Planner:
+        return cls(
+            settings.robot,
+            cells=settings.cells,
+            params=settings.params,
+            arch=settings.arch,
+            sphere_margin=settings.sphere_margin,
+        )
+
+    def warm_up(self) -> float:
+        """Compile every field kernel, for both buffer orders, before the first real request
+        (a fresh machine compiles for tens of seconds; the offline cache makes later starts
+        fast). Leaves the planner as it was: no goal, a zero field."""
+        t0 = time.perf_counter()
+        goal, goal_cell = self.goal, self.goal_cell
+        probe = {
+            "shape": "sphere",
+            "center": self.chain.sphere_centers(
+                self.grid.centre(tuple(g // 2 for g in self.grid.cells))
+            )[-1].tolist(),
+            "radius": 0.05,
+        }
+        touched = self.cspace.raster.rasterize(parse_obstacle(probe).primitives)
+        free = touched[~self.cspace.occupied.reshape(-1)[touched]][:1]
+        self.field.set_cells(free, 1)
+        self.field.set_cells(free, 0)
+        cell = tuple(g // 2 for g in self.grid.cells)
+        if not self.cspace.occupied[cell]:
+            self.field.set_target(cell)
+            self.field.reset()
+            for _ in range(3):
+                self.field.step(self.mu)
+                self.field.ascend(cell)
+                self.field.predict_stale_share(np.array([self.grid.flat(cell)]))
+                self.field.invalidate(np.array([self.grid.flat(cell)]))
+                self.field.scheduled_blocks()
+                self.field.reach_distance(cell, 1)
+                self.field.zero_cells(np.array([self.grid.flat(cell)]))
+                self.field.encoded_slice(cell[0])
+        self.goal, self.goal_cell = goal, goal_cell
+        self.field.set_target(goal_cell)
+        self._restart()
+        return time.perf_counter() - t0
+
+    def close(self) -> None:
+        """Give the field back for reuse by a later planner of the same grid."""
+        if self.field is not None:
+            key = (self.grid.cells, self.layout, self.params.block)
+            _POOL.setdefault(key, []).append(self.field)
+            self.field = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # ------------------------------------------------------------------ world
+    def _world_changed(self, change: CSpaceChange) -> CSpaceChange:
+        self.field.set_cells(change.occupied, 1)
+        self.field.set_cells(change.freed, 0)
+        self.world_version += 1
+        self._labels = None
+        if change.empty:
+            return change
+        if self.params.warm_start and self.warm.keep_after_change(
+            self.field, change.occupied, change.freed, self.grid.size
+        ):
+            self.warm.kept()
+            self.last_delta = math.inf
+            self.changed_at = self.iterations
+        else:
+            self._restart()
+        return change
+
+    @property
+    def last_reached_share(self) -> float:
+        """The share of the grid the field had reached, sampled at the last world change."""
+        return self.field.last_reached_share
+
+    def put_obstacle(self, obstacle_id: str, obstacle) -> CSpaceChange:
+        return self._world_changed(self.cspace.put(obstacle_id, obstacle))
+
+    def remove_obstacle(self, obstacle_id: str) -> CSpaceChange:
+        return self._world_changed(self.cspace.remove(obstacle_id))
+
+    def set_world(self, obstacles: dict) -> CSpaceChange:
+        return self._world_changed(self.cspace.replace_all(obstacles))
+
+    def load_occupancy(self, occupied: np.ndarray) -> CSpaceChange:
+        """Plan on a raw occupancy grid instead of obstacles (mazes, benchmarks, tests)."""
+        return self._world_changed(self.cspace.load_grid(occupied))
+
+    @property
+    def occupied(self) -> np.ndarray:
+        return self.cspace.occupied
+
+    # ------------------------------------------------------------------ goal
+    def _cell(self, q, what: str, error: type[PlanningError]) -> tuple[int, ...]:
+        try:
+            cell = self.grid.cell_of(q)
+        except OutOfRangeError as exc:
+            raise OutOfRange(f"{what}: {exc}") from None
+        if self.cspace.occupied[cell]:
+            raise error(
+                f"{what} {np.round(np.asarray(q, float), 4).tolist()} rad lies in an "
+                f"occupied cell {list(cell)}"
+            )
+        return cell
+
+    def start_cell(self, q) -> tuple[int, ...]:
+        """The cell of a start configuration; OutOfRange or StartInCollision if unusable."""
+        return self._cell(np.asarray(q, dtype=float), "start", StartInCollision)
+
+    def set_goal(self, q) -> None:
+        q = np.asarray(q, dtype=float)
+        cell = self._cell(q, "goal", GoalInCollision)
+        previous = self.goal_cell
+        self.goal = q
+        self.goal_cell = cell
+        self.field.set_target(cell)
+        near = (
+            previous is not None
+            and max(abs(a - b) for a, b in zip(previous, cell, strict=True))
+            <= self.params.warm_goal_cells
+        )
+        if self.params.warm_start and near:
+            # The old target now decays like any free cell; nothing else changed.
+            self.warm.kept()
+            self.last_delta = math.inf
+            self.changed_at = self.iterations
+        else:
+            self._restart()
+
+    def clear_goal(self) -> None:
+        self.goal = None
+        self.goal_cell = None
+        self.field.set_target(None)
+        self._restart()
+
+    def _restart(self) -> None:
+        self.warm.restarted(self.field)
+        self.field.reset()
+        self.iterations = 0
+        self.changed_at = 0
+        self.mu = self.params.mu1
+        self.last_delta = math.inf
+
+    # ------------------------------------------------------------------ evolution
+    @property
+    def converged(self) -> bool:
+        return self.last_delta < self.params.converge_tol
+
+    def step(self, n: int = 1) -> float:
+        """Run n field iterations at the current mu."""
+        for _ in range(n):
+            self.last_delta = self.field.step(self.mu)
+            self.iterations += 1
+        return self.last_delta
+
+    def component_labels(self) -> np.ndarray:
+        if self._labels is None:
+            structure = np.ones((3,) * self.grid.dof, dtype=bool)
+            self._labels, _ = ndimage.label(~self.cspace.occupied, structure=structure)
+        return self._labels
+
+    def reachable(self, start_cell) -> bool:
+        labels = self.component_labels()
+        return bool(
+            labels[tuple(start_cell)] == labels[self.goal_cell] and labels[self.goal_cell] != 0
+        )
+
+    def _error(self, head: np.ndarray) -> float:
+        """The seed's e: mean squared joint error of the path head to the target (weight unit)."""
+        scale = np.degrees(1.0) if self.params.unit == "deg" else 1.0
+        return float(np.mean(((self.grid.centre(head) - self.goal) * scale) ** 2))
+
+    def _adapt_mu(self, de: float) -> None:
+        """Seed equation (3). sgn(0) is taken as +1: a head that did not move is the seed's
+        stuck case, and a larger mu spreads activity faster. mu stays in [d_mu, mu_max]."""
+        sign = 1.0 if de >= 0 else -1.0
+        self.mu = float(
+            np.clip(
+                self.mu + sign * self.params.d_mu / (abs(de) + 1.0), self.params.d_mu, self.mu_max
+            )
+        )
+
+    def _valid_head(self, head: np.ndarray, e: float) -> bool:
+        """Seed stopping rule: head on the target, or e < max(d_i) with the head touching it."""
+        if tuple(head) == self.goal_cell:
+            return True
+        touching = np.max(np.abs(head - np.array(self.goal_cell))) <= 1
+        return bool(touching and e < float(np.max(self.widths_unit)))
+
+    def plan(self, start, until: str = "valid", max_iterations: int | None = None) -> PlanResult:
+        """Evolve the field until the ascent from ``start`` is a valid path (``until="valid"``)
+        or the field has converged too (``until="converged"``)."""
+        if self.goal is None:
+            raise NoGoal("no goal is set")
+        if until not in ("valid", "converged"):
+            raise ValueError("until must be 'valid' or 'converged'")
+        start = np.asarray(start, dtype=float)
+        start_cell = self._cell(start, "start", StartInCollision)
+        t0 = time.perf_counter()
+        if not self.reachable(start_cell):
+            raise Unreachable(
+                f"the goal cell {list(self.goal_cell)} is not connected to the "
+                f"start cell {list(start_cell)} through free cells"
+            )
+        self.warm.last_start_cell = start_cell
+        limit = max_iterations or 4 * self.grid.size + 100
+        _, head = self.field.ascend_head(start_cell)
+        e_prev = self._error(head)
+        valid = self._valid_head(head, e_prev)
+        first_valid = self.iterations - self.changed_at if valid else None
+        evolve = 0
+        while evolve < limit:
+            if valid and (until == "valid" or self.converged):
+                break
+            self.step()
+            evolve += 1
+            _, head = self.field.ascend_head(start_cell)
+            e = self._error(head)
+            self._adapt_mu(e - e_prev)
+            e_prev = e
+            valid = self._valid_head(head, e)
+            if valid and first_valid is None:
+                first_valid = self.iterations - self.changed_at
+                self.warm.found_valid(self.field)
+        t1 = time.perf_counter()
+        result = self.path_from(start, start_cell)
+        result.iterations_to_valid = first_valid
+        result.timings["evolve"] = t1 - t0
+        return result
+
+    def path_from(self, start, start_cell=None) -> PlanResult:
+        """The current field's ascent from ``start``, without evolving."""
+        t0 = time.perf_counter()
+        start = np.asarray(start, dtype=float)
+        if start_cell is None:
+            start_cell = self._cell(start, "start", StartInCollision)
+        cells = self.field.ascend(start_cell)
+        head = cells[-1]
+        if tuple(start_cell) == self.goal_cell:  # one convex cell: the straight segment
+            waypoints = np.vstack([start, self.goal])
+            return PlanResult(
+                waypoints,
+                cells,
+                True,
+                polyline_length(waypoints),
+                self.iterations,
+                None,
+                self.converged,
+                self.mu,
+                self.world_version,
+                self.goal.copy(),
+                {"extract": time.perf_counter() - t0},
+            )
+        reached = self._valid_head(head, self._error(head))
+        waypoints, cells = waypoints_along(
+            self.cspace.occupied,
+            self.grid,
+            cells,
+            start,
+            self.goal,
+            self.goal_cell,
+            reached,
+            self.params.refine_radius,
+        )
+        return PlanResult(
+            waypoints,
+            cells,
+            reached,
+            polyline_length(waypoints),
+            self.iterations,
+            None,
+            self.converged,
+            self.mu,
+            self.world_version,
+            self.goal.copy(),
+            {"extract": time.perf_counter() - t0},
+        )

@@ -1,0 +1,22 @@
+"""What a plan returns: the path, how the field got there, and what it cost."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class PlanResult:
+    waypoints: np.ndarray  # (n, K) radians: exact start, cell centres, exact goal
+    cells: np.ndarray  # (m, K) the cells of the ascent
+    reached: bool
+    length: float  # joint-space length of the waypoint polyline, radians
+    iterations: int  # field iterations since the field last started from zero
+    iterations_to_valid: int | None  # since the last change, when this plan() found it
+    converged: bool
+    mu: float
+    world_version: int
+    goal: np.ndarray
+    timings: dict[str, float] = field(default_factory=dict)  # seconds

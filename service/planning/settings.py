@@ -1,0 +1,88 @@
+"""The planner's settings: the seed's model parameters, how the field is held, and the grid.
+
+Each default is written here once; the service's ``--config`` file, the demo and the library
+all build their planners from these objects.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+from neuroplan.service.robot.chain import DEFAULT_SPHERE_MARGIN
+
+# Both layouts compute the same blocks and hold the same field; dense reads a cell without a
+# pointer lookup, and benchmarks/bench_field.py finds it the faster one on CPUs
+# (docs/performance.md).
+AUTO_LAYOUT = "dense"
+
+
+@dataclass(frozen=True)
+class FieldParams:
+    """Model parameters (seed defaults) and how the field is held."""
+
+    a: float = 10.0
+    b: float = 1.0
+    c: float = 1.0
+    E: float = 100.0
+    mu1: float = 0.03
+    d_mu: float = 0.001
+    unit: str = "deg"  # unit of the distances in the weights 1/|d_ij|: "deg" or "rad"
+    layout: str = "auto"  # "sparse", "dense" or "auto" (AUTO_LAYOUT)
+    block: int = 4
+    converge_tol: float = 1e-7  # largest change of log-activity per iteration at convergence
+    warm_start: bool = True  # keep the field across changes, invalidating only what went stale
+    active_set: bool = True  # skip blocks whose neighbourhood changed less than quiet_tol
+    quiet_tol: float = 1e-5  # log-activity change under which a block counts as settled
+    refine_radius: int = 2  # straighten the ascent within this many cells of it (0: off)
+    # Restart cold when a change would invalidate more than this share of the cells the field
+    # has reached: refilling most of a field warm costs more than a cold wave.
+    warm_max_stale: float = 0.35
+    # Also restart cold when the refill is predicted to compute more blocks than the last
+    # cold start did (warm_start.WarmStart.refill_costs_more).
+    warm_refill_check: bool = True
+    # Goal moves up to this many cells (Chebyshev) keep the field; farther ones restart cold.
+    warm_goal_cells: int = 2
+
+    def __post_init__(self) -> None:
+        for name in ("a", "b", "c", "E", "mu1", "d_mu"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+        if self.unit not in ("deg", "rad"):
+            raise ValueError("unit must be 'deg' or 'rad'")
+        if self.layout not in ("auto", "sparse", "dense"):
+            raise ValueError("layout must be 'auto', 'sparse' or 'dense'")
+
+    @property
+    def resolved_layout(self) -> str:
+        return AUTO_LAYOUT if self.layout == "auto" else self.layout
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """Everything a ``Planner`` is built from."""
+
+    robot: str = "puma560"  # a built-in robot id or a URDF path
+    cells: int | tuple[int, ...] = 64  # per planned joint
+    arch: str | None = None  # Taichi arch; None: the one already running, else cpu
+    sphere_margin: float = DEFAULT_SPHERE_MARGIN  # metres added to every covering sphere
+    params: FieldParams = field(default_factory=FieldParams)
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any], where: str = "planner settings") -> PlannerSettings:
+        """From the ``--config`` file's keys (``params`` a nested object); unknown keys and
+        wrong values raise ``ValueError`` naming them."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f"{where}: unknown settings {unknown}")
+        kwargs = dict(values)
+        params = kwargs.pop("params", {})
+        if not isinstance(params, dict):
+            raise ValueError(f"{where}: params must be an object")
+        unknown = sorted(set(params) - {f.name for f in fields(FieldParams)})
+        if unknown:
+            raise ValueError(f"{where}: unknown params {unknown}")
+        return cls(params=FieldParams(**params), **kwargs)

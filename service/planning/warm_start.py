@@ -1,0 +1,102 @@
+"""Whether a world change keeps the live field (invalidating what went stale) or restarts it.
+
+A warm refill must not cost more than a cold start. Two rules decide, both measured in
+``benchmarks/bench_warm.py``: the share of the reached cells the change would invalidate
+(sampled ascent chains predict it before paying for the invalidation), and, after the
+invalidation, the blocks a refill is predicted to compute against those the last cold start
+needed to its first valid path.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from neuroplan.service.planning.settings import FieldParams
+
+if TYPE_CHECKING:
+    from neuroplan.kernels.field import ActivityField
+
+# Reached cells the decision samples at most: 2.5 standard errors are then at most 5.5% of the
+# reached cells, so only shares that close to warm_max_stale take that many.
+DECISION_SAMPLES = 512
+
+# How far (cells) the refill estimate looks for the start's nearest reached cell: the scan is
+# (2r + 1)^K cells on one thread; a start farther than this counts as this far.
+REFILL_SEARCH_RADIUS = 24
+
+
+@dataclass
+class WarmStart:
+    """The decision's inputs and what it decided last, for tests, benchmarks and metrics."""
+
+    params: FieldParams
+    last_invalidated: int = 0  # cells reset by the last warm world change
+    last_decide_s: float = 0.0  # warm or cold, at the last world change (a restart excluded)
+    last_predicted_stale: float = 0.0  # of the reached cells, at the last world change
+    last_restarted_cold: bool = False  # the last world change restarted the field
+    last_refill_estimate: int | None = None  # blocks, at the last warm world change
+    cold_blocks_to_valid: int | None = None  # what the last cold start cost
+    last_start_cell: tuple[int, ...] | None = None  # of the last plan
+    cold_unrecorded: bool = True  # a cold start whose cost to a valid path is not known yet
+    blocks_at_restart: int = 0
+
+    def restarted(self, field: ActivityField) -> None:
+        self.cold_unrecorded = True
+        self.blocks_at_restart = int(field.blocks_computed[None])
+
+    def kept(self) -> None:
+        """The field was kept across a change: its next valid path is no cold start's."""
+        self.cold_unrecorded = False
+
+    def found_valid(self, field: ActivityField) -> None:
+        if self.cold_unrecorded:
+            self.cold_unrecorded = False
+            self.cold_blocks_to_valid = int(field.blocks_computed[None]) - self.blocks_at_restart
+
+    def keep_after_change(
+        self, field: ActivityField, occupied: np.ndarray, freed: np.ndarray, grid_size: int
+    ) -> bool:
+        """Invalidate what ``occupied`` (flat cells just occupied) made stale and zero the
+        ``freed`` cells, or decide to restart cold (False; the caller restarts)."""
+        t0 = time.perf_counter()
+        p = self.params
+        self.last_predicted_stale = field.predict_stale_share(
+            occupied, samples=DECISION_SAMPLES, decide_at=p.warm_max_stale
+        )
+        # The invalidation stops, if the sample erred far, at 1.5x the share decided on: a
+        # safety margin, not a measured optimum.
+        reached = field.last_reached_share * grid_size
+        limit = int(1.5 * p.warm_max_stale * reached) + occupied.size
+        reset = None
+        self.last_refill_estimate = None
+        if self.last_predicted_stale <= p.warm_max_stale:
+            reset = field.invalidate(occupied, limit=limit)
+        self.last_invalidated = reset or 0
+        if reset is not None:
+            field.zero_cells(freed)
+            if self.refill_costs_more(field):
+                reset = None
+        self.last_restarted_cold = reset is None
+        self.last_decide_s = time.perf_counter() - t0
+        return reset is not None
+
+    def refill_costs_more(self, field: ActivityField) -> bool:
+        """After an invalidation: would refilling reach the last start's path with more blocks
+        than the last cold start needed? A share under warm_max_stale can still cost more when
+        the stale cells lie scattered over most blocks of a field that has not settled. Each
+        refill iteration computes about the blocks now scheduled, and it takes about the
+        start's distance to the nearest reached cell, less one, iterations."""
+        if (
+            not self.params.warm_refill_check
+            or self.last_start_cell is None
+            or self.cold_blocks_to_valid is None
+        ):
+            return False
+        per_iteration = max(field.scheduled_blocks(), 1)
+        most = self.cold_blocks_to_valid // per_iteration + 1  # iterations cold can afford
+        distance = field.reach_distance(self.last_start_cell, min(most + 1, REFILL_SEARCH_RADIUS))
+        self.last_refill_estimate = max(distance - 1, 0) * per_iteration
+        return self.last_refill_estimate > self.cold_blocks_to_valid

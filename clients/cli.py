@@ -55,24 +55,32 @@ def _print_path(msg: dict, args) -> None:
 
 
 def cmd_serve(args) -> int:
-    from neuroplan.service.runtime.server import ServeOptions, serve
+    from neuroplan.service.runtime.server import EXIT_CONFIG, Server
+    from neuroplan.service.runtime.settings import ServeSettings
+    from neuroplan.service.view.settings import ViewSettings
 
-    return serve(
-        ServeOptions(
-            args.robot,
-            args.listen or [],
-            args.connect or [],
-            args.zenoh_config,
-            args.config,
-            args.mode,
-            rerun_save=args.rerun_save,
-            rerun_serve=args.rerun_serve,
-            rerun_grpc_port=args.rerun_grpc_port,
-            rerun_web_port=args.rerun_web_port,
-            playback=not args.no_playback,
-            state_dir=args.state_dir,
-        )
+    view = ViewSettings(
+        save=args.rerun_save,
+        serve=args.rerun_serve,
+        grpc_port=args.rerun_grpc_port,
+        web_port=args.rerun_web_port,
+        playback=not args.no_playback,
     )
+    base = ServeSettings(
+        robot=args.robot,
+        listen=args.listen or [],
+        connect=args.connect or [],
+        zenoh_config=args.zenoh_config,
+        mode=args.mode,
+        state_dir=args.state_dir,
+        view=view,
+    )
+    try:
+        settings = base.with_config_file(args.config)
+    except ValueError as exc:
+        logging.getLogger("neuroplan.serve").error("bad configuration: %s", exc)
+        return EXIT_CONFIG
+    return Server(settings).run()
 
 
 def cmd_scenario(args) -> int:
@@ -198,6 +206,10 @@ def _env_list(name: str) -> list[str] | None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from neuroplan.service.view.settings import RERUN_GRPC_PORT, RERUN_WEB_PORT
+
+    from .motion import ARM_SPEED
+
     parser = argparse.ArgumentParser(prog="neuroplan", description=__doc__)
     parser.add_argument(
         "--log-level",
@@ -240,8 +252,18 @@ def build_parser() -> argparse.ArgumentParser:
         default=_env_flag("RERUN_SERVE"),
         help="serve the recording over gRPC with the Rerun web viewer",
     )
-    s.add_argument("--rerun-grpc-port", type=int, default=int(_env("RERUN_GRPC_PORT", 9876)))
-    s.add_argument("--rerun-web-port", type=int, default=int(_env("RERUN_WEB_PORT", 9090)))
+    s.add_argument(
+        "--rerun-grpc-port",
+        type=int,
+        default=int(_env("RERUN_GRPC_PORT", RERUN_GRPC_PORT)),
+        help=f"Rerun gRPC port for --rerun-serve (default {RERUN_GRPC_PORT})",
+    )
+    s.add_argument(
+        "--rerun-web-port",
+        type=int,
+        default=int(_env("RERUN_WEB_PORT", RERUN_WEB_PORT)),
+        help=f"Rerun web viewer port for --rerun-serve (default {RERUN_WEB_PORT})",
+    )
     s.add_argument(
         "--no-playback",
         action="store_true",
@@ -263,7 +285,9 @@ def build_parser() -> argparse.ArgumentParser:
         )
     )
     sc.add_argument("--cycles", type=int, help="stop after this many cycles (default: forever)")
-    sc.add_argument("--speed", type=float, default=0.6, help="joint speed, rad/s")
+    sc.add_argument(
+        "--speed", type=float, default=ARM_SPEED, help=f"joint speed, rad/s (default {ARM_SPEED})"
+    )
     sc.add_argument("--dt", type=float, default=0.1, help="control step, s")
     sc.add_argument(
         "--wait", type=float, default=300.0, help="seconds to wait for the service to come up"

@@ -14,6 +14,7 @@ import numpy as np
 import zenoh
 
 from . import protocol as proto
+from .session import session_config
 
 
 class PlannerError(Exception):
@@ -35,15 +36,10 @@ class PlannerUnavailable(PlannerError):
 def client_config(
     connect: list[str] | None, listen: list[str] | None = None, config_file: str | None = None
 ) -> zenoh.Config:
-    conf = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
-    if not config_file:
-        conf.insert_json5("mode", '"peer"')
-        conf.insert_json5("scouting/multicast/enabled", "false")
-    if connect or not config_file:  # a config file's own endpoints stand unless overridden
-        conf.insert_json5("connect/endpoints", json.dumps(connect or [proto.DEFAULT_ENDPOINT]))
-    if listen:
-        conf.insert_json5("listen/endpoints", json.dumps(listen))
-    return conf
+    """The default endpoint when neither endpoints nor a config file say where the service is."""
+    if not connect and not config_file:
+        connect = [proto.DEFAULT_ENDPOINT]
+    return session_config(listen=listen or (), connect=connect or (), config_file=config_file)
 
 
 MAX_ROUTES = 256

@@ -6,6 +6,9 @@ import itertools
 
 import numpy as np
 
+# rad/s along a path: how fast the simulated arm, the scenario client and the playback move.
+ARM_SPEED = 0.6
+
 
 def polyline_length(points) -> float:
     points = np.asarray(points, dtype=float)

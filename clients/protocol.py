@@ -116,8 +116,9 @@ def _reject_constant(name: str):
     raise ValueError(f"{name} is not valid JSON")
 
 
-def decode(data: bytes, what: str = "payload", limit: int = MAX_PAYLOAD_BYTES) -> Any:
-    if len(data) > limit:
+def decode(data: bytes, what: str = "payload", limit: int | None = MAX_PAYLOAD_BYTES) -> Any:
+    """JSON from a payload; ``limit`` None where the size was checked before."""
+    if limit is not None and len(data) > limit:
         raise ProtocolError("too_large", f"{what} of {len(data)} bytes exceeds {limit}")
     try:
         return json.loads(data.decode("utf-8"), parse_constant=_reject_constant)

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .client import PlannerClient, PlannerError
-from .motion import advance
+from .motion import ARM_SPEED, advance
 from .scenarios import seed_crossing, seed_scenario
 
 log = logging.getLogger(__name__)
@@ -45,7 +45,7 @@ def drive_leg(
     goal,
     world: dict[str, dict],
     moving: Callable[[int], dict[str, dict]] | None = None,
-    speed: float = 0.6,
+    speed: float = ARM_SPEED,
     dt: float = 0.1,
     max_steps: int = 600,
     path_timeout: float = 10.0,
@@ -114,7 +114,7 @@ def drive_leg(
 
 
 def run_cycles(
-    client: PlannerClient, cycles: int | None = None, speed: float = 0.6, dt: float = 0.1
+    client: PlannerClient, cycles: int | None = None, speed: float = ARM_SPEED, dt: float = 0.1
 ) -> Iterator[LegResult]:
     """Forever (``cycles=None``) or ``cycles`` times: out through the seed world, back past
     the moving sphere."""

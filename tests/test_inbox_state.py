@@ -5,8 +5,9 @@ import threading
 import time
 
 import pytest
-from neuroplan.service.runtime.inbox import Inbox, Limits, Query
-from neuroplan.service.runtime.state_store import StateError, StateStore
+from neuroplan.service.runtime.inbox import Inbox, Query
+from neuroplan.service.runtime.limits import Limits
+from neuroplan.service.runtime.state_store import ChangeWriter, StateError, StateStore
 
 WORLD, OBST = "np/world", "np/obstacles/"
 
@@ -146,16 +147,15 @@ class _Core:
 
 
 def test_state_is_written_once_per_change(tmp_path):
-    from neuroplan.service.runtime.server import _persist
-
     store, core = StateStore(tmp_path), _Core()
-    key = _persist(store, core, core.persistent_key())
+    persist = ChangeWriter(store, core)
+    persist()
     assert store.writes == 0  # nothing changed since start-up
     for version in (1, 1, 1, 2):  # a turn that changed nothing writes nothing
         core.version = version
-        key = _persist(store, core, key)
+        persist()
     core.goal = [0.1, 0.2, 0.3]
-    key = _persist(store, core, key)
+    persist()
     assert store.writes == 3
     assert StateStore(tmp_path).load()["goal"] == [0.1, 0.2, 0.3]
 

@@ -103,7 +103,7 @@ class Planner:
         self.iterations = 0
         self.last_delta = math.inf
         self.changed_at = 0  # iteration of the last change (world or goal)
-        self.warm = WarmStart(p)
+        self.warm = WarmStart()
         self._labels: np.ndarray | None = None
         self.field.set_target(None)
         self.field.reset()
@@ -175,7 +175,7 @@ class Planner:
         if change.empty:
             return change
         if self.params.warm_start and self.warm.keep_after_change(
-            self.field, change.occupied, change.freed, self.grid.size
+            self.params, self.field, change.occupied, change.freed, self.grid.size
         ):
             self.warm.kept()
             self.last_delta = math.inf

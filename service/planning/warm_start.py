@@ -32,7 +32,6 @@ REFILL_SEARCH_RADIUS = 24
 class WarmStart:
     """The decision's inputs and what it decided last, for tests, benchmarks and metrics."""
 
-    params: FieldParams
     last_invalidated: int = 0  # cells reset by the last warm world change
     last_decide_s: float = 0.0  # warm or cold, at the last world change (a restart excluded)
     last_predicted_stale: float = 0.0  # of the reached cells, at the last world change
@@ -57,12 +56,17 @@ class WarmStart:
             self.cold_blocks_to_valid = int(field.blocks_computed[None]) - self.blocks_at_restart
 
     def keep_after_change(
-        self, field: ActivityField, occupied: np.ndarray, freed: np.ndarray, grid_size: int
+        self,
+        params: FieldParams,
+        field: ActivityField,
+        occupied: np.ndarray,
+        freed: np.ndarray,
+        grid_size: int,
     ) -> bool:
         """Invalidate what ``occupied`` (flat cells just occupied) made stale and zero the
         ``freed`` cells, or decide to restart cold (False; the caller restarts)."""
         t0 = time.perf_counter()
-        p = self.params
+        p = params
         self.last_predicted_stale = field.predict_stale_share(
             occupied, samples=DECISION_SAMPLES, decide_at=p.warm_max_stale
         )
@@ -77,20 +81,20 @@ class WarmStart:
         self.last_invalidated = reset or 0
         if reset is not None:
             field.zero_cells(freed)
-            if self.refill_costs_more(field):
+            if self.refill_costs_more(params, field):
                 reset = None
         self.last_restarted_cold = reset is None
         self.last_decide_s = time.perf_counter() - t0
         return reset is not None
 
-    def refill_costs_more(self, field: ActivityField) -> bool:
+    def refill_costs_more(self, params: FieldParams, field: ActivityField) -> bool:
         """After an invalidation: would refilling reach the last start's path with more blocks
         than the last cold start needed? A share under warm_max_stale can still cost more when
         the stale cells lie scattered over most blocks of a field that has not settled. Each
         refill iteration computes about the blocks now scheduled, and it takes about the
         start's distance to the nearest reached cell, less one, iterations."""
         if (
-            not self.params.warm_refill_check
+            not params.warm_refill_check
             or self.last_start_cell is None
             or self.cold_blocks_to_valid is None
         ):

@@ -1,8 +1,10 @@
-"""The service's decisions, without any transport: messages in, publications out.
+"""The service's decisions, without any transport: typed commands in, publications out.
 
-One loop owns this object (and so the Taichi state); transports only decode bytes into
-``handle_*`` calls and send what ``tick`` returns. Every input is validated before it can change
-anything, so a rejected message leaves the world, its version and the goal as they were.
+One loop owns this object (and so the Taichi state). The Zenoh adapter turns wire messages into
+``commands`` and sends what ``tick`` returns; the core never sees bytes. Every command is
+checked against the state before it can change anything, so a rejected one leaves the world,
+its version and the goal as they were. ``source`` (the wire key, for the Zenoh adapter) only
+labels the events a command causes.
 """
 
 from __future__ import annotations
@@ -11,15 +13,32 @@ import contextlib
 import logging
 import time
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 from neuroplan.clients import protocol as proto
-from neuroplan.service.cspace.obstacles import ObstacleError, parse_obstacle
+from neuroplan.clients.protocol import ProtocolError
+from neuroplan.service.cspace.obstacles import parse_obstacle
 from neuroplan.service.planning.errors import PlanningError, Unreachable
 from neuroplan.service.planning.planner import Planner
 from neuroplan.service.planning.result import PlanResult
-from neuroplan.service.runtime.inbox import Limits
+from neuroplan.service.runtime.commands import (
+    ClearGoal,
+    ClearState,
+    ConfigQuery,
+    CSpaceQuery,
+    InputCommand,
+    PlanQuery,
+    PutObstacle,
+    QueryCommand,
+    RemoveObstacle,
+    Reply,
+    ReportState,
+    SetGoal,
+    SetWorld,
+    WorldQuery,
+)
+from neuroplan.service.runtime.limits import Limits
+from neuroplan.service.runtime.settings import ServeSettings
 
 log = logging.getLogger(__name__)
 
@@ -28,19 +47,21 @@ Output = tuple[str, dict]  # ("path" | "status" | "events", payload)
 
 @dataclass
 class PendingPlan:
-    reply: Any  # callable(ok: bool, payload: dict)
+    reply: Reply
     start: np.ndarray
     deadline: float
 
 
 @dataclass
 class ServiceCore:
+    """Built from the serve settings (``ServiceCore.from_settings``), where each default is."""
+
     planner: Planner
-    robot_id: str = proto.DEFAULT_ROBOT
-    tick_iterations: int = 25  # field iterations per tick while planning
-    plan_timeout_s: float = 5.0
-    status_period_s: float = 1.0
-    limits: Limits = field(default_factory=Limits)
+    robot_id: str
+    tick_iterations: int  # field iterations per tick while planning
+    plan_timeout_s: float
+    status_period_s: float
+    limits: Limits
     state: np.ndarray | None = None
     goal_id: str | None = None
     seq: int = 0
@@ -53,6 +74,17 @@ class ServiceCore:
     _unreachable: bool = False
     _pending: list[PendingPlan] = field(default_factory=list)
 
+    @classmethod
+    def from_settings(cls, planner: Planner, settings: ServeSettings) -> ServiceCore:
+        return cls(
+            planner,
+            settings.robot,
+            settings.tick_iterations,
+            settings.plan_timeout_s,
+            settings.status_period_s,
+            settings.limits,
+        )
+
     # ------------------------------------------------------------------ inputs
     def event(self, key: str, code: str, detail: str) -> Output:
         log.warning("rejected %s: %s: %s", key, code, detail)
@@ -62,85 +94,55 @@ class ServiceCore:
         self._changed_at = since  # when the message arrived: planned_ms includes rasterizing
         self._unreachable = False
 
-    def handle_sample(self, key: str, payload: bytes | None) -> list[Output]:
-        """A PUT (payload) or DELETE (None) on one of the service's input keys."""
-        keys = proto.Keys(self.robot_id)
-        dof = self.planner.grid.dof
+    def apply(self, command: InputCommand, source: str) -> list[Output]:
+        """Carry out one input command; a rejection becomes one event naming ``source``."""
         arrived = time.perf_counter()
         try:
-            deleted = payload is None  # a JSON null is a bad PUT, not a DELETE
-            msg = None if deleted else proto.decode(payload, key, self.limits.max_payload_bytes)
-            if key == keys.goal:
-                if deleted:
-                    self.planner.clear_goal()
-                    self.goal_id = None
-                else:
-                    q, goal_id = proto.parse_goal(msg, dof)
-                    self.planner.set_goal(q)
-                    self.goal_id = goal_id
-                self._changed(arrived)
-            elif key == keys.state:
-                if deleted:
-                    self.state = None
-                else:
-                    q = np.array(proto.parse_state(msg, dof))
-                    if not self.planner.grid.contains(q):
-                        raise proto.ProtocolError(
-                            "out_of_range",
-                            f"state {q.round(4).tolist()} rad is outside the joint ranges",
-                        )
-                    self.state = q
-                    self._unreachable = False
-            elif key.startswith(keys.obstacles + "/"):
-                oid = proto.validate_obstacle_id(key[len(keys.obstacles) + 1 :])
-                if deleted:
-                    if oid not in self.planner.cspace.obstacles:
-                        raise proto.ProtocolError("unknown_obstacle", f"no obstacle {oid!r}")
-                    self.planner.remove_obstacle(oid)
-                else:
-                    obstacle = parse_obstacle(msg, self.limits.max_points)
-                    held = self.planner.cspace.obstacles
-                    if oid not in held and len(held) >= self.limits.max_obstacles:
-                        raise proto.ProtocolError(
-                            "too_large", f"the world already holds {len(held)} obstacles, the limit"
-                        )
-                    self.planner.put_obstacle(oid, obstacle)
-                self._changed(arrived)
-            elif key == keys.world:
-                if deleted:
-                    raise proto.ProtocolError(
-                        "invalid", 'world cannot be deleted; PUT {"obstacles": {}} to clear it'
-                    )
-                msg = proto.expect_object(msg, "world", {"obstacles"})
-                obstacles = msg.get("obstacles")
-                if not isinstance(obstacles, dict):
-                    raise proto.ProtocolError("invalid", "world.obstacles: expected an object")
-                if len(obstacles) > self.limits.max_obstacles:
-                    raise proto.ProtocolError(
-                        "too_large",
-                        f"world.obstacles: {len(obstacles)} "
-                        f"obstacles exceed the limit of "
-                        f"{self.limits.max_obstacles}",
-                    )
-                parsed = {}
-                for oid, o in obstacles.items():
-                    proto.validate_obstacle_id(oid)
-                    try:
-                        parsed[oid] = parse_obstacle(o, self.limits.max_points)
-                    except ObstacleError as exc:
-                        raise ObstacleError(f"obstacles.{oid}.{exc.field}", exc.detail) from None
-                self.planner.set_world(parsed)
-                self._changed(arrived)
-            else:
-                raise proto.ProtocolError("invalid", f"not an input key: {key}")
-        except proto.ProtocolError as exc:
-            return [self.event(key, exc.code, exc.detail)]
-        except ObstacleError as exc:
-            return [self.event(key, "invalid", str(exc))]
-        except PlanningError as exc:
-            return [self.event(key, exc.code, exc.detail)]
+            changed = self._apply(command)
+        except ProtocolError as exc:
+            return [self.event(source, exc.code, exc.detail)]
+        if changed:
+            self._changed(arrived)
         self._status_due = True  # one status at the end of the turn, however many inputs
         return []
+
+    def _apply(self, command: InputCommand) -> bool:
+        """True when the command changed the world or the goal."""
+        p = self.planner
+        match command:
+            case SetGoal(q, goal_id):
+                p.set_goal(q)
+                self.goal_id = goal_id
+            case ClearGoal():
+                p.clear_goal()
+                self.goal_id = None
+            case ReportState(q):
+                state = np.array(q)
+                if not p.grid.contains(state):
+                    raise ProtocolError(
+                        "out_of_range",
+                        f"state {state.round(4).tolist()} rad is outside the joint ranges",
+                    )
+                self.state = state
+                self._unreachable = False
+                return False
+            case ClearState():
+                self.state = None
+                return False
+            case PutObstacle(oid, obstacle):
+                held = p.cspace.obstacles
+                if oid not in held and len(held) >= self.limits.max_obstacles:
+                    raise ProtocolError(
+                        "too_large", f"the world already holds {len(held)} obstacles, the limit"
+                    )
+                p.put_obstacle(oid, obstacle)
+            case RemoveObstacle(oid):
+                if oid not in p.cspace.obstacles:
+                    raise ProtocolError("unknown_obstacle", f"no obstacle {oid!r}")
+                p.remove_obstacle(oid)
+            case SetWorld(obstacles):
+                p.set_world(obstacles)
+        return True
 
     # ------------------------------------------------------------------ persistence
     def persistent_state(self) -> dict:
@@ -201,14 +203,24 @@ class ServiceCore:
             "occupied": proto.pack_occupancy(self.planner.occupied),
         }
 
-    def query_plan(self, payload: bytes | None, reply) -> list[Output]:
-        """Answer at once from the live field, or when a valid path exists (or time out)."""
-        keys = proto.Keys(self.robot_id)
+    def answer(self, query: QueryCommand, reply: Reply, source: str) -> list[Output]:
+        """Answer a query: at once, or (``plan``) when a valid path exists or time runs out."""
+        match query:
+            case WorldQuery():
+                reply(True, self.query_world())
+            case ConfigQuery():
+                reply(True, self.query_config())
+            case CSpaceQuery():
+                reply(True, self.query_cspace())
+            case PlanQuery():
+                return self._query_plan(query, reply, source)
+        return []
+
+    def _query_plan(self, query: PlanQuery, reply: Reply, source: str) -> list[Output]:
         try:
-            msg = proto.decode(payload or b"", keys.plan, self.limits.max_payload_bytes)
-            start, goal = proto.parse_plan_request(msg, self.planner.grid.dof)
-            start = np.array(start)
+            start = np.array(query.start)
             self.planner.start_cell(start)  # in range and free, or a typed error
+            goal = query.goal
             if goal is not None and (
                 self.planner.goal is None or not np.allclose(goal, self.planner.goal)
             ):
@@ -216,15 +228,12 @@ class ServiceCore:
                 self.goal_id = None
                 self._changed(time.perf_counter())
             if self.planner.goal is None:
-                raise proto.ProtocolError("no_goal", "no goal is set and the query names none")
+                raise ProtocolError("no_goal", "no goal is set and the query names none")
             if not self.planner.reachable(self.planner.grid.cell_of(start)):
                 raise Unreachable("the goal is not connected to the start through free cells")
-        except proto.ProtocolError as exc:
+        except ProtocolError as exc:
             reply(False, {"code": exc.code, "detail": exc.detail})
-            return [self.event(keys.plan, exc.code, exc.detail)]
-        except PlanningError as exc:
-            reply(False, {"code": exc.code, "detail": exc.detail})
-            return [self.event(keys.plan, exc.code, exc.detail)]
+            return [self.event(source, exc.code, exc.detail)]
         self._pending.append(PendingPlan(reply, start, time.perf_counter() + self.plan_timeout_s))
         self._answer_pending()
         return []

@@ -67,3 +67,19 @@ class StateStore:
         finally:
             os.close(fd)
         self.writes += 1
+
+
+class ChangeWriter:
+    """Saves a core's persistent state whenever it changed since the last save: at most one
+    write per change, none for a turn that changed nothing."""
+
+    def __init__(self, store: StateStore, core) -> None:
+        self.store = store
+        self.core = core
+        self._saved = core.persistent_key()
+
+    def __call__(self) -> None:
+        key = self.core.persistent_key()
+        if key != self._saved:
+            self.store.save(self.core.persistent_state())
+            self._saved = key

@@ -13,7 +13,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from neuroplan.clients.motion import advance, polyline_length
+from neuroplan.clients.motion import ARM_SPEED, advance, polyline_length
 from neuroplan.service.planning.errors import PlanningError
 from neuroplan.service.planning.planner import Planner
 
@@ -50,7 +50,7 @@ def follow(
     goal,
     world_at: Callable[[int], dict[str, dict]],
     bullet=None,
-    speed: float = 0.6,
+    speed: float = ARM_SPEED,
     dt: float = 0.1,
     max_steps: int = 400,
     max_iterations: int = 2000,

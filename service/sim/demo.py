@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from neuroplan.clients.motion import ARM_SPEED
 from neuroplan.clients.scenarios import seed_scenario
 
 log = logging.getLogger(__name__)
@@ -60,7 +61,7 @@ def run_demo(out_dir: str | Path = "neuroplan-demo", cells: int = 64, arch: str 
             view.activity_slice(
                 planner.field.encoded_slice(head), planner.floor, result.iterations, head
             )
-            playback_t, _ = view.playback(result.waypoints, speed=0.6, dt=0.05, t0=playback_t)
+            playback_t, _ = view.playback(result.waypoints, speed=ARM_SPEED, dt=0.05, t0=playback_t)
             playback_t += 1.0
             run = {
                 "scenario": sc.name,
@@ -144,7 +145,7 @@ def _moving_obstacle(planner, bullet, view, t0: float) -> dict:
         bullet.remove(k)
     _progress(
         "moving obstacle: a 8 cm sphere crosses the arm's way while it moves at "
-        "0.6 rad/s, replanning every 0.1 s"
+        f"{ARM_SPEED} rad/s, replanning every 0.1 s"
     )
     track = seed_crossing()
     last = {"version": -1}
@@ -158,7 +159,7 @@ def _moving_obstacle(planner, bullet, view, t0: float) -> dict:
             view.path(path, step.world_version, planner.iterations, step.replan_ms)
 
     result = follow(
-        planner, sc.start, sc.goal, track, bullet=bullet, speed=0.6, dt=0.1, on_step=record
+        planner, sc.start, sc.goal, track, bullet=bullet, speed=ARM_SPEED, dt=0.1, on_step=record
     )
     replan = [s.replan_ms for s in result.steps[1:]]
     out = {

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from neuroplan.service.cspace.grid import Grid
 from neuroplan.service.robot.chain import PlanningChain
+from neuroplan.service.view.settings import ViewSettings
 
 log = logging.getLogger(__name__)
 
@@ -35,22 +36,6 @@ _STOP = ("stop",)
 
 class ViewError(RuntimeError):
     """The view could not start (a port taken, an unwritable file, ...)."""
-
-
-@dataclass(frozen=True)
-class ViewSettings:
-    save: str | None = None  # .rrd file
-    serve: bool = False  # gRPC server + web viewer
-    grpc_port: int = 9876
-    web_port: int = 9090
-    playback: bool = True  # PyBullet playback and contact monitor
-    speed: float = 0.6  # rad/s along the path, as the simulated arm moves
-    dt: float = 0.05  # s between playback frames
-    server_memory_limit: str = "256MiB"  # what the gRPC server keeps for late viewers
-
-    @property
-    def enabled(self) -> bool:
-        return bool(self.save or self.serve)
 
 
 @dataclass(frozen=True)

@@ -6,11 +6,11 @@ payloads and a full query queue are answered at once); the loop thread owns the 
 
 from __future__ import annotations
 
-import json
 import logging
 
 import zenoh
 from neuroplan.clients import protocol as proto
+from neuroplan.clients.session import session_config
 from neuroplan.service.runtime.inbox import Inbox, Notice, Query
 
 log = logging.getLogger(__name__)
@@ -20,39 +20,34 @@ class StartupError(RuntimeError):
     """The Zenoh session could not be opened (port taken, bad config, ...)."""
 
 
-def session_config(
-    listen: list[str], connect: list[str], config_file: str | None = None, mode: str = "peer"
-) -> zenoh.Config:
-    """Peer mode, multicast scouting off, explicit endpoints, unless the config file says
-    otherwise (design.md section 3)."""
-    if config_file:
-        try:
-            conf = zenoh.Config.from_file(config_file)
-        except Exception as exc:
-            raise StartupError(f"cannot read Zenoh config {config_file}: {exc}") from exc
-    else:
-        conf = zenoh.Config()
-        conf.insert_json5("mode", json.dumps(mode))
-        conf.insert_json5("scouting/multicast/enabled", "false")
-    if listen:
-        conf.insert_json5("listen/endpoints", json.dumps(listen))
-    if connect:
-        conf.insert_json5("connect/endpoints", json.dumps(connect))
-    return conf
-
-
 def _order(attachment: zenoh.ZBytes | None) -> tuple[str, int] | None:
     return proto.parse_order(None if attachment is None else attachment.to_bytes())
 
 
 class ZenohTransport:
-    def __init__(self, robot: str, conf: zenoh.Config, inbox: Inbox, watch_routers: bool = False):
+    def __init__(
+        self,
+        robot: str,
+        inbox: Inbox,
+        *,
+        listen: list[str],
+        connect: list[str],
+        config_file: str | None,
+        mode: str,
+    ):
         self.keys = proto.Keys(robot)
         self.inbox = inbox
+        try:
+            conf = session_config(
+                listen=listen, connect=connect, config_file=config_file, mode=mode
+            )
+        except Exception as exc:
+            raise StartupError(f"cannot read Zenoh config {config_file}: {exc}") from exc
         try:
             self.session = zenoh.open(conf)
         except Exception as exc:
             raise StartupError(f"cannot open the Zenoh session: {exc}") from exc
+        watch_routers = mode == "client"
         k = self.keys
         self._subs = [
             self.session.declare_subscriber(key, self._on_sample)

@@ -1,0 +1,260 @@
+"""The warm start's invalidation: zero the activity that reached cells only through cells that
+just became occupied (D* Lite's RAISE wave over the field's ascent forest).
+
+Two methods reset the same cells (tested): "search" walks the forest down from the new obstacle
+cells on one thread and computes the ascent step only of the cells it meets (what a CPU wants);
+"jump" computes every cell's step and pointer-jumps in log2(chain length) parallel rounds (what
+a GPU wants). ``benchmarks/bench_invalidation.py`` measures both.
+"""
+
+import numpy as np
+import taichi as ti
+
+from .indexing import flat_cells
+
+
+class Invalidation:
+    """The ascent forest's bookkeeping and the reset kernels (a mixin of ``ActivityField``)."""
+
+    def _allocate_invalidation(self) -> None:
+        padded = self.padded
+        self.parent = ti.field(ti.i32, shape=padded)  # ascent step of each cell (flat index)
+        # the invalidation whose search last computed parent[I] ("search" computes only the
+        # cells it meets, so an epoch per call stands in for clearing the field)
+        self.parent_epoch = ti.field(ti.i32, shape=padded)
+        self._epoch = 0
+        self.stale = ti.field(ti.u8, shape=padded)
+        self.queue = ti.field(ti.i32, shape=int(np.prod(padded)))  # stale cells, flat, in order
+
+    def invalidate(
+        self, roots: np.ndarray, limit: int | None = None, method: str | None = None
+    ) -> int | None:
+        """Zero the activity that reached cells only through ``roots`` (flat cell indices that
+        just became occupied): D* Lite's RAISE wave over the field's ascent forest. Returns how
+        many cells were reset, or None, with nothing reset, when more than ``limit`` would be
+        (the caller restarts cold instead: refilling most of the grid costs more).
+
+        ``method`` "search" walks the forest down from the roots, one thread, stopping at the
+        limit, and computes the ascent step only of the cells it meets: on 2 CPU cores at 64^3
+        0.8-1.2 ms for a change that stales 0.7% of the grid and 20-24 ms for 60%, against
+        19-33 ms for either with "jump", which computes every cell's step, then pointer-jumps
+        in log2(chain length) parallel rounds: what a GPU wants (benchmarks/
+        bench_invalidation.py). The default follows the schedule; both reset exactly the same
+        cells (tested)."""
+        if roots.size == 0:
+            return 0
+        if method is None:
+            method = "search" if self.schedule == "host" else "jump"
+        if method not in ("search", "jump"):
+            raise ValueError("method must be 'search' or 'jump'")
+        limit = self.max_path if limit is None else int(limit)
+        src = self.src
+        roots = flat_cells(roots)
+        if method == "search":
+            self._epoch += 1
+            if self._epoch == 2**31 - 1:
+                self.parent_epoch.fill(0)
+                self._epoch = 1
+            n = int(
+                self._search_stale(src, roots, min(limit, self.queue.shape[0] - 1), self._epoch)
+            )
+            if n > limit:
+                self._unmark_queued(n)
+                return None
+            self._reset_queued(self.buffers[0], self.buffers[1], n)
+        else:
+            self._mark_parents(src)
+            self._mark_cells(self.stale, roots, 1)
+            for _ in range(64):
+                if self._jump(src) == 0:
+                    break
+            if int(self._count_stale()) > limit:
+                self.stale.fill(0)
+                return None
+            n = int(self._clear_stale(self.buffers[0], self.buffers[1]))
+        if not (self.layout == "dense" and self._every_block):
+            self._drop_empty_blocks(self.buffers[0], self.buffers[1])
+        return n
+
+    @ti.kernel
+    def _mark_parents(self, src: ti.template()):
+        """parent = the cell's ascent step (itself at a peak); stale seeds from newly occupied."""
+        for I in ti.grouped(src):
+            p = I
+            if self._interior(I) and src[I] > 0:
+                p = self._steepest(src, I)
+            self.parent[I] = self._ravel(p, self.padded)
+
+    @ti.func
+    def _steepest(self, src: ti.template(), I):
+        """The neighbour with the most activity above I's (the first in offset order on a
+        tie), I itself when none: one step of every ascent chain the warm start follows."""
+        p = I
+        best = src[I]
+        for j in ti.static(range(len(self.offsets))):
+            J = I + ti.Vector(self.offsets[j])
+            if self._interior(J) and src[J] > best:
+                best = src[J]
+                p = J
+        return p
+
+    @ti.kernel
+    def _jump(self, src: ti.template()) -> ti.i32:
+        """One round of pointer jumping: a cell is stale if any cell up its ascent chain is.
+        Rounds double the chain length covered, so a chain of L cells needs log2(L) rounds."""
+        changed = 0
+        for I in ti.grouped(src):
+            P = self._unravel(self.parent[I], self.padded)
+            if self.stale[P] != 0 and self.stale[I] == 0:
+                self.stale[I] = ti.u8(1)
+            pp = self.parent[P]
+            if pp != self.parent[I]:
+                self.parent[I] = pp
+                changed += 1
+        return changed
+
+    @ti.kernel
+    def _clear_stale(self, a: ti.template(), b: ti.template()) -> ti.i32:
+        n = 0
+        for I in ti.grouped(self.stale):
+            if self.stale[I] != 0:
+                self._zero_cell(a, b, I)
+                n += 1
+        return n
+
+    @ti.func
+    def _zero_cell(self, a: ti.template(), b: ti.template(), I):
+        """x = 0 in both buffers, its block pending. The blocks' refs may now be higher than
+        their largest cell: lin and ref stay consistent, only less tightly scaled."""
+        a[I] = 0.0
+        b[I] = 0.0
+        self.lins[0][I] = 0.0
+        self.lins[1][I] = 0.0
+        self.pend[I // self.block] = ti.u8(1)
+        self.stale[I] = ti.u8(0)
+
+    @ti.kernel
+    def _drop_empty_blocks(self, a: ti.template(), b: ti.template()):
+        """Deactivate blocks left without positive activity, so the refill after an
+        invalidation costs what a cold wave over the same region costs. A dense block is
+        zeroed (its obstacle cells' negative activity too), as a deactivated one reads."""
+        for B in ti.grouped(ti.ndrange(*self.nb)):
+            if self._block_active(a, B) and self._block_active(b, B):
+                base = B * self.block
+                m = 0.0
+                for L in ti.grouped(ti.ndrange(*([self.block] * self.K))):
+                    m = ti.max(m, a[base + L], b[base + L])
+                holds_target = (
+                    self.has_target[None] == 1 and (self.target[None] // self.block == B).all()
+                )
+                if m <= 0 and not holds_target:
+                    if ti.static(self.layout == "sparse"):
+                        ti.deactivate(a.parent().parent(), B)
+                        ti.deactivate(b.parent().parent(), B)
+                    else:
+                        for L in ti.grouped(ti.ndrange(*([self.block] * self.K))):
+                            a[base + L] = 0.0
+                            b[base + L] = 0.0
+                            self.lins[0][base + L] = 0.0
+                            self.lins[1][base + L] = 0.0
+                        self.live[B] = ti.u8(0)
+
+    @ti.kernel
+    def _search_stale(
+        self, src: ti.template(), roots: ti.types.ndarray(), limit: ti.i32, epoch: ti.i32
+    ) -> ti.i32:
+        """Breadth-first from the roots through the cells whose ascent step is a queued cell;
+        marks them stale and queues them. Returns the count, limit + 1 once it passes limit.
+        Only a lower neighbour with activity can step to a queued cell, and only those get
+        their ascent step computed (once each), so the cost follows the stale region."""
+        tail = 0
+        for _ in range(1):  # one thread: the walk is sequential, the work ~26 reads per cell
+            for r in range(roots.shape[0]):
+                R = self._cell_index(roots[r])
+                if self.stale[R] == 0 and tail <= limit:
+                    self.stale[R] = ti.u8(1)
+                    self.queue[tail] = self._ravel(R, self.padded)
+                    tail += 1
+            head = 0
+            while head < tail and tail <= limit:
+                f = self.queue[head]
+                F = self._unravel(f, self.padded)
+                head += 1
+                top = src[F]
+                for j in range(self.n_offsets):
+                    I = self._neighbour(F, j)
+                    if (
+                        tail <= limit
+                        and self._interior(I)
+                        and self.stale[I] == 0
+                        and 0 < src[I] < top
+                        and self._ascent_step(src, I, epoch) == f
+                    ):
+                        self.stale[I] = ti.u8(1)
+                        self.queue[tail] = self._ravel(I, self.padded)
+                        tail += 1
+        return tail
+
+    @ti.func
+    def _ascent_step(self, src: ti.template(), I, epoch):
+        """``_mark_parents``' parent of an interior cell with activity, memoised per epoch."""
+        if self.parent_epoch[I] != epoch:
+            self.parent[I] = self._ravel(self._steepest(src, I), self.padded)
+            self.parent_epoch[I] = epoch
+        return self.parent[I]
+
+    @ti.kernel
+    def _reset_queued(self, a: ti.template(), b: ti.template(), n: ti.i32):
+        for i in range(n):
+            self._zero_cell(a, b, self._unravel(self.queue[i], self.padded))
+
+    @ti.kernel
+    def _unmark_queued(self, n: ti.i32):
+        for i in range(ti.min(n, self.queue.shape[0])):
+            self.stale[self._unravel(self.queue[i], self.padded)] = ti.u8(0)
+
+    @ti.kernel
+    def _count_stale(self) -> ti.i32:
+        n = 0
+        for I in ti.grouped(self.stale):
+            if self.stale[I] != 0:
+                n += 1
+        return n
+
+    def zero_cells(self, flat: np.ndarray) -> None:
+        """Reset cells to x = 0 in both buffers (freed cells drop their obstacle activity)."""
+        if flat.size:
+            self._zero_listed(self.buffers[0], self.buffers[1], flat_cells(flat))
+
+    @ti.kernel
+    def _zero_listed(self, a: ti.template(), b: ti.template(), flat: ti.types.ndarray()):
+        for n in range(flat.shape[0]):
+            self._zero_cell(a, b, self._cell_index(flat[n]))
+
+    def reach_distance(self, cell, radius: int) -> int:
+        """Chebyshev distance from ``cell`` to the nearest cell with positive activity
+        (0: the cell itself has some), ``radius + 1`` when none is that close. After an
+        invalidation, a refill wave moves one cell per iteration: the start's ascent is
+        valid again after about this many iterations, minus one (measured in the random
+        world's crossing, 5-7 iterations at distances 6-8)."""
+        return int(self._reach_distance(self.src, np.asarray(cell, dtype=np.int32), int(radius)))
+
+    @ti.kernel
+    def _reach_distance(self, src: ti.template(), cell: ti.types.ndarray(), r: ti.i32) -> ti.i32:
+        best = r + 1
+        for _ in range(1):  # one thread: one read when the cell has activity (a change that
+            # left the start's ascent alone), else (2r + 1)^K
+            C = ti.Vector([0] * self.K)
+            for k in ti.static(range(self.K)):
+                C[k] = cell[k] + 1
+            if src[C] > 0:
+                best = 0
+            else:
+                for J in ti.grouped(ti.ndrange(*([(-r, r + 1)] * self.K))):
+                    I = C + J
+                    if self._interior(I) and src[I] > 0:
+                        d = 0
+                        for k in ti.static(range(self.K)):
+                            d = ti.max(d, ti.abs(J[k]))
+                        best = ti.min(best, d)
+        return best

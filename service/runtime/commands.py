@@ -1,0 +1,82 @@
+"""The typed commands the core takes: what a wire message means once it has been validated.
+
+The Zenoh adapter builds them (``neuroplan.service.zenoh_adapter.decode``); anything else that
+drives a core (tests, an embedding program) can build them directly. Joint values are radians.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from neuroplan.service.cspace.obstacles import Obstacle
+
+
+@dataclass(frozen=True)
+class SetGoal:
+    q: tuple[float, ...]
+    goal_id: str | None = None
+
+
+@dataclass(frozen=True)
+class ClearGoal:
+    pass
+
+
+@dataclass(frozen=True)
+class ReportState:
+    q: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class ClearState:
+    pass
+
+
+@dataclass(frozen=True)
+class PutObstacle:
+    obstacle_id: str
+    obstacle: Obstacle
+
+
+@dataclass(frozen=True)
+class RemoveObstacle:
+    obstacle_id: str
+
+
+@dataclass(frozen=True)
+class SetWorld:
+    obstacles: dict[str, Obstacle] = field(default_factory=dict)
+
+
+InputCommand = (
+    SetGoal | ClearGoal | ReportState | ClearState | PutObstacle | RemoveObstacle | SetWorld
+)
+
+# reply(ok, payload): how the core answers a query, whatever carried it.
+Reply = Callable[[bool, dict[str, Any]], None]
+
+
+@dataclass(frozen=True)
+class PlanQuery:
+    start: tuple[float, ...]
+    goal: tuple[float, ...] | None = None
+
+
+@dataclass(frozen=True)
+class WorldQuery:
+    pass
+
+
+@dataclass(frozen=True)
+class ConfigQuery:
+    pass
+
+
+@dataclass(frozen=True)
+class CSpaceQuery:
+    pass
+
+
+QueryCommand = PlanQuery | WorldQuery | ConfigQuery | CSpaceQuery

@@ -1,0 +1,103 @@
+"""Wire messages to typed commands: the one place where keys and bytes are validated.
+
+A message that breaks the protocol raises ``ProtocolError`` with its code and a detail that
+names the offending field; nothing has been changed by then. Checks that depend on the state
+(an unknown obstacle id, the obstacle count, a configuration in collision) are the core's.
+Payload sizes were checked before the message was queued (the inbox for inputs, the transport
+for queries), so memory stays bounded whatever the network sends.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from neuroplan.clients import protocol as proto
+from neuroplan.clients.protocol import ProtocolError
+from neuroplan.service.cspace.obstacles import ObstacleError, parse_obstacle
+from neuroplan.service.runtime.commands import (
+    ClearGoal,
+    ClearState,
+    ConfigQuery,
+    CSpaceQuery,
+    InputCommand,
+    PlanQuery,
+    PutObstacle,
+    QueryCommand,
+    RemoveObstacle,
+    ReportState,
+    SetGoal,
+    SetWorld,
+    WorldQuery,
+)
+from neuroplan.service.runtime.limits import Limits
+
+
+class WireDecoder:
+    """Decodes one robot's input keys and queries for a planner with ``dof`` joints."""
+
+    def __init__(self, keys: proto.Keys, dof: int, limits: Limits):
+        self.keys = keys
+        self.dof = dof
+        self.limits = limits
+        self._obstacle_prefix = keys.obstacles + "/"
+
+    def _json(self, payload: bytes, what: str) -> Any:
+        return proto.decode(payload, what, limit=None)
+
+    def input(self, key: str, payload: bytes | None) -> InputCommand:
+        """A PUT (payload) or DELETE (None) on an input key."""
+        k = self.keys
+        deleted = payload is None  # a JSON null is a bad PUT, not a DELETE
+        if key == k.goal:
+            if deleted:
+                return ClearGoal()
+            q, goal_id = proto.parse_goal(self._json(payload, key), self.dof)
+            return SetGoal(tuple(q), goal_id)
+        if key == k.state:
+            if deleted:
+                return ClearState()
+            return ReportState(tuple(proto.parse_state(self._json(payload, key), self.dof)))
+        if key.startswith(self._obstacle_prefix):
+            oid = proto.validate_obstacle_id(key[len(self._obstacle_prefix) :])
+            if deleted:
+                return RemoveObstacle(oid)
+            return PutObstacle(
+                oid, parse_obstacle(self._json(payload, key), self.limits.max_points)
+            )
+        if key == k.world:
+            if deleted:
+                raise ProtocolError(
+                    "invalid", 'world cannot be deleted; PUT {"obstacles": {}} to clear it'
+                )
+            return self._world(self._json(payload, key))
+        raise ProtocolError("invalid", f"not an input key: {key}")
+
+    def _world(self, msg: Any) -> SetWorld:
+        msg = proto.expect_object(msg, "world", {"obstacles"})
+        obstacles = msg.get("obstacles")
+        if not isinstance(obstacles, dict):
+            raise ProtocolError("invalid", "world.obstacles: expected an object")
+        if len(obstacles) > self.limits.max_obstacles:
+            raise ProtocolError(
+                "too_large",
+                f"world.obstacles: {len(obstacles)} obstacles exceed the limit of "
+                f"{self.limits.max_obstacles}",
+            )
+        parsed = {}
+        for oid, o in obstacles.items():
+            proto.validate_obstacle_id(oid)
+            try:
+                parsed[oid] = parse_obstacle(o, self.limits.max_points)
+            except ObstacleError as exc:
+                raise exc.within(f"obstacles.{oid}") from None
+        return SetWorld(parsed)
+
+    def query(self, key: str, payload: bytes | None) -> QueryCommand:
+        k = self.keys
+        if key == k.plan:
+            start, goal = proto.parse_plan_request(self._json(payload or b"", key), self.dof)
+            return PlanQuery(tuple(start), None if goal is None else tuple(goal))
+        fixed = {k.world: WorldQuery, k.config: ConfigQuery, k.cspace: CSpaceQuery}
+        if key in fixed:
+            return fixed[key]()
+        raise ProtocolError("invalid", f"no queryable {key}")

@@ -26,11 +26,11 @@ from neuroplan.service import FieldParams, Planner
 from scipy.sparse.csgraph import dijkstra
 
 from .common import keep_freed_memory, print_table, write_json
-from .plain_stencil import plain_lane_stepper, plain_stepper
+from .plain_stencil import check_against_numpy, plain_lane_stepper, plain_stepper
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from tests.oracles import cell_path_length, grid_graph
-from tests.reference_field import numpy_step
+from tests.support.oracles import cell_path_length, grid_graph
+from tests.support.reference_field import numpy_step
 
 
 def _interleaved(contenders: dict, rounds: int) -> dict[str, list[float]]:
@@ -223,6 +223,8 @@ def main() -> None:
         print(f"Taichi runs on {runtime.init(args.arch)}")
     except runtime.ArchUnavailable as exc:
         sys.exit(f"bench_field: {exc}")
+    if not args.skip_iteration:
+        check_against_numpy()  # the plain ceilings compute the field's equation
     rows = [] if args.skip_iteration else iteration_costs(args.sizes, args.rounds)
     print_table(
         "per-iteration time (ms): dense vs sparse vs NumPy (same equation, float64) vs "

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import statistics
 import subprocess
 import sys
@@ -22,9 +21,9 @@ from pathlib import Path
 import numpy as np
 from neuroplan.clients import PlannerClient
 
-from .common import print_table, write_json
+from tests.support.scenarios import SEED_GOAL as GOAL
 
-GOAL = [math.radians(170), math.radians(-45), math.radians(80)]
+from .common import print_table, write_json
 
 
 def percentile(values, q):

@@ -24,15 +24,11 @@ from neuroplan.clients.scenarios import crossing_sphere, seed_crossing, seed_sce
 from neuroplan.service import FieldParams, Planner
 from neuroplan.service.cspace.obstacles import parse_obstacle
 
+from tests.support.scenarios import SMALL_SPHERE as OFF_PATH
+from tests.support.scenarios import WALL
+
 from .common import print_table, write_json
 
-WALL = {
-    "shape": "box",
-    "center": [0.12, 0.32, 0.45],
-    "half_extents": [0.15, 0.02, 0.2],
-    "quat": [0, 0, 0, 1],
-}
-OFF_PATH = {"shape": "sphere", "center": [0.6, -0.6, 1.3], "radius": 0.05}
 REPEATS = 3  # for the single-change cases
 
 

@@ -106,3 +106,20 @@ def plain_lane_stepper(n: int, widths_unit, lanes: int = 8) -> PlainStepper:
 
     run()  # compile
     return PlainStepper(run, result)
+
+
+def check_against_numpy() -> None:
+    """Both ceilings must compute the update NumPy does, or their timings mean nothing: run
+    before timing them (``bench_field``), on a small grid."""
+    import numpy as np
+
+    from tests.support.reference_field import numpy_step
+
+    n, widths = 16, np.array([5.0, 3.906, 3.281])
+    target = (0, 0, 0)  # the plain update has no target bias: that cell is left out
+    inner = _start_grid(n)[1 : n + 1, 1 : n + 1, 1 : n + 1]
+    want = numpy_step(inner, np.zeros((n,) * 3, bool), target, widths, 0.03)
+    for stepper in (plain_stepper(n, widths), plain_lane_stepper(n, widths)):
+        got = stepper.result()
+        got[target] = want[target]
+        np.testing.assert_allclose(got, want, rtol=1e-13, atol=0)

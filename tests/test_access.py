@@ -1,7 +1,6 @@
 """Zenoh's own access control through --zenoh-config, with the example configs in docker/access:
 user/password authentication, an ACL that lets only the operator change anything, and TLS."""
 
-import math
 import shutil
 import subprocess
 import time
@@ -11,11 +10,13 @@ import numpy as np
 import pytest
 from neuroplan.clients import PlannerClient, PlannerUnavailable
 
-from .service_proc import free_port, service_output, start_service, stop, wait_alive
+from .support.scenarios import SEED_GOAL as GOAL
+from .support.scenarios import SMALL_SPHERE as BALL
+from .support.service_proc import free_port, service_output, start_service, stop, wait_alive
+
+pytestmark = pytest.mark.slow  # runs the service (or the demo) as a process
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "docker" / "access"
-BALL = {"shape": "sphere", "center": [0.6, -0.6, 1.3], "radius": 0.05}
-GOAL = [math.radians(170), math.radians(-45), math.radians(80)]
 
 
 def _settled_world(c: PlannerClient) -> dict:

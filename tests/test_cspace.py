@@ -5,7 +5,7 @@ from neuroplan.service.cspace.obstacles import ObstacleError, parse_obstacle
 from neuroplan.service.cspace.occupancy import CSpace
 from neuroplan.service.view.bullet_world import BulletWorld
 
-from .conftest import brute_force_occupancy, random_world
+from .support.oracles import brute_force_occupancy, random_world
 
 SHAPES = [
     {

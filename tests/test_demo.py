@@ -10,7 +10,9 @@ from neuroplan.clients.scenarios import seed_scenario
 from neuroplan.service.view.bullet_world import BulletWorld
 from PIL import Image
 
-from .rrd import column, entities
+from .support.rrd import column, entities
+
+pytestmark = pytest.mark.slow  # runs the service (or the demo) as a process
 
 
 @pytest.fixture(scope="module")

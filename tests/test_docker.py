@@ -15,7 +15,9 @@ import yaml
 from neuroplan.clients import PlannerClient
 from neuroplan.clients.cli import build_parser
 
-from .service_proc import free_port, service_output, start_router, stop
+from .support.service_proc import free_port, service_output, start_router, stop
+
+pytestmark = pytest.mark.slow  # runs the service (or the demo) as a process
 
 ROOT = Path(__file__).resolve().parent.parent
 DOCKER = ROOT / "docker"

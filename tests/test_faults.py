@@ -1,19 +1,27 @@
 """The service under load, killed, and without its router: it stays up and loses nothing."""
 
 import json
-import math
 import signal
 import threading
 import time
 
 import numpy as np
+import pytest
 from neuroplan.clients import PlannerClient, PlannerUnavailable
 
-from benchmarks.bench_load import burst
+from .support.load import burst
+from .support.scenarios import SEED_GOAL as GOAL
+from .support.scenarios import SMALL_SPHERE
+from .support.service_proc import (
+    free_port,
+    service_output,
+    start_router,
+    start_service,
+    stop,
+    wait_alive,
+)
 
-from .service_proc import free_port, service_output, start_router, start_service, stop, wait_alive
-
-GOAL = [math.radians(170), math.radians(-45), math.radians(80)]
+pytestmark = pytest.mark.slow  # runs the service (or the demo) as a process
 
 
 def test_burst_of_updates_from_several_publishers(tmp_path):
@@ -135,7 +143,7 @@ def test_router_restart_and_clients_that_vanish(tmp_path):
                 assert time.time() < deadline, service_output(proc)
             paths = c.subscribe("path")
             version = c.world()["world_version"]
-            c.put_obstacle("after", {"shape": "sphere", "center": [0.6, -0.6, 1.3], "radius": 0.05})
+            c.put_obstacle("after", SMALL_SPHERE)
             p = paths.wait(lambda m: m["world_version"] > version, timeout=60)
             assert np.allclose(p["waypoints"][-1], GOAL)
         out = service_output(proc)

@@ -11,8 +11,8 @@ from neuroplan.service import (
 )
 from neuroplan.service.view.bullet_world import BulletWorld
 
-from .oracles import cell_path_length, dijkstra_length
-from .reference_field import decode, numpy_step
+from .support.oracles import cell_path_length, dijkstra_length
+from .support.reference_field import decode, numpy_step
 
 
 def _random_cells(rng, shape, density):
@@ -126,29 +126,6 @@ def test_device_schedule_computes_the_same_field(layout):
         np.testing.assert_array_equal(device.encoded(), p.field.encoded())
 
 
-def test_the_benchmarks_plain_ceilings_compute_the_update():
-    """bench_field bounds the field by the plain-float update, scalar and in 8 lanes: those
-    figures mean something only if both compute the update NumPy does."""
-    from neuroplan.kernels import runtime
-
-    from benchmarks.plain_stencil import _start_grid, plain_lane_stepper, plain_stepper
-
-    runtime.init()
-    n, widths = 16, np.array([5.0, 3.906, 3.281])
-    target = (0, 0, 0)  # the plain update has no target bias: that cell is left out
-    want = numpy_step(
-        _start_grid(n)[1 : n + 1, 1 : n + 1, 1 : n + 1],
-        np.zeros((n,) * 3, bool),
-        target,
-        widths,
-        0.03,
-    )
-    for stepper in (plain_stepper(n, widths), plain_lane_stepper(n, widths)):
-        got = stepper.result()
-        got[target] = want[target]
-        np.testing.assert_allclose(got, want, rtol=1e-13, atol=0)
-
-
 def test_sparse_touches_only_the_reached_region():
     with Planner("puma560", cells=64, params=FieldParams(layout="sparse")) as p:
         p.set_goal(p.grid.centre((32, 32, 32)))
@@ -158,7 +135,7 @@ def test_sparse_touches_only_the_reached_region():
 
 
 def test_random_worlds_agree_with_dijkstra_and_pybullet(puma):
-    from .conftest import random_world
+    from .support.oracles import random_world
 
     rng = np.random.default_rng(8)
     found = 0

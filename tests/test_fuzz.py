@@ -9,10 +9,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from neuroplan.clients import PlannerClient, PlannerError
 
-from .service_proc import free_port, service_output, start_service, stop, wait_alive
+from .support.scenarios import SMALL_SPHERE as KEEP
+from .support.service_proc import free_port, service_output, start_service, stop, wait_alive
+
+pytestmark = pytest.mark.slow  # runs the service (or the demo) as a process
 
 MAX_PAYLOAD = 65536
-KEEP = {"shape": "sphere", "center": [0.6, -0.6, 1.3], "radius": 0.05}
 
 
 @pytest.fixture(scope="module")

@@ -53,3 +53,29 @@ def test_kernels_import_starts_nothing():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip().endswith("ok")
+
+
+def _loaded_after(statement: str) -> set[str]:
+    code = f"import sys; {statement}; print(' '.join(sorted(sys.modules)))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return {m.split(".")[0] for m in out.stdout.split()}
+
+
+def test_import_boundaries():
+    """The protocol loads no transport, solver or viewer; the planner library loads no Zenoh
+    and no viewer; the public fronts are importable."""
+    heavy = {"zenoh", "taichi", "pybullet", "rerun"}
+    assert not heavy & _loaded_after("import neuroplan.clients.protocol")
+    assert not heavy & _loaded_after("import neuroplan.clients")
+    loaded = _loaded_after("from neuroplan.service import Planner, PlanResult, PlannerSettings")
+    assert not {"zenoh", "pybullet", "rerun"} & loaded
+    assert "zenoh" in _loaded_after("from neuroplan.clients import PlannerClient")
+
+
+def test_modules_are_small_and_say_what_they_are_for():
+    for folder in FOLDERS:
+        for path in (ROOT / folder).rglob("*.py"):
+            text = path.read_text()
+            assert text.count("\n") <= 420, f"{path.relative_to(ROOT)} has {text.count(chr(10))}"
+            if text.strip():
+                assert text.lstrip().startswith('"""'), f"{path.relative_to(ROOT)}: no docstring"

@@ -3,7 +3,7 @@
 import numpy as np
 from neuroplan.service.planning.refine import shortest_in_tube
 
-from .oracles import cell_path_length, dijkstra_length
+from .support.oracles import cell_path_length, dijkstra_length
 
 
 def _detour(occ: np.ndarray, rng) -> np.ndarray:

@@ -12,7 +12,7 @@ import sys
 import pytest
 from neuroplan.kernels import runtime
 
-from .service_proc import free_port
+from .support.service_proc import free_port
 
 
 def _python(code: str) -> subprocess.CompletedProcess:

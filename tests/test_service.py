@@ -11,12 +11,14 @@ import psutil
 import pytest
 from neuroplan.clients import PlannerClient, PlannerError, PlannerUnavailable
 
-from .service_proc import service_output, start_service, stop, wait_alive
+from .support.scenarios import SEED_GOAL as GOAL
+from .support.scenarios import SMALL_SPHERE as SMALL
+from .support.service_proc import free_port, service_output, start_service, stop, wait_alive
 
-PORT = 17447
+pytestmark = pytest.mark.slow  # runs the service (or the demo) as a process
+
+PORT = free_port()
 ENDPOINT = f"tcp/127.0.0.1:{PORT}"
-GOAL = [math.radians(170), math.radians(-45), math.radians(80)]
-SMALL = {"shape": "sphere", "center": [0.6, -0.6, 1.3], "radius": 0.05}
 
 
 @pytest.fixture(scope="module")
@@ -196,7 +198,7 @@ def test_no_service_is_a_clear_error():
 
 def test_sigterm_during_start_up_stops_cleanly(tmp_path):
     """docker stop or Ctrl-C while kernels compile: exit 0 once start-up is done, not a kill."""
-    from .service_proc import free_port
+    from .support.service_proc import free_port
 
     proc = start_service(tmp_path, free_port())
     deadline = time.time() + 60

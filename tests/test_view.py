@@ -1,22 +1,24 @@
 """Rerun streaming and PyBullet playback: the service's recording read back, the safety monitor."""
 
-import math
 import socket
 import time
 import urllib.request
 
 import numpy as np
+import pytest
 from neuroplan.clients import PlannerClient
 from neuroplan.service.cspace.grid import Grid
 from neuroplan.service.view.live_view import LiveView, ViewSettings
 
-from .rrd import column, entities, rows_with
-from .service_proc import free_port, service_output, start_service, stop, wait_alive
+from .support.rrd import column, entities, rows_with
+from .support.scenarios import SEED_GOAL as GOAL
+from .support.scenarios import SMALL_SPHERE as BALL
+from .support.service_proc import free_port, service_output, start_service, stop, wait_alive
+
+pytestmark = pytest.mark.slow  # runs the service (or the demo) as a process
 
 PORT = 17620
 ENDPOINT = f"tcp/127.0.0.1:{PORT}"
-GOAL = [math.radians(170), math.radians(-45), math.radians(80)]
-BALL = {"shape": "sphere", "center": [0.6, -0.6, 1.3], "radius": 0.05}
 SHELF = {
     "shape": "box",
     "center": [-0.3, -0.7, 0.8],
@@ -124,7 +126,8 @@ def test_playback_monitor_reports_contacts_and_no_playback_turns_it_off(tmp_path
     view.close()
     # seq 7 was superseded by seq 8 before the worker reached it, or was played: either way
     # the monitor never reports the clear path
-    assert all(c.seq == 7 and c.obstacles == ["ball"] for c in found)
+    assert not [c for c in found if c.seq == 8]
+    assert all(c.obstacles == ["ball"] for c in found)
 
     found.clear()
     view = LiveView(

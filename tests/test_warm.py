@@ -9,15 +9,8 @@ from neuroplan.service.planning.warm_start import DECISION_SAMPLES
 from neuroplan.service.sim.arm import follow
 from neuroplan.service.view.bullet_world import BulletWorld
 
-from .conftest import random_world
-from .oracles import cell_path_length
-
-WALL = {
-    "shape": "box",
-    "center": [0.12, 0.32, 0.45],
-    "half_extents": [0.15, 0.02, 0.2],
-    "quat": [0, 0, 0, 1],
-}
+from .support.oracles import cell_path_length, random_world
+from .support.scenarios import SMALL_SPHERE, WALL
 
 
 @pytest.fixture(scope="module")
@@ -63,7 +56,7 @@ def _stale_cases(warm, sc) -> list[dict]:
     warm.set_world({})
     warm.set_goal(sc.goal)
     path = warm.plan(sc.start, until="converged").waypoints
-    off_path = {"shape": "sphere", "center": [0.6, -0.6, 1.3], "radius": 0.05}
+    off_path = SMALL_SPHERE
     return [WALL, off_path] + [
         {
             "shape": "sphere",

@@ -1,0 +1,1 @@
+"""The robot model: URDF, collision geometry, the sphere covering and the planned chain."""

@@ -1,0 +1,1 @@
+"""What a person sees: Rerun recordings, the live view process, PyBullet playback and figures."""

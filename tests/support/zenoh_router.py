@@ -1,4 +1,5 @@
-"""A Zenoh router as its own process: ``python tests/zenoh_router.py CONFIG.json5 ENDPOINT``.
+"""A Zenoh router as its own process:
+``python tests/support/zenoh_router.py CONFIG.json5 ENDPOINT``.
 
 No zenohd binary is on the registries we reach; a Python session opened in router mode is a
 router. The config file is the one the compose demo gives the eclipse/zenoh image; only the

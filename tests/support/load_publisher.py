@@ -1,4 +1,4 @@
-"""One load publisher: ``python benchmarks/load_publisher.py ENDPOINT NAME SECONDS RATE``.
+"""One load publisher: ``python tests/support/load_publisher.py ENDPOINT NAME SECONDS RATE``.
 
 Writes sphere obstacles ``NAME-0`` .. ``NAME-9`` in turn at RATE puts per second for SECONDS,
 then prints JSON: how many it sent, over how long, and the last message of every id (what the

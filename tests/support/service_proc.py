@@ -76,12 +76,12 @@ def free_port() -> int:
 
 def start_router(tmp_path: Path, endpoint: str) -> subprocess.Popen:
     """A Zenoh router process with the compose demo's router config on ``endpoint``."""
-    root = Path(__file__).resolve().parent.parent
+    root = Path(__file__).resolve().parents[2]
     log = open(tmp_path / f"router-{time.monotonic_ns()}.log", "w+")  # noqa: SIM115
     proc = subprocess.Popen(
         [
             sys.executable,
-            str(root / "tests" / "zenoh_router.py"),
+            str(root / "tests" / "support" / "zenoh_router.py"),
             str(root / "docker" / "zenoh-router.json5"),
             endpoint,
         ],

@@ -9,6 +9,7 @@ import argparse
 import time
 
 import numpy as np
+
 from neuroplan.clients.scenarios import seed_scenario
 from neuroplan.service.cspace.grid import Grid
 from neuroplan.service.cspace.occupancy import CSpace

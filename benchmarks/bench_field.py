@@ -20,10 +20,11 @@ from pathlib import Path
 
 import numpy as np
 import taichi as ti
+from scipy.sparse.csgraph import dijkstra
+
 from neuroplan.clients.scenarios import seed_scenario
 from neuroplan.kernels import runtime
 from neuroplan.service import FieldParams, Planner
-from scipy.sparse.csgraph import dijkstra
 
 from .common import keep_freed_memory, print_table, write_json
 from .plain_stencil import check_against_numpy, plain_lane_stepper, plain_stepper

@@ -17,6 +17,7 @@ import statistics
 import time
 
 import numpy as np
+
 from neuroplan.clients.scenarios import seed_scenario
 from neuroplan.service import FieldParams, Planner
 from neuroplan.service.cspace.obstacles import parse_obstacle

@@ -19,7 +19,6 @@ import time
 from pathlib import Path
 
 from neuroplan.clients import PlannerClient
-
 from tests.support.load import burst
 
 from .common import print_table, write_json

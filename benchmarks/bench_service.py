@@ -19,8 +19,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-from neuroplan.clients import PlannerClient
 
+from neuroplan.clients import PlannerClient
 from tests.support.scenarios import SEED_GOAL as GOAL
 
 from .common import print_table, write_json

@@ -20,10 +20,10 @@ import statistics
 import time
 
 import numpy as np
+
 from neuroplan.clients.scenarios import crossing_sphere, seed_crossing, seed_scenario
 from neuroplan.service import FieldParams, Planner
 from neuroplan.service.cspace.obstacles import parse_obstacle
-
 from tests.support.scenarios import SMALL_SPHERE as OFF_PATH
 from tests.support.scenarios import WALL
 

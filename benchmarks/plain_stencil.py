@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import taichi as ti
+
 from neuroplan.kernels.field import neighbour_offsets
 
 

@@ -129,7 +129,7 @@ class PlannerClient:
         self._numbered(lambda order: pub.delete(attachment=order))
 
     def set_goal(self, q, goal_id: str | None = None) -> None:
-        msg = {"q": [float(v) for v in q]}
+        msg: dict[str, Any] = {"q": [float(v) for v in q]}
         if goal_id is not None:
             msg["id"] = goal_id
         self._put(self.keys.goal, msg)

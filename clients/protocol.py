@@ -174,7 +174,8 @@ def parse_plan_request(msg: Any, dof: int) -> tuple[list[float], list[float] | N
 
 
 def pack_occupancy(occupied: np.ndarray) -> str:
-    return base64.b64encode(np.packbits(np.asarray(occupied, dtype=bool).reshape(-1))).decode()
+    bits = np.packbits(np.asarray(occupied, dtype=bool).reshape(-1))
+    return base64.b64encode(bits.tobytes()).decode()
 
 
 def unpack_occupancy(data: str, shape) -> np.ndarray:

@@ -77,16 +77,18 @@ def drive_leg(
             for oid, seen in (moving(step) if moving is not None else {}).items():
                 client.put_obstacle(oid, seen)
             client.report_state(q)
-            start_q = q.copy()
-            try:
-                msg = paths.wait(
-                    lambda m, s=start_q, n=last_seq: (
-                        m["goal_id"] == goal_id
-                        and m["seq"] > n
-                        and np.allclose(m["start"], s, atol=1e-9)
-                    ),
-                    timeout=path_timeout,
+            start_q, after = q.copy(), last_seq
+
+            def fresh(m: dict, s: np.ndarray = start_q, n: int = after) -> bool:
+                """A path for this goal, newer than the last adopted, from where the arm is."""
+                return bool(
+                    m["goal_id"] == goal_id
+                    and m["seq"] > n
+                    and np.allclose(m["start"], s, atol=1e-9)
                 )
+
+            try:
+                msg = paths.wait(fresh, timeout=path_timeout)
                 last_seq = msg["seq"]
                 if current is None or msg["world_version"] != version:
                     current, done, version = np.array(msg["waypoints"]), 0.0, msg["world_version"]

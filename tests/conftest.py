@@ -1,4 +1,5 @@
 import pytest
+
 from neuroplan.service.robot.chain import build_chain
 from neuroplan.service.robot.urdf import load_robot
 

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from neuroplan.clients import PlannerClient, PlannerUnavailable
 
 from .support.scenarios import SEED_GOAL as GOAL

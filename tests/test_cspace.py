@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+
 from neuroplan.service.cspace.grid import Grid, OutOfRangeError
 from neuroplan.service.cspace.obstacles import ObstacleError, parse_obstacle
 from neuroplan.service.cspace.occupancy import CSpace

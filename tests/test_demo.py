@@ -6,9 +6,10 @@ import sys
 
 import numpy as np
 import pytest
+from PIL import Image
+
 from neuroplan.clients.scenarios import seed_scenario
 from neuroplan.service.view.bullet_world import BulletWorld
-from PIL import Image
 
 from .support.rrd import column, entities
 

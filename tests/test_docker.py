@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+
 from neuroplan.clients import PlannerClient
 from neuroplan.clients.cli import build_parser
 

@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 import pytest
+
 from neuroplan.clients import PlannerClient, PlannerUnavailable
 
 from .support.load import burst

@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+
 from neuroplan.clients.scenarios import seed_scenario
 from neuroplan.service import (
     FieldParams,

@@ -7,6 +7,7 @@ import math
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+
 from neuroplan.clients import PlannerClient, PlannerError
 
 from .support.scenarios import SMALL_SPHERE as KEEP

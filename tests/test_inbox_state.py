@@ -5,6 +5,7 @@ import threading
 import time
 
 import pytest
+
 from neuroplan.service.runtime.inbox import Inbox, Query
 from neuroplan.service.runtime.limits import Limits
 from neuroplan.service.runtime.state_store import ChangeWriter, StateError, StateStore

@@ -1,6 +1,7 @@
 """Straightening the ascent inside a tube, checked against Dijkstra on the same grid."""
 
 import numpy as np
+
 from neuroplan.service.planning.refine import shortest_in_tube
 
 from .support.oracles import cell_path_length, dijkstra_length

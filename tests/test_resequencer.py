@@ -1,6 +1,7 @@
 """Each client's numbered messages handed over in its order (no Zenoh: the ordering alone)."""
 
 import pytest
+
 from neuroplan.clients.protocol import pack_order, parse_order
 from neuroplan.service.runtime.resequencer import Resequencer
 

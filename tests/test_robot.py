@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 import roboticstoolbox as rtb
+
 from neuroplan.service.robot.geometry import axis_rotation
 from neuroplan.service.robot.spheres import cover_collisions, shape_spheres
 from neuroplan.service.robot.urdf import RobotModelError, load_robot, parse_urdf
@@ -116,8 +117,9 @@ def test_bad_urdf_is_rejected_with_a_reason(text, message):
 
 def test_pybullet_link_poses_equal_our_fk(puma):
     """Playback logs PyBullet's link poses; they must be the frames our planner reasons in."""
-    from neuroplan.service.view.bullet_world import BulletWorld
     from scipy.spatial.transform import Rotation
+
+    from neuroplan.service.view.bullet_world import BulletWorld
 
     rng = np.random.default_rng(11)
     with BulletWorld(puma) as bullet:

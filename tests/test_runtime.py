@@ -10,6 +10,7 @@ import subprocess
 import sys
 
 import pytest
+
 from neuroplan.kernels import runtime
 
 from .support.service_proc import free_port

@@ -9,6 +9,7 @@ import time
 import numpy as np
 import psutil
 import pytest
+
 from neuroplan.clients import PlannerClient, PlannerError, PlannerUnavailable
 
 from .support.scenarios import SEED_GOAL as GOAL

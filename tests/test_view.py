@@ -6,6 +6,7 @@ import urllib.request
 
 import numpy as np
 import pytest
+
 from neuroplan.clients import PlannerClient
 from neuroplan.service.cspace.grid import Grid
 from neuroplan.service.view.live_view import LiveView, ViewSettings

@@ -2,6 +2,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+
 from neuroplan.clients.scenarios import seed_crossing, seed_scenario
 from neuroplan.service import FieldParams, Planner
 from neuroplan.service.cspace.obstacles import parse_obstacle
@@ -299,7 +300,7 @@ def test_a_reused_field_replans_as_a_fresh_one(puma, layout):
     """Planners reuse released fields (a new one compiles its kernels): nothing the last user
     left in one (memo epochs, flags, block activations, the predictor's draws) may change what
     the next planner computes, step for step."""
-    from neuroplan.service import planner as planner_module
+    from neuroplan.service.planning import planner as planner_module
 
     rng = np.random.default_rng(29)
     world = random_world(rng, 5)

@@ -77,6 +77,5 @@ class Grid:
     @classmethod
     def for_chain(cls, chain, cells: int | tuple[int, ...] = 64) -> Grid:
         """The grid over a chain's planned joint limits (the URDF's)."""
-        if isinstance(cells, int):
-            cells = (cells,) * chain.dof
-        return cls(chain.lower.copy(), chain.upper.copy(), tuple(cells))
+        shape = (cells,) * chain.dof if isinstance(cells, int) else tuple(cells)
+        return cls(chain.lower.copy(), chain.upper.copy(), shape)

@@ -10,6 +10,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
 from neuroplan.clients.protocol import ProtocolError
 from neuroplan.service.robot.geometry import quat_matrix
 

@@ -13,6 +13,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from neuroplan.service.cspace.grid import Grid
 from neuroplan.service.cspace.obstacles import Obstacle, parse_obstacle
 from neuroplan.service.robot.chain import PlanningChain

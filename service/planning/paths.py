@@ -7,6 +7,7 @@ from cells to the continuous motion.
 from __future__ import annotations
 
 import numpy as np
+
 from neuroplan.service.cspace.grid import Grid
 from neuroplan.service.planning.refine import shortest_in_tube
 

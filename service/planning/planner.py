@@ -10,6 +10,8 @@ import math
 import time
 
 import numpy as np
+from scipy import ndimage
+
 from neuroplan.clients.motion import polyline_length
 from neuroplan.service.cspace.grid import Grid, OutOfRangeError
 from neuroplan.service.cspace.obstacles import parse_obstacle
@@ -28,7 +30,6 @@ from neuroplan.service.planning.settings import FieldParams, PlannerSettings
 from neuroplan.service.planning.warm_start import WarmStart
 from neuroplan.service.robot.chain import DEFAULT_SPHERE_MARGIN, PlanningChain, build_chain
 from neuroplan.service.robot.urdf import load_robot
-from scipy import ndimage
 
 log = logging.getLogger(__name__)
 
@@ -306,8 +307,9 @@ class Planner:
     def plan(self, start, until: str = "valid", max_iterations: int | None = None) -> PlanResult:
         """Evolve the field until the ascent from ``start`` is a valid path (``until="valid"``)
         or the field has converged too (``until="converged"``)."""
-        if self.goal is None:
+        if self.goal is None or self.goal_cell is None:
             raise NoGoal("no goal is set")
+        goal_cell = self.goal_cell
         if until not in ("valid", "converged"):
             raise ValueError("until must be 'valid' or 'converged'")
         start = np.asarray(start, dtype=float)
@@ -315,7 +317,7 @@ class Planner:
         t0 = time.perf_counter()
         if not self.reachable(start_cell):
             raise Unreachable(
-                f"the goal cell {list(self.goal_cell)} is not connected to the "
+                f"the goal cell {list(goal_cell)} is not connected to the "
                 f"start cell {list(start_cell)} through free cells"
             )
         self.warm.last_start_cell = start_cell
@@ -350,10 +352,13 @@ class Planner:
         start = np.asarray(start, dtype=float)
         if start_cell is None:
             start_cell = self._cell(start, "start", StartInCollision)
+        if self.goal is None or self.goal_cell is None:
+            raise NoGoal("no goal is set")
+        goal, goal_cell = self.goal, self.goal_cell
         cells = self.field.ascend(start_cell)
         head = cells[-1]
-        if tuple(start_cell) == self.goal_cell:  # one convex cell: the straight segment
-            waypoints = np.vstack([start, self.goal])
+        if tuple(start_cell) == goal_cell:  # one convex cell: the straight segment
+            waypoints = np.vstack([start, goal])
             return PlanResult(
                 waypoints,
                 cells,
@@ -364,7 +369,7 @@ class Planner:
                 self.converged,
                 self.mu,
                 self.world_version,
-                self.goal.copy(),
+                goal.copy(),
                 {"extract": time.perf_counter() - t0},
             )
         reached = self._valid_head(head, self._error(head))
@@ -373,8 +378,8 @@ class Planner:
             self.grid,
             cells,
             start,
-            self.goal,
-            self.goal_cell,
+            goal,
+            goal_cell,
             reached,
             self.params.refine_radius,
         )
@@ -388,6 +393,6 @@ class Planner:
             self.converged,
             self.mu,
             self.world_version,
-            self.goal.copy(),
+            goal.copy(),
             {"extract": time.perf_counter() - t0},
         )

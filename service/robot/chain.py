@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
 from neuroplan.service.robot.geometry import axis_rotation
 from neuroplan.service.robot.spheres import cover_collisions
 from neuroplan.service.robot.urdf import Robot

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
 from neuroplan.service.robot.geometry import Box, Capsule, Collision, Cylinder, Sphere
 
 

@@ -12,6 +12,7 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+
 from neuroplan.service.robot.geometry import (
     Box,
     Capsule,
@@ -25,6 +26,22 @@ from neuroplan.service.robot.geometry import (
 
 class RobotModelError(ValueError):
     """The URDF cannot be used as a serial chain (names the offending element)."""
+
+
+def _required(el, name: str, where: str) -> str:
+    """An attribute the URDF must give, or an error naming the element."""
+    value = None if el is None else el.get(name)
+    if value is None:
+        raise RobotModelError(f"{where}: missing {name!r}")
+    return value
+
+
+def _number(el, name: str, where: str) -> float:
+    text = _required(el, name, where)
+    try:
+        return float(text)
+    except ValueError:
+        raise RobotModelError(f"{where}: {name}={text!r} is not a number") from None
 
 
 @dataclass(frozen=True)
@@ -101,14 +118,14 @@ def _shape(geom: ET.Element, where: str):
     tag = child.tag
     try:
         if tag == "cylinder":
-            return Cylinder(float(child.get("radius")), float(child.get("length")))
+            return Cylinder(_number(child, "radius", where), _number(child, "length", where))
         if tag == "capsule":
-            return Capsule(float(child.get("radius")), float(child.get("length")))
+            return Capsule(_number(child, "radius", where), _number(child, "length", where))
         if tag == "sphere":
-            return Sphere(float(child.get("radius")))
+            return Sphere(_number(child, "radius", where))
         if tag == "box":
             size = _floats(child.get("size"), 3, 0.0, f"{where} box size")
-            return Box(tuple(float(s) for s in size))
+            return Box((float(size[0]), float(size[1]), float(size[2])))
     except TypeError as exc:
         raise RobotModelError(f"{where}: <{tag}> lacks a size attribute") from exc
     raise RobotModelError(
@@ -124,10 +141,10 @@ def parse_urdf(text: str) -> Robot:
         raise RobotModelError(f"URDF is not valid XML: {exc}") from exc
     if root_el.tag != "robot":
         raise RobotModelError("URDF root element must be <robot>")
-    links = [el.get("name") for el in root_el.findall("link")]
+    links = [_required(el, "name", "a <link>") for el in root_el.findall("link")]
     collisions: list[Collision] = []
     for el in root_el.findall("link"):
-        name = el.get("name")
+        name = _required(el, "name", "a <link>")
         for i, col in enumerate(el.findall("collision")):
             where = f"link {name!r} collision {i}"
             geom = col.find("geometry")
@@ -139,23 +156,20 @@ def parse_urdf(text: str) -> Robot:
     by_parent: dict[str, Joint] = {}
     children: set[str] = set()
     for el in root_el.findall("joint"):
-        name = el.get("name")
-        kind = el.get("type")
+        name = _required(el, "name", "a <joint>")
         where = f"joint {name!r}"
+        kind = _required(el, "type", where)
         if kind not in ("revolute", "continuous", "fixed"):
             raise RobotModelError(
                 f"{where}: type {kind!r} is not supported (revolute, continuous, fixed)"
             )
-        parent = el.find("parent").get("link")
-        child = el.find("child").get("link")
-        axis = _floats(
-            el.find("axis").get("xyz") if el.find("axis") is not None else None,
-            3,
-            0.0,
-            f"{where} axis",
-        )
-        if el.find("axis") is None:
-            axis = np.array([1.0, 0.0, 0.0])
+        parent = _required(el.find("parent"), "link", f"{where} <parent>")
+        child = _required(el.find("child"), "link", f"{where} <child>")
+        axis_el = el.find("axis")
+        if axis_el is None:
+            axis = np.array([1.0, 0.0, 0.0])  # URDF's default axis
+        else:
+            axis = _floats(axis_el.get("xyz"), 3, 0.0, f"{where} axis")
         norm = np.linalg.norm(axis)
         if kind != "fixed" and norm == 0:
             raise RobotModelError(f"{where}: zero axis")
@@ -188,7 +202,7 @@ def parse_urdf(text: str) -> Robot:
     while link in by_parent:
         chain.append(by_parent[link])
         link = by_parent[link].child
-    return Robot(root_el.get("name", "robot"), roots[0], chain, collisions, text, links)
+    return Robot(root_el.get("name") or "robot", roots[0], chain, collisions, text, links)
 
 
 BUILTIN_ROBOTS = ("puma560", "planar2")

@@ -15,6 +15,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from neuroplan.clients import protocol as proto
 from neuroplan.clients.protocol import ProtocolError
 from neuroplan.service.cspace.obstacles import parse_obstacle

@@ -13,6 +13,7 @@ import threading
 import time
 from collections.abc import Callable
 from contextlib import ExitStack
+from functools import partial
 from typing import Any
 
 from neuroplan.clients import protocol as proto
@@ -179,8 +180,8 @@ class Server:
         persist = ChangeWriter(self.store, core) if self.store is not None else lambda: None
         outputs = core.tick()
         while True:
-            for name, payload in outputs:
-                self.transport.publish(name, payload)
+            for channel, message in outputs:
+                self.transport.publish(channel, message)
             if self.view is not None:
                 self.view.observe(self.planner, outputs)
             if self.stop.is_set():
@@ -188,10 +189,10 @@ class Server:
             samples, queries, notices = inbox.take(0.2 if core.idle else 0.0)
             outputs = [core.event(n.key, n.code, n.detail) for n in notices]
             for key, payload in samples:
-                outputs += self._guarded(key, lambda k=key, v=payload: self._input(k, v))
+                outputs += self._guarded(key, partial(self._input, key, payload))
             persist()  # before anything names the version
             for q in queries:
-                outputs += self._guarded(q.key, lambda q=q: self._query(q))
+                outputs += self._guarded(q.key, partial(self._query, q))
             persist()  # a plan query may set the goal
             if not core.idle or samples or queries:
                 outputs += core.tick()

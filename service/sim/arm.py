@@ -13,6 +13,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from neuroplan.clients.motion import ARM_SPEED, advance, polyline_length
 from neuroplan.service.planning.errors import PlanningError
 from neuroplan.service.planning.planner import Planner

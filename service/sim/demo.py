@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from neuroplan.clients.motion import ARM_SPEED
 from neuroplan.clients.scenarios import seed_scenario
 
@@ -88,12 +89,12 @@ def run_demo(out_dir: str | Path = "neuroplan-demo", cells: int = 64, arch: str 
                 f"{contacts}"
             )
         # Fig. 3: poses along the obstacle path, rendered by PyBullet
-        with_obstacles = runs[1][1].waypoints
-        picks = np.linspace(0, len(with_obstacles) - 1, 6).round().astype(int)
+        obstacle_path = runs[1][1].waypoints
+        picks = np.linspace(0, len(obstacle_path) - 1, 6).round().astype(int)
         frames = [
             (
-                f"{np.degrees(with_obstacles[i]).round(0).astype(int).tolist()} deg",
-                bullet.render(with_obstacles[i]),
+                f"{np.degrees(obstacle_path[i]).round(0).astype(int).tolist()} deg",
+                bullet.render(obstacle_path[i]),
             )
             for i in picks
         ]

@@ -12,6 +12,7 @@ import tempfile
 
 import numpy as np
 import pybullet as pb
+
 from neuroplan.service.cspace.obstacles import Obstacle, parse_obstacle
 from neuroplan.service.robot.chain import PlanningChain
 
@@ -182,4 +183,4 @@ def _quat_from_z(z: np.ndarray) -> tuple[float, float, float, float]:
         return (0.0, 0.0, 0.0, 1.0) if c > 0 else (1.0, 0.0, 0.0, 0.0)
     q = np.array([v[0], v[1], v[2], 1.0 + c])
     q /= np.linalg.norm(q)
-    return tuple(float(x) for x in q)
+    return (float(q[0]), float(q[1]), float(q[2]), float(q[3]))

@@ -22,6 +22,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+
 from neuroplan.service.cspace.grid import Grid
 from neuroplan.service.robot.chain import PlanningChain
 from neuroplan.service.view.settings import ViewSettings
@@ -172,10 +173,13 @@ def _worker_main(chain, grid, settings: ViewSettings, inbox, outbox, service_pid
 class _ViewWorker:
     def __init__(self, chain: PlanningChain, grid: Grid, settings: ViewSettings, outbox):
         import rerun as rr
+
         from neuroplan.service.view.rerun_log import RerunView
 
         self.settings, self.outbox = settings, outbox
-        sinks = [rr.FileSink(settings.save)] if settings.save else []
+        sinks: list[rr.FileSink | rr.GrpcServerSink] = (
+            [rr.FileSink(settings.save)] if settings.save else []
+        )
         self.grpc_uri = None
         if settings.serve:
             server = rr.GrpcServerSink(

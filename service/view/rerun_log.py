@@ -12,6 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 import rerun as rr
+
 from neuroplan.service.cspace.grid import Grid
 from neuroplan.service.robot.chain import PlanningChain
 from neuroplan.service.robot.geometry import Box, Capsule, Cylinder, Sphere
@@ -63,6 +64,7 @@ class RerunView:
             T = col.origin
             self.rec.log(path, rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]), static=True)
             shape = col.shape
+            arch: rr.Capsules3D | rr.Ellipsoids3D | rr.Boxes3D
             if isinstance(shape, (Cylinder, Capsule)):
                 arch = rr.Capsules3D(
                     lengths=[shape.length],

@@ -41,8 +41,8 @@ class WireDecoder:
         self.limits = limits
         self._obstacle_prefix = keys.obstacles + "/"
 
-    def _json(self, payload: bytes, what: str) -> Any:
-        return proto.decode(payload, what, limit=None)
+    def _json(self, payload: bytes | None, what: str) -> Any:
+        return proto.decode(payload or b"", what, limit=None)
 
     def input(self, key: str, payload: bytes | None) -> InputCommand:
         """A PUT (payload) or DELETE (None) on an input key."""
@@ -97,7 +97,10 @@ class WireDecoder:
         if key == k.plan:
             start, goal = proto.parse_plan_request(self._json(payload or b"", key), self.dof)
             return PlanQuery(tuple(start), None if goal is None else tuple(goal))
-        fixed = {k.world: WorldQuery, k.config: ConfigQuery, k.cspace: CSpaceQuery}
-        if key in fixed:
-            return fixed[key]()
+        if key == k.world:
+            return WorldQuery()
+        if key == k.config:
+            return ConfigQuery()
+        if key == k.cspace:
+            return CSpaceQuery()
         raise ProtocolError("invalid", f"no queryable {key}")

@@ -9,6 +9,7 @@ from __future__ import annotations
 import logging
 
 import zenoh
+
 from neuroplan.clients import protocol as proto
 from neuroplan.clients.session import session_config
 from neuroplan.service.runtime.inbox import Inbox, Notice, Query
@@ -125,6 +126,10 @@ class ZenohTransport:
         if self._events is not None:
             self._events.undeclare()
         self._token.undeclare()
-        for e in (*self._subs, *self._queryables, *self._pubs.values()):
-            e.undeclare()
+        for sub in self._subs:
+            sub.undeclare()
+        for queryable in self._queryables:
+            queryable.undeclare()
+        for pub in self._pubs.values():
+            pub.undeclare()
         self.session.close()

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import psutil
+
 from neuroplan.clients import PlannerClient
 
 from .scenarios import SEED_GOAL as GOAL

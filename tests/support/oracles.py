@@ -3,10 +3,11 @@
 import itertools
 
 import numpy as np
-from neuroplan.service.cspace.grid import Grid
-from neuroplan.service.cspace.obstacles import primitive_sdf
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
+
+from neuroplan.service.cspace.grid import Grid
+from neuroplan.service.cspace.obstacles import primitive_sdf
 
 
 def grid_graph(occupied: np.ndarray, widths: np.ndarray):

@@ -4,25 +4,32 @@
 #
 #   docker build -f docker/Dockerfile -t neuroplan .          (from the repository root)
 #   docker compose -f docker/compose.yaml up                  (router, service, scenario, viewer)
-FROM python:3.11-slim
 
-ENV PIP_DISABLE_PIP_VERSION_CHECK=1 \
-    PYTHONUNBUFFERED=1 \
-    TI_SKIP_VERSION_CHECK=ON
-
-RUN useradd --create-home --uid 1000 neuroplan
-
+# --- build: the package and its dependencies into a virtual environment ------------------------
+FROM python:3.11-slim AS build
+ENV PIP_DISABLE_PIP_VERSION_CHECK=1
 WORKDIR /src
-COPY pyproject.toml setup.py README.md ./
+COPY pyproject.toml setup.py README.md LICENSE ./
 COPY kernels ./kernels
 COPY service ./service
 COPY clients ./clients
-RUN pip install --no-cache-dir . && rm -rf /src
+RUN python -m venv /opt/neuroplan && /opt/neuroplan/bin/pip install --no-cache-dir .
+
+# --- run: the environment alone, without the sources, pip's build tools or apt's lists ---------
+FROM python:3.11-slim
+# Taichi 1.7.4 links libX11 even when it never opens a window; the slim base lacks it.
+RUN apt-get update && apt-get install -y --no-install-recommends libx11-6 \
+    && rm -rf /var/lib/apt/lists/*
+COPY --from=build /opt/neuroplan /opt/neuroplan
+ENV PATH=/opt/neuroplan/bin:$PATH \
+    PYTHONUNBUFFERED=1 \
+    TI_SKIP_VERSION_CHECK=ON
+RUN useradd --create-home --uid 1000 neuroplan
 
 USER neuroplan
 WORKDIR /home/neuroplan
-# Compile every kernel the service uses at the default 64^3 grid (~1-2 min once, here).
-RUN python -c "from neuroplan.service.planning.planner import Planner; \
+# Compile every kernel the service uses at the default 64^3 grid, once, into the user's cache.
+RUN python -c "from neuroplan.service import Planner; \
 print(f'kernels compiled in {Planner(\"puma560\", cells=64).warm_up():.0f} s')"
 
 # Standalone (docker run -p 7447:7447 neuroplan): a peer listening on every interface. The

@@ -89,9 +89,14 @@ def test_compose_parses_and_references_existing_files():
 def test_dockerfile_installs_as_the_readme_does_and_runs_unprivileged():
     steps = dockerfile()
     for word, args in steps:
-        if word == "COPY":
+        if word == "COPY" and not args.startswith("--from="):  # --from: another stage's files
             for src in args.split()[:-1]:
                 assert (ROOT / src).exists(), src
+    stages = [i for i, (w, _) in enumerate(steps) if w == "FROM"]
+    final = steps[stages[-1] :]
+    # Taichi links libX11 even headless; the slim base lacks it (the build failed without it)
+    assert any(w == "RUN" and "libx11-6" in a for w, a in final)
+    assert not any("[test]" in a for _, a in steps)  # no test extras in the image
     runs = [args for word, args in steps if word == "RUN"]
     install = next(r for r in runs if "pip install" in r)
     readme = (ROOT / "README.md").read_text()

@@ -43,6 +43,7 @@ def client_config(
 
 
 MAX_ROUTES = 256
+STREAMS = ("path", "status", "events", "outcomes")  # what the service publishes
 
 
 class PlannerClient:
@@ -63,6 +64,11 @@ class PlannerClient:
         self._source = str(self.session.zid())
         self._sent = 0  # messages to the service so far: the next one's number
         self._send_lock = threading.Lock()
+        # Outcomes of this client's writes: declared before any write, so the service knows
+        # the subscriber by the time a write (sent after the declaration) reaches it.
+        self._outcomes: dict[str, dict | None] = {}  # ref -> outcome; None while waited for
+        self._outcome_cond = threading.Condition()
+        self._subs.append(self.session.declare_subscriber(self.keys.outcomes, self._on_outcome))
 
     def close(self) -> None:
         for s in self._subs:
@@ -120,34 +126,77 @@ class PlannerClient:
             self._sent += 1
             return send(order)
 
-    def _put(self, key: str, payload: dict) -> None:
-        pub = self._publisher(key)
-        self._numbered(lambda order: pub.put(proto.encode(payload), attachment=order))
+    def _on_outcome(self, sample: zenoh.Sample) -> None:
+        try:
+            msg = json.loads(sample.payload.to_bytes())
+        except ValueError:
+            return
+        with self._outcome_cond:
+            if msg.get("ref") in self._outcomes:  # only the writes someone waits for
+                self._outcomes[msg["ref"]] = msg
+                self._outcome_cond.notify_all()
 
-    def _delete(self, key: str) -> None:
+    def _send(self, key: str, payload: dict | None, wait: bool) -> dict | None:
+        """A PUT (payload) or DELETE (None) numbered in this client's order; with ``wait`` the
+        service's outcome for it: returned when accepted or coalesced (a later write to the
+        key superseded it), raised as ``PlannerError`` with the protocol code when rejected,
+        ``PlannerUnavailable`` when none comes within the timeout."""
         pub = self._publisher(key)
-        self._numbered(lambda order: pub.delete(attachment=order))
+        body = None if payload is None else proto.encode(payload)
 
-    def set_goal(self, q, goal_id: str | None = None) -> None:
+        def send(order: bytes) -> str:
+            ref = order.decode()
+            if wait:
+                with self._outcome_cond:
+                    self._outcomes[ref] = None
+            if body is None:
+                pub.delete(attachment=order)
+            else:
+                pub.put(body, attachment=order)
+            return ref
+
+        ref = self._numbered(send)
+        if not wait:
+            return None
+        deadline = time.monotonic() + self.timeout
+        with self._outcome_cond:
+            while self._outcomes[ref] is None:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    del self._outcomes[ref]
+                    raise PlannerUnavailable(
+                        f"no outcome for {key} from the service within {self.timeout:g} s"
+                    )
+                self._outcome_cond.wait(left)
+            outcome = self._outcomes.pop(ref)
+        assert outcome is not None
+        if outcome["outcome"] == "rejected":
+            raise PlannerError(outcome.get("code") or "invalid", outcome.get("detail") or "")
+        return outcome
+
+    def set_goal(self, q, goal_id: str | None = None, *, wait: bool = True) -> dict | None:
+        """Set the target; with ``wait`` (the default) returns the service's outcome, and
+        raises ``PlannerError`` if it rejected the goal (out of range, in collision). Every
+        sending method takes ``wait=False`` to fire and forget, for high rates."""
         msg: dict[str, Any] = {"q": [float(v) for v in q]}
         if goal_id is not None:
             msg["id"] = goal_id
-        self._put(self.keys.goal, msg)
+        return self._send(self.keys.goal, msg, wait)
 
-    def clear_goal(self) -> None:
-        self._delete(self.keys.goal)
+    def clear_goal(self, *, wait: bool = True) -> dict | None:
+        return self._send(self.keys.goal, None, wait)
 
-    def report_state(self, q) -> None:
-        self._put(self.keys.state, {"q": [float(v) for v in q]})
+    def report_state(self, q, *, wait: bool = True) -> dict | None:
+        return self._send(self.keys.state, {"q": [float(v) for v in q]}, wait)
 
-    def put_obstacle(self, obstacle_id: str, obstacle: dict) -> None:
-        self._put(self.keys.obstacle(obstacle_id), obstacle)
+    def put_obstacle(self, obstacle_id: str, obstacle: dict, *, wait: bool = True) -> dict | None:
+        return self._send(self.keys.obstacle(obstacle_id), obstacle, wait)
 
-    def remove_obstacle(self, obstacle_id: str) -> None:
-        self._delete(self.keys.obstacle(obstacle_id))
+    def remove_obstacle(self, obstacle_id: str, *, wait: bool = True) -> dict | None:
+        return self._send(self.keys.obstacle(obstacle_id), None, wait)
 
-    def set_world(self, obstacles: dict[str, dict]) -> None:
-        self._put(self.keys.world, {"obstacles": obstacles})
+    def set_world(self, obstacles: dict[str, dict], *, wait: bool = True) -> dict | None:
+        return self._send(self.keys.world, {"obstacles": obstacles}, wait)
 
     # ------------------------------------------------------------------ queries
     def _get(self, key: str, payload: dict | None = None, timeout: float | None = None) -> dict:
@@ -201,8 +250,8 @@ class PlannerClient:
     def on(self, stream: str, callback: Callable[[dict], None]):
         """Call ``callback(payload)`` for each message of ``path``, ``status`` or ``events``;
         returns the subscriber (undeclared on close, or earlier with ``.undeclare()``)."""
-        if stream not in ("path", "status", "events"):
-            raise ValueError("stream must be 'path', 'status' or 'events'")
+        if stream not in STREAMS:
+            raise ValueError(f"stream must be one of {', '.join(STREAMS)}")
         sub = self.session.declare_subscriber(
             getattr(self.keys, stream), lambda s: callback(json.loads(s.payload.to_bytes()))
         )

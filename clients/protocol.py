@@ -33,6 +33,9 @@ ERROR_CODES = (
     "contact",
 )
 STATES = ("no_goal", "planning", "converged", "unreachable")
+# What became of one PUT or DELETE (published on ``outcomes``): applied, refused, or superseded
+# by a later write to the same key before it was applied.
+OUTCOMES = ("accepted", "rejected", "coalesced")
 
 
 class ProtocolError(ValueError):
@@ -65,6 +68,7 @@ class Keys:
         self.config = f"{p}/config"
         self.cspace = f"{p}/cspace"
         self.alive = f"{p}/alive"
+        self.outcomes = f"{p}/outcomes"
 
     def obstacle(self, obstacle_id: str) -> str:
         validate_obstacle_id(obstacle_id)
@@ -92,6 +96,11 @@ def pack_order(source: str, seq: int) -> bytes:
     the service restores one client's order: a query sees the writes sent before it, and an
     obstacle written after a world PUT is not replaced by it."""
     return f"{source}/{seq}".encode()
+
+
+def order_ref(order: tuple[str, int] | None) -> str | None:
+    """The ``ref`` an outcome echoes: the order attachment as the sender wrote it."""
+    return None if order is None else f"{order[0]}/{order[1]}"
 
 
 def parse_order(attachment: bytes | None) -> tuple[str, int] | None:

@@ -75,8 +75,8 @@ def drive_leg(
         current, done, version, adopted, held, last_seq = None, 0.0, -1, 0, 0, -1
         for step in range(max_steps):
             for oid, seen in (moving(step) if moving is not None else {}).items():
-                client.put_obstacle(oid, seen)
-            client.report_state(q)
+                client.put_obstacle(oid, seen, wait=False)  # perception: at its own rate
+            client.report_state(q, wait=False)
             start_q, after = q.copy(), last_seq
 
             def fresh(m: dict, s: np.ndarray = start_q, n: int = after) -> bool:

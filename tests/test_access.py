@@ -41,9 +41,11 @@ def test_acl_only_the_operator_changes_the_world(tmp_path):
         with as_user("viewer") as viewer:
             before = viewer.world()
             status = viewer.subscribe("status")
-            viewer.put_obstacle("intruder", BALL)
-            viewer.set_world({"intruder": BALL})
-            viewer.set_goal(GOAL)
+            # the ACL drops a viewer's write before the service sees it: no outcome comes
+            with pytest.raises(PlannerUnavailable, match="no outcome"):
+                viewer.put_obstacle("intruder", BALL)
+            viewer.set_world({"intruder": BALL}, wait=False)
+            viewer.set_goal(GOAL, wait=False)
             assert _settled_world(viewer) == before  # watched, not changed
             assert viewer.config()["robot"] == "puma560"  # queries are allowed
             # anonymous and wrong-password sessions do not even get a session with the service
@@ -66,7 +68,7 @@ def test_acl_only_the_operator_changes_the_world(tmp_path):
             assert _settled_world(viewer) == before
             with as_user("operator") as operator:
                 paths = viewer.subscribe("path")
-                operator.put_obstacle("ball", BALL)
+                assert operator.put_obstacle("ball", BALL)["outcome"] == "accepted"
                 operator.report_state([0.0, 0.0, 0.0])
                 operator.set_goal(GOAL)
                 p = paths.wait(lambda m: m["converged"], timeout=60)  # the viewer sees it

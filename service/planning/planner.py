@@ -8,6 +8,8 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import numpy as np
 from scipy import ndimage
@@ -226,13 +228,16 @@ class Planner:
 
     def set_goal(self, q) -> None:
         q = np.asarray(q, dtype=float)
-        cell = self._cell(q, "goal", GoalInCollision)
+        self._retarget(q, self._cell(q, "goal", GoalInCollision))
+
+    def _retarget(self, q: np.ndarray | None, cell: tuple[int, ...] | None) -> None:
         previous = self.goal_cell
         self.goal = q
         self.goal_cell = cell
         self.field.set_target(cell)
         near = (
             previous is not None
+            and cell is not None
             and max(abs(a - b) for a, b in zip(previous, cell, strict=True))
             <= self.params.warm_goal_cells
         )
@@ -243,6 +248,18 @@ class Planner:
             self.changed_at = self.iterations
         else:
             self._restart()
+
+    @contextmanager
+    def borrowed_goal(self, q) -> Iterator[None]:
+        """Plan to another goal for a while, then give the field back to the live goal as it
+        was (even one that a world change has since put in an occupied cell): what a plan
+        query to its own goal does, without touching the live goal."""
+        live, live_cell = self.goal, self.goal_cell
+        self.set_goal(q)
+        try:
+            yield
+        finally:
+            self._retarget(live, live_cell)
 
     def clear_goal(self) -> None:
         self.goal = None
@@ -315,6 +332,11 @@ class Planner:
         start = np.asarray(start, dtype=float)
         start_cell = self._cell(start, "start", StartInCollision)
         t0 = time.perf_counter()
+        if self.cspace.occupied[goal_cell]:  # a world change since the goal was set
+            raise GoalInCollision(
+                f"the goal {np.round(self.goal, 4).tolist()} rad now lies in an occupied cell "
+                f"{list(goal_cell)}"
+            )
         if not self.reachable(start_cell):
             raise Unreachable(
                 f"the goal cell {list(goal_cell)} is not connected to the "

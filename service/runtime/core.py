@@ -1,27 +1,26 @@
 """The service's decisions, without any transport: typed commands in, publications out.
 
 One loop owns this object (and so the Taichi state). The Zenoh adapter turns wire messages into
-``commands`` and sends what ``tick`` returns; the core never sees bytes. Every command is
-checked against the state before it can change anything, so a rejected one leaves the world,
-its version and the goal as they were. ``source`` (the wire key, for the Zenoh adapter) only
-labels the events a command causes.
+``commands`` and sends what ``apply``, ``answer`` and ``tick`` return; the core never sees
+bytes. Every command is checked against the state before it can change anything, so a rejected
+one leaves the world, its version and the goal as they were, and every command gets an outcome.
+``source`` (the wire key, for the Zenoh adapter) and ``ref`` (the sender's order attachment)
+only label the events and outcomes a command causes.
 """
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from neuroplan.clients import protocol as proto
 from neuroplan.clients.protocol import ProtocolError
-from neuroplan.service.cspace.obstacles import parse_obstacle
 from neuroplan.service.planning.errors import PlanningError, Unreachable
 from neuroplan.service.planning.planner import Planner
 from neuroplan.service.planning.result import PlanResult
+from neuroplan.service.runtime import snapshot
 from neuroplan.service.runtime.commands import (
     ClearGoal,
     ClearState,
@@ -43,13 +42,14 @@ from neuroplan.service.runtime.settings import ServeSettings
 
 log = logging.getLogger(__name__)
 
-Output = tuple[str, dict]  # ("path" | "status" | "events", payload)
+Output = tuple[str, dict]  # (channel, payload): "path", "status", "events" or "outcomes"
 
 
 @dataclass
 class PendingPlan:
     reply: Reply
     start: np.ndarray
+    arrived: float
     deadline: float
 
 
@@ -65,14 +65,17 @@ class ServiceCore:
     limits: Limits
     state: np.ndarray | None = None
     goal_id: str | None = None
-    seq: int = 0
+    seq: int = 0  # of the last path payload, published or replied
+    # Why the arm's state cannot reach the goal now (code, detail); planning resumes by itself
+    # once a later input changes that.
+    blocked: tuple[str, str] | None = None
     _changed_at: float = field(default_factory=time.perf_counter)
+    _last_input: str = "start-up"  # the key of the last input that changed what is planned
     _last_path: tuple | None = None
     _valid_for: tuple | None = None  # (world version, goal, start) of the last valid path
     _last_status: tuple | None = None
     _last_status_t: float = 0.0
     _status_due: bool = False
-    _unreachable: bool = False
     _pending: list[PendingPlan] = field(default_factory=list)
 
     @classmethod
@@ -86,26 +89,55 @@ class ServiceCore:
             settings.limits,
         )
 
-    # ------------------------------------------------------------------ inputs
+    # ------------------------------------------------------------------ outputs
     def event(self, key: str, code: str, detail: str) -> Output:
-        log.warning("rejected %s: %s: %s", key, code, detail)
+        log.warning("%s: %s: %s", key, code, detail)
         return ("events", {"key": key, "code": code, "detail": detail})
 
-    def _changed(self, since: float) -> None:
-        self._changed_at = since  # when the message arrived: planned_ms includes rasterizing
-        self._unreachable = False
+    def outcome(
+        self,
+        key: str,
+        ref: str | None,
+        outcome: str,
+        code: str | None = None,
+        detail: str | None = None,
+    ) -> Output:
+        return (
+            "outcomes",
+            {
+                "key": key,
+                "ref": ref,
+                "outcome": outcome,
+                "world_version": self.planner.world_version,
+                "code": code,
+                "detail": detail,
+            },
+        )
 
-    def apply(self, command: InputCommand, source: str) -> list[Output]:
-        """Carry out one input command; a rejection becomes one event naming ``source``."""
+    def rejected(self, key: str, ref: str | None, code: str, detail: str) -> list[Output]:
+        return [self.event(key, code, detail), self.outcome(key, ref, "rejected", code, detail)]
+
+    # ------------------------------------------------------------------ inputs
+    def world_changed(self, source: str, since: float) -> None:
+        """What is planned changed (world or goal): ``planned_ms`` counts from ``since``, and
+        whatever blocked the last plan is looked at again."""
+        self._changed_at = since  # when the message arrived: planned_ms includes rasterizing
+        self._last_input = source
+        self.blocked = None
+
+    def apply(self, command: InputCommand, source: str, ref: str | None = None) -> list[Output]:
+        """Carry out one input command; its outcome names ``source`` and ``ref``."""
         arrived = time.perf_counter()
         try:
             changed = self._apply(command)
         except ProtocolError as exc:
-            return [self.event(source, exc.code, exc.detail)]
+            return self.rejected(source, ref, exc.code, exc.detail)
         if changed:
-            self._changed(arrived)
+            self.world_changed(source, arrived)
+        else:
+            self._last_input, self.blocked = source, None  # a new state: look again
         self._status_due = True  # one status at the end of the turn, however many inputs
-        return []
+        return [self.outcome(source, ref, "accepted")]
 
     def _apply(self, command: InputCommand) -> bool:
         """True when the command changed the world or the goal."""
@@ -125,7 +157,6 @@ class ServiceCore:
                         f"state {state.round(4).tolist()} rad is outside the joint ranges",
                     )
                 self.state = state
-                self._unreachable = False
                 return False
             case ClearState():
                 self.state = None
@@ -145,107 +176,63 @@ class ServiceCore:
                 p.set_world(obstacles)
         return True
 
-    # ------------------------------------------------------------------ persistence
-    def persistent_state(self) -> dict:
-        """What must survive a crash: the world with its version, and the goal (the arm's
-        state is live data and is not kept)."""
-        p = self.planner
-        return {
-            "world_version": p.world_version,
-            "obstacles": {k: o.to_message() for k, o in p.cspace.obstacles.items()},
-            "goal": None if p.goal is None else [float(v) for v in p.goal],
-            "goal_id": self.goal_id,
-        }
-
-    def persistent_key(self) -> tuple:
-        """Changes exactly when ``persistent_state`` does, and costs nothing to compute."""
-        p = self.planner
-        return (p.world_version, None if p.goal is None else tuple(p.goal), self.goal_id)
-
-    def restore(self, saved: dict) -> None:
-        """Back to a saved state; versions continue from the saved one."""
-        p = self.planner
-        p.set_world(
-            {k: parse_obstacle(o, self.limits.max_points) for k, o in saved["obstacles"].items()}
-        )
-        p.world_version = int(saved["world_version"])
-        if saved.get("goal") is not None:
-            try:
-                p.set_goal(saved["goal"])
-                self.goal_id = saved.get("goal_id")
-            except PlanningError as exc:  # e.g. another grid in the config this time
-                log.warning("saved goal not restored: %s", exc)
-        self._changed(time.perf_counter())
-
     # ------------------------------------------------------------------ queries
-    def query_config(self) -> dict:
-        p = self.planner
-        return {
-            "robot": self.robot_id,
-            "protocol": proto.PROTOCOL_VERSION,
-            "urdf": p.chain.robot.urdf,
-            "joints": list(p.chain.planned),
-            "lower": p.grid.lower.tolist(),
-            "upper": p.grid.upper.tolist(),
-            "cells": list(p.grid.cells),
-            "params": {**p.params.__dict__},
-        }
-
-    def query_world(self) -> dict:
-        return {
-            "world_version": self.planner.world_version,
-            "obstacles": {k: o.to_message() for k, o in self.planner.cspace.obstacles.items()},
-        }
-
-    def query_cspace(self) -> dict:
-        return {
-            "shape": list(self.planner.grid.cells),
-            "world_version": self.planner.world_version,
-            "occupied": proto.pack_occupancy(self.planner.occupied),
-        }
-
     def answer(self, query: QueryCommand, reply: Reply, source: str) -> list[Output]:
         """Answer a query: at once, or (``plan``) when a valid path exists or time runs out."""
         match query:
             case WorldQuery():
-                reply(True, self.query_world())
+                reply(True, snapshot.world(self))
             case ConfigQuery():
-                reply(True, self.query_config())
+                reply(True, snapshot.config(self))
             case CSpaceQuery():
-                reply(True, self.query_cspace())
+                reply(True, snapshot.cspace(self))
             case PlanQuery():
                 return self._query_plan(query, reply, source)
         return []
 
     def _query_plan(self, query: PlanQuery, reply: Reply, source: str) -> list[Output]:
+        """From the live field, or, for a goal of the query's own, planned on the spot with the
+        live goal given back afterwards (``Planner.borrowed_goal``)."""
+        arrived = time.perf_counter()
+        p = self.planner
         try:
             start = np.array(query.start)
-            self.planner.start_cell(start)  # in range and free, or a typed error
-            goal = query.goal
-            if goal is not None and (
-                self.planner.goal is None or not np.allclose(goal, self.planner.goal)
-            ):
-                self.planner.set_goal(goal)
-                self.goal_id = None
-                self._changed(time.perf_counter())
-            if self.planner.goal is None:
+            p.start_cell(start)  # in range and free, or a typed error
+            if query.goal is not None and (p.goal is None or not np.allclose(query.goal, p.goal)):
+                r = self._plan_to(start, query.goal, arrived + self.plan_timeout_s)
+                reply(True, self._path_payload(r, start, arrived, goal_id=None))
+                return []
+            if p.goal is None:
                 raise ProtocolError("no_goal", "no goal is set and the query names none")
-            if not self.planner.reachable(self.planner.grid.cell_of(start)):
+            if not p.reachable(p.grid.cell_of(start)):
                 raise Unreachable("the goal is not connected to the start through free cells")
         except ProtocolError as exc:
             reply(False, {"code": exc.code, "detail": exc.detail})
             return [self.event(source, exc.code, exc.detail)]
-        self._pending.append(PendingPlan(reply, start, time.perf_counter() + self.plan_timeout_s))
+        self._pending.append(PendingPlan(reply, start, arrived, arrived + self.plan_timeout_s))
         self._answer_pending()
         return []
+
+    def _plan_to(self, start: np.ndarray, goal, deadline: float) -> PlanResult:
+        with self.planner.borrowed_goal(goal):
+            while True:
+                r = self.planner.plan(start, max_iterations=self.tick_iterations)
+                if r.reached:
+                    return r
+                if time.perf_counter() > deadline:
+                    raise ProtocolError("timeout", f"no valid path within {self.plan_timeout_s} s")
 
     def _answer_pending(self) -> None:
         now = time.perf_counter()
         still = []
         for q in self._pending:
-            r = self.planner.path_from(q.start)
+            try:
+                r = self.planner.path_from(q.start)
+            except PlanningError as exc:  # the world changed under the query
+                q.reply(False, {"code": exc.code, "detail": exc.detail})
+                continue
             if r.reached:
-                q.reply(True, self._path_payload(r, q.start))
+                q.reply(True, self._path_payload(r, q.start, q.arrived, self.goal_id))
             elif now > q.deadline:
                 q.reply(
                     False,
@@ -256,24 +243,27 @@ class ServiceCore:
         self._pending = still
 
     # ------------------------------------------------------------------ loop
-    def _path_payload(self, r: PlanResult, start) -> dict:
+    def _path_payload(self, r: PlanResult, start, since: float, goal_id: str | None) -> dict:
+        """A path message; every one, published or replied, gets a sequence number of its
+        own, and ``planned_ms`` counts from ``since`` (the change, or the query's arrival)."""
+        self.seq += 1
         return {
             "seq": self.seq,
             "world_version": r.world_version,
             "goal": r.goal.tolist(),
-            "goal_id": self.goal_id,
+            "goal_id": goal_id,
             "start": list(map(float, start)),
             "waypoints": r.waypoints.tolist(),
             "length": r.length,
             "iterations": r.iterations,
             "converged": r.converged,
-            "planned_ms": (time.perf_counter() - self._changed_at) * 1e3,
+            "planned_ms": (time.perf_counter() - since) * 1e3,
         }
 
     def state_name(self) -> str:
         if self.planner.goal is None:
             return "no_goal"
-        if self._unreachable:
+        if self.blocked is not None:
             return "unreachable"
         return "converged" if self.planner.converged else "planning"
 
@@ -289,56 +279,63 @@ class ServiceCore:
         ):
             return []
         self._last_status, self._last_status_t, self._status_due = key, now, False
-        return [
-            (
-                "status",
-                {
-                    "state": key[0],
-                    "world_version": p.world_version,
-                    "iteration": p.iterations,
-                    "mu": p.mu,
-                    "obstacles": key[2],
-                },
-            )
-        ]
+        status = {
+            "state": key[0],
+            "world_version": p.world_version,
+            "iteration": p.iterations,
+            "mu": p.mu,
+            "obstacles": key[2],
+        }
+        if self.blocked is not None:
+            status["reason"] = {"code": self.blocked[0], "detail": self.blocked[1]}
+        return [("status", status)]
 
     @property
     def idle(self) -> bool:
         """Nothing to compute until the next message: the loop may block."""
         if self._pending:
             return False
-        if self.planner.goal is None or self._unreachable:
+        if self.planner.goal is None or self.blocked is not None:
             return True
         return self.planner.converged
 
     def tick(self) -> list[Output]:
         out: list[Output] = []
         p = self.planner
-        if p.goal is not None and not self._unreachable and not p.converged:
-            start = self.state
-            if start is None:
-                p.step(self.tick_iterations)
+        if p.goal is not None and self.blocked is None:
+            if self.state is None:
+                if not p.converged:
+                    p.step(self.tick_iterations)
             else:
                 try:
-                    # First a valid path as soon as one exists, then improvements per tick.
-                    key = (p.world_version, tuple(p.goal), tuple(start))
-                    until = "converged" if key == self._valid_for else "valid"
-                    r = p.plan(start, until=until, max_iterations=self.tick_iterations)
-                    if r.reached:
-                        self._valid_for = key
-                    out += self._maybe_publish(r, start)
-                except Unreachable as exc:
-                    self._unreachable = True
-                    out.append(self.event(proto.Keys(self.robot_id).state, exc.code, exc.detail))
-                except PlanningError as exc:
-                    self.state = None  # e.g. the arm's state is inside an obstacle
-                    out.append(self.event(proto.Keys(self.robot_id).state, exc.code, exc.detail))
-        elif p.goal is not None and self.state is not None and not self._unreachable:
-            with contextlib.suppress(PlanningError):
-                out += self._maybe_publish(p.path_from(self.state), self.state)
+                    out += self._plan_from_state(self.state)
+                except PlanningError as exc:  # e.g. an obstacle now covers the arm's state
+                    self.blocked = (exc.code, exc.detail)
+                    out.append(
+                        self.event(
+                            self._last_input,
+                            exc.code,
+                            f"{exc.detail} (since {self._last_input}, world "
+                            f"v{p.world_version}); planning resumes when that changes",
+                        )
+                    )
         if self._pending:
             self._answer_pending()
         return out + self.status_outputs()
+
+    def _plan_from_state(self, start: np.ndarray) -> list[Output]:
+        """First a valid path as soon as one exists, then improvements per tick; once the
+        field has converged, the path from wherever the arm now is."""
+        p = self.planner
+        assert p.goal is not None
+        if p.converged:
+            return self._maybe_publish(p.path_from(start), start)
+        key = (p.world_version, tuple(p.goal), tuple(start))
+        until = "converged" if key == self._valid_for else "valid"
+        r = p.plan(start, until=until, max_iterations=self.tick_iterations)
+        if r.reached:
+            self._valid_for = key
+        return self._maybe_publish(r, start)
 
     def _maybe_publish(self, r: PlanResult, start) -> list[Output]:
         if not r.reached:
@@ -353,5 +350,4 @@ class ServiceCore:
         if key == self._last_path:
             return []
         self._last_path = key
-        self.seq += 1
-        return [("path", self._path_payload(r, start))]
+        return [("path", self._path_payload(r, start, self._changed_at, self.goal_id))]

@@ -16,8 +16,9 @@ import threading
 import time
 from collections import OrderedDict, deque
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
+from neuroplan.clients.protocol import order_ref
 from neuroplan.service.runtime.limits import Limits
 from neuroplan.service.runtime.resequencer import Resequencer
 
@@ -31,6 +32,27 @@ class Notice:
     key: str
     code: str
     detail: str
+
+
+class Write(NamedTuple):
+    """One PUT (payload) or DELETE (None) handed to the loop; ``ref`` is the sender's order
+    attachment, echoed in the write's outcome."""
+
+    key: str
+    payload: bytes | None
+    ref: str | None = None
+
+
+@dataclass(frozen=True)
+class Settled:
+    """A write the inbox settled itself, never handing it to the loop: ``rejected`` (too
+    large, too many keys) or ``coalesced`` (a later write to its key superseded it)."""
+
+    key: str
+    ref: str | None
+    outcome: str
+    code: str | None = None
+    detail: str | None = None
 
 
 @dataclass
@@ -47,7 +69,8 @@ class Inbox:
         self.world_key = world_key
         self.obstacles_prefix = obstacles_prefix
         self._cond = threading.Condition()
-        self._pending: OrderedDict[str, bytes | None] = OrderedDict()
+        self._pending: OrderedDict[str, tuple[bytes | None, str | None]] = OrderedDict()
+        self._settled: list[Settled] = []
         self._arrived = 0  # writes accepted so far: their sequence numbers
         self._oldest: dict[str, int] = {}  # per pending key, its oldest write not handed over
         self._queries: deque[Query] = deque()
@@ -64,7 +87,7 @@ class Inbox:
     # ------------------------------------------------------------------ producers (any thread)
     def put_sample(self, key: str, payload: bytes | None, order: Order = None) -> None:
         with self._cond:
-            self._arrive(order, ("sample", key, payload))
+            self._arrive(order, ("sample", key, (payload, order_ref(order))))
             self._cond.notify()
 
     def put_query(self, query: Query, order: Order = None) -> bool:
@@ -97,44 +120,51 @@ class Inbox:
     def _admit(self, item: tuple[str, Any, Any]) -> None:
         kind, a, b = item
         if kind == "sample":
-            self._admit_sample(a, b)
+            self._admit_sample(a, *b)
         elif kind == "query":
             a.after = self._arrived
             self._queries.append(a)
 
-    def _admit_sample(self, key: str, payload: bytes | None) -> None:
+    def _admit_sample(self, key: str, payload: bytes | None, ref: str | None) -> None:
         now = time.monotonic()
         self._count(key, now)
         if payload is not None and len(payload) > self.limits.max_payload_bytes:
-            self._notices.append(
-                Notice(
-                    key,
-                    "too_large",
-                    f"payload of {len(payload)} bytes "
-                    f"exceeds the limit of "
-                    f"{self.limits.max_payload_bytes}",
-                )
+            self._reject(
+                key,
+                ref,
+                f"payload of {len(payload)} bytes exceeds the limit of "
+                f"{self.limits.max_payload_bytes}",
             )
         elif key not in self._pending and len(self._pending) >= self._max_keys:
-            self._notices.append(
-                Notice(
-                    key,
-                    "too_large",
-                    f"more than {self._max_keys} input keys waiting; this write was dropped",
-                )
+            self._reject(
+                key, ref, f"more than {self._max_keys} input keys waiting; this write was dropped"
             )
         else:
             if key == self.world_key:  # the whole world is replaced: drop what it replaces
                 for k in [k for k in self._pending if k.startswith(self.obstacles_prefix)]:
-                    del self._pending[k]
+                    self._supersede(k)
                     del self._oldest[k]
-                    self.coalesced += 1
             if key in self._pending:
-                del self._pending[key]  # re-inserted at the end: order of last writes
-                self.coalesced += 1
-            self._pending[key] = payload
+                self._supersede(key)  # re-inserted at the end: order of last writes
+            self._pending[key] = (payload, ref)
             self._oldest.setdefault(key, self._arrived)
             self._arrived += 1
+
+    def _reject(self, key: str, ref: str | None, detail: str) -> None:
+        self._notices.append(Notice(key, "too_large", detail))
+        self._settled.append(Settled(key, ref, "rejected", "too_large", detail))
+
+    def _supersede(self, key: str) -> None:
+        _, ref = self._pending.pop(key)
+        self.coalesced += 1
+        self._settled.append(Settled(key, ref, "coalesced"))
+
+    def settled(self) -> list[Settled]:
+        """The writes settled here since the last call (their outcomes are the loop's to
+        publish)."""
+        with self._cond:
+            out, self._settled = self._settled, []
+        return out
 
     def _count(self, key: str, now: float) -> None:
         if now - self._window_start >= 1.0:
@@ -156,9 +186,7 @@ class Inbox:
             )
 
     # ------------------------------------------------------------------ the loop
-    def take(
-        self, timeout: float
-    ) -> tuple[list[tuple[str, bytes | None]], list[Query], list[Notice]]:
+    def take(self, timeout: float) -> tuple[list[Write], list[Query], list[Notice]]:
         """Everything ready now, waiting up to ``timeout`` s for something to be."""
         deadline = time.monotonic() + timeout
         with self._cond:
@@ -167,7 +195,7 @@ class Inbox:
                 for item in self._order.expired(now):
                     self._admit(item)
                 samples, next_ready = self._ready(now)
-                taken = {key for key, _ in samples}
+                taken = {w.key for w in samples}
                 waiting = min(
                     (n for k, n in self._oldest.items() if k not in taken), default=self._arrived
                 )
@@ -185,10 +213,10 @@ class Inbox:
                 if wait <= 0:
                     break
                 self._cond.wait(wait)
-            for key, _ in samples:
-                del self._pending[key]
-                del self._oldest[key]
-                self._last_taken[key] = now
+            for w in samples:
+                del self._pending[w.key]
+                del self._oldest[w.key]
+                self._last_taken[w.key] = now
             if len(self._last_taken) > 2 * self._max_keys:  # forget keys idle for a while
                 self._last_taken = {
                     k: t for k, t in self._last_taken.items() if now - t < 1.0 / self.limits.rate_hz
@@ -197,13 +225,14 @@ class Inbox:
             notices, self._notices = self._notices, []
         return samples, queries, notices
 
-    def _ready(self, now: float) -> tuple[list[tuple[str, bytes | None]], float | None]:
+    def _ready(self, now: float) -> tuple[list[Write], float | None]:
         period = 1.0 / self.limits.rate_hz
-        ready, next_ready = [], None
-        for key, payload in self._pending.items():
+        ready: list[Write] = []
+        next_ready = None
+        for key, (payload, ref) in self._pending.items():
             at = self._last_taken.get(key, -1e9) + period
             if at <= now:
-                ready.append((key, payload))
+                ready.append(Write(key, payload, ref))
                 continue
             if next_ready is None or at < next_ready:
                 next_ready = at

@@ -17,6 +17,7 @@ from functools import partial
 from typing import Any
 
 from neuroplan.clients import protocol as proto
+from neuroplan.service.runtime.inbox import Write
 from neuroplan.service.runtime.settings import ServeSettings
 
 log = logging.getLogger("neuroplan.serve")
@@ -102,6 +103,7 @@ class Server:
 
     def _restore_state(self):
         """The saved world and goal, before the session opens: nobody sees an older world."""
+        from neuroplan.service.runtime import snapshot
         from neuroplan.service.runtime.state_store import StateError, StateStore
 
         if not self.settings.state_dir:
@@ -110,7 +112,7 @@ class Server:
             store = StateStore(self.settings.state_dir)
             saved = store.load()
             if saved is not None:
-                self.core.restore(saved)
+                snapshot.restore(self.core, saved)
                 log.info(
                     "restored world v%d (%d obstacles) and goal %s from %s",
                     self.planner.world_version,
@@ -174,10 +176,17 @@ class Server:
 
     # ------------------------------------------------------------------ the loop
     def _loop(self) -> None:
+        from neuroplan.service.runtime import snapshot
         from neuroplan.service.runtime.state_store import ChangeWriter
 
         core, inbox = self.core, self.inbox
-        persist = ChangeWriter(self.store, core) if self.store is not None else lambda: None
+        persist: Callable[[], None] = lambda: None  # noqa: E731
+        if self.store is not None:
+            persist = ChangeWriter(
+                self.store,
+                partial(snapshot.persistent_key, core),
+                partial(snapshot.persistent_state, core),
+            )
         outputs = core.tick()
         while True:
             for channel, message in outputs:
@@ -188,27 +197,29 @@ class Server:
                 return
             samples, queries, notices = inbox.take(0.2 if core.idle else 0.0)
             outputs = [core.event(n.key, n.code, n.detail) for n in notices]
-            for key, payload in samples:
-                outputs += self._guarded(key, partial(self._input, key, payload))
-            persist()  # before anything names the version
+            outputs += [
+                core.outcome(s.key, s.ref, s.outcome, s.code, s.detail) for s in inbox.settled()
+            ]
+            for w in samples:
+                outputs += self._guarded(w.key, partial(self._input, w), write=w)
+            persist()  # before anything, an accepted outcome first, names the version
             for q in queries:
                 outputs += self._guarded(q.key, partial(self._query, q))
-            persist()  # a plan query may set the goal
             if not core.idle or samples or queries:
                 outputs += core.tick()
             else:
                 outputs += core.status_outputs()
 
-    def _input(self, key: str, payload: bytes | None) -> list:
+    def _input(self, write: Write) -> list:
         try:
-            command = self.decoder.input(key, payload)
+            command = self.decoder.input(write.key, write.payload)
         except proto.ProtocolError as exc:
-            return [self.core.event(key, exc.code, exc.detail)]
-        return self.core.apply(command, key)
+            return self.core.rejected(write.key, write.ref, exc.code, exc.detail)
+        return self.core.apply(command, write.key, write.ref)
 
     def _query(self, msg) -> list:
         def reply(ok: bool, payload: dict[str, Any], handle=msg.handle) -> None:
-            self.transport.reply(handle, ok, payload)
+            self.transport.reply(handle, ok, payload, msg.key)
 
         try:
             query = self.decoder.query(msg.key, msg.payload)
@@ -217,15 +228,14 @@ class Server:
             return [self.core.event(msg.key, exc.code, exc.detail)]
         return self.core.answer(query, reply, msg.key)
 
-    def _guarded(self, key: str, handle: Callable[[], list]) -> list:
+    def _guarded(self, key: str, handle: Callable[[], list], write: Write | None = None) -> list:
         """An input the checks did not foresee must not stop the service: log it with its
-        traceback, report it, go on."""
+        traceback, report it (a write with its outcome), go on."""
         try:
             return handle()
         except Exception as exc:
             log.exception("unexpected error handling %s", key)
-            return [
-                self.core.event(
-                    key, "invalid", f"could not be handled: {type(exc).__name__}: {exc}"
-                )
-            ]
+            detail = f"could not be handled: {type(exc).__name__}: {exc}"
+            if write is None:
+                return [self.core.event(key, "invalid", detail)]
+            return self.core.rejected(key, write.ref, "invalid", detail)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 log = logging.getLogger(__name__)
@@ -70,16 +71,19 @@ class StateStore:
 
 
 class ChangeWriter:
-    """Saves a core's persistent state whenever it changed since the last save: at most one
-    write per change, none for a turn that changed nothing."""
+    """Saves the state whenever it changed since the last save: at most one write per change,
+    none for a turn that changed nothing. ``key_of`` is cheap and changes exactly when
+    ``state_of`` does."""
 
-    def __init__(self, store: StateStore, core) -> None:
+    def __init__(
+        self, store: StateStore, key_of: Callable[[], tuple], state_of: Callable[[], dict]
+    ) -> None:
         self.store = store
-        self.core = core
-        self._saved = core.persistent_key()
+        self.key_of, self.state_of = key_of, state_of
+        self._saved = key_of()
 
     def __call__(self) -> None:
-        key = self.core.persistent_key()
+        key = self.key_of()
         if key != self._saved:
-            self.store.save(self.core.persistent_state())
+            self.store.save(self.state_of())
             self._saved = key

@@ -95,7 +95,11 @@ class WireDecoder:
     def query(self, key: str, payload: bytes | None) -> QueryCommand:
         k = self.keys
         if key == k.plan:
-            start, goal = proto.parse_plan_request(self._json(payload or b"", key), self.dof)
+            if not payload:  # e.g. a get on the robot's wildcard, which reaches every queryable
+                raise ProtocolError(
+                    "invalid", 'plan: the query needs a payload {"start": [..], "goal": [..]?}'
+                )
+            start, goal = proto.parse_plan_request(self._json(payload, key), self.dof)
             return PlanQuery(tuple(start), None if goal is None else tuple(goal))
         if key == k.world:
             return WorldQuery()

@@ -7,6 +7,7 @@ payloads and a full query queue are answered at once); the loop thread owns the 
 from __future__ import annotations
 
 import logging
+from functools import partial
 
 import zenoh
 
@@ -55,14 +56,14 @@ class ZenohTransport:
             for key in (k.goal, k.state, k.obstacle_any, k.world)
         ]
         self._queryables = [
-            self.session.declare_queryable(key, self._on_query)
+            self.session.declare_queryable(key, partial(self._on_query, key))
             for key in (k.plan, k.world, k.config, k.cspace)
         ]
         self._pubs = {
             name: self.session.declare_publisher(
                 getattr(k, name), encoding=zenoh.Encoding.APPLICATION_JSON
             )
-            for name in ("path", "status", "events")
+            for name in ("path", "status", "events", "outcomes")
         }
         self._token = self.session.liveliness().declare_token(k.alive)
         self._events = None
@@ -88,8 +89,9 @@ class ZenohTransport:
         payload = None if sample.kind == zenoh.SampleKind.DELETE else sample.payload.to_bytes()
         self.inbox.put_sample(str(sample.key_expr), payload, _order(sample.attachment))
 
-    def _on_query(self, query: zenoh.Query) -> None:
-        key = str(query.key_expr)
+    def _on_query(self, key: str, query: zenoh.Query) -> None:
+        """``key`` is the queryable's own: a get on a wildcard (``neuroplan/<robot>/**``)
+        reaches every queryable, and each answers as if asked on its key."""
         payload = query.payload.to_bytes() if query.payload is not None else None
         order = _order(query.attachment)
         limit = self.inbox.limits.max_payload_bytes
@@ -104,16 +106,19 @@ class ZenohTransport:
         else:
             return
         self.inbox.notice(Notice(key, *problem))
-        self.reply(query, False, {"code": problem[0], "detail": problem[1]})
+        self.reply(query, False, {"code": problem[0], "detail": problem[1]}, key)
 
     def publish(self, name: str, payload: dict) -> None:
         self._pubs[name].put(proto.encode(payload))
 
-    def reply(self, query, ok: bool, payload: dict) -> None:
+    def reply(self, query, ok: bool, payload: dict, key: str | None = None) -> None:
+        """``key``: the queryable's own key (the reply's key must be concrete)."""
         try:
             if ok:
                 query.reply(
-                    query.key_expr, proto.encode(payload), encoding=zenoh.Encoding.APPLICATION_JSON
+                    key or query.key_expr,
+                    proto.encode(payload),
+                    encoding=zenoh.Encoding.APPLICATION_JSON,
                 )
             else:
                 query.reply_err(proto.encode(payload), encoding=zenoh.Encoding.APPLICATION_JSON)

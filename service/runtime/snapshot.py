@@ -1,0 +1,81 @@
+"""Read-only pictures of the planner: what the ``world``, ``config`` and ``cspace`` queries
+answer, and what ``--state-dir`` keeps across a crash."""
+
+from __future__ import annotations
+
+import logging
+import time
+from typing import TYPE_CHECKING, Any
+
+from neuroplan.clients import protocol as proto
+from neuroplan.service.cspace.obstacles import parse_obstacle
+from neuroplan.service.planning.errors import PlanningError
+
+if TYPE_CHECKING:
+    from neuroplan.service.runtime.core import ServiceCore
+
+log = logging.getLogger(__name__)
+
+
+def world(core: ServiceCore) -> dict[str, Any]:
+    p = core.planner
+    return {
+        "world_version": p.world_version,
+        "obstacles": {k: o.to_message() for k, o in p.cspace.obstacles.items()},
+    }
+
+
+def config(core: ServiceCore) -> dict[str, Any]:
+    p = core.planner
+    return {
+        "robot": core.robot_id,
+        "protocol": proto.PROTOCOL_VERSION,
+        "urdf": p.chain.robot.urdf,
+        "joints": list(p.chain.planned),
+        "lower": p.grid.lower.tolist(),
+        "upper": p.grid.upper.tolist(),
+        "cells": list(p.grid.cells),
+        "params": {**p.params.__dict__},
+    }
+
+
+def cspace(core: ServiceCore) -> dict[str, Any]:
+    p = core.planner
+    return {
+        "shape": list(p.grid.cells),
+        "world_version": p.world_version,
+        "occupied": proto.pack_occupancy(p.occupied),
+    }
+
+
+def persistent_state(core: ServiceCore) -> dict[str, Any]:
+    """What must survive a crash: the world with its version, and the goal (the arm's state is
+    live data and is not kept)."""
+    p = core.planner
+    return {
+        **world(core),
+        "goal": None if p.goal is None else [float(v) for v in p.goal],
+        "goal_id": core.goal_id,
+    }
+
+
+def persistent_key(core: ServiceCore) -> tuple:
+    """Changes exactly when ``persistent_state`` does, and costs nothing to compute."""
+    p = core.planner
+    return (p.world_version, None if p.goal is None else tuple(p.goal), core.goal_id)
+
+
+def restore(core: ServiceCore, saved: dict[str, Any]) -> None:
+    """Back to a saved state; versions continue from the saved one."""
+    p = core.planner
+    p.set_world(
+        {k: parse_obstacle(o, core.limits.max_points) for k, o in saved["obstacles"].items()}
+    )
+    p.world_version = int(saved["world_version"])
+    if saved.get("goal") is not None:
+        try:
+            p.set_goal(saved["goal"])
+            core.goal_id = saved.get("goal_id")
+        except PlanningError as exc:  # e.g. another grid in the config this time
+            log.warning("saved goal not restored: %s", exc)
+    core.world_changed("restored state", time.perf_counter())

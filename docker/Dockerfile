@@ -13,13 +13,16 @@ COPY pyproject.toml setup.py README.md LICENSE ./
 COPY kernels ./kernels
 COPY service ./service
 COPY clients ./clients
-RUN python -m venv /opt/neuroplan && /opt/neuroplan/bin/pip install --no-cache-dir .
+RUN python -m venv /opt/neuroplan && /opt/neuroplan/bin/pip install --no-cache-dir . \
+    && rm -rf /opt/neuroplan/lib/python3.11/site-packages/rerun_cli
+# rerun_cli is the native desktop viewer (a third of the environment); the service serves the web
+# viewer from rerun_bindings, and a desktop viewer runs on the host.
 
 # --- run: the environment alone, without the sources, pip's build tools or apt's lists ---------
 FROM python:3.11-slim
 # Taichi 1.7.4 links libX11 even when it never opens a window; the slim base lacks it.
 RUN apt-get update && apt-get install -y --no-install-recommends libx11-6 \
-    && rm -rf /var/lib/apt/lists/*
+    && apt-get clean && rm -rf /var/lib/apt/lists/*
 COPY --from=build /opt/neuroplan /opt/neuroplan
 ENV PATH=/opt/neuroplan/bin:$PATH \
     PYTHONUNBUFFERED=1 \

@@ -11,7 +11,7 @@ from PIL import Image
 from neuroplan.clients.scenarios import seed_scenario
 from neuroplan.service.view.bullet_world import BulletWorld
 
-from .support.rrd import column, entities
+from .support.rrd import assert_laid_out, column, entities
 
 pytestmark = pytest.mark.slow  # runs the service (or the demo) as a process
 
@@ -67,6 +67,7 @@ def test_demo_recording_reads_back(demo):
         "/cspace/log_activity_slice",
     ):
         assert name in ents, name
+    assert_laid_out(out / summary["files"]["recording"])
     # the arm moves over playback time
     translations = np.array(column(ents["/world/arm/link3"], "Transform3D:translation"))
     assert len(translations) > 50 and np.ptp(translations, axis=0).max() > 0.3

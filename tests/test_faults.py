@@ -53,6 +53,7 @@ def test_kill_9_during_updates_loses_no_published_version(tmp_path):
     seen = []  # (world_version, obstacles) the service answered before it died
     published = []  # world versions it published on status
     written: dict[str, list[int]] = {}
+    acknowledged: list[int] = []  # world versions of the writes the service accepted
     stop_writing = threading.Event()
     with PlannerClient(connect=[endpoint], timeout=2) as c:
         c.on("status", lambda m: published.append(m["world_version"]))
@@ -61,8 +62,9 @@ def test_kill_9_during_updates_loses_no_published_version(tmp_path):
             k = 0
             while not stop_writing.is_set():
                 oid = f"o{k % 5}"
+                written.setdefault(oid, []).append(k)  # produced, whatever becomes of it
                 try:
-                    c.put_obstacle(
+                    outcome = c.put_obstacle(
                         oid,
                         {
                             "shape": "sphere",
@@ -70,9 +72,9 @@ def test_kill_9_during_updates_loses_no_published_version(tmp_path):
                             "radius": 0.01 + 0.0001 * k,
                         },
                     )
-                except PlannerUnavailable:  # the service is gone: this write was refused
+                except PlannerUnavailable:  # the service is gone: no outcome for this one
                     return
-                written.setdefault(oid, []).append(k)
+                acknowledged.append(outcome["world_version"])
                 k += 1
                 time.sleep(0.004)
 
@@ -89,14 +91,14 @@ def test_kill_9_during_updates_loses_no_published_version(tmp_path):
         stop_writing.set()
         writer.join()
     last_version, last_world = seen[-1]
-    top = max([last_version, *published])
+    top = max([last_version, *published, *acknowledged])
     again = start_service(tmp_path, port, extra=["--state-dir", str(state_dir)])
     try:
         wait_alive(again, endpoint)
         with PlannerClient(connect=[endpoint], timeout=5) as c:
             w = c.world()
             goal = c.plan([0.0, 0.0, 0.0], timeout=10)
-        assert w["world_version"] >= top
+        assert w["world_version"] >= top  # nothing acknowledged, answered or published is lost
         if w["world_version"] == last_version:
             assert w["obstacles"] == last_world
         for oid, o in w["obstacles"].items():  # a state the writer really produced

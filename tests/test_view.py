@@ -11,7 +11,7 @@ from neuroplan.clients import PlannerClient
 from neuroplan.service.cspace.grid import Grid
 from neuroplan.service.view.live_view import LiveView, ViewSettings
 
-from .support.rrd import column, entities, rows_with
+from .support.rrd import assert_laid_out, column, entities, rows_with
 from .support.scenarios import SEED_GOAL as GOAL
 from .support.scenarios import SMALL_SPHERE as BALL
 from .support.service_proc import free_port, service_output, start_service, stop, wait_alive
@@ -87,6 +87,11 @@ def test_service_recording_reads_back(tmp_path):
     np.testing.assert_allclose(
         xyz[-1], chain.link_frames(np.array(GOAL))["flange"][:3, 3], atol=1e-4
     )
+    # the joints follow the arm on the same timeline, ending at the goal
+    q3 = rows_with(ents["/joints/q3"], "Scalars:scalars", "playback")
+    assert len(q3) == len(moves)
+    np.testing.assert_allclose(np.array(q3[-1][1]).reshape(-1)[0], np.degrees(GOAL[2]), atol=1e-3)
+    assert_laid_out(rrd)
 
 
 def _path_through(obstacle_centre_q):

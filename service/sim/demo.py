@@ -33,6 +33,10 @@ def run_demo(out_dir: str | Path = "neuroplan-demo", cells: int = 64, arch: str 
         "(first run compiles kernels, later runs use the offline cache)"
     )
     planner = Planner("puma560", cells=cells, arch=arch)
+    # Compiling is not planning: every kernel the runs use is compiled (or loaded from the
+    # offline cache) before anything is timed.
+    compile_s = planner.warm_up()
+    _progress(f"kernels ready in {compile_s:.1f} s")
     recording = out / "neuroplan-demo.rrd"
     view = RerunView(planner.chain, planner.grid, save=str(recording))
     playback_t = 0.0
@@ -113,6 +117,7 @@ def run_demo(out_dir: str | Path = "neuroplan-demo", cells: int = 64, arch: str 
         "robot": "puma560",
         "grid": list(planner.grid.cells),
         "seconds": time.perf_counter() - t_start,
+        "kernels_ready_s": compile_s,  # compiling or loading kernels, before any timing
         "runs": [r for _, _, r in runs],
         "moving_obstacle": moving,
         "files": files,

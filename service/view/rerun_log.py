@@ -31,6 +31,7 @@ METRIC_FIELD_ITERATION = "metrics/field_iteration"
 METRIC_MU = "metrics/mu"
 ACTIVITY_Q1 = "metrics/activity_slice_q1_deg"
 WALL_TIME = "wall_time"
+PLAYBACK = "playback"  # seconds of arm motion along the paths, one after another
 
 OBSTACLE_COLOR = (220, 70, 60, 160)
 
@@ -44,12 +45,16 @@ class RerunView:
         app: str = "neuroplan",
         sinks: Sequence = (),
     ):
+        from neuroplan.service.view.blueprint import layout
+
         self.chain, self.grid = chain, grid
         self.rec = rr.RecordingStream(app)
         if sinks:
             self.rec.set_sinks(*sinks)
         elif save:
             self.rec.save(save)
+        reach = float(np.linalg.norm(chain.sphere_centers(np.zeros(grid.dof)), axis=1).max())
+        self.rec.send_blueprint(layout(reach))
         self._static_arm()
 
     def close(self) -> None:
@@ -84,7 +89,7 @@ class RerunView:
         self.rec.reset_time()
         self.rec.set_time(WALL_TIME, timestamp=time.time())
         for name, value in times.items():
-            if name == "playback":
+            if name == PLAYBACK:
                 self.rec.set_time(name, duration=value)
             else:
                 self.rec.set_time(name, sequence=value)
@@ -216,6 +221,8 @@ class RerunView:
         for k in range(steps + 1):
             q = advance(waypoints, min(k * speed * dt, total))
             self.at(playback=t0 + k * dt)
+            for name, v in zip(JOINTS, np.degrees(q), strict=False):
+                self.rec.log(name, rr.Scalars([float(v)]))
             if bullet is None:
                 self.arm_pose(q)
                 continue

@@ -34,3 +34,34 @@ def _ticks(col) -> list[int]:
     if pa.types.is_timestamp(col.type) or pa.types.is_duration(col.type):
         col = col.cast(pa.int64())
     return col.to_pylist()
+
+
+def blueprint_views(path) -> dict[str, tuple[str, str]]:
+    """The views of the recording's blueprint: display name -> (view class, origin)."""
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(path)
+    views: dict[str, tuple[str, str]] = {}
+    for store in reader.blueprints():
+        for chunk in reader.stream(store=store).to_chunks():
+            b = chunk.to_record_batch()
+            if "ViewBlueprint:display_name" in b.schema.names:
+                for name, kind, origin in zip(
+                    b.column("ViewBlueprint:display_name").to_pylist(),
+                    b.column("ViewBlueprint:class_identifier").to_pylist(),
+                    b.column("ViewBlueprint:space_origin").to_pylist(),
+                    strict=True,
+                ):
+                    views[name[0]] = (kind[0], origin[0])
+    return views
+
+
+def assert_laid_out(rrd) -> None:
+    """The recording opens laid out for a person: workspace (metres) and configuration space
+    (degrees) in views of their own, the joints and the metrics as time series."""
+    views = blueprint_views(rrd)
+    assert views["workspace (m)"] == ("3D", "world"), views
+    assert views["configuration space (deg)"] == ("3D", "cspace")
+    assert views["joint angles along the motion (deg)"] == ("TimeSeries", "joints")
+    assert views["replanning (ms, iterations)"][0] == "TimeSeries"
+    assert views["log10 activity on the q1 slice"][0] == "Tensor"

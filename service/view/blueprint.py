@@ -13,7 +13,7 @@ from neuroplan.service.view import rerun_log as paths
 
 # Where the workspace camera starts: beside and above the robot, looking at its shoulder, so
 # an arm about a metre and a half across fills the view.
-EYE_POSITION = (2.0, -2.4, 1.6)
+EYE_POSITION = (1.5, -1.8, 1.3)
 EYE_TARGET = (0.0, 0.0, 0.5)
 
 

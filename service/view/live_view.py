@@ -19,12 +19,12 @@ import queue
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 
 from neuroplan.service.cspace.grid import Grid
 from neuroplan.service.robot.chain import PlanningChain
+from neuroplan.service.view.playback import ArmPlayback, Contact
 from neuroplan.service.view.settings import ViewSettings
 
 log = logging.getLogger(__name__)
@@ -37,15 +37,6 @@ _STOP = ("stop",)
 
 class ViewError(RuntimeError):
     """The view could not start (a port taken, an unwritable file, ...)."""
-
-
-@dataclass(frozen=True)
-class Contact:
-    seq: int
-    world_version: int
-    t: float  # seconds into the path's playback
-    q: list[float]
-    obstacles: list[str]
 
 
 class LiveView:
@@ -195,14 +186,28 @@ class _ViewWorker:
                 web_port=settings.web_port, open_browser=False, connect_to=self.grpc_uri
             )
         self.bullet = None
+        self.arm: ArmPlayback | None = None
         if settings.playback:
             from neuroplan.service.view.bullet_world import BulletWorld
 
             self.bullet = BulletWorld(chain)
+            self.arm = ArmPlayback(
+                self.view, self.bullet, settings.speed, settings.dt, self._contact
+            )
         self._mirror: dict[str, dict] = {}
-        self._playback_t = 0.0
+        self._clock0 = time.monotonic()
+
+    def _now(self) -> float:
+        """Playback seconds: the view's own clock, so the timeline runs in real time."""
+        return time.monotonic() - self._clock0
+
+    def _contact(self, contact: Contact) -> None:
+        log.error("safety monitor: path seq %s touches %s", contact.seq, contact.obstacles)
+        self.outbox.put(("contact", contact))
 
     def close(self) -> None:
+        if self.arm is not None:
+            self.arm.finish()
         if self.bullet is not None:
             self.bullet.close()
         self.view.close()
@@ -212,8 +217,10 @@ class _ViewWorker:
         itself, since it may be killed before this process gets here (then getppid() is
         already the reaper's)."""
         while True:
+            if self.arm is not None:
+                self.arm.advance(self._now())
             try:
-                items = [inbox.get(timeout=1.0)]
+                items = [inbox.get(timeout=self.settings.dt if self.arm is not None else 1.0)]
             except queue.Empty:
                 if os.getppid() != service_pid:  # killed: do not linger on its ports
                     return
@@ -235,6 +242,7 @@ class _ViewWorker:
     def _handle(self, item: tuple, play: bool) -> None:
         kind = item[0]
         v = self.view
+        v.cursor = max(v.cursor, self._now())
         if kind == "world":
             _, version, obstacles, packed, shape = item
             occupied = np.unpackbits(packed, count=int(np.prod(shape))).reshape(shape) > 0
@@ -251,23 +259,10 @@ class _ViewWorker:
             p = item[1]
             waypoints = np.asarray(p["waypoints"], dtype=float)
             v.path(waypoints, p["world_version"], p["iterations"], p["planned_ms"])
-            if play and self.bullet is not None:
-                self._play(p, waypoints)
+            if play and self.arm is not None:
+                self.arm.follow(p, self._now())
         elif kind == "activity":
             _, s, floor, q1_index, iteration = item
             v.activity_slice(s, floor, iteration, q1_index)
         elif kind == "status":
             v.status(item[1])
-
-    def _play(self, p: dict, waypoints: np.ndarray) -> None:
-        s = self.settings
-        end, contacts = self.view.playback(
-            waypoints, s.speed, s.dt, self._playback_t, bullet=self.bullet
-        )
-        self._playback_t = end + 0.5
-        if contacts:
-            t, q, _ = contacts[0]
-            touched = sorted({oid for _, _, ids in contacts for oid in ids})
-            contact = Contact(p.get("seq", 0), p["world_version"], t, q, touched)
-            log.error("safety monitor: path seq %s touches %s", contact.seq, contact.obstacles)
-            self.outbox.put(("contact", contact))

@@ -53,6 +53,7 @@ class RerunView:
             self.rec.set_sinks(*sinks)
         elif save:
             self.rec.save(save)
+        self.cursor = 0.0  # playback seconds reached so far
         reach = float(np.linalg.norm(chain.sphere_centers(np.zeros(grid.dof)), axis=1).max())
         self.rec.send_blueprint(layout(reach))
         self._static_arm()
@@ -84,10 +85,14 @@ class RerunView:
                 continue
             self.rec.log(path, arch, static=True)
 
-    def at(self, **times) -> None:
-        """Log on exactly these timelines, plus wall-clock time (set_time is sticky)."""
+    def at(self, cursor: bool = True, **times) -> None:
+        """Log on exactly these timelines, plus wall-clock time (set_time is sticky), and, with
+        ``cursor``, at the playback time the arm has reached: the world, the configuration
+        space and the metrics show on the playback timeline where they happened."""
         self.rec.reset_time()
         self.rec.set_time(WALL_TIME, timestamp=time.time())
+        if cursor and PLAYBACK not in times:
+            times[PLAYBACK] = self.cursor
         for name, value in times.items():
             if name == PLAYBACK:
                 self.rec.set_time(name, duration=value)
@@ -195,8 +200,8 @@ class RerunView:
         self.rec.log(METRIC_ITERATIONS, rr.Scalars([float(iterations)]))
         self.rec.log(METRIC_REPLAN_MS, rr.Scalars([float(replan_ms)]))
         self.rec.log(METRIC_WORLD_VERSION, rr.Scalars([float(world_version)]))
-        for k, q in enumerate(waypoints):
-            self.at(waypoint=k)
+        for k, q in enumerate(waypoints):  # the seed's Fig. 2, on its own timeline
+            self.at(cursor=False, waypoint=k)
             for name, v in zip(JOINTS, np.degrees(q), strict=False):
                 self.rec.log(name, rr.Scalars([float(v)]))
 
@@ -220,14 +225,22 @@ class RerunView:
         contacts = []
         for k in range(steps + 1):
             q = advance(waypoints, min(k * speed * dt, total))
-            self.at(playback=t0 + k * dt)
-            for name, v in zip(JOINTS, np.degrees(q), strict=False):
-                self.rec.log(name, rr.Scalars([float(v)]))
-            if bullet is None:
-                self.arm_pose(q)
-                continue
-            hits = bullet.contacts(q)  # poses the PyBullet arm at q
-            self.link_poses(bullet.link_poses())
+            hits = self.frame(t0 + k * dt, q, bullet)
             if hits:
-                contacts.append((k * dt, [float(x) for x in q], [oid for oid, _ in hits]))
+                contacts.append((k * dt, [float(x) for x in q], hits))
         return t0 + steps * dt, contacts
+
+    def frame(self, t: float, q: np.ndarray, bullet=None) -> list[str]:
+        """The arm at ``q``, ``t`` seconds into the playback timeline: its joints and link
+        poses (PyBullet's, with a BulletWorld, which also checks the pose for contact: the
+        obstacle ids it touches)."""
+        self.cursor = max(self.cursor, t)
+        self.at(playback=t)
+        for name, v in zip(JOINTS, np.degrees(q), strict=False):
+            self.rec.log(name, rr.Scalars([float(v)]))
+        if bullet is None:
+            self.arm_pose(q)
+            return []
+        hits = bullet.contacts(q)  # poses the PyBullet arm at q
+        self.link_poses(bullet.link_poses())
+        return [oid for oid, _ in hits]

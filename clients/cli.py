@@ -146,8 +146,6 @@ def _serve(sub) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .motion import ARM_SPEED
-
     parser = Parser(prog="neuroplan", description=DESCRIPTION, epilog=EPILOG)
     parser.add_argument(
         "--log-level",
@@ -169,9 +167,6 @@ def build_parser() -> argparse.ArgumentParser:
         )
     )
     sc.add_argument("--cycles", type=int, help="stop after this many cycles (default: forever)")
-    sc.add_argument(
-        "--speed", type=float, default=ARM_SPEED, help=f"joint speed, rad/s (default {ARM_SPEED})"
-    )
     sc.add_argument("--dt", type=float, default=0.1, help="control step, s (default 0.1)")
     sc.add_argument(
         "--wait",

@@ -186,8 +186,13 @@ class PlannerClient:
     def clear_goal(self, *, wait: bool = True) -> dict | None:
         return self._send(self.keys.goal, None, wait)
 
-    def report_state(self, q, *, wait: bool = True) -> dict | None:
-        return self._send(self.keys.state, {"q": [float(v) for v in q]}, wait)
+    def report_state(self, q, qd=None, *, wait: bool = True) -> dict | None:
+        """The arm's configuration, and its joint velocities when known (rad/s): a path
+        planned from it then starts at that velocity along the path."""
+        msg: dict[str, Any] = {"q": [float(v) for v in q]}
+        if qd is not None:
+            msg["qd"] = [float(v) for v in qd]
+        return self._send(self.keys.state, msg, wait)
 
     def put_obstacle(self, obstacle_id: str, obstacle: dict, *, wait: bool = True) -> dict | None:
         return self._send(self.keys.obstacle(obstacle_id), obstacle, wait)

@@ -99,7 +99,7 @@ def cmd_scenario(args) -> int:
                 )
                 return EXIT_UNAVAILABLE
         failed = 0
-        for leg in run_cycles(c, args.cycles, speed=args.speed, dt=args.dt):
+        for leg in run_cycles(c, args.cycles, dt=args.dt):
             failed += not leg.reached
             outcome = "reached the goal" if leg.reached else "DID NOT REACH the goal"
             print(

@@ -167,11 +167,13 @@ def parse_goal(msg: Any, dof: int) -> tuple[list[float], str | None]:
     return joint_vector(msg["q"], "goal.q", dof), goal_id
 
 
-def parse_state(msg: Any, dof: int) -> list[float]:
-    msg = expect_object(msg, "state", {"q"})
+def parse_state(msg: Any, dof: int) -> tuple[list[float], list[float] | None]:
+    """The configuration, and the joint velocities (rad/s) when the arm reports them."""
+    msg = expect_object(msg, "state", {"q", "qd"})
     if "q" not in msg:
         raise ProtocolError("invalid", "state: missing field 'q'")
-    return joint_vector(msg["q"], "state.q", dof)
+    qd = joint_vector(msg["qd"], "state.qd", dof) if "qd" in msg else None
+    return joint_vector(msg["q"], "state.q", dof), qd
 
 
 def parse_plan_request(msg: Any, dof: int) -> tuple[list[float], list[float] | None]:

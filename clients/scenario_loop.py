@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .client import PlannerClient, PlannerError
-from .motion import ARM_SPEED, advance
+from .motion import sample_trajectory
 from .scenarios import seed_crossing, seed_scenario
 
 log = logging.getLogger(__name__)
@@ -45,13 +45,12 @@ def drive_leg(
     goal,
     world: dict[str, dict],
     moving: Callable[[int], dict[str, dict]] | None = None,
-    speed: float = ARM_SPEED,
     dt: float = 0.1,
     max_steps: int = 600,
     path_timeout: float = 10.0,
 ) -> LegResult:
-    """Move the simulated arm from start to goal, waiting each step for the service's path
-    from the configuration it just reported."""
+    """Move the simulated arm from start to goal along the trajectory of the service's path,
+    in time, waiting each step for the path from the state (and velocity) it just reported."""
     t0 = time.monotonic()
     goal_id = f"{leg}-{cycle}"
     paths, events = client.subscribe("path"), client.subscribe("events")
@@ -72,11 +71,12 @@ def drive_leg(
         q = np.asarray(start, dtype=float)
         client.report_state(q)
         client.set_goal(goal, goal_id)
-        current, done, version, adopted, held, last_seq = None, 0.0, -1, 0, 0, -1
+        qd = np.zeros_like(q)
+        timing, elapsed, version, adopted, held, last_seq = None, 0.0, -1, 0, 0, -1
         for step in range(max_steps):
             for oid, seen in (moving(step) if moving is not None else {}).items():
                 client.put_obstacle(oid, seen, wait=False)  # perception: at its own rate
-            client.report_state(q, wait=False)
+            client.report_state(q, qd=qd, wait=False)
             start_q, after = q.copy(), last_seq
 
             def fresh(m: dict, s: np.ndarray = start_q, n: int = after) -> bool:
@@ -90,22 +90,22 @@ def drive_leg(
             try:
                 msg = paths.wait(fresh, timeout=path_timeout)
                 last_seq = msg["seq"]
-                if current is None or msg["world_version"] != version:
-                    current, done, version = np.array(msg["waypoints"]), 0.0, msg["world_version"]
+                if timing is None or msg["world_version"] != version:
+                    timing, elapsed, version = msg["trajectory"], 0.0, msg["world_version"]
                     adopted += 1
             except PlannerError:  # no path from here for now (e.g. the sphere is on the arm)
-                current = None
+                timing, qd = None, np.zeros_like(q)
                 problem = refused()
                 if problem:
                     return LegResult(
                         cycle, leg, False, step + 1, adopted, held, time.monotonic() - t0, problem
                     )
-            if current is None:
+            if timing is None:
                 held += 1
                 time.sleep(dt)
                 continue
-            done += speed * dt
-            q = advance(current, done)
+            elapsed += dt
+            q, qd = sample_trajectory(timing, elapsed)
             if np.linalg.norm(q - np.asarray(goal)) < ARRIVED_RAD:
                 return LegResult(cycle, leg, True, step + 1, adopted, held, time.monotonic() - t0)
             time.sleep(dt)
@@ -116,15 +116,13 @@ def drive_leg(
 
 
 def run_cycles(
-    client: PlannerClient, cycles: int | None = None, speed: float = ARM_SPEED, dt: float = 0.1
+    client: PlannerClient, cycles: int | None = None, dt: float = 0.1
 ) -> Iterator[LegResult]:
     """Forever (``cycles=None``) or ``cycles`` times: out through the seed world, back past
     the moving sphere."""
     sc = seed_scenario()
     n = 0
     while cycles is None or n < cycles:
-        yield drive_leg(client, n, "seed", sc.start, sc.goal, sc.obstacles, speed=speed, dt=dt)
-        yield drive_leg(
-            client, n, "moving", sc.goal, sc.start, {}, moving=seed_crossing(), speed=speed, dt=dt
-        )
+        yield drive_leg(client, n, "seed", sc.start, sc.goal, sc.obstacles, dt=dt)
+        yield drive_leg(client, n, "moving", sc.goal, sc.start, {}, moving=seed_crossing(), dt=dt)
         n += 1

@@ -32,7 +32,14 @@ OTHER_GOAL = [math.radians(-60), math.radians(60), math.radians(30)]
 @pytest.fixture(scope="module")
 def service(tmp_path_factory):
     # a low rate limit per key, so a quick second write to one key is coalesced
-    proc = start_service(tmp_path_factory.mktemp("cmd"), PORT, settings={"limits": {"rate_hz": 4}})
+    proc = start_service(
+        tmp_path_factory.mktemp("cmd"),
+        PORT,
+        settings={
+            "limits": {"rate_hz": 4},
+            "joint_limits": {"joint1": {"velocity": 1.0, "acceleration": 1.5}},
+        },
+    )
     wait_alive(proc, ENDPOINT)
     yield proc
     stop(proc)
@@ -179,6 +186,24 @@ def test_a_plan_query_to_its_own_goal_leaves_the_live_goal_alone(client):
     client.report_state([0.05, 0.0, 0.0])
     p = paths.wait(lambda m: m["start"] == [0.05, 0.0, 0.0], timeout=30)
     assert p["goal_id"] == "pick-1" and np.allclose(p["goal"], SEED_GOAL)
+
+
+def test_paths_carry_a_trajectory_within_the_configured_limits(client):
+    limits = client.config()["joint_limits"]
+    assert limits["joint1"] == {"velocity": 1.0, "acceleration": 1.5}  # configured
+    assert limits["joint2"] == {"velocity": 2.0, "acceleration": 2.0}  # URDF, default
+    paths = client.subscribe("path")
+    client.set_goal(SEED_GOAL, goal_id="timed")
+    p = paths.wait(lambda m: m["goal_id"] == "timed", timeout=60)
+    tr = p["trajectory"]
+    t, q, qd = np.array(tr["t"]), np.array(tr["q"]), np.array(tr["qd"])
+    assert t[0] == 0 and np.isclose(p["duration"], t[-1]) and len(t) == len(q) == len(qd)
+    np.testing.assert_allclose(q[0], p["start"])
+    np.testing.assert_allclose(q[-1], SEED_GOAL)
+    assert not qd[0].any() and not qd[-1].any()
+    vmax = np.array([limits[f"joint{k + 1}"]["velocity"] for k in range(3)])
+    assert np.all(np.abs(qd) <= vmax * (1 + 1e-6))
+    assert np.abs(qd[:, 0]).max() > 0.5  # it does move joint 1 fast
 
 
 def test_an_obstacle_on_the_arm_is_named_and_planning_resumes_when_it_goes(client):

@@ -287,7 +287,7 @@ def test_arm_follows_replanned_paths_past_a_moving_obstacle(puma):
     with Planner(chain=puma, cells=64) as p, BulletWorld(puma) as bullet:
         p.set_goal(sc.goal)
         original = p.plan(sc.start, until="converged")
-        result = follow(p, sc.start, sc.goal, track, bullet=bullet, speed=0.6, dt=0.1)
+        result = follow(p, sc.start, sc.goal, track, bullet=bullet, dt=0.1)
         assert result.reached
         assert result.collisions == 0
         # the obstacle really crossed the original way

@@ -16,7 +16,6 @@ from scipy import ndimage
 
 from neuroplan.clients.motion import polyline_length
 from neuroplan.service.cspace.grid import Grid, OutOfRangeError
-from neuroplan.service.cspace.obstacles import parse_obstacle
 from neuroplan.service.cspace.occupancy import CSpace, CSpaceChange
 from neuroplan.service.planning.errors import (
     GoalInCollision,
@@ -26,9 +25,11 @@ from neuroplan.service.planning.errors import (
     StartInCollision,
     Unreachable,
 )
+from neuroplan.service.planning.joint_limits import resolve as joint_limits_of
 from neuroplan.service.planning.paths import waypoints_along
 from neuroplan.service.planning.result import PlanResult
 from neuroplan.service.planning.settings import FieldParams, PlannerSettings
+from neuroplan.service.planning.trajectory import Trajectory, time_parametrize
 from neuroplan.service.planning.warm_start import WarmStart
 from neuroplan.service.robot.chain import DEFAULT_SPHERE_MARGIN, PlanningChain, build_chain
 from neuroplan.service.robot.urdf import load_robot
@@ -65,6 +66,7 @@ class Planner:
         chain: PlanningChain | None = None,
         grid: Grid | None = None,
         sphere_margin: float = DEFAULT_SPHERE_MARGIN,
+        joint_limits: dict[str, dict[str, float]] | None = None,
     ):
         from neuroplan.kernels import runtime
         from neuroplan.kernels.field import log_floor, neighbour_offsets
@@ -74,6 +76,7 @@ class Planner:
         self.chain = chain or build_chain(load_robot(robot), sphere_margin=sphere_margin)
         self.grid = grid or Grid.for_chain(self.chain, cells)
         self.cspace = CSpace(self.chain, self.grid)
+        self.joint_limits = joint_limits_of(self.chain, joint_limits)
         p = self.params
         self.layout = layout = p.resolved_layout
         self.field = _take_field(self.grid.cells, layout, p.block)
@@ -119,42 +122,14 @@ class Planner:
             params=settings.params,
             arch=settings.arch,
             sphere_margin=settings.sphere_margin,
+            joint_limits=settings.joint_limits,
         )
 
     def warm_up(self) -> float:
-        """Compile every field kernel, for both buffer orders, before the first real request
-        (a fresh machine compiles for tens of seconds; the offline cache makes later starts
-        fast). Leaves the planner as it was: no goal, a zero field."""
-        t0 = time.perf_counter()
-        goal, goal_cell = self.goal, self.goal_cell
-        probe = {
-            "shape": "sphere",
-            "center": self.chain.sphere_centers(
-                self.grid.centre(tuple(g // 2 for g in self.grid.cells))
-            )[-1].tolist(),
-            "radius": 0.05,
-        }
-        touched = self.cspace.raster.rasterize(parse_obstacle(probe).primitives)
-        free = touched[~self.cspace.occupied.reshape(-1)[touched]][:1]
-        self.field.set_cells(free, 1)
-        self.field.set_cells(free, 0)
-        cell = tuple(g // 2 for g in self.grid.cells)
-        if not self.cspace.occupied[cell]:
-            self.field.set_target(cell)
-            self.field.reset()
-            for _ in range(3):
-                self.field.step(self.mu)
-                self.field.ascend(cell)
-                self.field.predict_stale_share(np.array([self.grid.flat(cell)]))
-                self.field.invalidate(np.array([self.grid.flat(cell)]))
-                self.field.scheduled_blocks()
-                self.field.reach_distance(cell, 1)
-                self.field.zero_cells(np.array([self.grid.flat(cell)]))
-                self.field.encoded_slice(cell[0])
-        self.goal, self.goal_cell = goal, goal_cell
-        self.field.set_target(goal_cell)
-        self._restart()
-        return time.perf_counter() - t0
+        """Compile every kernel before the first real request (``planning.warm_up``)."""
+        from neuroplan.service.planning.warm_up import compile_kernels
+
+        return compile_kernels(self)
 
     def close(self) -> None:
         """Give the field back for reuse by a later planner of the same grid."""
@@ -367,6 +342,11 @@ class Planner:
         result.iterations_to_valid = first_valid
         result.timings["evolve"] = t1 - t0
         return result
+
+    def trajectory(self, waypoints: np.ndarray, start_velocity=None) -> Trajectory:
+        """A path's timing within the joint limits, never leaving its free cells."""
+        qd = None if start_velocity is None else np.asarray(start_velocity, dtype=float)
+        return time_parametrize(waypoints, self.grid.widths / 2, self.joint_limits, qd)
 
     def path_from(self, start, start_cell=None) -> PlanResult:
         """The current field's ascent from ``start``, without evolving."""

@@ -69,6 +69,9 @@ class PlannerSettings:
     arch: str | None = None  # Taichi arch; None: the one already running, else cpu
     sphere_margin: float = DEFAULT_SPHERE_MARGIN  # metres added to every covering sphere
     params: FieldParams = field(default_factory=FieldParams)
+    # per planned joint {"velocity": v, "acceleration": a}, either optional: overrides the
+    # URDF's velocity limit and the default acceleration (planning.trajectory)
+    joint_limits: dict[str, dict[str, float]] = field(default_factory=dict)
 
     @classmethod
     def from_dict(cls, values: dict[str, Any], where: str = "planner settings") -> PlannerSettings:

@@ -54,6 +54,7 @@ class Joint:
     axis: np.ndarray
     lower: float
     upper: float
+    velocity: float | None = None  # the URDF's <limit velocity>, rad/s (m/s prismatic)
 
     @property
     def movable(self) -> bool:
@@ -178,6 +179,9 @@ def parse_urdf(text: str) -> Robot:
         if limit is not None and kind == "revolute":
             lower = float(limit.get("lower", -np.pi))
             upper = float(limit.get("upper", np.pi))
+        velocity = None
+        if limit is not None and limit.get("velocity") is not None:
+            velocity = _number(limit, "velocity", f"{where} <limit>")
         if parent in by_parent:
             raise RobotModelError(
                 f"{where}: link {parent!r} has two child joints; only serial chains are supported"
@@ -191,6 +195,7 @@ def parse_urdf(text: str) -> Robot:
             axis / (norm if norm else 1.0),
             lower,
             upper,
+            velocity if velocity is not None and velocity > 0 else None,
         )
         children.add(child)
 

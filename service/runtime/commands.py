@@ -27,6 +27,7 @@ class ClearGoal:
 @dataclass(frozen=True)
 class ReportState:
     q: tuple[float, ...]
+    qd: tuple[float, ...] | None = None  # joint velocities, when the arm reports them
 
 
 @dataclass(frozen=True)

@@ -64,6 +64,7 @@ class ServiceCore:
     status_period_s: float
     limits: Limits
     state: np.ndarray | None = None
+    state_velocity: np.ndarray | None = None  # what the arm reported with its state
     goal_id: str | None = None
     seq: int = 0  # of the last path payload, published or replied
     # Why the arm's state cannot reach the goal now (code, detail); planning resumes by itself
@@ -149,7 +150,7 @@ class ServiceCore:
             case ClearGoal():
                 p.clear_goal()
                 self.goal_id = None
-            case ReportState(q):
+            case ReportState(q, qd):
                 state = np.array(q)
                 if not p.grid.contains(state):
                     raise ProtocolError(
@@ -157,9 +158,10 @@ class ServiceCore:
                         f"state {state.round(4).tolist()} rad is outside the joint ranges",
                     )
                 self.state = state
+                self.state_velocity = None if qd is None else np.array(qd)
                 return False
             case ClearState():
-                self.state = None
+                self.state = self.state_velocity = None
                 return False
             case PutObstacle(oid, obstacle):
                 held = p.cspace.obstacles
@@ -243,10 +245,14 @@ class ServiceCore:
         self._pending = still
 
     # ------------------------------------------------------------------ loop
-    def _path_payload(self, r: PlanResult, start, since: float, goal_id: str | None) -> dict:
-        """A path message; every one, published or replied, gets a sequence number of its
-        own, and ``planned_ms`` counts from ``since`` (the change, or the query's arrival)."""
+    def _path_payload(
+        self, r: PlanResult, start, since: float, goal_id: str | None, start_velocity=None
+    ) -> dict:
+        """A path message with its trajectory; every one, published or replied, gets a
+        sequence number of its own, and ``planned_ms`` counts from ``since`` (the change, or
+        the query's arrival)."""
         self.seq += 1
+        trajectory = self.planner.trajectory(r.waypoints, start_velocity)
         return {
             "seq": self.seq,
             "world_version": r.world_version,
@@ -257,6 +263,8 @@ class ServiceCore:
             "length": r.length,
             "iterations": r.iterations,
             "converged": r.converged,
+            "trajectory": trajectory.to_message(),
+            "duration": trajectory.duration,
             "planned_ms": (time.perf_counter() - since) * 1e3,
         }
 
@@ -350,4 +358,5 @@ class ServiceCore:
         if key == self._last_path:
             return []
         self._last_path = key
-        return [("path", self._path_payload(r, start, self._changed_at, self.goal_id))]
+        qd = self.state_velocity if start is self.state else None
+        return [("path", self._path_payload(r, start, self._changed_at, self.goal_id, qd))]

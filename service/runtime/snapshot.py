@@ -36,6 +36,7 @@ def config(core: ServiceCore) -> dict[str, Any]:
         "upper": p.grid.upper.tolist(),
         "cells": list(p.grid.cells),
         "params": {**p.params.__dict__},
+        "joint_limits": p.joint_limits.to_message(),
     }
 
 

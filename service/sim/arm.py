@@ -2,19 +2,19 @@
 
 This is the seed's dynamic claim end to end: every control step the world may change, the
 planner replans from the arm's present configuration (warm), and the arm advances along the
-newest path at a fixed joint speed. PyBullet, on the URDF geometry, checks every step.
+newest path's trajectory, within the joint limits. PyBullet, on the URDF geometry, checks every
+step.
 """
 
 from __future__ import annotations
 
-import itertools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from neuroplan.clients.motion import ARM_SPEED, advance, polyline_length
+from neuroplan.clients.motion import polyline_length, sample_trajectory
 from neuroplan.service.planning.errors import PlanningError
 from neuroplan.service.planning.planner import Planner
 
@@ -51,18 +51,20 @@ def follow(
     goal,
     world_at: Callable[[int], dict[str, dict]],
     bullet=None,
-    speed: float = ARM_SPEED,
     dt: float = 0.1,
     max_steps: int = 400,
     max_iterations: int = 2000,
     on_step: Callable[[Step, np.ndarray], None] | None = None,
 ) -> FollowResult:
-    """Drive the arm from start to goal; ``world_at(step)`` gives obstacles that changed."""
+    """Drive the arm from start to goal along each adopted path's trajectory, in time;
+    ``world_at(step)`` gives obstacles that changed."""
     q = np.asarray(start, dtype=float)
+    qd = np.zeros_like(q)
     planner.set_goal(goal)
     out = FollowResult()
     current: np.ndarray | None = None  # the path being executed, from where it was adopted
-    done = 0.0  # arc length already travelled along it
+    timing: dict | None = None  # its trajectory message
+    elapsed = 0.0  # seconds along it
     version = -1
     for k in range(max_steps):
         for oid, obstacle in world_at(k).items():
@@ -78,23 +80,27 @@ def follow(
         except PlanningError:
             fresh = None  # start inside an inflated obstacle or no route for now
         replan_ms = (time.perf_counter() - t0) * 1e3
-        remaining = None if current is None else _remaining(current, done)
-        # Like a controller: keep executing the path in hand unless the world changed under it
-        # or the planner found a clearly shorter one; a new path starts at the arm's q.
-        if fresh is not None and (
-            current is None
-            or fresh.world_version != version
-            or fresh.length < 0.99 * polyline_length(remaining)
-        ):
-            current, done, version = fresh.waypoints, 0.0, fresh.world_version
+        left = 0.0 if timing is None else timing["t"][-1] - elapsed
+        # Like a controller: keep executing the trajectory in hand unless the world changed
+        # under it or the planner found a clearly quicker one; a new one starts at the arm's
+        # q and velocity.
+        if fresh is not None and (current is None or fresh.world_version != version):
+            candidate = planner.trajectory(fresh.waypoints, qd)
+            current, version, elapsed = fresh.waypoints, fresh.world_version, 0.0
+            timing = candidate.to_message()
+        elif fresh is not None and timing is not None:
+            candidate = planner.trajectory(fresh.waypoints, qd)
+            if candidate.duration < 0.99 * left:
+                current, timing, elapsed = fresh.waypoints, candidate.to_message(), 0.0
         elif fresh is None and planner.world_version != version:
-            current = None  # the path in hand was planned for an older world: stop
-        held = current is None
-        if not held:
-            done += speed * dt
-            q = advance(current, done)
+            current = timing = None  # the path in hand was planned for an older world: stop
+            qd = np.zeros_like(q)
+        held = timing is None
+        if timing is not None:
+            elapsed += dt
+            q, qd = sample_trajectory(timing, elapsed)
         contact = bool(bullet is not None and bullet.in_collision(q))
-        length = polyline_length(_remaining(current, done)) if current is not None else 0.0
+        length = polyline_length(current) if current is not None else 0.0
         step = Step(
             k * dt, q.copy(), planner.world_version, length, iterations, replan_ms, held, contact
         )
@@ -105,14 +111,3 @@ def follow(
             out.reached = True
             break
     return out
-
-
-def _remaining(path: np.ndarray, done: float) -> np.ndarray:
-    """The part of a polyline after arc length ``done``."""
-    for i, (a, b) in enumerate(itertools.pairwise(path)):
-        seg = float(np.linalg.norm(b - a))
-        if done <= seg:
-            here = a + (b - a) * (done / seg if seg > 0 else 0.0)
-            return np.vstack([here, path[i + 1 :]])
-        done -= seg
-    return path[-1:].copy()

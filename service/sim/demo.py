@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 
-from neuroplan.clients.motion import ARM_SPEED
 from neuroplan.clients.scenarios import seed_scenario
 
 log = logging.getLogger(__name__)
@@ -22,7 +21,11 @@ def _progress(msg: str) -> None:
 def run_demo(out_dir: str | Path = "neuroplan-demo", cells: int = 64, arch: str = "cpu") -> int:
     from neuroplan.service import Planner
     from neuroplan.service.view.bullet_world import BulletWorld
-    from neuroplan.service.view.figures import joint_trajectories, pose_sequence
+    from neuroplan.service.view.figures import (
+        joint_trajectories,
+        pose_sequence,
+        trajectory_timing,
+    )
     from neuroplan.service.view.rerun_log import RerunView
 
     out = Path(out_dir)
@@ -41,6 +44,7 @@ def run_demo(out_dir: str | Path = "neuroplan-demo", cells: int = 64, arch: str 
     view = RerunView(planner.chain, planner.grid, save=str(recording))
     playback_t = 0.0
     runs = []
+    trajectories = []
     with BulletWorld(planner.chain) as bullet:
         for with_obstacles in (False, True):
             sc = seed_scenario(with_obstacles)
@@ -66,7 +70,9 @@ def run_demo(out_dir: str | Path = "neuroplan-demo", cells: int = 64, arch: str 
             view.activity_slice(
                 planner.field.encoded_slice(head), planner.floor, result.iterations, head
             )
-            playback_t, _ = view.playback(result.waypoints, speed=ARM_SPEED, dt=0.05, t0=playback_t)
+            timing = planner.trajectory(result.waypoints)
+            trajectories.append(timing)
+            playback_t, _ = view.play_trajectory(timing.to_message(), playback_t)
             playback_t += 1.0
             run = {
                 "scenario": sc.name,
@@ -83,6 +89,8 @@ def run_demo(out_dir: str | Path = "neuroplan-demo", cells: int = 64, arch: str 
                 "evolve_ms": result.timings["evolve"] * 1e3,
                 "pybullet_contacts": contacts,
                 "waypoints_deg": np.degrees(result.waypoints).round(3).tolist(),
+                "trajectory_s": timing.duration,
+                "trajectory_samples": len(timing.t),
             }
             runs.append((sc, result, run))
             _progress(
@@ -112,7 +120,15 @@ def run_demo(out_dir: str | Path = "neuroplan-demo", cells: int = 64, arch: str 
         out / "fig2_joint_trajectories.png",
     )
     fig3 = pose_sequence(frames, out / "fig3_arm_poses.png")
-    files = {"fig2": fig2.name, "fig3": fig3.name, "recording": recording.name}
+    fig4 = trajectory_timing(
+        trajectories[1], planner.joint_limits.velocity, out / "fig4_trajectory.png"
+    )
+    files = {
+        "fig2": fig2.name,
+        "fig3": fig3.name,
+        "fig4": fig4.name,
+        "recording": recording.name,
+    }
     summary = {
         "robot": "puma560",
         "grid": list(planner.grid.cells),
@@ -125,7 +141,9 @@ def run_demo(out_dir: str | Path = "neuroplan-demo", cells: int = 64, arch: str 
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     planner.close()
     _print_table([r for _, _, r in runs])
-    _progress(f"wrote {fig2}, {fig3} and {out / 'summary.json'} in {summary['seconds']:.1f} s")
+    _progress(
+        f"wrote {fig2}, {fig3}, {fig4} and {out / 'summary.json'} in {summary['seconds']:.1f} s"
+    )
     _progress(f"open the recording with: rerun {recording}")
     _progress(
         f"or serve it to a browser: rerun --serve-web {recording}  "
@@ -150,8 +168,8 @@ def _moving_obstacle(planner, bullet, view, t0: float) -> dict:
     for k in list(bullet.bodies):
         bullet.remove(k)
     _progress(
-        "moving obstacle: a 8 cm sphere crosses the arm's way while it moves at "
-        f"{ARM_SPEED} rad/s, replanning every 0.1 s"
+        "moving obstacle: a 8 cm sphere crosses the arm's way while it follows each new "
+        "path's trajectory, replanning every 0.1 s"
     )
     track = seed_crossing()
     last = {"version": -1}
@@ -164,9 +182,7 @@ def _moving_obstacle(planner, bullet, view, t0: float) -> dict:
             view.obstacles(planner.cspace.obstacles, step.world_version)
             view.path(path, step.world_version, planner.iterations, step.replan_ms)
 
-    result = follow(
-        planner, sc.start, sc.goal, track, bullet=bullet, speed=ARM_SPEED, dt=0.1, on_step=record
-    )
+    result = follow(planner, sc.start, sc.goal, track, bullet=bullet, dt=0.1, on_step=record)
     replan = [s.replan_ms for s in result.steps[1:]]
     out = {
         "reached": result.reached,

@@ -46,3 +46,29 @@ def pose_sequence(frames: list[tuple[str, np.ndarray]], path: Path) -> Path:
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def trajectory_timing(
+    trajectory, velocity_limits: np.ndarray, path: Path, joint_names=("θ1", "θ2", "θ3")
+) -> Path:
+    """Joint positions and velocities over time along one trajectory, the velocity limits
+    drawn: what a controller is asked to follow."""
+    fig, (pos, vel) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for k in range(trajectory.q.shape[1]):
+        c = colours[k % len(colours)]
+        pos.plot(trajectory.t, np.degrees(trajectory.q[:, k]), color=c, label=joint_names[k])
+        vel.plot(trajectory.t, trajectory.qd[:, k], color=c, label=joint_names[k])
+        for sign in (-1, 1):
+            vel.axhline(sign * velocity_limits[k], color=c, linestyle="--", linewidth=0.8)
+    pos.set_ylabel("joint angle (deg)")
+    vel.set_ylabel("joint velocity (rad/s)\n(dashed: limits)")
+    vel.set_xlabel("time (s)")
+    pos.set_title(f"trajectory along the obstacle path: {trajectory.duration:.2f} s")
+    pos.legend(loc="best")
+    for ax in (pos, vel):
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from neuroplan.clients.motion import advance, polyline_length
+from neuroplan.clients.motion import advance, polyline_length, sample_trajectory
 from neuroplan.service.view.rerun_log import RerunView
 
 
@@ -33,6 +33,7 @@ class _Run:
     world_version: int
     start: float  # playback time of its first frame
     frames: int  # frames of the whole path
+    timing: dict | None  # the path's trajectory: the arm follows it in time
     done: int = 0  # frames logged so far
     reported: bool = False  # one contact report per path
 
@@ -55,8 +56,13 @@ class ArmPlayback:
         """Drop the current path at ``now`` (playback seconds) and move along this one."""
         self.advance(now)
         waypoints = np.asarray(path["waypoints"], dtype=float)
-        frames = max(1, int(np.ceil(polyline_length(waypoints) / (self.speed * self.dt)))) + 1
-        self._run = _Run(waypoints, path.get("seq", 0), path["world_version"], now, frames)
+        timing = path.get("trajectory")
+        if timing is not None:
+            seconds = float(timing["t"][-1])
+        else:  # a path without one (older services): along it at the playback speed
+            seconds = polyline_length(waypoints) / self.speed
+        frames = max(1, int(np.ceil(seconds / self.dt))) + 1
+        self._run = _Run(waypoints, path.get("seq", 0), path["world_version"], now, frames, timing)
 
     def advance(self, now: float) -> None:
         """Log the frames of the current path up to ``now``."""
@@ -75,7 +81,10 @@ class ArmPlayback:
         total = polyline_length(run.waypoints)
         while run.done < until:
             t = run.done * self.dt
-            q = advance(run.waypoints, min(t * self.speed, total))
+            if run.timing is not None:
+                q, _ = sample_trajectory(run.timing, t)
+            else:
+                q = advance(run.waypoints, min(t * self.speed, total))
             hits = self.view.frame(run.start + t, q, self.bullet)
             if hits and not run.reported:
                 run.reported = True

@@ -230,6 +230,17 @@ class RerunView:
                 contacts.append((k * dt, [float(x) for x in q], hits))
         return t0 + steps * dt, contacts
 
+    def play_trajectory(self, timing: dict, t0: float, bullet=None) -> tuple[float, list]:
+        """The arm along a trajectory message in time (its samples), from ``t0`` on the
+        playback timeline; returns the end time and, per sample in contact, (seconds into the
+        trajectory, obstacle ids)."""
+        contacts = []
+        for t, q in zip(timing["t"], timing["q"], strict=True):
+            hits = self.frame(t0 + t, np.asarray(q), bullet)
+            if hits:
+                contacts.append((t, hits))
+        return t0 + float(timing["t"][-1]), contacts
+
     def frame(self, t: float, q: np.ndarray, bullet=None) -> list[str]:
         """The arm at ``q``, ``t`` seconds into the playback timeline: its joints and link
         poses (PyBullet's, with a BulletWorld, which also checks the pose for contact: the

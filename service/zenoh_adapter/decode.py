@@ -56,7 +56,8 @@ class WireDecoder:
         if key == k.state:
             if deleted:
                 return ClearState()
-            return ReportState(tuple(proto.parse_state(self._json(payload, key), self.dof)))
+            q, qd = proto.parse_state(self._json(payload, key), self.dof)
+            return ReportState(tuple(q), None if qd is None else tuple(qd))
         if key.startswith(self._obstacle_prefix):
             oid = proto.validate_obstacle_id(key[len(self._obstacle_prefix) :])
             if deleted:

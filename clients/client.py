@@ -127,8 +127,11 @@ class PlannerClient:
             return send(order)
 
     def _on_outcome(self, sample: zenoh.Sample) -> None:
+        raw = sample.payload.to_bytes()
+        if self._source.encode() not in raw:  # another sender's: not worth decoding
+            return
         try:
-            msg = json.loads(sample.payload.to_bytes())
+            msg = json.loads(raw)
         except ValueError:
             return
         with self._outcome_cond:

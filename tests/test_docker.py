@@ -188,8 +188,6 @@ def test_compose_topology_on_loopback(tmp_path):
                     *cmd,
                     "--cycles",
                     "1",
-                    "--speed",
-                    "2.0",
                     "--dt",
                     "0.05",
                 ],

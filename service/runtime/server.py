@@ -198,7 +198,11 @@ class Server:
             samples, queries, notices = inbox.take(0.2 if core.idle else 0.0)
             outputs = [core.event(n.key, n.code, n.detail) for n in notices]
             outputs += [
-                core.outcome(s.key, s.ref, s.outcome, s.code, s.detail) for s in inbox.settled()
+                core.outcome(s.key, s.ref, s.outcome, s.code, s.detail)
+                for s in inbox.settled()
+                # a coalesced write without a ref is one nobody could tell apart: under a burst
+                # from plain publishers they would flood the outcomes key for no reader
+                if s.ref is not None or s.outcome != "coalesced"
             ]
             for w in samples:
                 outputs += self._guarded(w.key, partial(self._input, w), write=w)

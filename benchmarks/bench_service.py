@@ -10,10 +10,7 @@ the path; the difference is transport, decoding and publishing.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
-import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -22,6 +19,7 @@ import numpy as np
 
 from neuroplan.clients import PlannerClient
 from tests.support.scenarios import SEED_GOAL as GOAL
+from tests.support.service_proc import free_port, start_service, stop, wait_alive
 
 from .common import print_table, write_json
 
@@ -34,42 +32,23 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--cells", type=int, default=64)
     ap.add_argument("--changes", type=int, default=40)
-    ap.add_argument("--port", type=int, default=17501)
     args = ap.parse_args()
-    endpoint = f"tcp/127.0.0.1:{args.port}"
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        cfg = Path(tmp) / "planner.json"
-        cfg.write_text(json.dumps({"cells": args.cells}))
         # The same changes with the service headless, then streaming to Rerun with PyBullet
         # playback: the view runs on its own thread and must not slow planning.
         for label, extra in (
             ("headless", []),
             ("rerun-save + playback", ["--rerun-save", f"{tmp}/bench.rrd"]),
         ):
-            log = open(Path(tmp) / "service.log", "a")  # noqa: SIM115
-            proc = subprocess.Popen(
-                [
-                    sys.executable,
-                    "-m",
-                    "neuroplan.clients.cli",
-                    "--log-level",
-                    "WARNING",
-                    "serve",
-                    "--listen",
-                    endpoint,
-                    "--config",
-                    str(cfg),
-                    *extra,
-                ],
-                stdout=log,
-                stderr=subprocess.STDOUT,
-            )
+            proc = start_service(Path(tmp), port, extra=extra, settings={"cells": args.cells})
             try:
+                wait_alive(proc, endpoint, timeout=180)
                 rows += [{"service": label, **r} for r in run(endpoint, args.changes)]
             finally:
-                proc.terminate()
-                proc.wait(timeout=60)
+                stop(proc, timeout=60)
     e2e = [r["median_ms"] for r in rows if r["measure"].startswith("end to end")]
     print_table(f"obstacle PUT -> new path received ({args.cells}^3, {args.changes} changes)", rows)
     print(f"\nend-to-end median with Rerun + playback / headless: {e2e[1] / e2e[0]:.2f}")
@@ -86,10 +65,6 @@ def main() -> None:
 
 def run(endpoint: str, changes: int) -> list[dict]:
     with PlannerClient(connect=[endpoint], timeout=10) as c:
-        deadline = time.time() + 180
-        while not c.alive(timeout=0.5):
-            if time.time() > deadline:
-                raise SystemExit("service did not start")
         paths = c.subscribe("path")
         c.set_world({})
         c.report_state([0.0, 0.0, 0.0])

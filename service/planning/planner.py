@@ -360,31 +360,19 @@ class Planner:
         cells = self.field.ascend(start_cell)
         head = cells[-1]
         if tuple(start_cell) == goal_cell:  # one convex cell: the straight segment
-            waypoints = np.vstack([start, goal])
-            return PlanResult(
-                waypoints,
+            waypoints, reached = np.vstack([start, goal]), True
+        else:
+            reached = self._valid_head(head, self._error(head))
+            waypoints, cells = waypoints_along(
+                self.cspace.occupied,
+                self.grid,
                 cells,
-                True,
-                polyline_length(waypoints),
-                self.iterations,
-                None,
-                self.converged,
-                self.mu,
-                self.world_version,
-                goal.copy(),
-                {"extract": time.perf_counter() - t0},
+                start,
+                goal,
+                goal_cell,
+                reached,
+                self.params.refine_radius,
             )
-        reached = self._valid_head(head, self._error(head))
-        waypoints, cells = waypoints_along(
-            self.cspace.occupied,
-            self.grid,
-            cells,
-            start,
-            goal,
-            goal_cell,
-            reached,
-            self.params.refine_radius,
-        )
         return PlanResult(
             waypoints,
             cells,

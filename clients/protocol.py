@@ -1,4 +1,5 @@
-"""neuroplan's Zenoh protocol v1 (design.md section 3): keys, payloads, validation, errors.
+"""neuroplan's Zenoh protocol v1 (the README's protocol section): keys, payloads, validation,
+errors.
 
 Pure Python + NumPy: outside programs and our client use it without Taichi or PyBullet.
 JSON payloads, SI units, radians.

@@ -38,8 +38,8 @@ def init(arch: str | None = None, threads: int | None = None, debug: bool = Fals
     the log level we run it at: a service asked for cuda would then run on the CPU with the
     GPU's schedule, slower and labelled cuda. That is an error here instead.
 
-    The offline cache keeps compiled kernels across processes: a fresh service starts in about
-    2 s instead of 7 s (design.md section 5).
+    The offline cache keeps compiled kernels across processes, so a later process starts
+    without compiling them again.
     """
     global _started
     if arch is not None and arch not in ARCHS:

@@ -1,4 +1,4 @@
-"""The joint-space grid: one neuron per cell (design.md section 1)."""
+"""The joint-space grid: one neuron per cell (docs/design.md, the model)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Obstacles of the world, as the wire protocol describes them (design.md section 3).
+"""Obstacles of the world, as the wire protocol describes them (the README's protocol section).
 
 Parsing validates everything a message can get wrong and names the field, so that a bad message
 is rejected before it can touch the planner's state.

@@ -4,7 +4,7 @@ Only the K planned joints stay free; every other joint is folded, at its held va
 transform. The result is one rigid "segment" per planned joint, plus segment 0 fixed to the world,
 and spheres attached to segments. Each sphere also carries lever arms rho_j: bounds on its centre's
 distance from joint j's axis over *every* configuration, which is what makes the cell inflation of
-design.md section 2 conservative.
+docs/design.md (configuration space) conservative.
 """
 
 from __future__ import annotations

@@ -1,4 +1,5 @@
-"""Plain NumPy implementation of the shunting update (design.md section 1), the kernels' oracle."""
+"""Plain NumPy implementation of the shunting update (docs/design.md, the model), the kernels'
+oracle."""
 
 import itertools
 

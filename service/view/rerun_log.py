@@ -211,25 +211,6 @@ class RerunView:
         self.rec.log(METRIC_FIELD_ITERATION, rr.Scalars([float(status["iteration"])]))
         self.rec.log(METRIC_MU, rr.Scalars([float(status["mu"])]))
 
-    def playback(
-        self, waypoints: np.ndarray, speed: float, dt: float, t0: float = 0.0, bullet=None
-    ) -> tuple[float, list[tuple[float, list[float], list[str]]]]:
-        """Move the arm along the path at ``speed`` rad/s on the ``playback`` timeline. With a
-        BulletWorld the poses logged are PyBullet's and every frame is checked for contact.
-        Returns the end time and, per frame in contact, (seconds into the path, q, obstacle
-        ids)."""
-        from neuroplan.clients.motion import advance, polyline_length
-
-        total = polyline_length(waypoints)
-        steps = max(1, int(np.ceil(total / (speed * dt))))
-        contacts = []
-        for k in range(steps + 1):
-            q = advance(waypoints, min(k * speed * dt, total))
-            hits = self.frame(t0 + k * dt, q, bullet)
-            if hits:
-                contacts.append((k * dt, [float(x) for x in q], hits))
-        return t0 + steps * dt, contacts
-
     def play_trajectory(self, timing: dict, t0: float, bullet=None) -> tuple[float, list]:
         """The arm along a trajectory message in time (its samples), from ``t0`` on the
         playback timeline; returns the end time and, per sample in contact, (seconds into the

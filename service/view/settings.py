@@ -20,7 +20,7 @@ class ViewSettings:
     grpc_port: int = RERUN_GRPC_PORT
     web_port: int = RERUN_WEB_PORT
     playback: bool = True  # PyBullet playback and contact monitor
-    speed: float = ARM_SPEED  # rad/s along the path, as the simulated arm moves
+    speed: float = ARM_SPEED  # rad/s along a path that carries no trajectory
     dt: float = 0.05  # s between playback frames
     server_memory_limit: str = "256MiB"  # what the gRPC server keeps for late viewers
 

@@ -8,7 +8,7 @@ import pytest
 
 from neuroplan.clients.motion import sample_trajectory
 from neuroplan.clients.scenarios import seed_scenario
-from neuroplan.service import Planner
+from neuroplan.service import Planner, PlanningError
 from neuroplan.service.planning.joint_limits import DEFAULT_ACCELERATION, resolve
 from neuroplan.service.planning.trajectory import MAX_SAMPLES, BlendedPath
 from neuroplan.service.view.bullet_world import BulletWorld
@@ -16,6 +16,10 @@ from neuroplan.service.view.bullet_world import BulletWorld
 from .support.oracles import random_world
 
 STEP = math.radians(0.25)
+
+
+def _run(p: Planner, waypoints: np.ndarray, world: dict) -> tuple:
+    return (p.joint_limits, p.grid, p.occupied.copy(), waypoints, p.trajectory(waypoints), world)
 
 
 @pytest.fixture(scope="module")
@@ -29,16 +33,7 @@ def seed_runs():
         p.set_world(sc.obstacles)
         p.set_goal(sc.goal)
         r = p.plan(sc.start, until="converged")
-        out.append(
-            (
-                p.joint_limits,
-                p.grid,
-                p.occupied.copy(),
-                r.waypoints,
-                p.trajectory(r.waypoints),
-                sc.obstacles,
-            )
-        )
+        out.append(_run(p, r.waypoints, sc.obstacles))
         rng = np.random.default_rng(21)
         for _ in range(2):
             world = random_world(rng, 5)
@@ -49,19 +44,10 @@ def seed_runs():
                 p.set_goal(p.grid.centre(b))
                 try:
                     r = p.plan(p.grid.centre(a))
-                except Exception:
+                except PlanningError:  # an end in an occupied cell, or no route: draw again
                     continue
                 if r.reached and len(r.waypoints) > 4:
-                    out.append(
-                        (
-                            p.joint_limits,
-                            p.grid,
-                            p.occupied.copy(),
-                            r.waypoints,
-                            p.trajectory(r.waypoints),
-                            world,
-                        )
-                    )
+                    out.append(_run(p, r.waypoints, world))
                     break
     return out
 
@@ -104,11 +90,13 @@ def test_the_trajectory_never_leaves_the_free_cells_and_never_touches(seed_runs,
 def test_blends_stay_in_the_corner_cell(seed_runs):
     _, grid, _, waypoints, _, _ = seed_runs[0]
     path = BlendedPath(waypoints, grid.widths / 2)
+    blends = path.blends()
+    assert len(blends) > 5  # the seed path turns at many of its waypoints
+    for s0, s1, corner in blends:
+        assert any(np.array_equal(corner, w) for w in waypoints[1:-1])  # a waypoint's cell
+        q = path(np.linspace(s0, s1, 200))
+        assert np.all(np.abs(q - corner) <= grid.widths / 2 + 1e-12)  # inside that cell
     s = np.linspace(*path.path_interval, 5000)
-    q = path(s)
-    for w in waypoints[1:-1]:  # a point near a corner stays within its cell
-        near = np.linalg.norm(q - w, axis=1) < np.min(grid.widths) / 2
-        assert np.all(np.abs(q[near] - w) <= grid.widths / 2 + 1e-12)
     tangent = path(s, 1)
     jumps = np.linalg.norm(np.diff(tangent, axis=0), axis=1)
     assert jumps.max() < 0.1  # the tangent turns smoothly: no velocity jump at a corner

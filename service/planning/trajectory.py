@@ -97,16 +97,19 @@ class BlendedPath(AbstractGeometricPath):
     def path_interval(self) -> np.ndarray:
         return np.array([0.0, self._starts[-1]])
 
+    def blends(self) -> list[tuple[float, float, np.ndarray]]:
+        """Each corner blend: (first s, last s, the corner it rounds)."""
+        return [
+            (self._starts[i], self._starts[i + 1], self._points[i, 1])
+            for i in np.flatnonzero(~self._is_line)
+        ]
+
     def gridpoints(self, step: float, per_blend: int = BLEND_GRIDPOINTS) -> np.ndarray:
         """Every ``step`` along the path, every piece's ends, and ``per_blend`` points across
         each blend, where the tangent turns fastest."""
         total = self._starts[-1]
         n = int(np.clip(total / step, 50, MAX_GRIDPOINTS))
-        blends = [
-            np.linspace(s0, s1, per_blend)
-            for s0, s1, line in zip(self._starts[:-1], self._starts[1:], self._is_line, strict=True)
-            if not line
-        ]
+        blends = [np.linspace(s0, s1, per_blend) for s0, s1, _ in self.blends()]
         return np.unique(np.concatenate([np.linspace(0.0, total, n), self._starts, *blends]))
 
     def __call__(self, path_positions, order: int = 0) -> np.ndarray:

@@ -80,18 +80,16 @@ def follow(
         except PlanningError:
             fresh = None  # start inside an inflated obstacle or no route for now
         replan_ms = (time.perf_counter() - t0) * 1e3
-        left = 0.0 if timing is None else timing["t"][-1] - elapsed
         # Like a controller: keep executing the trajectory in hand unless the world changed
-        # under it or the planner found a clearly quicker one; a new one starts at the arm's
-        # q and velocity.
-        if fresh is not None and (current is None or fresh.world_version != version):
-            candidate = planner.trajectory(fresh.waypoints, qd)
+        # under it or the planner found a clearly shorter path (timed only then: timing costs
+        # more than the comparison); a new one starts at the arm's q and velocity.
+        if fresh is not None and (
+            timing is None
+            or fresh.world_version != version
+            or fresh.length < 0.99 * _length_left(timing, elapsed)
+        ):
             current, version, elapsed = fresh.waypoints, fresh.world_version, 0.0
-            timing = candidate.to_message()
-        elif fresh is not None and timing is not None:
-            candidate = planner.trajectory(fresh.waypoints, qd)
-            if candidate.duration < 0.99 * left:
-                current, timing, elapsed = fresh.waypoints, candidate.to_message(), 0.0
+            timing = planner.trajectory(fresh.waypoints, qd).to_message()
         elif fresh is None and planner.world_version != version:
             current = timing = None  # the path in hand was planned for an older world: stop
             qd = np.zeros_like(q)
@@ -111,3 +109,9 @@ def follow(
             out.reached = True
             break
     return out
+
+
+def _length_left(timing: dict, elapsed: float) -> float:
+    """Joint-space length of a trajectory message's samples from ``elapsed`` on."""
+    i = int(np.searchsorted(timing["t"], elapsed))
+    return polyline_length(np.asarray(timing["q"])[max(i - 1, 0) :])

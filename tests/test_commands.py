@@ -101,11 +101,19 @@ def test_a_plain_zenoh_write_gets_an_outcome_echoing_its_ref(service):
 
 
 def test_a_write_superseded_before_it_was_applied_is_coalesced(client):
-    client.put_obstacle("busy", SMALL_SPHERE)  # taken now: the key's rate period starts
-    first = client.put_obstacle("busy", {**SMALL_SPHERE, "radius": 0.06}, wait=False)
-    assert first is None
+    outcomes = client.subscribe("outcomes")
+    first = client.put_obstacle("busy", SMALL_SPHERE)  # taken now: the key's rate period starts
+    assert client.put_obstacle("busy", {**SMALL_SPHERE, "radius": 0.06}, wait=False) is None
     last = client.put_obstacle("busy", {**SMALL_SPHERE, "radius": 0.07})
-    assert last["outcome"] == "accepted"
+    assert first["outcome"] == last["outcome"] == "accepted"
+    mine = str(client.session.zid()) + "/"
+    seen = []
+    while len(seen) < 3:
+        m = outcomes.next(timeout=10)
+        if m["key"] == KEYS.obstacle("busy") and str(m["ref"]).startswith(mine):
+            seen.append(m)
+    middle = int(first["ref"].rsplit("/", 1)[1]) + 1  # the fire-and-forget write's number
+    assert {m["ref"]: m["outcome"] for m in seen}[f"{mine}{middle}"] == "coalesced"
     assert client.world()["obstacles"]["busy"]["radius"] == 0.07
 
 

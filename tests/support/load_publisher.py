@@ -29,13 +29,21 @@ def main() -> None:
                 "center": [0.6 + 0.0001 * (sent % 997), -0.6, 1.3],
                 "radius": 0.05,
             }
-            s.put(f"neuroplan/puma560/obstacles/{oid}", json.dumps(msg))
+            # BLOCK: a state-defining write waits for room instead of being dropped when the
+            # link is congested, so "the world equals the last writes" is about the service
+            s.put(
+                f"neuroplan/puma560/obstacles/{oid}",
+                json.dumps(msg),
+                congestion_control=zenoh.CongestionControl.BLOCK,
+            )
             last[oid] = msg
             sent += 1
         behind = sent / rate - (time.monotonic() - t0)
         if behind > 0:
             time.sleep(behind)
-    print(json.dumps({"sent": sent, "seconds": time.monotonic() - t0, "last": last}))
+    seconds = time.monotonic() - t0
+    time.sleep(0.5)  # the last writes leave before the session closes
+    print(json.dumps({"sent": sent, "seconds": seconds, "last": last}))
     s.close()
 
 

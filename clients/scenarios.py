@@ -65,14 +65,27 @@ def crossing_sphere(
     centre_from, centre_to, radius: float, steps: int, obstacle_id: str = "crossing"
 ) -> Callable[[int], dict[str, dict]]:
     """A sphere moving in a straight line over ``steps`` control steps, then resting:
-    ``world_at(k)`` is what perception reports at step k ({} once it has stopped)."""
+    ``world_at(k)`` is what perception reports at step k ({} once it has stopped). A moving
+    sphere is reported as the capsule it sweeps until the next report, as a perception layer
+    that tracks velocities does: the planner's margin covers the arm's motion, not the
+    obstacle's, so an obstacle reported only where it is would run into an arm that planned
+    around it one step earlier."""
+
+    def centre(k: int) -> list[float]:
+        t = min(k / steps, 1.0)
+        return [a + (b - a) * t for a, b in zip(centre_from, centre_to, strict=True)]
 
     def world_at(k: int) -> dict[str, dict]:
         if k > steps:
             return {}
-        t = min(k / steps, 1.0)
-        c = [a + (b - a) * t for a, b in zip(centre_from, centre_to, strict=True)]
-        return {obstacle_id: {"shape": "sphere", "center": c, "radius": radius}}
+        return {
+            obstacle_id: {
+                "shape": "capsule",
+                "p0": centre(k),
+                "p1": centre(k + 1),
+                "radius": radius,
+            }
+        }
 
     return world_at
 

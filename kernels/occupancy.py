@@ -1,8 +1,10 @@
 """Conservative configuration-space rasterization of one obstacle at a time.
 
 A cell is marked occupied when any configuration in the closed cell may collide: each robot
-sphere is inflated by sum_j rho_j * d_j / 2 (lever-arm bound times half the cell width). A first
-pass does the same test for blocks of B^K cells (inflated by the half block width), and records
+sphere is inflated by sum_j r_j * d_j / 2, with r_j its centre's distance from joint j's axis at
+the cell's centre configuration (why that bounds the motion over the whole cell:
+service/robot/chain.py). A first pass does the same test for blocks of B^K cells (the half
+block width, the distances at the block's centre), and records
 per block which spheres may touch the obstacle; the cell pass then tests only those spheres in
 only those blocks. That is what makes re-rasterizing a small obstacle cheap.
 """
@@ -74,10 +76,8 @@ def segment_step(F, origins: ND(), axes: ND(), j, angle):
 
 
 @ti.func
-def sphere_distance(s, F, sph: ND(), prims: ND(), n_prims):
-    """Smallest signed distance from sphere s's centre (placed by F) to the primitives."""
-    c4 = F @ ti.Vector([sph[s, 0], sph[s, 1], sph[s, 2], 1.0])
-    c = ti.Vector([c4[0], c4[1], c4[2]])
+def primitives_distance(c, prims: ND(), n_prims):
+    """Smallest signed distance from point c to the primitives."""
     d = 1e30
     for k in range(n_prims):
         d = ti.min(d, primitive_sdf(c, prims, k))
@@ -85,12 +85,10 @@ def sphere_distance(s, F, sph: ND(), prims: ND(), n_prims):
 
 
 @ti.func
-def sphere_inflation(s, half, sph: ND(), K: ti.template()):
-    """sum_j rho_j * half_j: how far the centre can move within the region."""
-    reach = 0.0
-    for j in ti.static(range(K)):
-        reach += sph[s, 4 + j] * half[j]
-    return reach
+def axis_lever(c, point, direction):
+    """Distance of point c from the axis through ``point`` along unit ``direction``."""
+    rel = c - point
+    return (rel - rel.dot(direction) * direction).norm()
 
 
 @ti.kernel
@@ -101,6 +99,7 @@ def refine(
     child: ti.i32,
     ratio: ND(),
     steps: ND(),
+    axes: ND(),
     seg_start: ND(),
     sph: ND(),
     prims: ND(),
@@ -115,10 +114,11 @@ def refine(
 ):
     """Split each candidate parent block into ratio^K children of child^K cells and test them.
 
-    A child gets a bit per sphere that may touch the obstacle from somewhere in it (tested only
-    for the spheres its parent flagged), and ``full`` when every cell in it surely collides: the
-    SDF is 1-Lipschitz and a cell's sphere centre lies within (child inflation - cell
-    inflation) of the child centre's, so d + that <= r + cell inflation settles all its cells.
+    A child gets a bit per sphere for which some cell in it may pass the cell test (tested only
+    for the spheres its parent flagged; a cell's distance from an axis differs from the child
+    centre's by at most the later joints' motion), so the levels cull exactly; and ``full``
+    when every cell in it surely collides: the SDF is 1-Lipschitz and no configuration of the
+    child moves the centre further than the child's inflation, so d + that <= r settles them.
     With child = 1 the bit test is exactly the conservative cell test.
     """
     per_parent = 1
@@ -152,24 +152,56 @@ def refine(
             for k in ti.static(range(K)):
                 half[k] = widths[k] * child * 0.5
                 cell_half[k] = widths[k] * 0.5
+            # Every segment's frame at the child's centre configuration, all computed before
+            # any sphere is tested: Taichi 1.7's CFG optimisation mis-forwards stores to local
+            # matrices across the sphere loop when the two are interleaved (a toy kernel
+            # reproduced it), and the rasterizer-equals-brute-force tests catch it.
+            frame = ti.Matrix.zero(ti.f64, K + 1, 12)  # rotation (row-major), translation
             F = ti.Matrix.identity(ti.f64, 4)
             for j in ti.static(range(K + 1)):
                 if ti.static(j > 0):  # the joint at the child's centre value, from the table
-                    M = ti.Matrix.identity(ti.f64, 4)
-                    for r, c in ti.static(ti.ndrange(4, 4)):
-                        M[r, c] = steps[j - 1, coords[j - 1], r, c]
+                    M = ti.Matrix(
+                        [[steps[j - 1, coords[j - 1], r, c] for c in range(4)] for r in range(4)],
+                        dt=ti.f64,
+                    )
                     F = F @ M
+                for r in ti.static(range(3)):
+                    for c in ti.static(range(4)):
+                        frame[j, 3 * r + c if c < 3 else 9 + r] = F[r, c]
+            for j in ti.static(range(K + 1)):
+                R = ti.Matrix([[frame[j, 3 * r + c] for c in range(3)] for r in range(3)])
+                t = ti.Vector([frame[j, 9 + r] for r in range(3)])
                 for s in range(seg_start[j], seg_start[j + 1]):
                     if full == 1:
                         break
                     if (parent_mask[p, s // 32] >> ti.u32(s % 32)) & ti.u32(1) == 0:
                         continue
-                    d = sphere_distance(s, F, sph, prims, n_prims)
-                    grow = sphere_inflation(s, half, sph, K)
-                    cell_grow = sphere_inflation(s, cell_half, sph, K)
-                    if d <= sph[s, 3] + EPS + grow:
+                    centre = R @ ti.Vector([sph[s, 0], sph[s, 1], sph[s, 2]]) + t
+                    d = primitives_distance(centre, prims, n_prims)
+                    # Joint i turns segment i about its axis: through that frame's origin.
+                    lever = ti.Vector([0.0] * K)
+                    grow = 0.0  # how far the centre can move within the child
+                    for i in ti.static(range(j)):
+                        Ri = ti.Matrix(
+                            [[frame[i + 1, 3 * r + c] for c in range(3)] for r in range(3)]
+                        )
+                        point = ti.Vector([frame[i + 1, 9 + r] for r in range(3)])
+                        direction = Ri @ ti.Vector([axes[i, 0], axes[i, 1], axes[i, 2]])
+                        lever[i] = axis_lever(centre, point, direction)
+                        grow += lever[i] * half[i]
+                    reach = grow
+                    if child > 1:
+                        # What a cell of the child's own test could add: its inflation, with
+                        # each distance from an axis grown by the later joints' motion.
+                        for i in ti.static(range(j)):
+                            later = lever[i]
+                            for k in ti.static(range(i + 1, j)):
+                                later += lever[k] * half[k]
+                            reach += later * cell_half[i]
+                    if d <= sph[s, 3] + EPS + reach:
                         out_mask[slot, s // 32] |= ti.u32(1) << ti.u32(s % 32)
-                        if d + (grow - cell_grow) <= sph[s, 3] + cell_grow:
+                        # Every configuration of the child collides: each of its cells too.
+                        if d + grow <= sph[s, 3]:
                             full = 1
         out_full[slot] = ti.u8(full)
 
@@ -225,7 +257,6 @@ class OccupancyRaster:
         sphere_segment,
         sphere_center,
         sphere_radius,
-        sphere_lever,
     ):
         self.K = K = len(cells)
         self.cells = np.asarray(cells, dtype=np.int32)
@@ -236,11 +267,10 @@ class OccupancyRaster:
         self.axes = np.ascontiguousarray(axes, dtype=np.float64)
         seg = np.asarray(sphere_segment)
         self.seg_start = np.searchsorted(seg, np.arange(K + 2)).astype(np.int32)
-        self.sph = np.zeros((max(S, 1), 4 + K))
+        self.sph = np.zeros((max(S, 1), 4))
         if S:
             self.sph[:S, :3] = sphere_center
             self.sph[:S, 3] = sphere_radius
-            self.sph[:S, 4:] = sphere_lever
         self.words = max(1, -(-S // 32))
         # Per level, per joint and per block coordinate: origin_j @ Rot(axis_j, q) at the
         # block's centre value, so a test multiplies by a table entry instead of building the
@@ -281,6 +311,7 @@ class OccupancyRaster:
                     size,
                     ratio,
                     self._steps[size],
+                    self.axes,
                     self.seg_start,
                     self.sph,
                     prims,

@@ -15,6 +15,9 @@ import zenoh
 from neuroplan.clients import PlannerClient, PlannerError
 from neuroplan.clients import protocol as proto
 from neuroplan.clients.cli import build_parser
+from neuroplan.service.cspace.grid import Grid
+from neuroplan.service.cspace.obstacles import parse_obstacle
+from neuroplan.service.planning.ends import SphereModel
 from neuroplan.service.robot.chain import build_chain
 from neuroplan.service.robot.urdf import load_robot
 
@@ -229,6 +232,30 @@ def test_an_obstacle_on_the_arm_is_named_and_planning_resumes_when_it_goes(clien
     gone = client.remove_obstacle("on-arm")  # the state is not sent again
     p = paths.wait(lambda m: m["world_version"] == gone["world_version"], timeout=60)
     assert p["start"] == [0.0, 0.0, 0.0] and p["goal_id"] == "g"
+
+
+def test_a_start_in_an_occupied_cell_is_planned_from_exactly_over_the_protocol(client):
+    """The service joins a collision-free start or state that its cells refused before: the
+    plan answer and the published path both begin at the exact configuration."""
+    block = {"shape": "box", "center": [0.45, 0.25, 0.75], "half_extents": [0.06, 0.06, 0.25]}
+    client.put_obstacle("block", block)
+    occupied, _ = client.cspace()
+    chain = build_chain(load_robot("puma560"))
+    grid = Grid.for_chain(chain, occupied.shape)
+    model = SphereModel(chain, {"block": parse_obstacle(block)})
+    rng = np.random.default_rng(24)
+    while True:
+        q = rng.uniform(grid.lower, grid.upper)
+        if occupied[grid.cell_of(q)] and model.contact(q) is None:
+            break
+    paths = client.subscribe("path")
+    client.set_goal(SEED_GOAL, goal_id="exact")
+    r = client.plan(q.tolist(), timeout=20)
+    assert r["waypoints"][0] == q.tolist() and r["start"] == q.tolist()
+    np.testing.assert_allclose(r["waypoints"][-1], SEED_GOAL)
+    client.report_state(q.tolist())
+    p = paths.wait(lambda m: m["start"] == q.tolist(), timeout=30)
+    assert p["waypoints"][0] == q.tolist() and p["goal_id"] == "exact"
 
 
 def test_a_get_on_the_robots_wildcard_gets_one_answer_per_queryable(client):

@@ -82,15 +82,24 @@ def test_margin_grows_every_sphere():
     assert all(abs(y.radius - x.radius - 0.02) < 1e-15 for x, y in zip(a, b, strict=True))
 
 
-def test_lever_arms_bound_displacement(puma):
-    """Moving each joint by at most half a cell moves each sphere by at most sum rho_j d_j/2."""
+def test_axis_distances_bound_displacement(puma):
+    """Moving from q by dq moves each sphere by at most sum_j r_j(q) |dq_j|, the distances
+    from the joint axes taken at q: checked far beyond cell sizes, and against a brute-force
+    distance to each axis computed from the joint frames of the whole robot."""
     rng = np.random.default_rng(5)
     for _ in range(300):
         q = rng.uniform(puma.lower, puma.upper)
-        d = rng.uniform(0, 0.2, 3)
-        dq = rng.uniform(-1, 1, 3) * d / 2
+        dq = rng.uniform(-1, 1, 3) * rng.uniform(0, 0.5, 3)
         moved = np.linalg.norm(puma.sphere_centers(q + dq) - puma.sphere_centers(q), axis=1)
-        assert np.all(moved <= puma.sphere_lever @ (d / 2) + 1e-12)
+        bound = puma.axis_distances(q) @ np.abs(dq)
+        assert np.all(moved <= bound + 1e-12)
+    # the bound is tight to first order: a small turn of one joint moves the sphere by r_j dq_j
+    q = rng.uniform(puma.lower, puma.upper)
+    for j in range(3):
+        dq = np.zeros(3)
+        dq[j] = 1e-6
+        moved = np.linalg.norm(puma.sphere_centers(q + dq) - puma.sphere_centers(q), axis=1)
+        np.testing.assert_allclose(moved, puma.axis_distances(q)[:, j] * 1e-6, atol=1e-12)
 
 
 @pytest.mark.parametrize(

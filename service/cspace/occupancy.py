@@ -51,11 +51,12 @@ class CSpace:
             chain.sphere_segment,
             chain.sphere_center,
             chain.sphere_radius,
-            chain.sphere_lever,
         )
         self.count = np.zeros(grid.size, dtype=np.int32)
         self.obstacles: dict[str, Obstacle] = {}
         self._cells: dict[str, np.ndarray] = {}
+        self.raw_grid = False  # loaded as cells (load_grid): no obstacle geometry behind it
+        self.revision = 0  # counts every change; what caches of this world are keyed on
 
     @property
     def occupied(self) -> np.ndarray:
@@ -63,6 +64,7 @@ class CSpace:
         return (self.count > 0).reshape(self.grid.cells)
 
     def _apply(self, add: np.ndarray, remove: np.ndarray) -> CSpaceChange:
+        self.revision += 1
         before_add = self.count[add] == 0
         self.count[add] += 1
         self.count[remove] -= 1
@@ -113,6 +115,8 @@ class CSpace:
         before = self.count > 0
         self.count[:] = 0
         self.obstacles, self._cells = {}, {}
+        self.raw_grid = False
+        self.revision += 1
         for k, o in parsed.items():
             cells = self.raster.rasterize(o.primitives)
             self.count[cells] += 1
@@ -135,4 +139,6 @@ class CSpace:
         self.count = after.astype(np.int32)
         self.obstacles = {}
         self._cells = {}
+        self.raw_grid = True
+        self.revision += 1
         return CSpaceChange(np.flatnonzero(after & ~before), np.flatnonzero(before & ~after))

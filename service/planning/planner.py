@@ -15,12 +15,12 @@ import numpy as np
 from scipy import ndimage
 
 from neuroplan.clients.motion import polyline_length
-from neuroplan.service.cspace.grid import Grid, OutOfRangeError
+from neuroplan.service.cspace.grid import Grid
 from neuroplan.service.cspace.occupancy import CSpace, CSpaceChange
+from neuroplan.service.planning.ends import Anchor, EndAnchors, join_ends
 from neuroplan.service.planning.errors import (
     GoalInCollision,
     NoGoal,
-    OutOfRange,
     PlanningError,
     StartInCollision,
     Unreachable,
@@ -103,8 +103,8 @@ class Planner:
         )
         self.field.set_occupancy(self.cspace.occupied)
         self.world_version = 0
-        self.goal: np.ndarray | None = None
-        self.goal_cell: tuple[int, ...] | None = None
+        self.ends = EndAnchors(self.chain, self.grid, self.cspace)
+        self.goal_anchor: Anchor | None = None
         self.mu = p.mu1
         self.iterations = 0
         self.last_delta = math.inf
@@ -184,31 +184,53 @@ class Planner:
     def occupied(self) -> np.ndarray:
         return self.cspace.occupied
 
-    # ------------------------------------------------------------------ goal
-    def _cell(self, q, what: str, error: type[PlanningError]) -> tuple[int, ...]:
-        try:
-            cell = self.grid.cell_of(q)
-        except OutOfRangeError as exc:
-            raise OutOfRange(f"{what}: {exc}") from None
-        if self.cspace.occupied[cell]:
-            raise error(
-                f"{what} {np.round(np.asarray(q, float), 4).tolist()} rad lies in an "
-                f"occupied cell {list(cell)}"
-            )
-        return cell
+    # ------------------------------------------------------------------ ends
+    @property
+    def goal(self) -> np.ndarray | None:
+        return None if self.goal_anchor is None else self.goal_anchor.q
+
+    @property
+    def goal_cell(self) -> tuple[int, ...] | None:
+        return None if self.goal_anchor is None else self.goal_anchor.cell
+
+    def _start_anchor(self, q) -> Anchor:
+        """The start's anchor; a joined start only in the goal's component (when set)."""
+        q = np.asarray(q, dtype=float)
+        labels = label = None
+        if self.goal_cell is not None and self.cspace.occupied[self.goal_cell] == 0:
+            labels = self.component_labels()
+            label = int(labels[self.goal_cell])
+        return self.ends.anchor(q, "start", StartInCollision, labels, label, escape=True)
 
     def start_cell(self, q) -> tuple[int, ...]:
-        """The cell of a start configuration; OutOfRange or StartInCollision if unusable."""
-        return self._cell(np.asarray(q, dtype=float), "start", StartInCollision)
+        """The cell a start configuration plans from: its own free cell or a joined one;
+        OutOfRange, StartInCollision or Unreachable if unusable."""
+        return self._start_anchor(q).cell
 
     def set_goal(self, q) -> None:
         q = np.asarray(q, dtype=float)
-        self._retarget(q, self._cell(q, "goal", GoalInCollision))
+        self._retarget(self.ends.anchor(q, "goal", GoalInCollision))
 
-    def _retarget(self, q: np.ndarray | None, cell: tuple[int, ...] | None) -> None:
+    def _live_goal(self, start_label: int | None = None) -> Anchor:
+        """The goal's anchor in the current world: re-anchored after a world change (its cell
+        may be occupied now, or its joining segment cut), or into the start's component."""
+        g = self.goal_anchor
+        if g is None:
+            raise NoGoal("no goal is set")
+        if g.revision == self.cspace.revision and start_label is None:
+            return g
+        labels = None if start_label is None else self.component_labels()
+        new = self.ends.anchor(g.q, "the goal", GoalInCollision, labels, start_label)
+        if new.cell == g.cell:
+            self.goal_anchor = new  # same target: the field is untouched
+        else:
+            self._retarget(new)
+        return new
+
+    def _retarget(self, anchor: Anchor | None) -> None:
         previous = self.goal_cell
-        self.goal = q
-        self.goal_cell = cell
+        self.goal_anchor = anchor
+        cell = None if anchor is None else anchor.cell
         self.field.set_target(cell)
         near = (
             previous is not None
@@ -229,16 +251,15 @@ class Planner:
         """Plan to another goal for a while, then give the field back to the live goal as it
         was (even one that a world change has since put in an occupied cell): what a plan
         query to its own goal does, without touching the live goal."""
-        live, live_cell = self.goal, self.goal_cell
+        live = self.goal_anchor
         self.set_goal(q)
         try:
             yield
         finally:
-            self._retarget(live, live_cell)
+            self._retarget(live)
 
     def clear_goal(self) -> None:
-        self.goal = None
-        self.goal_cell = None
+        self.goal_anchor = None
         self.field.set_target(None)
         self._restart()
 
@@ -277,7 +298,10 @@ class Planner:
     def _error(self, head: np.ndarray) -> float:
         """The seed's e: mean squared joint error of the path head to the target (weight unit)."""
         scale = np.degrees(1.0) if self.params.unit == "deg" else 1.0
-        return float(np.mean(((self.grid.centre(head) - self.goal) * scale) ** 2))
+        g = self.goal_anchor
+        assert g is not None
+        target = g.q if g.via is None else g.via
+        return float(np.mean(((self.grid.centre(head) - target) * scale) ** 2))
 
     def _adapt_mu(self, de: float) -> None:
         """Seed equation (3). sgn(0) is taken as +1: a head that did not move is the seed's
@@ -299,19 +323,16 @@ class Planner:
     def plan(self, start, until: str = "valid", max_iterations: int | None = None) -> PlanResult:
         """Evolve the field until the ascent from ``start`` is a valid path (``until="valid"``)
         or the field has converged too (``until="converged"``)."""
-        if self.goal is None or self.goal_cell is None:
-            raise NoGoal("no goal is set")
-        goal_cell = self.goal_cell
         if until not in ("valid", "converged"):
             raise ValueError("until must be 'valid' or 'converged'")
-        start = np.asarray(start, dtype=float)
-        start_cell = self._cell(start, "start", StartInCollision)
         t0 = time.perf_counter()
-        if self.cspace.occupied[goal_cell]:  # a world change since the goal was set
-            raise GoalInCollision(
-                f"the goal {np.round(self.goal, 4).tolist()} rad now lies in an occupied cell "
-                f"{list(goal_cell)}"
-            )
+        goal = self._live_goal()
+        start_anchor = self._start_anchor(start)
+        start_cell = start_anchor.cell
+        if not self.reachable(start_cell) and goal.via is not None:
+            # A joined goal may have another free cell in the start's component.
+            goal = self._live_goal(start_label=int(self.component_labels()[start_cell]))
+        goal_cell = goal.cell
         if not self.reachable(start_cell):
             raise Unreachable(
                 f"the goal cell {list(goal_cell)} is not connected to the "
@@ -338,7 +359,7 @@ class Planner:
                 first_valid = self.iterations - self.changed_at
                 self.warm.found_valid(self.field)
         t1 = time.perf_counter()
-        result = self.path_from(start, start_cell)
+        result = self.path_from(start, start_anchor)
         result.iterations_to_valid = first_valid
         result.timings["evolve"] = t1 - t0
         return result
@@ -348,31 +369,30 @@ class Planner:
         qd = None if start_velocity is None else np.asarray(start_velocity, dtype=float)
         return time_parametrize(waypoints, self.grid.widths / 2, self.joint_limits, qd)
 
-    def path_from(self, start, start_cell=None) -> PlanResult:
+    def path_from(self, start, start_anchor: Anchor | None = None) -> PlanResult:
         """The current field's ascent from ``start``, without evolving."""
         t0 = time.perf_counter()
-        start = np.asarray(start, dtype=float)
-        if start_cell is None:
-            start_cell = self._cell(start, "start", StartInCollision)
-        if self.goal is None or self.goal_cell is None:
-            raise NoGoal("no goal is set")
-        goal, goal_cell = self.goal, self.goal_cell
-        cells = self.field.ascend(start_cell)
+        goal = self._live_goal()
+        s = start_anchor or self._start_anchor(start)
+        start_point = s.q if s.via is None else s.via
+        goal_point = goal.q if goal.via is None else goal.via
+        cells = self.field.ascend(s.cell)
         head = cells[-1]
-        if tuple(start_cell) == goal_cell:  # one convex cell: the straight segment
-            waypoints, reached = np.vstack([start, goal]), True
+        if tuple(s.cell) == goal.cell:  # one convex cell: the straight segment
+            waypoints, reached = np.vstack([start_point, goal_point]), True
         else:
             reached = self._valid_head(head, self._error(head))
             waypoints, cells = waypoints_along(
                 self.cspace.occupied,
                 self.grid,
                 cells,
-                start,
-                goal,
-                goal_cell,
+                start_point,
+                goal_point,
+                goal.cell,
                 reached,
                 self.params.refine_radius,
             )
+        waypoints = join_ends(self.ends.model(), waypoints, s, goal if reached else None)
         return PlanResult(
             waypoints,
             cells,
@@ -383,6 +403,6 @@ class Planner:
             self.converged,
             self.mu,
             self.world_version,
-            goal.copy(),
+            goal.q.copy(),
             {"extract": time.perf_counter() - t0},
         )

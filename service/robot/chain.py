@@ -2,9 +2,14 @@
 
 Only the K planned joints stay free; every other joint is folded, at its held value, into a fixed
 transform. The result is one rigid "segment" per planned joint, plus segment 0 fixed to the world,
-and spheres attached to segments. Each sphere also carries lever arms rho_j: bounds on its centre's
-distance from joint j's axis over *every* configuration, which is what makes the cell inflation of
-docs/design.md (configuration space) conservative.
+and spheres attached to segments.
+
+What makes the cells conservative (docs/design.md, configuration space): moving from q to q'
+one joint at a time, first joint first, each move turns a point about joint j's axis while the
+joints after j still have their values at q, and the point's distance from that axis depends
+only on those later joints. So |p(q') - p(q)| <= sum_j r_j(q) |q'_j - q_j|, with r_j(q) the
+distance from joint j's axis *at q* (``axis_distances``): a bound taken at the cell, not over
+every configuration.
 """
 
 from __future__ import annotations
@@ -31,9 +36,10 @@ class PlanningChain:
     sphere_segment: np.ndarray  # (S,) int, sorted ascending
     sphere_center: np.ndarray  # (S, 3) in the segment frame
     sphere_radius: np.ndarray  # (S,)
-    sphere_lever: np.ndarray  # (S, K) lever-arm bounds; 0 for joints that do not move the sphere
+    sphere_link: tuple[str, ...]  # (S,) the link each sphere covers
     lower: np.ndarray  # (K,) radians
     upper: np.ndarray
+    sphere_margin: float  # metres every sphere was grown by beyond the link's geometry
 
     @property
     def dof(self) -> int:
@@ -53,6 +59,20 @@ class PlanningChain:
         F = frames[self.sphere_segment]
         return np.einsum("sij,sj->si", F[:, :3, :3], self.sphere_center) + F[:, :3, 3]
 
+    def axis_distances(self, q: np.ndarray) -> np.ndarray:
+        """(S, K): each sphere centre's distance from each planned joint's axis at q; 0 where
+        the joint does not move the sphere."""
+        frames = self.segment_frames(np.asarray(q, dtype=float))
+        F = frames[self.sphere_segment]
+        centres = np.einsum("sij,sj->si", F[:, :3, :3], self.sphere_center) + F[:, :3, 3]
+        out = np.zeros((len(centres), self.dof))
+        for j in range(self.dof):
+            point, axis = frames[j + 1][:3, 3], frames[j + 1][:3, :3] @ self.axes[j]
+            rel = centres - point
+            dist = np.linalg.norm(rel - np.outer(rel @ axis, axis), axis=1)
+            out[:, j] = np.where(self.sphere_segment > j, dist, 0.0)
+        return out
+
     def full_configuration(self, q: np.ndarray) -> np.ndarray:
         """Values of all the robot's movable joints: q for the planned ones, held values else."""
         values = dict(self.held)
@@ -61,10 +81,6 @@ class PlanningChain:
 
     def link_frames(self, q: np.ndarray) -> dict[str, np.ndarray]:
         return self.robot.link_frames(self.full_configuration(q))
-
-
-def _perpendicular(axis: np.ndarray, p: np.ndarray) -> float:
-    return float(np.linalg.norm(p - np.dot(p, axis) * axis))
 
 
 def build_chain(
@@ -107,28 +123,17 @@ def build_chain(
     K = len(origins)
     origins_arr = np.array(origins).reshape(K, 4, 4)
 
-    seg_list, centres, radii = [], [], []
+    seg_list, centres, radii, links = [], [], [], []
     for sph in cover_collisions(robot.collisions, sphere_margin):
         seg, T = link_segment[sph.link]
         seg_list.append(seg)
+        links.append(sph.link)
         centres.append(T[:3, :3] @ sph.center + T[:3, 3])
         radii.append(sph.radius)
     order = np.argsort(seg_list, kind="stable")
     seg_arr = np.array(seg_list, dtype=np.int32)[order]
     centre_arr = np.array(centres).reshape(-1, 3)[order]
     radius_arr = np.array(radii)[order]
-
-    # Lever arms: joint j (1-based segment j) rotates every sphere on segments >= j.
-    lever = np.zeros((len(seg_arr), K))
-    hop = [float(np.linalg.norm(origins_arr[k][:3, 3])) for k in range(K)]  # joint k-1 -> k
-    for s, (seg, c) in enumerate(zip(seg_arr, centre_arr, strict=True)):
-        for j in range(1, seg + 1):
-            axis = axes[j - 1]
-            if seg == j:
-                lever[s, j - 1] = _perpendicular(axis, c)
-            else:
-                first = _perpendicular(axis, origins_arr[j][:3, 3])
-                lever[s, j - 1] = first + sum(hop[j + 1 : seg]) + float(np.linalg.norm(c))
     return PlanningChain(
         robot,
         tuple(planned),
@@ -139,7 +144,8 @@ def build_chain(
         seg_arr,
         centre_arr,
         radius_arr,
-        lever,
+        tuple(links[i] for i in order),
         np.array(lower),
         np.array(upper),
+        sphere_margin,
     )

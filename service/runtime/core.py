@@ -199,14 +199,14 @@ class ServiceCore:
         p = self.planner
         try:
             start = np.array(query.start)
-            p.start_cell(start)  # in range and free, or a typed error
+            start_cell = p.start_cell(start)  # in range, usable, or a typed error
             if query.goal is not None and (p.goal is None or not np.allclose(query.goal, p.goal)):
                 r = self._plan_to(start, query.goal, arrived + self.plan_timeout_s)
                 reply(True, self._path_payload(r, start, arrived, goal_id=None))
                 return []
             if p.goal is None:
                 raise ProtocolError("no_goal", "no goal is set and the query names none")
-            if not p.reachable(p.grid.cell_of(start)):
+            if not p.reachable(start_cell):
                 raise Unreachable("the goal is not connected to the start through free cells")
         except ProtocolError as exc:
             reply(False, {"code": exc.code, "detail": exc.detail})

@@ -43,9 +43,9 @@ def cell_path_length(cells: np.ndarray, widths: np.ndarray) -> float:
 def brute_force_occupancy(chain, grid: Grid, primitives: np.ndarray) -> np.ndarray:
     """NumPy reference: the same conservative rule evaluated cell by cell, no culling."""
     centres = grid.centres().reshape(-1, grid.dof)
-    reach = chain.sphere_radius + chain.sphere_lever @ (grid.widths / 2)
     occ = np.zeros(len(centres), dtype=bool)
     for n, q in enumerate(centres):
+        reach = chain.sphere_radius + chain.axis_distances(q) @ (grid.widths / 2)
         occ[n] = np.any(primitive_sdf(primitives, chain.sphere_centers(q)) <= reach)
     return occ
 

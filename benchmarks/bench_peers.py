@@ -9,8 +9,8 @@ at least 2 cm clearance), in one process:
   objective) given neuroplan's converged time; validity from PyBullet on the URDF, motions
   checked every 0.5 degrees, 5 s limit;
 * neuroplan cold (world and goal from scratch to the first valid path, then converged) and two
-  warm replans from the converged field: a 4 cm sphere dropped on the path, and the obstacle
-  nearest the path moved 5 cm towards it.
+  warm replans from the converged field: a 4 cm sphere dropped on the path (at the flange,
+  halfway along it), and the obstacle nearest that point moved 5 cm towards it.
 
 Every path of every planner is checked the same way, every 0.25 degrees per joint in PyBullet.
 Lengths are joint-space polylines in radians, also against the grid optimum (Dijkstra over the
@@ -29,7 +29,7 @@ import time
 import numpy as np
 import pybullet as pb
 
-from neuroplan.clients.motion import polyline_length
+from neuroplan.clients.motion import advance, polyline_length
 from neuroplan.service import Planner, PlanningError
 from neuroplan.service.view.bullet_world import BulletWorld
 from tests.support.oracles import dijkstra_length, random_world
@@ -134,7 +134,7 @@ def neuroplan(p: Planner, start, goal, world: dict) -> dict:
         ok=True, first_s=first_s, first=first, converged=r.waypoints,
         converged_s=first_s + time.perf_counter() - t0, grid_optimum=grid_optimum(p, start, goal),
     )  # fmt: skip
-    mid = r.waypoints[len(r.waypoints) // 2]
+    mid = advance(r.waypoints, polyline_length(r.waypoints) / 2)  # halfway along, not an end
     hand = p.chain.link_frames(mid)["flange"][:3, 3]
     dropped = {"shape": "sphere", "center": hand.tolist(), "radius": 0.04}
     path, seconds, code = timed_plan(p, start, lambda: p.put_obstacle("dropped", dropped))

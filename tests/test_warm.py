@@ -300,7 +300,8 @@ def test_a_reused_field_replans_as_a_fresh_one(puma, layout):
     """Planners reuse released fields (a new one compiles its kernels): nothing the last user
     left in one (memo epochs, flags, block activations, the predictor's draws) may change what
     the next planner computes, step for step."""
-    from neuroplan.service.planning import planner as planner_module
+    from neuroplan.service.cspace.grid import Grid
+    from neuroplan.service.planning.field_pool import POOL, pool_key
 
     rng = np.random.default_rng(29)
     world = random_world(rng, 5)
@@ -338,8 +339,8 @@ def test_a_reused_field_replans_as_a_fresh_one(puma, layout):
                 )
             return seen
 
-    key = (planner_module.Grid.for_chain(puma, 24).cells, layout, params.block)
-    kept = planner_module._POOL.pop(key, [])
+    key = pool_key(Grid.for_chain(puma, 24).cells, layout, params.block)
+    kept = POOL.pop(key, [])
     try:
         fresh = session()
         # the same field, used on another world and left mid-plan
@@ -350,10 +351,10 @@ def test_a_reused_field_replans_as_a_fresh_one(puma, layout):
             other.plan(other.grid.centre(free[0]))
             other.put_obstacle("w", world["o1"])
             other.step(5)
-        assert len(planner_module._POOL[key]) == 1
+        assert len(POOL[key]) == 1
         reused = session()
     finally:
-        planner_module._POOL.setdefault(key, []).extend(kept)
+        POOL.setdefault(key, []).extend(kept)
     assert [s[0] for s in reused] == ["none", "put", "remove", "goal"]
     for a, b in zip(fresh, reused, strict=True):
         assert a == b, f"after '{a[0]}' the reused field differs"

@@ -10,6 +10,7 @@ the sphere's clearance cannot touch anything. The field then plans from and to t
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -158,13 +159,12 @@ class EndAnchors:
         q: np.ndarray,
         what: str,
         error: type[PlanningError],
-        labels: np.ndarray | None = None,
-        label: int | None = None,
+        component: Callable[[], tuple[np.ndarray, int]] | None = None,
         escape: bool = False,
     ) -> Anchor:
-        """q's own free cell, or a free cell (of component ``label`` when given) joined to q by
-        a certified segment. Raises ``error`` when q itself collides, ``Unreachable`` when no
-        join is found.
+        """q's own free cell, or a free cell (of the component ``component()`` names: labels
+        and label, asked only when a join is needed) joined to q by a certified segment.
+        Raises ``error`` when q itself collides, ``Unreachable`` when no join is found.
 
         ``escape`` (the arm's own state): an obstacle that came closer than the margin does
         not freeze the arm where it would be hit next; it may leave by a segment certified
@@ -190,6 +190,7 @@ class EndAnchors:
                 f"{where} collides: link {contact.link} reaches {contact.depth * 1e3:.1f} mm into "
                 f"obstacle {contact.obstacle!r} (the planner's spheres, margin included)"
             )
+        labels, label = component() if component is not None else (None, None)
         for c in join_candidates(occupied, self.grid, q, labels, label):
             via = self.grid.centre(c)
             if model.segment_free(q, via):

@@ -8,7 +8,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
 import numpy as np
@@ -25,6 +25,7 @@ from neuroplan.service.planning.errors import (
     StartInCollision,
     Unreachable,
 )
+from neuroplan.service.planning.field_pool import give_back, take_field
 from neuroplan.service.planning.joint_limits import resolve as joint_limits_of
 from neuroplan.service.planning.paths import waypoints_along
 from neuroplan.service.planning.result import PlanResult
@@ -37,20 +38,6 @@ from neuroplan.service.robot.urdf import load_robot
 log = logging.getLogger(__name__)
 
 __all__ = ["PlanResult", "Planner", "PlanningError", "Unreachable"]
-
-
-_POOL: dict[tuple, list] = {}
-
-
-def _take_field(cells, layout, block):
-    """Reuse a released field of the same shape: each new Taichi field compiles its kernels."""
-    from neuroplan.kernels.field import ActivityField
-
-    key = (tuple(cells), layout, block)
-    free = _POOL.get(key)
-    if free:
-        return free.pop()
-    return ActivityField(cells, layout=layout, block=block)
 
 
 class Planner:
@@ -79,7 +66,7 @@ class Planner:
         self.joint_limits = joint_limits_of(self.chain, joint_limits)
         p = self.params
         self.layout = layout = p.resolved_layout
-        self.field = _take_field(self.grid.cells, layout, p.block)
+        self.field = take_field(self.grid.cells, layout, p.block)
         self.widths_unit = (
             np.degrees(self.grid.widths) if p.unit == "deg" else self.grid.widths.copy()
         )
@@ -134,8 +121,7 @@ class Planner:
     def close(self) -> None:
         """Give the field back for reuse by a later planner of the same grid."""
         if self.field is not None:
-            key = (self.grid.cells, self.layout, self.params.block)
-            _POOL.setdefault(key, []).append(self.field)
+            give_back(self.field, self.grid.cells, self.layout, self.params.block)
             self.field = None
 
     def __enter__(self):
@@ -196,11 +182,20 @@ class Planner:
     def _start_anchor(self, q) -> Anchor:
         """The start's anchor; a joined start only in the goal's component (when set)."""
         q = np.asarray(q, dtype=float)
-        labels = label = None
-        if self.goal_cell is not None and self.cspace.occupied[self.goal_cell] == 0:
+        goal_cell = self.goal_cell
+        component = None
+        if goal_cell is not None and not self.cspace.occupied[goal_cell]:
+            component = self._component(lambda labels: int(labels[goal_cell]))
+        return self.ends.anchor(q, "start", StartInCollision, component, escape=True)
+
+    def _component(self, label_of: Callable[[np.ndarray], int]):
+        """Labels and one label, computed only if an anchor needs them (a join)."""
+
+        def component() -> tuple[np.ndarray, int]:
             labels = self.component_labels()
-            label = int(labels[self.goal_cell])
-        return self.ends.anchor(q, "start", StartInCollision, labels, label, escape=True)
+            return labels, label_of(labels)
+
+        return component
 
     def start_cell(self, q) -> tuple[int, ...]:
         """The cell a start configuration plans from: its own free cell or a joined one;
@@ -219,8 +214,11 @@ class Planner:
             raise NoGoal("no goal is set")
         if g.revision == self.cspace.revision and start_label is None:
             return g
-        labels = None if start_label is None else self.component_labels()
-        new = self.ends.anchor(g.q, "the goal", GoalInCollision, labels, start_label)
+        component = None
+        if start_label is not None:
+            label = start_label
+            component = self._component(lambda _: label)
+        new = self.ends.anchor(g.q, "the goal", GoalInCollision, component)
         if new.cell == g.cell:
             self.goal_anchor = new  # same target: the field is untouched
         else:

@@ -55,7 +55,8 @@ def burst(endpoint: str, service_pid: int, publishers: int, rate: float, seconds
             if time.monotonic() - t_end > 60:
                 raise RuntimeError("the world never reached the last writes")
             time.sleep(0.05)
-        settle = time.monotonic() - t_end
+        # from the end of the burst: the publishers waited for their writes to show first
+        settle = max(r["drain_s"] for r in results) + time.monotonic() - t_end
         version = c.world()["world_version"]
         paths = c.subscribe("path")
         t_ask = time.perf_counter()

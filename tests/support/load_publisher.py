@@ -1,7 +1,8 @@
 """One load publisher: ``python tests/support/load_publisher.py ENDPOINT NAME SECONDS RATE``.
 
 Writes sphere obstacles ``NAME-0`` .. ``NAME-9`` in turn at RATE puts per second for SECONDS,
-then prints JSON: how many it sent, over how long, and the last message of every id (what the
+then prints JSON: how many it sent, over how long, how long until the service's world showed its
+last writes (it waits up to 60 s for that), and the last message of every id (what the
 service's world must equal afterwards). Used by the load test and ``bench_load``.
 """
 
@@ -42,9 +43,22 @@ def main() -> None:
         if behind > 0:
             time.sleep(behind)
     seconds = time.monotonic() - t0
-    time.sleep(0.5)  # the last writes leave before the session closes
-    print(json.dumps({"sent": sent, "seconds": seconds, "last": last}))
+    # Closing a session discards what it still queues, and a busy service reads slower than
+    # this writes: stay until the service's world shows this publisher's last writes.
+    done = time.monotonic()
+    while time.monotonic() < done + 60 and not _applied(s, last):
+        time.sleep(0.05)
+    drained = time.monotonic() - done
+    print(json.dumps({"sent": sent, "seconds": seconds, "drain_s": drained, "last": last}))
     s.close()
+
+
+def _applied(session, last: dict) -> bool:
+    for reply in session.get("neuroplan/puma560/world", timeout=2.0):
+        if reply.ok is not None:
+            world = json.loads(reply.ok.payload.to_bytes())["obstacles"]
+            return all(k in world and world[k]["center"] == v["center"] for k, v in last.items())
+    return False
 
 
 if __name__ == "__main__":

@@ -56,7 +56,10 @@ def _common(p: argparse.ArgumentParser, client: bool = True) -> argparse.Argumen
     p.add_argument(
         "--robot",
         default=_env("ROBOT", DEFAULT_ROBOT),
-        help=f"the robot id in the service's keys, neuroplan/<robot>/... (default {DEFAULT_ROBOT})",
+        help=f"the robot id in the service's keys, neuroplan/<robot>/... (default {DEFAULT_ROBOT})"
+        if client
+        else "the robot: built in (puma560, planar2) or a URDF file; its meshes are looked up "
+        f"beside it and in the config's search_path (default {DEFAULT_ROBOT})",
     )
     p.add_argument(
         "--connect",
@@ -90,6 +93,11 @@ def _serve(sub) -> None:
     from .protocol import DEFAULT_ENDPOINT
 
     s = _common(sub.add_parser("serve", help="run the replanning service"), client=False)
+    s.add_argument(
+        "--robot-id",
+        default=_env("ROBOT_ID"),
+        help="the robot's id in the keys, neuroplan/<id>/... (default: the URDF's robot name)",
+    )
     s.add_argument(
         "--listen",
         action="append",

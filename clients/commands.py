@@ -72,6 +72,7 @@ def cmd_serve(args) -> int:
     )
     base = ServeSettings(
         robot=args.robot,
+        robot_id=args.robot_id,
         listen=args.listen or [],
         connect=args.connect or [],
         zenoh_config=args.zenoh_config,

@@ -10,6 +10,7 @@ from __future__ import annotations
 import base64
 import json
 import math
+import re
 from typing import Any
 
 import numpy as np
@@ -74,6 +75,11 @@ class Keys:
     def obstacle(self, obstacle_id: str) -> str:
         validate_obstacle_id(obstacle_id)
         return f"{self.obstacles}/{obstacle_id}"
+
+
+def valid_robot_id(robot_id: str) -> bool:
+    """Whether an id can be one chunk of a key expression (no '/', wildcards or spaces)."""
+    return bool(re.fullmatch(r"[A-Za-z0-9_.\-]+", robot_id))
 
 
 def validate_obstacle_id(obstacle_id: str) -> str:

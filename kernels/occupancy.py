@@ -282,14 +282,18 @@ class OccupancyRaster:
         segment_table_kernel(self.K, self.lower, self.widths, size, self.origins, self.axes, table)
         return table
 
-    def rasterize(self, primitives: np.ndarray) -> np.ndarray:
-        """Sorted flat C-order indices of the cells this obstacle makes occupied."""
+    def rasterize(self, primitives: np.ndarray, exclude: np.ndarray | None = None) -> np.ndarray:
+        """Sorted flat C-order indices of the cells this obstacle makes occupied; spheres
+        flagged in ``exclude`` (S,) are not tested against it (contacts allowed)."""
         prims = np.ascontiguousarray(primitives, dtype=np.float64)
         if prims.ndim != 2 or prims.shape[0] == 0:
             return np.empty(0, dtype=np.int64)
         K = self.K
         coords = np.zeros((1, K), dtype=np.int32)
         mask = np.full((1, self.words), 0xFFFFFFFF, dtype=np.uint32)
+        if exclude is not None:
+            for sphere in np.flatnonzero(exclude):
+                mask[0, sphere // 32] &= ~np.uint32(1 << (sphere % 32))
         full = np.zeros(1, dtype=np.uint8)
         candidates = np.zeros(1, dtype=np.int32)
         parent_size = None

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from neuroplan.service.cspace.grid import Grid
-from neuroplan.service.cspace.obstacles import Obstacle, parse_obstacle
+from neuroplan.service.cspace.obstacles import Obstacle, parse_obstacle, primitive_sdf
 from neuroplan.service.robot.chain import PlanningChain
 
 log = logging.getLogger(__name__)
@@ -28,6 +28,8 @@ class CSpaceChange:
     occupied: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
     freed: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
     seconds: float = 0.0
+    # obstacle id -> the fixed links it touches (ignored for the occupancy, reported instead)
+    fixed_contacts: dict[str, list[str]] = field(default_factory=dict)
 
     @property
     def empty(self) -> bool:
@@ -35,7 +37,14 @@ class CSpaceChange:
 
 
 class CSpace:
-    def __init__(self, chain: PlanningChain, grid: Grid):
+    """``allowed_contacts``: obstacle id -> links that obstacle may touch (ignored for it)."""
+
+    def __init__(
+        self,
+        chain: PlanningChain,
+        grid: Grid,
+        allowed_contacts: dict[str, list[str]] | None = None,
+    ):
         from neuroplan.kernels import runtime
         from neuroplan.kernels.occupancy import OccupancyRaster
 
@@ -52,9 +61,11 @@ class CSpace:
             chain.sphere_center,
             chain.sphere_radius,
         )
+        self.allowed_contacts = {k: set(v) for k, v in (allowed_contacts or {}).items()}
         self.count = np.zeros(grid.size, dtype=np.int32)
         self.obstacles: dict[str, Obstacle] = {}
         self._cells: dict[str, np.ndarray] = {}
+        self.touching: dict[str, list[str]] = {}  # obstacle id -> fixed links it touches
         self.raw_grid = False  # loaded as cells (load_grid): no obstacle geometry behind it
         self.revision = 0  # counts every change; what caches of this world are keyed on
 
@@ -73,12 +84,27 @@ class CSpace:
         both = np.intersect1d(became_occupied, became_free)
         return CSpaceChange(np.setdiff1d(became_occupied, both), np.setdiff1d(became_free, both))
 
+    def excluded(self, obstacle_id: str) -> np.ndarray | None:
+        """Which spheres ``obstacle_id`` may touch (its allowed links), or None."""
+        links = self.allowed_contacts.get(obstacle_id)
+        if not links:
+            return None
+        return np.array([link in links for link in self.chain.sphere_link], dtype=bool)
+
+    def _rasterize(self, obstacle_id: str, obstacle: Obstacle) -> np.ndarray:
+        return self.raster.rasterize(obstacle.primitives, self.excluded(obstacle_id))
+
+    def fixed_contacts(self, obstacle_id: str, obstacle: Obstacle) -> list[str]:
+        allowed = self.allowed_contacts.get(obstacle_id, set())
+        touched = self.chain.fixed_links_touched(lambda p: primitive_sdf(obstacle.primitives, p))
+        return [link for link in touched if link not in allowed]
+
     def put(self, obstacle_id: str, obstacle: Obstacle | dict) -> CSpaceChange:
         """Add or replace one obstacle; only its old and new cells are touched."""
         if not isinstance(obstacle, Obstacle):
             obstacle = parse_obstacle(obstacle)
         t0 = time.perf_counter()
-        new = self.raster.rasterize(obstacle.primitives)
+        new = self._rasterize(obstacle_id, obstacle)
         old = self._cells.get(obstacle_id, np.empty(0, dtype=np.int64))
         change = self._apply(
             np.setdiff1d(new, old, assume_unique=True), np.setdiff1d(old, new, assume_unique=True)
@@ -86,6 +112,10 @@ class CSpace:
         self.obstacles[obstacle_id] = obstacle
         self._cells[obstacle_id] = new
         change.seconds = time.perf_counter() - t0
+        touched = self.fixed_contacts(obstacle_id, obstacle)
+        self.touching.pop(obstacle_id, None)
+        if touched:
+            change.fixed_contacts[obstacle_id] = self.touching[obstacle_id] = touched
         log.debug(
             "obstacle %s: %d cells, +%d -%d in %.1f ms",
             obstacle_id,
@@ -102,6 +132,7 @@ class CSpace:
         t0 = time.perf_counter()
         old = self._cells.pop(obstacle_id)
         del self.obstacles[obstacle_id]
+        self.touching.pop(obstacle_id, None)
         change = self._apply(np.empty(0, dtype=np.int64), old)
         change.seconds = time.perf_counter() - t0
         return change
@@ -117,16 +148,22 @@ class CSpace:
         self.obstacles, self._cells = {}, {}
         self.raw_grid = False
         self.revision += 1
+        contacts = {}
         for k, o in parsed.items():
-            cells = self.raster.rasterize(o.primitives)
+            cells = self._rasterize(k, o)
+            touched = self.fixed_contacts(k, o)
+            if touched:
+                contacts[k] = touched
             self.count[cells] += 1
             self.obstacles[k] = o
             self._cells[k] = cells
         after = self.count > 0
+        self.touching = contacts
         return CSpaceChange(
             np.flatnonzero(after & ~before),
             np.flatnonzero(before & ~after),
             time.perf_counter() - t0,
+            dict(contacts),
         )
 
     def load_grid(self, occupied: np.ndarray) -> CSpaceChange:
@@ -139,6 +176,7 @@ class CSpace:
         self.count = after.astype(np.int32)
         self.obstacles = {}
         self._cells = {}
+        self.touching = {}
         self.raw_grid = True
         self.revision += 1
         return CSpaceChange(np.flatnonzero(after & ~before), np.flatnonzero(before & ~after))

@@ -47,11 +47,23 @@ class Contact:
 class SphereModel:
     """The planner's collision model for one world: its spheres against its obstacles."""
 
-    def __init__(self, chain: PlanningChain, obstacles: dict[str, Obstacle], shrink: float = 0.0):
+    def __init__(
+        self,
+        chain: PlanningChain,
+        obstacles: dict[str, Obstacle],
+        shrink: float = 0.0,
+        allowed_contacts: dict[str, set[str]] | None = None,
+    ):
         self.chain = chain
         self.ids = list(obstacles)
         self.prims = [obstacles[k].primitives for k in self.ids]
         self.radius = chain.sphere_radius - shrink
+        allowed = allowed_contacts or {}
+        links = np.array(chain.sphere_link)
+        # (S, obstacles): the pairs whose contact is allowed never count
+        self.ignored = np.array(
+            [np.isin(links, list(allowed.get(k, ()))) for k in self.ids]
+        ).T.reshape(len(links), len(self.ids))
 
     def distances(self, q: np.ndarray) -> np.ndarray:
         """(S, obstacles) signed distances from the sphere centres, less their radii."""
@@ -59,6 +71,7 @@ class SphereModel:
         out = np.empty((len(centres), len(self.prims)))
         for k, prims in enumerate(self.prims):
             out[:, k] = primitive_sdf(prims, centres) - self.radius
+        out[self.ignored] = np.inf
         return out
 
     def contact(self, q: np.ndarray) -> Contact | None:
@@ -150,7 +163,9 @@ class EndAnchors:
 
     def model(self) -> SphereModel:
         if self._model is None or self._revision != self.cspace.revision:
-            self._model = SphereModel(self.chain, self.cspace.obstacles)
+            self._model = SphereModel(
+                self.chain, self.cspace.obstacles, allowed_contacts=self.cspace.allowed_contacts
+            )
             self._revision = self.cspace.revision
         return self._model
 
@@ -183,7 +198,9 @@ class EndAnchors:
         contact = model.contact(q)
         margin = self.chain.sphere_margin
         if contact is not None and escape and contact.depth < margin - MIN_CLEARANCE:
-            model = SphereModel(self.chain, self.cspace.obstacles, shrink=margin)
+            model = SphereModel(
+                self.chain, self.cspace.obstacles, margin, self.cspace.allowed_contacts
+            )
             contact = None
         if contact is not None:
             raise error(

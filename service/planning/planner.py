@@ -54,6 +54,7 @@ class Planner:
         grid: Grid | None = None,
         sphere_margin: float = DEFAULT_SPHERE_MARGIN,
         joint_limits: dict[str, dict[str, float]] | None = None,
+        allowed_contacts: dict[str, list[str]] | None = None,
     ):
         from neuroplan.kernels import runtime
         from neuroplan.kernels.field import log_floor, neighbour_offsets
@@ -62,7 +63,7 @@ class Planner:
         self.params = params or FieldParams()
         self.chain = chain or build_chain(load_robot(robot), sphere_margin=sphere_margin)
         self.grid = grid or Grid.for_chain(self.chain, cells)
-        self.cspace = CSpace(self.chain, self.grid)
+        self.cspace = CSpace(self.chain, self.grid, allowed_contacts)
         self.joint_limits = joint_limits_of(self.chain, joint_limits)
         p = self.params
         self.layout = layout = p.resolved_layout
@@ -103,13 +104,20 @@ class Planner:
 
     @classmethod
     def from_settings(cls, settings: PlannerSettings) -> Planner:
+        chain = build_chain(
+            load_robot(settings.robot, settings.search_path),
+            planned=None if settings.joints is None else list(settings.joints),
+            held=settings.hold,
+            sphere_margin=settings.sphere_margin,
+        )
         return cls(
             settings.robot,
             cells=settings.cells,
             params=settings.params,
             arch=settings.arch,
-            sphere_margin=settings.sphere_margin,
+            chain=chain,
             joint_limits=settings.joint_limits,
+            allowed_contacts=settings.allowed_contacts,
         )
 
     def warm_up(self) -> float:
@@ -169,6 +177,10 @@ class Planner:
     @property
     def occupied(self) -> np.ndarray:
         return self.cspace.occupied
+
+    def fixed_contacts(self) -> dict[str, list[str]]:
+        """Obstacle id -> the links no planned joint moves that it touches (ignored)."""
+        return dict(self.cspace.touching)
 
     # ------------------------------------------------------------------ ends
     @property

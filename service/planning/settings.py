@@ -72,6 +72,14 @@ class PlannerSettings:
     # per planned joint {"velocity": v, "acceleration": a}, either optional: overrides the
     # URDF's velocity limit and the default acceleration (planning.trajectory)
     joint_limits: dict[str, dict[str, float]] = field(default_factory=dict)
+    # the 2 or 3 joints to plan, from the base outwards (None: the first movable ones), and
+    # the value (radians, metres) of every other movable joint (default 0 clamped into limits)
+    joints: tuple[str, ...] | None = None
+    hold: dict[str, float] = field(default_factory=dict)
+    # obstacle id -> links it may touch (MoveIt's allowed collisions); links that no planned
+    # joint moves are always allowed, and a contact with them is reported on ``events``
+    allowed_contacts: dict[str, list[str]] = field(default_factory=dict)
+    search_path: tuple[str, ...] = ()  # folders where mesh files and package:// are looked up
 
     @classmethod
     def from_dict(cls, values: dict[str, Any], where: str = "planner settings") -> PlannerSettings:
@@ -88,4 +96,14 @@ class PlannerSettings:
         unknown = sorted(set(params) - {f.name for f in fields(FieldParams)})
         if unknown:
             raise ValueError(f"{where}: unknown params {unknown}")
+        for key in ("joints", "search_path"):
+            if kwargs.get(key) is not None:
+                if not isinstance(kwargs[key], list | tuple) or not all(
+                    isinstance(v, str) for v in kwargs[key]
+                ):
+                    raise ValueError(f"{where}: {key} must be a list of names")
+                kwargs[key] = tuple(kwargs[key])
+        for key in ("hold", "allowed_contacts"):
+            if not isinstance(kwargs.get(key, {}), dict):
+                raise ValueError(f"{where}: {key} must be an object")
         return cls(params=FieldParams(**params), **kwargs)

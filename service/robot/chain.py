@@ -18,9 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from neuroplan.service.robot.geometry import axis_rotation
+from neuroplan.service.robot.geometry import axis_rotation, joint_motion
 from neuroplan.service.robot.spheres import cover_collisions
-from neuroplan.service.robot.urdf import Robot
+from neuroplan.service.robot.urdf import Robot, RobotModelError
 
 DEFAULT_SPHERE_MARGIN = 0.01  # metres of clearance the planner keeps
 
@@ -40,6 +40,18 @@ class PlanningChain:
     lower: np.ndarray  # (K,) radians
     upper: np.ndarray
     sphere_margin: float  # metres every sphere was grown by beyond the link's geometry
+    # Spheres of links no planned joint moves (base, pedestal, ...), in the world frame: they
+    # never make configurations occupied; an obstacle touching them is reported instead.
+    fixed_center: np.ndarray  # (F, 3)
+    fixed_radius: np.ndarray  # (F,)
+    fixed_link: tuple[str, ...]  # (F,)
+
+    def fixed_links_touched(self, distance) -> list[str]:
+        """The fixed links an obstacle touches, given its signed distance function."""
+        if not len(self.fixed_radius):
+            return []
+        hit = distance(self.fixed_center) <= self.fixed_radius
+        return sorted({link for link, h in zip(self.fixed_link, hit, strict=True) if h})
 
     @property
     def dof(self) -> int:
@@ -94,22 +106,32 @@ def build_chain(
     if planned is None:
         k = dof if dof is not None else min(3, len(movable))
         planned = [j.name for j in movable[:k]]
-    names = [j.name for j in movable]
-    unknown = [p for p in planned if p not in names]
+    by_name = {j.name: j for j in movable}
+    unknown = [p for p in planned if p not in by_name]
     if unknown:
-        raise ValueError(f"planned joints {unknown} are not movable joints of {robot.name}")
-    held_values = {n: 0.0 for n in names if n not in planned}
-    held_values.update(held or {})
+        raise RobotModelError(
+            f"joints {unknown} are not movable joints of {robot.name} "
+            f"(movable: {', '.join(by_name)})"
+        )
+    prismatic = [p for p in planned if by_name[p].kind == "prismatic"]
+    if prismatic:
+        raise RobotModelError(f"joints {prismatic} are prismatic: hold them, plan revolute ones")
+    held_values = _held_values(robot, planned, held or {})
 
     origins, axes, lower, upper = [], [], [], []
     link_segment: dict[str, tuple[int, np.ndarray]] = {robot.root: (0, np.eye(4))}
     segment = 0
+    met: list[str] = []
     for joint in robot.joints:
         seg, T_parent = link_segment[joint.parent]
         T = T_parent @ joint.origin
         if joint.name in planned:
             if seg != segment:
-                raise ValueError("planned joints must be in chain order")
+                raise RobotModelError(
+                    f"joint {joint.name!r} is not on the chain of {met}: the planned joints "
+                    "must be one serial chain of the tree"
+                )
+            met.append(joint.name)
             origins.append(T)
             axes.append(joint.axis)
             lower.append(joint.lower)
@@ -118,14 +140,20 @@ def build_chain(
             link_segment[joint.child] = (segment, np.eye(4))
         else:
             if joint.movable:
-                T = T @ axis_rotation(joint.axis, held_values[joint.name])
+                T = T @ joint_motion(joint.kind, joint.axis, held_values[joint.name])
             link_segment[joint.child] = (seg, T)
+    if met != list(planned):
+        raise RobotModelError(f"list the planned joints from the base outwards: {met}")
     K = len(origins)
     origins_arr = np.array(origins).reshape(K, 4, 4)
 
     seg_list, centres, radii, links = [], [], [], []
+    fixed: list[tuple[str, np.ndarray, float]] = []
     for sph in cover_collisions(robot.collisions, sphere_margin):
         seg, T = link_segment[sph.link]
+        if seg == 0:
+            fixed.append((sph.link, T[:3, :3] @ sph.center + T[:3, 3], sph.radius))
+            continue
         seg_list.append(seg)
         links.append(sph.link)
         centres.append(T[:3, :3] @ sph.center + T[:3, 3])
@@ -148,4 +176,32 @@ def build_chain(
         np.array(lower),
         np.array(upper),
         sphere_margin,
+        np.array([c for _, c, _ in fixed]).reshape(-1, 3),
+        np.array([r for _, _, r in fixed]),
+        tuple(link for link, _, _ in fixed),
     )
+
+
+def _held_values(robot: Robot, planned, held: dict[str, float]) -> dict[str, float]:
+    """Every unplanned movable joint's value: the one given (checked against its limits), else
+    0 clamped into them."""
+    movable = {j.name: j for j in robot.movable_joints}
+    wrong = [n for n in held if n not in movable or n in planned]
+    if wrong:
+        raise RobotModelError(
+            f"hold names {wrong}: not movable joints of {robot.name}, or planned ones"
+        )
+    out = {}
+    for name, j in movable.items():
+        if name in planned:
+            continue
+        if name in held:
+            v = float(held[name])
+            if not j.lower - 1e-9 <= v <= j.upper + 1e-9:
+                raise RobotModelError(
+                    f"hold {name} = {v} is outside its limits [{j.lower:g}, {j.upper:g}]"
+                )
+            out[name] = v
+        else:
+            out[name] = float(np.clip(0.0, j.lower, j.upper))
+    return out

@@ -42,6 +42,16 @@ def axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
     return T
 
 
+def joint_motion(kind: str, axis: np.ndarray, value: float) -> np.ndarray:
+    """The transform a joint adds at ``value``: a turn about its axis (radians) or, prismatic,
+    a slide along it (metres)."""
+    if kind == "prismatic":
+        T = np.eye(4)
+        T[:3, 3] = np.asarray(axis, dtype=float) * value
+        return T
+    return axis_rotation(axis, value)
+
+
 def quat_matrix(quat_xyzw) -> np.ndarray:
     """Rotation matrix of a unit quaternion given x, y, z, w (ROS order)."""
     x, y, z, w = quat_xyzw
@@ -80,7 +90,15 @@ class Box:
     size: tuple[float, float, float]
 
 
-Shape = Cylinder | Capsule | Sphere | Box
+@dataclass(frozen=True)
+class Mesh:
+    """A mesh file (STL, OBJ, DAE...) scaled per axis; PyBullet collides with its convex hull."""
+
+    path: str  # resolved, absolute
+    scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+
+
+Shape = Cylinder | Capsule | Sphere | Box | Mesh
 
 
 @dataclass(frozen=True)

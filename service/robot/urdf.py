@@ -1,7 +1,10 @@
-"""Serial-chain robots read from URDF, and their forward kinematics in NumPy.
+"""Robots read from URDF (a tree of links: the planned joints form one chain of it), and their
+forward kinematics in NumPy.
 
 The kernels never see a robot by name: everything robot-specific is read here from the URDF and
-reduced (``PlanningChain``) to a handful of arrays the Taichi code consumes.
+reduced (``PlanningChain``) to a handful of arrays the Taichi code consumes. Mesh files are
+resolved here (relative to the URDF's folder, ``package://`` against it and a search path), so
+an unusable robot fails at load time naming the file and element.
 """
 
 from __future__ import annotations
@@ -18,14 +21,17 @@ from neuroplan.service.robot.geometry import (
     Capsule,
     Collision,
     Cylinder,
+    Mesh,
     Sphere,
-    axis_rotation,
+    joint_motion,
     transform,
 )
 
+JOINT_KINDS = ("revolute", "continuous", "prismatic", "fixed")
+
 
 class RobotModelError(ValueError):
-    """The URDF cannot be used as a serial chain (names the offending element)."""
+    """The URDF cannot be used (names the file or the offending element)."""
 
 
 def _required(el, name: str, where: str) -> str:
@@ -47,7 +53,7 @@ def _number(el, name: str, where: str) -> float:
 @dataclass(frozen=True)
 class Joint:
     name: str
-    kind: str  # "revolute", "continuous" or "fixed"
+    kind: str  # "revolute", "continuous", "prismatic" or "fixed"
     parent: str
     child: str
     origin: np.ndarray
@@ -63,7 +69,7 @@ class Joint:
 
 @dataclass
 class Robot:
-    """A serial chain: ``joints`` in order from the root link to the tip."""
+    """A tree of links: ``joints`` in an order where every parent comes before its children."""
 
     name: str
     root: str
@@ -71,13 +77,14 @@ class Robot:
     collisions: list[Collision]
     urdf: str
     links: list[str] = field(default_factory=list)
+    path: str | None = None  # the URDF file, when read from one (its meshes live beside it)
 
     @property
     def movable_joints(self) -> list[Joint]:
         return [j for j in self.joints if j.movable]
 
     def link_frames(self, q: np.ndarray) -> dict[str, np.ndarray]:
-        """World pose of every link for values of all movable joints, in chain order."""
+        """World pose of every link for values of all movable joints, in ``joints`` order."""
         movable = self.movable_joints
         q = np.asarray(q, dtype=float)
         if q.shape != (len(movable),):
@@ -87,7 +94,7 @@ class Robot:
         for j in self.joints:
             T = frames[j.parent] @ j.origin
             if j.movable:
-                T = T @ axis_rotation(j.axis, values[j.name])
+                T = T @ joint_motion(j.kind, j.axis, values[j.name])
             frames[j.child] = T
         return frames
 
@@ -112,7 +119,30 @@ def _origin(el: ET.Element | None, where: str) -> np.ndarray:
     return transform(xyz, rpy)
 
 
-def _shape(geom: ET.Element, where: str):
+def _mesh_path(filename: str, base: Path | None, search: tuple[Path, ...], where: str) -> str:
+    """A mesh reference as a file: relative to the URDF's folder, or ``package://NAME/rest``
+    found as NAME/rest or rest under that folder, its parents or a search-path folder."""
+    rest = filename
+    if filename.startswith("package://"):
+        rest = filename[len("package://") :]
+    elif filename.startswith("file://"):
+        rest = filename[len("file://") :]
+    tail = Path(rest)
+    roots = []
+    if base is not None:
+        roots += [base, *base.parents]
+    roots += list(search)
+    tries = [tail] if tail.is_absolute() else [r / tail for r in roots]
+    if filename.startswith("package://") and len(tail.parts) > 1:
+        tries += [r / Path(*tail.parts[1:]) for r in roots]
+    for t in tries:
+        if t.is_file():
+            return str(t.resolve())
+    looked = ", ".join(str(r) for r in roots) or "nowhere (no URDF folder, no search path)"
+    raise RobotModelError(f"{where}: mesh file {filename!r} not found (looked in {looked})")
+
+
+def _shape(geom: ET.Element, where: str, base: Path | None = None, search: tuple[Path, ...] = ()):
     child = next(iter(geom), None)
     if child is None:
         raise RobotModelError(f"{where}: empty <geometry>")
@@ -127,15 +157,24 @@ def _shape(geom: ET.Element, where: str):
         if tag == "box":
             size = _floats(child.get("size"), 3, 0.0, f"{where} box size")
             return Box((float(size[0]), float(size[1]), float(size[2])))
+        if tag == "mesh":
+            path = _mesh_path(_required(child, "filename", f"{where} <mesh>"), base, search, where)
+            sx, sy, sz = _floats(child.get("scale"), 3, 1.0, f"{where} mesh scale")
+            return Mesh(path, (float(sx), float(sy), float(sz)))
     except TypeError as exc:
         raise RobotModelError(f"{where}: <{tag}> lacks a size attribute") from exc
     raise RobotModelError(
-        f"{where}: geometry <{tag}> is not supported (use cylinder, capsule, sphere or box)"
+        f"{where}: geometry <{tag}> is not supported (use cylinder, capsule, sphere, box or mesh)"
     )
 
 
-def parse_urdf(text: str) -> Robot:
-    """Read a serial-chain URDF: joint origins, axes, limits and collision geometry."""
+def parse_urdf(
+    text: str, path: str | Path | None = None, search_path: tuple[str | Path, ...] = ()
+) -> Robot:
+    """Read a URDF tree: joint origins, axes, limits and collision geometry. ``path`` is the
+    file it came from (meshes are resolved against its folder and ``search_path``)."""
+    base = None if path is None else Path(path).resolve().parent
+    search = tuple(Path(p) for p in search_path)
     try:
         root_el = ET.fromstring(text)
     except ET.ParseError as exc:
@@ -152,17 +191,17 @@ def parse_urdf(text: str) -> Robot:
             if geom is None:
                 raise RobotModelError(f"{where}: missing <geometry>")
             origin = _origin(col.find("origin"), where)
-            collisions.append(Collision(name, origin, _shape(geom, where)))
+            collisions.append(Collision(name, origin, _shape(geom, where, base, search)))
 
-    by_parent: dict[str, Joint] = {}
+    by_parent: dict[str, list[Joint]] = {}
     children: set[str] = set()
     for el in root_el.findall("joint"):
         name = _required(el, "name", "a <joint>")
         where = f"joint {name!r}"
         kind = _required(el, "type", where)
-        if kind not in ("revolute", "continuous", "fixed"):
+        if kind not in JOINT_KINDS:
             raise RobotModelError(
-                f"{where}: type {kind!r} is not supported (revolute, continuous, fixed)"
+                f"{where}: type {kind!r} is not supported ({', '.join(JOINT_KINDS)})"
             )
         parent = _required(el.find("parent"), "link", f"{where} <parent>")
         child = _required(el.find("child"), "link", f"{where} <child>")
@@ -176,38 +215,51 @@ def parse_urdf(text: str) -> Robot:
             raise RobotModelError(f"{where}: zero axis")
         limit = el.find("limit")
         lower, upper = -np.pi, np.pi
-        if limit is not None and kind == "revolute":
-            lower = float(limit.get("lower", -np.pi))
-            upper = float(limit.get("upper", np.pi))
+        if kind == "prismatic" and (
+            limit is None or limit.get("lower") is None or limit.get("upper") is None
+        ):
+            raise RobotModelError(f"{where}: a prismatic joint needs <limit lower upper>")
+        if limit is not None and kind in ("revolute", "prismatic"):
+            lower = (
+                _number(limit, "lower", f"{where} <limit>") if "lower" in limit.attrib else -np.pi
+            )
+            upper = (
+                _number(limit, "upper", f"{where} <limit>") if "upper" in limit.attrib else np.pi
+            )
         velocity = None
         if limit is not None and limit.get("velocity") is not None:
             velocity = _number(limit, "velocity", f"{where} <limit>")
-        if parent in by_parent:
-            raise RobotModelError(
-                f"{where}: link {parent!r} has two child joints; only serial chains are supported"
+        if child in children:
+            raise RobotModelError(f"{where}: link {child!r} has two parent joints")
+        by_parent.setdefault(parent, []).append(
+            Joint(
+                name,
+                kind,
+                parent,
+                child,
+                _origin(el.find("origin"), where),
+                axis / (norm if norm else 1.0),
+                lower,
+                upper,
+                velocity if velocity is not None and velocity > 0 else None,
             )
-        by_parent[parent] = Joint(
-            name,
-            kind,
-            parent,
-            child,
-            _origin(el.find("origin"), where),
-            axis / (norm if norm else 1.0),
-            lower,
-            upper,
-            velocity if velocity is not None and velocity > 0 else None,
         )
         children.add(child)
 
     roots = [n for n in links if n not in children]
     if len(roots) != 1:
         raise RobotModelError(f"URDF must have exactly one root link, found {roots}")
-    chain: list[Joint] = []
-    link = roots[0]
-    while link in by_parent:
-        chain.append(by_parent[link])
-        link = by_parent[link].child
-    return Robot(root_el.get("name") or "robot", roots[0], chain, collisions, text, links)
+    joints: list[Joint] = []  # breadth first from the root: parents before children
+    frontier = [roots[0]]
+    while frontier:
+        link = frontier.pop(0)
+        for j in by_parent.get(link, []):
+            joints.append(j)
+            frontier.append(j.child)
+    name = root_el.get("name") or "robot"
+    return Robot(
+        name, roots[0], joints, collisions, text, links, None if path is None else str(path)
+    )
 
 
 BUILTIN_ROBOTS = ("puma560", "planar2")
@@ -220,8 +272,9 @@ def builtin_urdf(robot_id: str) -> str:
     return models.joinpath(f"{robot_id}.urdf").read_text()
 
 
-def load_robot(robot: str | Path) -> Robot:
-    """A built-in robot id (``puma560``, ``planar2``) or a path to a URDF file."""
+def load_robot(robot: str | Path, search_path: tuple[str | Path, ...] = ()) -> Robot:
+    """A built-in robot id (``puma560``, ``planar2``) or a path to a URDF file; meshes are
+    looked up beside it and in ``search_path``."""
     if isinstance(robot, str) and robot in BUILTIN_ROBOTS:
         return parse_urdf(builtin_urdf(robot))
     path = Path(robot)
@@ -229,4 +282,4 @@ def load_robot(robot: str | Path) -> Robot:
         raise RobotModelError(
             f"robot {robot!r} is neither built in ({', '.join(BUILTIN_ROBOTS)}) nor a URDF file"
         )
-    return parse_urdf(path.read_text())
+    return parse_urdf(path.read_text(), path.resolve(), search_path)

@@ -78,12 +78,14 @@ class ServiceCore:
     _last_status_t: float = 0.0
     _status_due: bool = False
     _pending: list[PendingPlan] = field(default_factory=list)
+    # obstacle id -> the fixed links it was last reported touching (each contact once)
+    _fixed_contacts: dict[str, list[str]] = field(default_factory=dict)
 
     @classmethod
-    def from_settings(cls, planner: Planner, settings: ServeSettings) -> ServiceCore:
+    def from_settings(cls, planner: Planner, settings: ServeSettings, robot_id: str) -> ServiceCore:
         return cls(
             planner,
-            settings.robot,
+            robot_id,
             settings.tick_iterations,
             settings.plan_timeout_s,
             settings.status_period_s,
@@ -138,7 +140,30 @@ class ServiceCore:
         else:
             self._last_input, self.blocked = source, None  # a new state: look again
         self._status_due = True  # one status at the end of the turn, however many inputs
-        return [self.outcome(source, ref, "accepted")]
+        return [self.outcome(source, ref, "accepted"), *self._fixed_contact_events(source)]
+
+    def _fixed_contact_events(self, source: str) -> list[Output]:
+        """One ``touches_fixed_link`` event per obstacle and set of fixed links it touches:
+        such contacts hold for every configuration, so they are ignored, as MoveIt's allowed
+        collisions are, and reported once instead of blocking everything."""
+        now = {
+            oid: links
+            for oid, links in self.planner.fixed_contacts().items()
+            if oid in self.planner.cspace.obstacles
+        }
+        out = []
+        for oid, links in now.items():
+            if self._fixed_contacts.get(oid) != links:
+                out.append(
+                    self.event(
+                        source,
+                        "touches_fixed_link",
+                        f"obstacle {oid!r} touches {', '.join(links)}, which no planned joint "
+                        "moves: that contact is ignored (allowed_contacts names others)",
+                    )
+                )
+        self._fixed_contacts = now
+        return out
 
     def _apply(self, command: InputCommand) -> bool:
         """True when the command changed the world or the goal."""

@@ -81,9 +81,16 @@ class Server:
         log.info("compiling kernels (cached after the first start) ...")
         log.info("kernels ready in %.1f s", planner.warm_up())
         self.planner = planner
-        self.core = ServiceCore.from_settings(planner, s)
+        self.robot_id = s.robot_id or planner.chain.robot.name
+        if not proto.valid_robot_id(self.robot_id):
+            raise StartFailed(
+                EXIT_CONFIG,
+                f"robot id {self.robot_id!r} cannot be a key chunk: use letters, digits, '_', "
+                "'-' or '.' (--robot-id)",
+            )
+        self.core = ServiceCore.from_settings(planner, s, self.robot_id)
         self.store = self._restore_state()
-        keys = proto.Keys(s.robot)
+        keys = proto.Keys(self.robot_id)
         self.decoder = WireDecoder(keys, planner.grid.dof, s.limits)
         self.inbox = Inbox(s.limits, keys.world, keys.obstacles + "/")
         self.transport = self._open_transport()
@@ -93,8 +100,9 @@ class Server:
             resources.callback(self.view.close)
         where = s.endpoints or s.connect or f"the endpoints of {s.zenoh_config}"
         log.info(
-            "serving %s on %s (grid %s, %s layout) after %.1f s start-up",
+            "serving %s as %s on %s (grid %s, %s layout) after %.1f s start-up",
             s.robot,
+            self.robot_id,
             where,
             planner.grid.cells,
             planner.layout,
@@ -130,7 +138,7 @@ class Server:
         s = self.settings
         try:
             return ZenohTransport(
-                s.robot,
+                self.robot_id,
                 self.inbox,
                 listen=s.endpoints,
                 connect=s.connect,
@@ -147,7 +155,7 @@ class Server:
         vs = self.settings.view
         if not vs.enabled:
             return None
-        key = proto.Keys(self.settings.robot).path
+        key = proto.Keys(self.robot_id).path
 
         def report(contact) -> None:
             self.transport.publish(

@@ -22,7 +22,8 @@ SERVE_KEYS = {"tick_iterations", "plan_timeout_s", "playback_speed", "playback_d
 
 @dataclass(frozen=True)
 class ServeSettings:
-    robot: str = proto.DEFAULT_ROBOT
+    robot: str = proto.DEFAULT_ROBOT  # a built-in robot or a URDF file
+    robot_id: str | None = None  # the id in the keys; None: the URDF's robot name
     listen: list[str] = field(default_factory=list)  # empty: DEFAULT_ENDPOINT, unless connecting
     connect: list[str] = field(default_factory=list)
     zenoh_config: str | None = None

@@ -32,6 +32,7 @@ def config(core: ServiceCore) -> dict[str, Any]:
         "protocol": proto.PROTOCOL_VERSION,
         "urdf": p.chain.robot.urdf,
         "joints": list(p.chain.planned),
+        "hold": dict(p.chain.held),
         "lower": p.grid.lower.tolist(),
         "upper": p.grid.upper.tolist(),
         "cells": list(p.grid.cells),

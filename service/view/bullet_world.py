@@ -21,20 +21,24 @@ OBSTACLE_RGBA = (0.85, 0.25, 0.25, 0.6)
 
 
 class BulletWorld:
-    def __init__(self, chain: PlanningChain):
+    """``allowed_contacts`` (obstacle id -> links) and the links no planned joint moves are the
+    contacts that do not count, as they do not for the planner."""
+
+    def __init__(self, chain: PlanningChain, allowed_contacts: dict[str, list[str]] | None = None):
         self.chain = chain
         self.client = pb.connect(pb.DIRECT)
-        fd, path = tempfile.mkstemp(suffix=".urdf")
-        with os.fdopen(fd, "w") as f:
-            f.write(chain.robot.urdf)
-        try:
+        if chain.robot.path is not None:  # from its file: meshes resolve beside it
             self.robot = pb.loadURDF(
-                path,
-                useFixedBase=True,
-                physicsClientId=self.client,
+                chain.robot.path, useFixedBase=True, physicsClientId=self.client
             )
-        finally:
-            os.unlink(path)
+        else:
+            fd, path = tempfile.mkstemp(suffix=".urdf")
+            with os.fdopen(fd, "w") as f:
+                f.write(chain.robot.urdf)
+            try:
+                self.robot = pb.loadURDF(path, useFixedBase=True, physicsClientId=self.client)
+            finally:
+                os.unlink(path)
         names = [
             pb.getJointInfo(self.robot, i, physicsClientId=self.client)[1].decode()
             for i in range(pb.getNumJoints(self.robot, physicsClientId=self.client))
@@ -42,6 +46,14 @@ class BulletWorld:
         self.joint_index = {n: i for i, n in enumerate(names)}
         self.movable = [self.joint_index[j.name] for j in chain.robot.movable_joints]
         self.bodies: dict[str, list[int]] = {}
+        link_index = {chain.robot.root: -1}
+        for j in chain.robot.joints:
+            link_index[j.child] = self.joint_index[j.name]
+        self.fixed_links = {link_index[name] for name in chain.fixed_link}
+        self.allowed = {
+            oid: {link_index[name] for name in links if name in link_index}
+            for oid, links in (allowed_contacts or {}).items()
+        }
 
     def close(self) -> None:
         if self.client is not None:
@@ -136,7 +148,8 @@ class BulletWorld:
         for oid, bodies in self.bodies.items():
             for b in bodies:
                 pts = pb.getClosestPoints(self.robot, b, 0.0, physicsClientId=self.client)
-                depth = min((p[8] for p in pts if p[8] < 0), default=None)
+                ignored = self.fixed_links | self.allowed.get(oid, set())
+                depth = min((p[8] for p in pts if p[8] < 0 and p[3] not in ignored), default=None)
                 if depth is not None:
                     hits.append((oid, float(depth)))
                     break

@@ -134,11 +134,15 @@ def neuroplan(p: Planner, start, goal, world: dict) -> dict:
         ok=True, first_s=first_s, first=first, converged=r.waypoints,
         converged_s=first_s + time.perf_counter() - t0, grid_optimum=grid_optimum(p, start, goal),
     )  # fmt: skip
+    out["cold_again_s"] = cold_plan(p, start, goal, world)  # the control: cold against cold
     mid = advance(r.waypoints, polyline_length(r.waypoints) / 2)  # halfway along, not an end
     hand = p.chain.link_frames(mid)["flange"][:3, 3]
     dropped = {"shape": "sphere", "center": hand.tolist(), "radius": 0.04}
+    p.plan(start, until="converged")
     path, seconds, code = timed_plan(p, start, lambda: p.put_obstacle("dropped", dropped))
     out.update(drop=path, drop_s=seconds, drop_refused=code, drop_world=p.cspace.obstacles.copy())
+    if path is not None:
+        out["drop_cold_s"] = cold_plan(p, start, goal, {**world, "dropped": dropped})
     # back to the converged field of the original world, then move its nearest obstacle
     p.set_world(world)
     p.plan(start, until="converged")
@@ -146,7 +150,20 @@ def neuroplan(p: Planner, start, goal, world: dict) -> dict:
     moved = _moved_towards(world[nearest], hand, 0.05)
     path, seconds, code = timed_plan(p, start, lambda: p.put_obstacle(nearest, moved))
     out.update(move=path, move_s=seconds, move_refused=code, move_world=p.cspace.obstacles.copy())
+    if path is not None:
+        out["move_cold_s"] = cold_plan(p, start, goal, {**world, nearest: moved})
     return out
+
+
+def cold_plan(p: Planner, start, goal, world: dict) -> float:
+    """Seconds to the first valid path from a restarted field: the world and the goal from
+    scratch, as the cold figure is measured."""
+    p.clear_goal()
+    t0 = time.perf_counter()
+    p.set_world(world)
+    p.set_goal(goal)
+    p.plan(start)
+    return time.perf_counter() - t0
 
 
 def _centre(o: dict) -> np.ndarray:
@@ -199,6 +216,7 @@ def run_problem(p: Planner, bullet: BulletWorld, world: dict, start, goal) -> di
         bit_length=polyline_length(bit) if bit is not None else None,
         bit_contacts=contacts_along(bullet, bit) if bit is not None else None,
         first_s=ours["first_s"],
+        cold_again_s=ours["cold_again_s"],
         converged_s=ours["converged_s"],
         first_length=polyline_length(ours["first"]),
         converged_length=polyline_length(ours["converged"]),
@@ -211,6 +229,7 @@ def run_problem(p: Planner, bullet: BulletWorld, world: dict, start, goal) -> di
         row[f"{change}_ok"] = path is not None
         row[f"{change}_s"] = ours[f"{change}_s"]
         row[f"{change}_refused"] = ours[f"{change}_refused"]
+        row[f"{change}_cold_s"] = ours.get(f"{change}_cold_s")
         if path is None:
             continue
         _mirror(bullet, {k: o.to_message() for k, o in ours[f"{change}_world"].items()})
@@ -249,6 +268,13 @@ def summarize(rows: list[dict]) -> dict:
     warm = [
         r[f"{c}_s"] / r[f"{c}_rrt_s"] for r in both for c in ("drop", "move") if r.get(f"{c}_rrt_s")
     ]
+    warm_cold = [
+        r[f"{c}_s"] / r[f"{c}_cold_s"]
+        for r in both
+        for c in ("drop", "move")
+        if r.get(f"{c}_cold_s")
+    ]
+    control = [r["cold_again_s"] / r["first_s"] for r in both]
     out.update(
         rrt_median_ms=med(r["rrt_s"] for r in both) * 1e3,
         rrt_max_ms=max(r["rrt_s"] for r in both) * 1e3,
@@ -260,6 +286,10 @@ def summarize(rows: list[dict]) -> dict:
         first_over_rrt=ratio(both, "first_s", "rrt_s"),
         warm_over_rrt_scratch=med(warm) if warm else None,
         converged_over_first=ratio(both, "converged_s", "first_s"),
+        warm_over_cold_median=med(warm_cold) if warm_cold else None,
+        warm_over_cold_max=max(warm_cold) if warm_cold else None,
+        control_cold_over_cold_median=med(control),
+        control_cold_over_cold_max=max(control),
         first_length_over_rrt=ratio(both, "first_length", "rrt_length"),
         converged_length_over_rrt=ratio(both, "converged_length", "rrt_length"),
         converged_length_over_bit=ratio(both, "converged_length", "bit_length"),

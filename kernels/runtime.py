@@ -92,3 +92,31 @@ def on_host() -> bool:
 def started() -> str | None:
     """The arch Taichi runs on ("x64", "arm64", "cuda", ...), None before init."""
     return _started
+
+
+class OwnTree:
+    """Fields declared inside ``with OwnTree() as tree:`` form one SNode tree of their own,
+    which ``tree.destroy()`` frees. Taichi 1.7 holds at most 128 SNode trees per process (the
+    129th segfaults) and gives fields declared on ``ti.root`` no way back, so a process that
+    builds planners of many shapes must free the fields it no longer uses."""
+
+    def __enter__(self) -> OwnTree:
+        from taichi.lang import impl
+
+        impl.get_runtime().materialize()  # what ti.root holds so far becomes a tree of its own
+        self._tree = None
+        return self
+
+    def __exit__(self, *exc) -> None:
+        from taichi._snode.fields_builder import FieldsBuilder
+        from taichi.lang import impl
+
+        builder = impl._root_fb
+        if exc[0] is None and not builder.empty:
+            self._tree = builder.finalize(raise_warning=False)
+            impl._root_fb = FieldsBuilder()
+
+    def destroy(self) -> None:
+        if self._tree is not None:
+            self._tree.destroy()
+            self._tree = None

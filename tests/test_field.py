@@ -10,6 +10,7 @@ from neuroplan.service import (
     StartInCollision,
     Unreachable,
 )
+from neuroplan.service.planning.seed_rules import adapt_mu
 from neuroplan.service.view.bullet_world import BulletWorld
 
 from .support.oracles import cell_path_length, dijkstra_length
@@ -239,13 +240,37 @@ def test_start_equals_goal_and_bad_requests(planar):
 
 def test_adaptive_mu_rule_and_bounds(planar):
     with Planner(chain=planar, cells=(16, 16)) as p:
-        mu0 = p.mu
-        p._adapt_mu(0.0)  # sgn(0) = +1: a stuck head raises mu
-        assert p.mu == pytest.approx(mu0 + p.params.d_mu)
-        p._adapt_mu(-3.0)
-        assert p.mu == pytest.approx(mu0 + p.params.d_mu - p.params.d_mu / 4)
+        mu0, d_mu, mu_max = p.mu, p.params.d_mu, p.mu_max
+        mu = adapt_mu(mu0, 0.0, d_mu, mu_max)  # sgn(0) = +1: a stuck head raises mu
+        assert mu == pytest.approx(mu0 + d_mu)
+        mu = adapt_mu(mu, -3.0, d_mu, mu_max)
+        assert mu == pytest.approx(mu0 + d_mu - d_mu / 4)
         for _ in range(1000):
-            p._adapt_mu(0.0)
-        assert p.mu == pytest.approx(p.mu_max)
+            mu = adapt_mu(mu, 0.0, d_mu, mu_max)
+        assert mu == pytest.approx(mu_max)
+        for _ in range(10_000):
+            mu = adapt_mu(mu, -1e-9, d_mu, mu_max)
+        assert mu == pytest.approx(d_mu)
         with pytest.raises(ValueError, match="stability"):
             Planner(chain=planar, cells=(16, 16), params=FieldParams(mu1=0.5))
+
+
+def test_convergence_ends_once_the_path_settles(puma):
+    """A path unchanged for settle_iterations ends the convergence phase: fewer iterations
+    than converge_tol needs, the same path; any change makes the field unconverged again."""
+    sc = seed_scenario(True)
+    runs = {}
+    for settle in (30, 0):
+        with Planner(chain=puma, cells=32, params=FieldParams(settle_iterations=settle)) as p:
+            p.set_world(sc.obstacles)
+            p.set_goal(sc.goal)
+            r = p.plan(sc.start, until="converged")
+            assert p.converged
+            runs[settle] = (r.iterations, r.cells)
+            if settle:
+                p.put_obstacle(
+                    "blob", {"shape": "sphere", "center": [0.3, 0.5, 1.2], "radius": 0.03}
+                )
+                assert not p.converged
+    assert runs[30][0] < runs[0][0] / 2
+    np.testing.assert_array_equal(runs[30][1], runs[0][1])

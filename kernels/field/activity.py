@@ -40,20 +40,25 @@ class ActivityField(GridIndex, CellUpdate, Stencil, ActiveSet, Invalidation, Sta
             raise ValueError("schedule must be 'host' or 'device'")
         self.schedule = schedule
         self.layout = layout
-        self._allocate_index(cells, block)
-        self._allocate_buffers()
-        on_host = schedule == "host"
-        self._allocate_stencil(on_host)
-        self._allocate_schedule(on_host)
-        self._allocate_model()
-        self.occ = ti.field(ti.u8, shape=self.padded)  # 1: occupied cell
-        self.target = ti.Vector.field(self.K, ti.i32, shape=())
-        self.has_target = ti.field(ti.i32, shape=())
-        self._allocate_ascent()
-        self._allocate_invalidation()
-        self._allocate_sampling()
+        with runtime.OwnTree() as self.tree:  # freed by destroy(), see runtime.OwnTree
+            self._allocate_index(cells, block)
+            self._allocate_buffers()
+            on_host = schedule == "host"
+            self._allocate_stencil(on_host)
+            self._allocate_schedule(on_host)
+            self._allocate_model()
+            self.occ = ti.field(ti.u8, shape=self.padded)  # 1: occupied cell
+            self.target = ti.Vector.field(self.K, ti.i32, shape=())
+            self.has_target = ti.field(ti.i32, shape=())
+            self._allocate_ascent()
+            self._allocate_invalidation()
+            self._allocate_sampling()
         self._fill_index()
         self.current = 0  # which buffer holds the state
+
+    def destroy(self) -> None:
+        """Free the field's memory and its SNode tree; the field is unusable afterwards."""
+        self.tree.destroy()
 
     def _allocate_buffers(self) -> None:
         """The state before and after an iteration."""

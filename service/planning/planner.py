@@ -29,7 +29,9 @@ from neuroplan.service.planning.field_pool import give_back, take_field
 from neuroplan.service.planning.joint_limits import resolve as joint_limits_of
 from neuroplan.service.planning.paths import waypoints_along
 from neuroplan.service.planning.result import PlanResult
+from neuroplan.service.planning.seed_rules import adapt_mu, valid_head
 from neuroplan.service.planning.settings import FieldParams, PlannerSettings
+from neuroplan.service.planning.settling import SETTLE_EVERY, Settling
 from neuroplan.service.planning.trajectory import Trajectory, time_parametrize
 from neuroplan.service.planning.warm_start import WarmStart
 from neuroplan.service.robot.chain import DEFAULT_SPHERE_MARGIN, PlanningChain, build_chain
@@ -76,7 +78,7 @@ class Planner:
             for o in neighbour_offsets(self.grid.dof)
         )
         # Explicit Euler keeps free cells positive and contracting while mu (a + b sum w) <= 1.
-        self.mu_max = 1.0 / (p.a + p.b * weight_sum)
+        self.mu_max = float(1.0 / (p.a + p.b * weight_sum))
         if p.mu1 > self.mu_max:
             raise ValueError(f"mu1 = {p.mu1} exceeds the stability bound {self.mu_max:.4f}")
         self.floor = log_floor(self.grid.cells, self.widths_unit, p.a, p.b, p.E, p.d_mu)
@@ -97,6 +99,7 @@ class Planner:
         self.iterations = 0
         self.last_delta = math.inf
         self.changed_at = 0  # iteration of the last change (world or goal)
+        self.settling = Settling(self.params.settle_iterations)
         self.warm = WarmStart()
         self._labels: np.ndarray | None = None
         self.field.set_target(None)
@@ -104,18 +107,12 @@ class Planner:
 
     @classmethod
     def from_settings(cls, settings: PlannerSettings) -> Planner:
-        chain = build_chain(
-            load_robot(settings.robot, settings.search_path),
-            planned=None if settings.joints is None else list(settings.joints),
-            held=settings.hold,
-            sphere_margin=settings.sphere_margin,
-        )
         return cls(
             settings.robot,
             cells=settings.cells,
             params=settings.params,
             arch=settings.arch,
-            chain=chain,
+            chain=settings.chain(),
             joint_limits=settings.joint_limits,
             allowed_contacts=settings.allowed_contacts,
         )
@@ -140,6 +137,7 @@ class Planner:
 
     # ------------------------------------------------------------------ world
     def _world_changed(self, change: CSpaceChange) -> CSpaceChange:
+        self.settling.changed()
         self.field.set_cells(change.occupied, 1)
         self.field.set_cells(change.freed, 0)
         self.world_version += 1
@@ -238,6 +236,7 @@ class Planner:
         return new
 
     def _retarget(self, anchor: Anchor | None) -> None:
+        self.settling.changed()
         previous = self.goal_cell
         self.goal_anchor = anchor
         cell = None if anchor is None else anchor.cell
@@ -274,6 +273,7 @@ class Planner:
         self._restart()
 
     def _restart(self) -> None:
+        self.settling.changed()
         self.warm.restarted(self.field)
         self.field.reset()
         self.iterations = 0
@@ -284,7 +284,8 @@ class Planner:
     # ------------------------------------------------------------------ evolution
     @property
     def converged(self) -> bool:
-        return self.last_delta < self.params.converge_tol
+        """Converged to ``converge_tol``, or the path from the start has settled."""
+        return self.last_delta < self.params.converge_tol or self.settling.settled
 
     def step(self, n: int = 1) -> float:
         """Run n field iterations at the current mu."""
@@ -313,23 +314,6 @@ class Planner:
         target = g.q if g.via is None else g.via
         return float(np.mean(((self.grid.centre(head) - target) * scale) ** 2))
 
-    def _adapt_mu(self, de: float) -> None:
-        """Seed equation (3). sgn(0) is taken as +1: a head that did not move is the seed's
-        stuck case, and a larger mu spreads activity faster. mu stays in [d_mu, mu_max]."""
-        sign = 1.0 if de >= 0 else -1.0
-        self.mu = float(
-            np.clip(
-                self.mu + sign * self.params.d_mu / (abs(de) + 1.0), self.params.d_mu, self.mu_max
-            )
-        )
-
-    def _valid_head(self, head: np.ndarray, e: float) -> bool:
-        """Seed stopping rule: head on the target, or e < max(d_i) with the head touching it."""
-        if tuple(head) == self.goal_cell:
-            return True
-        touching = np.max(np.abs(head - np.array(self.goal_cell))) <= 1
-        return bool(touching and e < float(np.max(self.widths_unit)))
-
     def plan(self, start, until: str = "valid", max_iterations: int | None = None) -> PlanResult:
         """Evolve the field until the ascent from ``start`` is a valid path (``until="valid"``)
         or the field has converged too (``until="converged"``)."""
@@ -352,7 +336,7 @@ class Planner:
         limit = max_iterations or 4 * self.grid.size + 100
         _, head = self.field.ascend_head(start_cell)
         e_prev = self._error(head)
-        valid = self._valid_head(head, e_prev)
+        valid = valid_head(head, goal_cell, e_prev, self.widths_unit)
         first_valid = self.iterations - self.changed_at if valid else None
         evolve = 0
         while evolve < limit:
@@ -362,12 +346,14 @@ class Planner:
             evolve += 1
             _, head = self.field.ascend_head(start_cell)
             e = self._error(head)
-            self._adapt_mu(e - e_prev)
+            self.mu = adapt_mu(self.mu, e - e_prev, self.params.d_mu, self.mu_max)
             e_prev = e
-            valid = self._valid_head(head, e)
+            valid = valid_head(head, goal_cell, e, self.widths_unit)
             if valid and first_valid is None:
                 first_valid = self.iterations - self.changed_at
                 self.warm.found_valid(self.field)
+            if valid and until == "converged" and evolve % SETTLE_EVERY == 0:
+                self.settling.note(self.iterations, start_cell, self.field.ascend(start_cell))
         t1 = time.perf_counter()
         result = self.path_from(start, start_anchor)
         result.iterations_to_valid = first_valid
@@ -391,7 +377,7 @@ class Planner:
         if tuple(s.cell) == goal.cell:  # one convex cell: the straight segment
             waypoints, reached = np.vstack([start_point, goal_point]), True
         else:
-            reached = self._valid_head(head, self._error(head))
+            reached = valid_head(head, goal.cell, self._error(head), self.widths_unit)
             waypoints, cells = waypoints_along(
                 self.cspace.occupied,
                 self.grid,

@@ -10,7 +10,8 @@ import math
 from dataclasses import dataclass, field, fields
 from typing import Any
 
-from neuroplan.service.robot.chain import DEFAULT_SPHERE_MARGIN
+from neuroplan.service.robot.chain import DEFAULT_SPHERE_MARGIN, PlanningChain, build_chain
+from neuroplan.service.robot.urdf import load_robot
 
 # Both layouts compute the same blocks and hold the same field; dense reads a cell without a
 # pointer lookup, and benchmarks/bench_field.py finds it the faster one on CPUs
@@ -36,6 +37,10 @@ class FieldParams:
     active_set: bool = True  # skip blocks whose neighbourhood changed less than quiet_tol
     quiet_tol: float = 1e-5  # log-activity change under which a block counts as settled
     refine_radius: int = 2  # straighten the ascent within this many cells of it (0: off)
+    # The convergence phase ends once the path from the start has not changed for this many
+    # iterations (0: only at converge_tol): what the field still changes after that is far
+    # from the path.
+    settle_iterations: int = 30
     # Restart cold when a change would invalidate more than this share of the cells the field
     # has reached: refilling most of a field warm costs more than a cold wave.
     warm_max_stale: float = 0.35
@@ -80,6 +85,15 @@ class PlannerSettings:
     # joint moves are always allowed, and a contact with them is reported on ``events``
     allowed_contacts: dict[str, list[str]] = field(default_factory=dict)
     search_path: tuple[str, ...] = ()  # folders where mesh files and package:// are looked up
+
+    def chain(self) -> PlanningChain:
+        """The robot, its planned joints and held values, as the planner's kernels see it."""
+        return build_chain(
+            load_robot(self.robot, self.search_path),
+            planned=None if self.joints is None else list(self.joints),
+            held=self.hold,
+            sphere_margin=self.sphere_margin,
+        )
 
     @classmethod
     def from_dict(cls, values: dict[str, Any], where: str = "planner settings") -> PlannerSettings:

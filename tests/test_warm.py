@@ -1,3 +1,6 @@
+import os
+import subprocess
+import sys
 from dataclasses import replace
 
 import numpy as np
@@ -303,6 +306,20 @@ def test_a_reused_field_replans_as_a_fresh_one(puma, layout):
     from neuroplan.service.cspace.grid import Grid
     from neuroplan.service.planning.field_pool import POOL, pool_key
 
+    if layout == "sparse" and not os.environ.get("NEUROPLAN_OWN_PROCESS"):
+        # In a process of its own: Taichi 1.7 corrupts its heap once one process has built
+        # many sparse fields of different shapes (a plain loop of planners reproduces it),
+        # which the whole suite does before it gets here.
+        test = f"{__file__}::test_a_reused_field_replans_as_a_fresh_one[sparse]"
+        env = {**os.environ, "NEUROPLAN_OWN_PROCESS": "1"}
+        run = subprocess.run(
+            [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", test],
+            env=env,
+            capture_output=True,
+            text=True,
+        )
+        assert run.returncode == 0, run.stdout[-3000:]
+        return
     rng = np.random.default_rng(29)
     world = random_world(rng, 5)
     extra = random_world(np.random.default_rng(30), 3)

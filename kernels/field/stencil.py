@@ -66,8 +66,11 @@ class Stencil:
         for c in range(self.n_blocks_around):
             J = self._block_around(B, c)
             f = 0.0
-            if self._block_in_range(J) and ref[J] > -1e299:
-                d = ref[J] - R
+            r = -1e300  # Taichi's `and` evaluates both sides: index ref only in range
+            if self._block_in_range(J):
+                r = ref[J]
+            if r > -1e299:
+                d = r - R
                 if d >= -fast_range:
                     f = ti.exp(d)
                 else:
@@ -250,8 +253,10 @@ class Stencil:
         new = 0
         for c in range(self.n_blocks_around):
             J = self._block_around(B, c)
-            if self._block_in_range(J) and not self._block_active(dst, J):
-                new = 1
+            # not `and`: Taichi evaluates both sides, and J may lie outside the block grid
+            if self._block_in_range(J):  # noqa: SIM102
+                if not self._block_active(dst, J):
+                    new = 1
         return new
 
     @ti.func

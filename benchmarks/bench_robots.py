@@ -31,7 +31,7 @@ from neuroplan.service.robot.urdf import load_robot
 from neuroplan.service.view.bullet_world import BulletWorld
 from neuroplan.service.view.figures import pose_sequence
 from tests.test_ends import dense
-from tests.test_robot_cells import ARMS, FLOOR, TABLE
+from tests.test_robot_cells import ARMS, FLOOR, TABLE, in_cell_violations
 
 from .common import print_table, write_json
 
@@ -74,11 +74,7 @@ def arm_cell(chain, cells: int, in_cell: int, problems: int, rng) -> dict:
         p.set_world(CELL)
         for k, o in CELL.items():
             bullet.put(k, o)
-        free = np.flatnonzero(~p.occupied.reshape(-1))
-        picked = rng.choice(free, in_cell)
-        corner = p.grid.lower + np.array(np.unravel_index(picked, p.grid.cells)).T * p.grid.widths
-        qs = corner + rng.uniform(0, 1, (in_cell, 3)) * p.grid.widths
-        violations = sum(bullet.in_collision(q) for q in qs)
+        violations = in_cell_violations(p, bullet, in_cell, int(rng.integers(1 << 30)))
         times, contacts, solved, refused = [], 0, 0, []
         for _ in range(problems):
             while True:

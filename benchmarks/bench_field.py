@@ -87,7 +87,7 @@ def iteration_costs(sizes: list[int], rounds: int) -> list[dict]:
                 },
                 rounds,
             )
-            row["dense_blocks_computed"] = planners["dense"].field.n_todo[None]
+            row["dense_blocks_computed"] = planners["dense"].field.active_set.n_todo[None]
         row.update({k: statistics.median(v) * 1e3 for k, v in times.items()})
         row["numpy/dense_full"] = _ratio(times, "numpy_ms", "dense_full_ms")
         row["numpy/sparse_full"] = _ratio(times, "numpy_ms", "sparse_full_ms")

@@ -68,7 +68,7 @@ def test_sparse_and_dense_give_the_same_field():
             p.set_goal(p.grid.centre((3, 4, 5)))
             p.step(3)
             young.append(p.field.encoded())
-            reached.append((p.field.active_blocks(), p.field.n_blocks))
+            reached.append((p.field.active_blocks(), p.field.index.n_blocks))
             p.step(57)
             fields.append(p.field.encoded())
             for i in (0, 3, cells[0] - 1):  # the Rerun view's one-plane copy
@@ -102,7 +102,8 @@ def test_device_schedule_computes_the_same_field(layout):
         fp = p.params
         device = ActivityField(cells, layout=layout, block=fp.block, schedule="device")
         assert (p.field.schedule, device.schedule) == ("host", "device")
-        assert device.n_workers == device.n_blocks and not device.serial_schedule
+        assert device.stencil.n_workers == device.index.n_blocks
+        assert not device.active_set.serial_schedule
         device.configure(p.widths_unit, fp.a, fp.b, fp.c, fp.E, p.floor, quiet=fp.quiet_tol)
         device.set_occupancy(occ)
         device.set_target(goal)
@@ -132,7 +133,7 @@ def test_sparse_touches_only_the_reached_region():
     with Planner("puma560", cells=64, params=FieldParams(layout="sparse")) as p:
         p.set_goal(p.grid.centre((32, 32, 32)))
         p.step(3)
-        total = int(np.prod([n // p.field.block for n in p.field.padded]))
+        total = p.field.index.n_blocks
         assert 1 < p.field.active_blocks() <= 27 < total
 
 

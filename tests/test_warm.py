@@ -82,8 +82,8 @@ def test_search_and_pointer_jumping_reset_the_same_cells(seed_pair):
     # The search's memo epochs wrap during this test: every cell stamped as if computed at
     # the epoch the wrap restarts from, so a wrap that kept old stamps would reuse parents
     # that pointer jumping has since overwritten, and reset other cells than it.
-    warm.field.parent_epoch.fill(1)
-    warm.field._epoch = 2**31 - 4
+    warm.field.invalidation.parent_epoch.fill(1)
+    warm.field.invalidation.epoch = 2**31 - 4
     for o in obstacles:
         roots = warm.cspace.raster.rasterize(parse_obstacle(o).primitives)
         if warm.grid.flat(warm.goal_cell) in set(roots.tolist()):
@@ -183,7 +183,7 @@ def test_refill_cost_inputs_match_numpy_and_decide_the_restart(seed_pair):
             warm.put_obstacle("wall", WALL)
             assert warm.warm.last_invalidated > 0 and warm.warm.last_restarted_cold == restarts
             if not restarts:  # the field as the estimate saw it
-                pend = warm.field.pend.to_numpy().astype(bool)
+                pend = warm.field.state.pend.to_numpy().astype(bool)
                 padded = np.pad(pend, 1)
                 near = np.zeros_like(pend)
                 for o in np.ndindex(3, 3, 3):
@@ -192,7 +192,7 @@ def test_refill_cost_inputs_match_numpy_and_decide_the_restart(seed_pair):
                     ]
                 blocks = warm.field.scheduled_blocks()
                 assert blocks == near.sum() > 0
-                assert (warm.field.pend.to_numpy().astype(bool) == pend).all()  # left so
+                assert (warm.field.state.pend.to_numpy().astype(bool) == pend).all()  # left so
                 reached = np.argwhere(warm.field.encoded() > 0)
                 distance = np.abs(reached - np.array(start)).max(axis=1).min()
                 assert distance > 1, "the wall must leave the start stale"

@@ -3,24 +3,30 @@
 import numpy as np
 import taichi as ti
 
+from .state import FieldState
 
+
+@ti.data_oriented
 class Ascent:
-    """The ascent kernel and its path buffer (a mixin of ``ActivityField``)."""
+    """The ascent kernel and its path buffer."""
 
-    def _allocate_ascent(self) -> None:
-        self.max_path = int(np.prod(self.cells)) + 1
-        self.path = ti.Vector.field(self.K, ti.i32, shape=self.max_path)
-        self._head = np.zeros(self.K + 1, dtype=np.int32)
+    def __init__(self, state: FieldState) -> None:
+        self.state = state
+        self.index = ix = state.index
+        self.max_path = ix.n_cells + 1
+        self.path = ti.Vector.field(ix.K, ti.i32, shape=self.max_path)
+        self._head = np.zeros(ix.K + 1, dtype=np.int32)
 
     def ascend_head(self, start_cell) -> tuple[int, np.ndarray]:
         """Greedy ascent (seed equation (2)) from a cell: its length and last cell."""
-        self._ascend(self.src, np.asarray(start_cell, dtype=np.int32), self.max_path, self._head)
+        start = np.asarray(start_cell, dtype=np.int32)
+        self._ascend(self.state.src, start, self.max_path, self._head)
         return int(self._head[0]), self._head[1:].copy()
 
     def ascend(self, start_cell) -> np.ndarray:
         """The whole ascent path: (n, K) cell indices, starting at start_cell."""
         n, _ = self.ascend_head(start_cell)
-        out = np.zeros((n, self.K), dtype=np.int32)
+        out = np.zeros((n, self.index.K), dtype=np.int32)
         self._copy_path(n, out)
         return out
 
@@ -32,19 +38,19 @@ class Ascent:
         max_steps: ti.i32,
         out: ti.types.ndarray(),
     ):
-        cur = ti.Vector([0] * self.K)
-        for k in ti.static(range(self.K)):
+        cur = ti.Vector([0] * self.index.K)
+        for k in ti.static(range(self.index.K)):
             cur[k] = start[k] + 1
         self.path[0] = cur
         n = 1
         while n < max_steps:
-            if self.has_target[None] == 1 and (cur == self.target[None]).all():
+            if self.state.is_target(cur):
                 break
             best = src[cur]
             nxt = cur
-            for j in ti.static(range(len(self.offsets))):
-                J = cur + ti.Vector(self.offsets[j])
-                if self._interior(J) and self.occ[J] == 0:
+            for j in ti.static(range(len(self.index.offsets))):
+                J = cur + ti.Vector(self.index.offsets[j])
+                if self.index.interior(J) and self.state.occ[J] == 0:
                     v = src[J]
                     if v > best:
                         best = v
@@ -55,11 +61,11 @@ class Ascent:
             self.path[n] = cur
             n += 1
         out[0] = n
-        for k in ti.static(range(self.K)):
+        for k in ti.static(range(self.index.K)):
             out[k + 1] = cur[k] - 1
 
     @ti.kernel
     def _copy_path(self, n: ti.i32, out: ti.types.ndarray()):
         for i in range(n):
-            for k in ti.static(range(self.K)):
+            for k in ti.static(range(self.index.K)):
                 out[i, k] = self.path[i][k] - 1

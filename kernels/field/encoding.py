@@ -11,8 +11,8 @@ The encoding is monotone in x, so greedy ascent compares ``s`` directly. ``floor
 grid below the smallest positive activity any cell can reach: every update gives a cell at least
 ``mu*b*w*x_j`` of a positive neighbour j, so along any chain of N cells activity stays above
 ``x_target * (mu_min*b*w_min)^N`` (``log_floor``). The target and obstacle cells, whose activity
-is O(1), update linearly (``_linear``); blocks whose activity spans more than FAST_RANGE take the
-exact log-domain update (``_exact``); the rest go through the block-linear stencil. No value is
+is O(1), update linearly (``linear``); blocks whose activity spans more than FAST_RANGE take the
+exact log-domain update (``exact``); the rest go through the block-linear stencil. No value is
 ever subnormal: every exp() or product whose result could be is skipped.
 """
 
@@ -21,14 +21,12 @@ import math
 import numpy as np
 import taichi as ti
 
+from .state import PAR_A, PAR_B, PAR_C, PAR_E, PAR_FLOOR, FieldState
+
 LOG_GUARD = -50.0  # exp() of anything below is < 2e-22: dropped instead of computed
 # Log range the block-linear sums hold: products of two factors >= e^-300 stay normal floats.
 # Blocks whose activity spans more are updated exactly (an exp per neighbour).
 FAST_RANGE = 300.0
-
-# Slots of the ``model`` field: the seed's parameters, the encoding's floor, the active set's
-# quiet tolerance and the fast range.
-PAR_A, PAR_B, PAR_C, PAR_E, PAR_FLOOR, PAR_QUIET, PAR_FAST_RANGE = range(7)
 
 
 def log_floor(cells, widths_unit, a, b, E, mu_min) -> float:
@@ -40,15 +38,17 @@ def log_floor(cells, widths_unit, a, b, E, mu_min) -> float:
     return -(n + 2) * (hop + 1.0) - start
 
 
+@ti.data_oriented
 class CellUpdate:
-    """The shunting update of one cell outside the stencil (a mixin of ``ActivityField``)."""
+    """The shunting update of one cell outside the stencil: the target and obstacle cells,
+    and blocks whose activity spans more than the stencil's linear sums hold."""
 
-    def _allocate_model(self) -> None:
-        self.model = ti.field(ti.f64, shape=7)  # PAR_* slots
-        self.weights = ti.field(ti.f64, shape=self.n_offsets)  # 1/|d_ij| per offset
+    def __init__(self, state: FieldState) -> None:
+        self.state = state
+        self.index = state.index
 
     @ti.func
-    def _decode(self, s, floor):
+    def decode(self, s, floor):
         x = 0.0
         if s > 0:
             if s + floor > LOG_GUARD:
@@ -58,11 +58,11 @@ class CellUpdate:
         return x
 
     @ti.func
-    def _linear(self, s0, S, mu, is_target, occupied):
+    def linear(self, s0, S, mu, is_target, occupied):
         """The target and obstacle cells, whose activity is O(1): the update as written."""
-        a, b, c = self.model[PAR_A], self.model[PAR_B], self.model[PAR_C]
-        E, floor = self.model[PAR_E], self.model[PAR_FLOOR]
-        x0 = self._decode(s0, floor)
+        a, b, c = self.state.model[PAR_A], self.state.model[PAR_B], self.state.model[PAR_C]
+        E, floor = self.state.model[PAR_E], self.state.model[PAR_FLOOR]
+        x0 = self.decode(s0, floor)
         Ip = E if is_target else 0.0
         In = E if occupied else 0.0
         x1 = x0 + mu * (-a * x0 + (b - x0) * (Ip + S) - (c + x0) * In)
@@ -73,24 +73,24 @@ class CellUpdate:
         return s1
 
     @ti.func
-    def _exact(self, src: ti.template(), I, s0, mu, is_target, occupied):
+    def exact(self, src: ti.template(), I, s0, mu, is_target, occupied):
         """One cell in the pure log domain, an exp per neighbour: for blocks whose activity
         spans more than the linear sums can hold (mazes, where a thin wall separates corridors
         whose activities differ by e^-700 and more)."""
-        a, b, floor = self.model[PAR_A], self.model[PAR_B], self.model[PAR_FLOOR]
+        a, b, floor = self.state.model[PAR_A], self.state.model[PAR_B], self.state.model[PAR_FLOOR]
         mx = -1e300
-        for j in range(self.n_offsets):
-            v = src[self._neighbour(I, j)]
+        for j in range(self.index.n_offsets):
+            v = src[self.index.neighbour(I, j)]
             if v > 0:
                 mx = ti.max(mx, v)
         found = mx > 0
         sigma = 0.0
         if found:
             acc = 0.0
-            for j in range(self.n_offsets):
-                v = src[self._neighbour(I, j)]
+            for j in range(self.index.n_offsets):
+                v = src[self.index.neighbour(I, j)]
                 if v > 0 and v - mx > -700.0:
-                    acc += self.weights[j] * ti.exp(v - mx)
+                    acc += self.state.weights[j] * ti.exp(v - mx)
             sigma = mx + ti.log(acc)
         S = 0.0
         if found and sigma + floor > LOG_GUARD:
@@ -113,5 +113,5 @@ class CellUpdate:
                 s1 = s0 + ti.log(1.0 - mu * a)
             s1 = ti.min(s1, ti.log(b) - floor)
         else:
-            s1 = self._linear(s0, S, mu, is_target, occupied)
+            s1 = self.linear(s0, S, mu, is_target, occupied)
         return s1

@@ -34,12 +34,14 @@ def flat_cells(flat: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(flat, dtype=np.int64)
 
 
+@ti.data_oriented
 class GridIndex:
-    """Index helpers shared by every kernel of the field (a mixin of ``ActivityField``)."""
+    """The grid's shape and the index arithmetic every kernel of the field shares."""
 
-    def _allocate_index(self, cells, block: int) -> None:
+    def __init__(self, cells, block: int) -> None:
         self.K = K = len(cells)
         self.cells = tuple(int(c) for c in cells)
+        self.n_cells = int(np.prod(self.cells))
         self.block = block
         # The blocks that hold the cells and their halo; every array but the sparse buffers
         # has exactly this shape.
@@ -55,12 +57,13 @@ class GridIndex:
         self.offset_table = ti.field(ti.i32, shape=(self.n_offsets, K))
         self.block_offset_table = ti.field(ti.i32, shape=(self.n_blocks_around, K))  # by code
 
-    def _fill_index(self) -> None:
+    def fill(self) -> None:
+        """Write the offset tables (after the SNode tree that holds them is finalised)."""
         self.offset_table.from_numpy(np.array(self.offsets, dtype=np.int32))
         self.block_offset_table.from_numpy(np.array(self.block_offsets, dtype=np.int32))
 
     @ti.func
-    def _interior(self, I):
+    def interior(self, I):
         ok = True
         for k in ti.static(range(self.K)):
             if I[k] < 1 or I[k] > self.cells[k]:
@@ -68,16 +71,7 @@ class GridIndex:
         return ok
 
     @ti.func
-    def _block_active(self, src: ti.template(), B):
-        active = False
-        if ti.static(self.layout == "sparse"):
-            active = ti.is_active(src.parent().parent(), B) != 0
-        else:
-            active = self.live[B] != 0
-        return active
-
-    @ti.func
-    def _ravel(self, I, dims: ti.template()):
+    def ravel(self, I, dims: ti.template()):
         """The C-order flat index of I in an array of shape dims."""
         f = 0
         for k in ti.static(range(self.K)):
@@ -85,7 +79,7 @@ class GridIndex:
         return f
 
     @ti.func
-    def _unravel(self, f, dims: ti.template()):
+    def unravel(self, f, dims: ti.template()):
         I = ti.Vector([0] * self.K)
         rest = f
         for k in ti.static(range(self.K - 1, -1, -1)):
@@ -94,12 +88,12 @@ class GridIndex:
         return I
 
     @ti.func
-    def _cell_index(self, f):
+    def cell_index(self, f):
         """The stored index (with the halo) of flat C-order cell index f."""
-        return self._unravel(ti.cast(f, ti.i64), self.cells) + 1
+        return self.unravel(ti.cast(f, ti.i64), self.cells) + 1
 
     @ti.func
-    def _block_in_range(self, J):
+    def block_in_range(self, J):
         ok = True
         for k in ti.static(range(self.K)):
             if J[k] < 0 or J[k] >= self.nb[k]:
@@ -107,7 +101,7 @@ class GridIndex:
         return ok
 
     @ti.func
-    def _neighbour(self, I, j):
+    def neighbour(self, I, j):
         """I + offset j, for loops over j that are not unrolled (rare paths: less to compile)."""
         J = I
         for k in ti.static(range(self.K)):
@@ -115,14 +109,14 @@ class GridIndex:
         return J
 
     @ti.func
-    def _block_around(self, B, c):
+    def block_around(self, B, c):
         J = B
         for k in ti.static(range(self.K)):
             J[k] += self.block_offset_table[c, k]
         return J
 
     @ti.func
-    def _lead(self, r, z, box: ti.template()):
+    def lead(self, r, z, box: ti.template()):
         """Row r of a box ((lo, hi) per axis, row-major): its first K-1 indices, the last z.
         Loops over a box are rows of plain ranges along the last axis: Taichi's ti.ndrange
         loops inside a task cost ~4x as much per element (measured)."""
@@ -134,7 +128,3 @@ class GridIndex:
             t[k] = rest % n + ti.static(box[0][k])
             rest = rest // n
         return t
-
-    @ti.func
-    def _tile_flat(self, t):
-        return self._ravel(t, self.box_tile[1])

@@ -11,18 +11,24 @@ import numpy as np
 import taichi as ti
 
 from .indexing import flat_cells
+from .state import FieldState
 
 
+@ti.data_oriented
 class Invalidation:
-    """The ascent forest's bookkeeping and the reset kernels (a mixin of ``ActivityField``)."""
+    """The ascent forest's bookkeeping and the reset kernels."""
 
-    def _allocate_invalidation(self) -> None:
-        padded = self.padded
+    def __init__(self, state: FieldState, method: str) -> None:
+        """``method``: the default way to find the stale cells, "search" or "jump"."""
+        self.state = state
+        self.index = ix = state.index
+        self.method = method
+        padded = ix.padded
         self.parent = ti.field(ti.i32, shape=padded)  # ascent step of each cell (flat index)
         # the invalidation whose search last computed parent[I] ("search" computes only the
         # cells it meets, so an epoch per call stands in for clearing the field)
         self.parent_epoch = ti.field(ti.i32, shape=padded)
-        self._epoch = 0
+        self.epoch = 0
         self.stale = ti.field(ti.u8, shape=padded)
         self.queue = ti.field(ti.i32, shape=int(np.prod(padded)))  # stale cells, flat, in order
 
@@ -43,37 +49,34 @@ class Invalidation:
         cells (tested)."""
         if roots.size == 0:
             return 0
-        if method is None:
-            method = "search" if self.schedule == "host" else "jump"
+        method = method or self.method
         if method not in ("search", "jump"):
             raise ValueError("method must be 'search' or 'jump'")
-        limit = self.max_path if limit is None else int(limit)
-        src = self.src
+        limit = self.index.n_cells + 1 if limit is None else int(limit)
+        src = self.state.src
         roots = flat_cells(roots)
         if method == "search":
-            self._epoch += 1
-            if self._epoch == 2**31 - 1:
+            self.epoch += 1
+            if self.epoch == 2**31 - 1:
                 self.parent_epoch.fill(0)
-                self._epoch = 1
-            n = int(
-                self._search_stale(src, roots, min(limit, self.queue.shape[0] - 1), self._epoch)
-            )
+                self.epoch = 1
+            n = int(self._search_stale(src, roots, min(limit, self.queue.shape[0] - 1), self.epoch))
             if n > limit:
                 self._unmark_queued(n)
                 return None
-            self._reset_queued(self.buffers[0], self.buffers[1], n)
+            self._reset_queued(*self.state.buffers, n)
         else:
             self._mark_parents(src)
-            self._mark_cells(self.stale, roots, 1)
+            self.state.mark_cells(self.stale, roots, 1)
             for _ in range(64):
                 if self._jump(src) == 0:
                     break
             if int(self._count_stale()) > limit:
                 self.stale.fill(0)
                 return None
-            n = int(self._clear_stale(self.buffers[0], self.buffers[1]))
-        if not (self.layout == "dense" and self._every_block):
-            self._drop_empty_blocks(self.buffers[0], self.buffers[1])
+            n = int(self._clear_stale(*self.state.buffers))
+        if not (self.state.layout == "dense" and self.state.every_block):
+            self._drop_empty_blocks(*self.state.buffers)
         return n
 
     @ti.kernel
@@ -81,19 +84,19 @@ class Invalidation:
         """parent = the cell's ascent step (itself at a peak); stale seeds from newly occupied."""
         for I in ti.grouped(src):
             p = I
-            if self._interior(I) and src[I] > 0:
-                p = self._steepest(src, I)
-            self.parent[I] = self._ravel(p, self.padded)
+            if self.index.interior(I) and src[I] > 0:
+                p = self.steepest(src, I)
+            self.parent[I] = self.index.ravel(p, self.index.padded)
 
     @ti.func
-    def _steepest(self, src: ti.template(), I):
+    def steepest(self, src: ti.template(), I):
         """The neighbour with the most activity above I's (the first in offset order on a
         tie), I itself when none: one step of every ascent chain the warm start follows."""
         p = I
         best = src[I]
-        for j in ti.static(range(len(self.offsets))):
-            J = I + ti.Vector(self.offsets[j])
-            if self._interior(J) and src[J] > best:
+        for j in ti.static(range(len(self.index.offsets))):
+            J = I + ti.Vector(self.index.offsets[j])
+            if self.index.interior(J) and src[J] > best:
                 best = src[J]
                 p = J
         return p
@@ -104,7 +107,7 @@ class Invalidation:
         Rounds double the chain length covered, so a chain of L cells needs log2(L) rounds."""
         changed = 0
         for I in ti.grouped(src):
-            P = self._unravel(self.parent[I], self.padded)
+            P = self.index.unravel(self.parent[I], self.index.padded)
             if self.stale[P] != 0 and self.stale[I] == 0:
                 self.stale[I] = ti.u8(1)
             pp = self.parent[P]
@@ -128,9 +131,9 @@ class Invalidation:
         their largest cell: lin and ref stay consistent, only less tightly scaled."""
         a[I] = 0.0
         b[I] = 0.0
-        self.lins[0][I] = 0.0
-        self.lins[1][I] = 0.0
-        self.pend[I // self.block] = ti.u8(1)
+        self.state.lins[0][I] = 0.0
+        self.state.lins[1][I] = 0.0
+        self.state.pend[I // self.index.block] = ti.u8(1)
         self.stale[I] = ti.u8(0)
 
     @ti.kernel
@@ -138,26 +141,25 @@ class Invalidation:
         """Deactivate blocks left without positive activity, so the refill after an
         invalidation costs what a cold wave over the same region costs. A dense block is
         zeroed (its obstacle cells' negative activity too), as a deactivated one reads."""
-        for B in ti.grouped(ti.ndrange(*self.nb)):
-            if self._block_active(a, B) and self._block_active(b, B):
-                base = B * self.block
+        for B in ti.grouped(ti.ndrange(*self.index.nb)):
+            if self.state.block_active(a, B) and self.state.block_active(b, B):
+                base = B * self.index.block
                 m = 0.0
-                for L in ti.grouped(ti.ndrange(*([self.block] * self.K))):
+                for L in ti.grouped(ti.ndrange(*([self.index.block] * self.index.K))):
                     m = ti.max(m, a[base + L], b[base + L])
-                holds_target = (
-                    self.has_target[None] == 1 and (self.target[None] // self.block == B).all()
-                )
+                target_block = self.state.target[None] // self.index.block
+                holds_target = self.state.has_target[None] == 1 and (target_block == B).all()
                 if m <= 0 and not holds_target:
-                    if ti.static(self.layout == "sparse"):
+                    if ti.static(self.state.layout == "sparse"):
                         ti.deactivate(a.parent().parent(), B)
                         ti.deactivate(b.parent().parent(), B)
                     else:
-                        for L in ti.grouped(ti.ndrange(*([self.block] * self.K))):
+                        for L in ti.grouped(ti.ndrange(*([self.index.block] * self.index.K))):
                             a[base + L] = 0.0
                             b[base + L] = 0.0
-                            self.lins[0][base + L] = 0.0
-                            self.lins[1][base + L] = 0.0
-                        self.live[B] = ti.u8(0)
+                            self.state.lins[0][base + L] = 0.0
+                            self.state.lins[1][base + L] = 0.0
+                        self.state.live[B] = ti.u8(0)
 
     @ti.kernel
     def _search_stale(
@@ -170,28 +172,28 @@ class Invalidation:
         tail = 0
         for _ in range(1):  # one thread: the walk is sequential, the work ~26 reads per cell
             for r in range(roots.shape[0]):
-                R = self._cell_index(roots[r])
+                R = self.index.cell_index(roots[r])
                 if self.stale[R] == 0 and tail <= limit:
                     self.stale[R] = ti.u8(1)
-                    self.queue[tail] = self._ravel(R, self.padded)
+                    self.queue[tail] = self.index.ravel(R, self.index.padded)
                     tail += 1
             head = 0
             while head < tail and tail <= limit:
                 f = self.queue[head]
-                F = self._unravel(f, self.padded)
+                F = self.index.unravel(f, self.index.padded)
                 head += 1
                 top = src[F]
-                for j in range(self.n_offsets):
-                    I = self._neighbour(F, j)
+                for j in range(self.index.n_offsets):
+                    I = self.index.neighbour(F, j)
                     if (
                         tail <= limit
-                        and self._interior(I)
+                        and self.index.interior(I)
                         and self.stale[I] == 0
                         and 0 < src[I] < top
                         and self._ascent_step(src, I, epoch) == f
                     ):
                         self.stale[I] = ti.u8(1)
-                        self.queue[tail] = self._ravel(I, self.padded)
+                        self.queue[tail] = self.index.ravel(I, self.index.padded)
                         tail += 1
         return tail
 
@@ -199,19 +201,19 @@ class Invalidation:
     def _ascent_step(self, src: ti.template(), I, epoch):
         """``_mark_parents``' parent of an interior cell with activity, memoised per epoch."""
         if self.parent_epoch[I] != epoch:
-            self.parent[I] = self._ravel(self._steepest(src, I), self.padded)
+            self.parent[I] = self.index.ravel(self.steepest(src, I), self.index.padded)
             self.parent_epoch[I] = epoch
         return self.parent[I]
 
     @ti.kernel
     def _reset_queued(self, a: ti.template(), b: ti.template(), n: ti.i32):
         for i in range(n):
-            self._zero_cell(a, b, self._unravel(self.queue[i], self.padded))
+            self._zero_cell(a, b, self.index.unravel(self.queue[i], self.index.padded))
 
     @ti.kernel
     def _unmark_queued(self, n: ti.i32):
         for i in range(ti.min(n, self.queue.shape[0])):
-            self.stale[self._unravel(self.queue[i], self.padded)] = ti.u8(0)
+            self.stale[self.index.unravel(self.queue[i], self.index.padded)] = ti.u8(0)
 
     @ti.kernel
     def _count_stale(self) -> ti.i32:
@@ -224,12 +226,12 @@ class Invalidation:
     def zero_cells(self, flat: np.ndarray) -> None:
         """Reset cells to x = 0 in both buffers (freed cells drop their obstacle activity)."""
         if flat.size:
-            self._zero_listed(self.buffers[0], self.buffers[1], flat_cells(flat))
+            self._zero_listed(*self.state.buffers, flat_cells(flat))
 
     @ti.kernel
     def _zero_listed(self, a: ti.template(), b: ti.template(), flat: ti.types.ndarray()):
         for n in range(flat.shape[0]):
-            self._zero_cell(a, b, self._cell_index(flat[n]))
+            self._zero_cell(a, b, self.index.cell_index(flat[n]))
 
     def reach_distance(self, cell, radius: int) -> int:
         """Chebyshev distance from ``cell`` to the nearest cell with positive activity
@@ -237,24 +239,25 @@ class Invalidation:
         invalidation, a refill wave moves one cell per iteration: the start's ascent is
         valid again after about this many iterations, minus one (measured in the random
         world's crossing, 5-7 iterations at distances 6-8)."""
-        return int(self._reach_distance(self.src, np.asarray(cell, dtype=np.int32), int(radius)))
+        at = np.asarray(cell, dtype=np.int32)
+        return int(self._reach_distance(self.state.src, at, int(radius)))
 
     @ti.kernel
     def _reach_distance(self, src: ti.template(), cell: ti.types.ndarray(), r: ti.i32) -> ti.i32:
         best = r + 1
         for _ in range(1):  # one thread: one read when the cell has activity (a change that
             # left the start's ascent alone), else (2r + 1)^K
-            C = ti.Vector([0] * self.K)
-            for k in ti.static(range(self.K)):
+            C = ti.Vector([0] * self.index.K)
+            for k in ti.static(range(self.index.K)):
                 C[k] = cell[k] + 1
             if src[C] > 0:
                 best = 0
             else:
-                for J in ti.grouped(ti.ndrange(*([(-r, r + 1)] * self.K))):
+                for J in ti.grouped(ti.ndrange(*([(-r, r + 1)] * self.index.K))):
                     I = C + J
-                    if self._interior(I) and src[I] > 0:
+                    if self.index.interior(I) and src[I] > 0:
                         d = 0
-                        for k in ti.static(range(self.K)):
+                        for k in ti.static(range(self.index.K)):
                             d = ti.max(d, ti.abs(J[k]))
                         best = ti.min(best, d)
         return best

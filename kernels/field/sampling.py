@@ -9,15 +9,28 @@ import numpy as np
 import taichi as ti
 
 from .indexing import flat_cells
+from .invalidation import Invalidation
+from .state import FieldState
 
 
+@ti.data_oriented
 class StaleSampling:
-    """The stale-share predictor (a mixin of ``ActivityField``)."""
+    """The stale-share predictor: ascent chains of random reached cells, checked against the
+    invalidation's stale marks."""
 
-    def _allocate_sampling(self) -> None:
+    def __init__(self, state: FieldState, invalidation: Invalidation, worker_stride: int) -> None:
+        """``worker_stride``: the stencil's, which spreads a short list over the CPU's threads."""
+        self.state = state
+        self.index = state.index
+        self.invalidation = invalidation
+        self.worker_stride = worker_stride
         self.sampled_reached = ti.field(ti.i32, shape=())
         self.last_reached_share = 0.0  # of the grid, at the last predict_stale_share
-        self._rng = np.random.default_rng(0)  # reseeded by configure
+        self.reseed()
+
+    def reseed(self) -> None:
+        """Restart the draws: they repeat planner by planner."""
+        self.rng = np.random.default_rng(0)
 
     def predict_stale_share(
         self,
@@ -42,18 +55,17 @@ class StaleSampling:
         if roots.size == 0:
             return 0.0
         roots = flat_cells(roots)
-        self._mark_cells(self.stale, roots, 1)
+        self.state.mark_cells(self.invalidation.stale, roots, 1)
         hits = reached = drawn = 0
         while reached < samples and drawn < 16 * samples:
             n = batch if decide_at is not None else samples
             if drawn:  # as many draws as should reach another batch (or all samples)
                 n = min(16 * samples - drawn, math.ceil(n * drawn / max(reached, drawn / 16)))
-            starts = np.stack([self._rng.integers(0, c, n) for c in self.cells], axis=1).astype(
-                np.int32
-            )
-            # the stride spreads a short list over the CPU's threads (see worker_stride)
+            draws = [self.rng.integers(0, c, n) for c in self.index.cells]
+            starts = np.stack(draws, axis=1).astype(np.int32)
+            # the stride spreads a short list over the CPU's threads (the stencil's stride)
             stride = self.worker_stride if n < 1024 else 1
-            hits += int(self._sample_stale(self.src, starts, self.max_path, stride))
+            hits += int(self._sample_stale(self.state.src, starts, self.index.n_cells + 1, stride))
             reached += int(self.sampled_reached[None])
             drawn += n
             if reached == 0:
@@ -62,7 +74,7 @@ class StaleSampling:
             error = math.sqrt(max(share * (1.0 - share), 1.0 / reached) / reached)
             if decide_at is not None and abs(share - decide_at) > 2.5 * error:
                 break
-        self._mark_cells(self.stale, roots, 0)
+        self.state.mark_cells(self.invalidation.stale, roots, 0)
         self.last_reached_share = reached / drawn
         return hits / reached if reached else 0.0
 
@@ -71,7 +83,7 @@ class StaleSampling:
         self, src: ti.template(), starts: ti.types.ndarray(), max_steps: ti.i32, stride: ti.i32
     ) -> ti.i32:
         """How many of the start cells have a stale cell on their ascent chain, the chain
-        ``_mark_parents`` and ``_jump`` follow (argmax of positive activity); how many have
+        the invalidation follows (argmax of positive activity); how many have
         positive activity into ``sampled_reached``."""
         hits = 0
         self.sampled_reached[None] = 0
@@ -79,8 +91,8 @@ class StaleSampling:
             if g % stride != 0:
                 continue
             s = g // stride
-            cur = ti.Vector([0] * self.K)
-            for k in ti.static(range(self.K)):
+            cur = ti.Vector([0] * self.index.K)
+            for k in ti.static(range(self.index.K)):
                 cur[k] = starts[s, k] + 1
             stale = 0
             steps = 0
@@ -89,10 +101,10 @@ class StaleSampling:
             else:
                 steps = max_steps  # unreached: no chain, not counted
             while steps < max_steps:
-                if self.stale[cur] != 0:
+                if self.invalidation.stale[cur] != 0:
                     stale = 1
                     break
-                nxt = self._steepest(src, cur)
+                nxt = self.invalidation.steepest(src, cur)
                 if (nxt == cur).all():
                     break
                 cur = nxt

@@ -7,29 +7,33 @@ the 26 neighbours axis by axis: a weight depends only on which axes an offset mo
 2^K - 1 partial sums per cell replace 26 reads. A free cell then costs one log.
 """
 
+import numpy as np
 import taichi as ti
 
-from .encoding import LOG_GUARD, PAR_A, PAR_B, PAR_FAST_RANGE, PAR_FLOOR, PAR_QUIET
+from .encoding import LOG_GUARD, CellUpdate
 from .indexing import box_rows
+from .schedule import ActiveSet
+from .state import PAR_A, PAR_B, PAR_FAST_RANGE, PAR_FLOOR, PAR_QUIET, FieldState
 
 
+@ti.data_oriented
 class Stencil:
-    """The step kernel and its scratch (a mixin of ``ActivityField``)."""
+    """The step kernel and its scratch: the workers' tiles, the block factors and the step's
+    counters."""
 
-    def _allocate_stencil(self, on_host: bool) -> None:
-        K, block, padded, nb = self.K, self.block, self.padded, self.nb
-        # Block floating point, one set per buffer, written by the step that writes the buffer:
-        # lin = exp(s - ref[block]) (0 where s <= 0 or more than the fast range below ref), ref
-        # the block's largest positive s (-1e300: none), narrow: its positive cells span <= the
-        # fast range. Dense in both layouts: the stencil reads them.
-        self.lins = [ti.field(ti.f64, shape=padded) for _ in range(2)]
-        self.refs = [ti.field(ti.f64, shape=nb) for _ in range(2)]
-        self.narrows = [ti.field(ti.u8, shape=nb) for _ in range(2)]
+    def __init__(
+        self, state: FieldState, cell_update: CellUpdate, active_set: ActiveSet, on_host: bool
+    ) -> None:
+        self.state = state
+        self.index = ix = state.index
+        self.cell_update = cell_update
+        self.active_set = active_set
+        K, block = ix.K, ix.block
         # Workers: a CPU runs a few per core over contiguous runs of the work list (the scratch
         # stays in L1); a GPU one per block. Taichi's CPU backend hands a range-for out in
         # chunks of up to 512 iterations, so a CPU worker is the first iteration of a 512-long
         # stride and the others return at once.
-        self.n_workers = min(self.n_blocks, 64 if on_host else 16384)
+        self.n_workers = min(ix.n_blocks, 64 if on_host else 16384)
         self.worker_stride = 512 if on_host else 1
         self.tile = block + 2
         self.tile_cells = self.tile**K
@@ -51,23 +55,55 @@ class Stencil:
         # (benchmarks compare it between planners).
         self.blocks_computed = ti.field(ti.i64, shape=())
 
+    def set_weights(self, widths_unit: np.ndarray) -> None:
+        """The weight of each set of axes an offset moves along, 1/|d| for that offset."""
+        K = self.index.K
+        moving = [[k for k in range(K) if m >> k & 1] for m in range(2**K)]
+        self.axis_set_weights.from_numpy(
+            np.array([1.0 / float(np.linalg.norm(widths_unit[ax])) if ax else 0.0 for ax in moving])
+        )
+
+    def step(self, mu: float) -> float:
+        """One Jacobi iteration from the current buffer into the other, over the blocks the
+        schedule lists; the largest change of any cell over the last two iterations."""
+        s = self.state
+        c, d = s.current, 1 - s.current
+        self.active_set.schedule(s.buffers[c])
+        delta = self._step(
+            s.buffers[c],
+            s.buffers[d],
+            s.lins[c],
+            s.lins[d],
+            s.refs[c],
+            s.refs[d],
+            s.narrows[c],
+            s.narrows[d],
+            mu,
+        )
+        s.current = d
+        return float(delta)
+
+    @ti.func
+    def _tile_flat(self, t):
+        return self.index.ravel(t, self.box_tile[1])
+
     @ti.func
     def _frame(self, B, w, ref: ti.template(), narrow: ti.template()):
         """R, the largest ref of the 3^K blocks around B, and each one's factor exp(ref - R)
         into the worker's block_factors; fast = 1 when the linear sums are exact (every block narrow
         and within the fast range of R)."""
-        fast_range = self.model[PAR_FAST_RANGE]
+        fast_range = self.state.model[PAR_FAST_RANGE]
         R = -1e300
-        for c in range(self.n_blocks_around):
-            J = self._block_around(B, c)
-            if self._block_in_range(J):
+        for c in range(self.index.n_blocks_around):
+            J = self.index.block_around(B, c)
+            if self.index.block_in_range(J):
                 R = ti.max(R, ref[J])
         fast = 1
-        for c in range(self.n_blocks_around):
-            J = self._block_around(B, c)
+        for c in range(self.index.n_blocks_around):
+            J = self.index.block_around(B, c)
             f = 0.0
             r = -1e300  # Taichi's `and` evaluates both sides: index ref only in range
-            if self._block_in_range(J):
+            if self.index.block_in_range(J):
                 r = ref[J]
             if r > -1e299:
                 d = r - R
@@ -85,26 +121,26 @@ class Stencil:
         """Fill the worker's tile sums: slot 0 the block's tile of lin in the frame
         (block_factors), slot M (a set of axes) the sum over the offsets that move along
         exactly the axes in M."""
-        K = ti.static(self.K)
+        K = ti.static(self.index.K)
         T = ti.static(self.tile)
         TK = ti.static(self.tile_cells)
         sw = w * (2**K * TK)
-        base = B * self.block
+        base = B * self.index.block
         box = ti.static(self.box_tile)
         for r in range(ti.static(box_rows(box))):
-            t = self._lead(r, 0, box)
+            t = self.index.lead(r, 0, box)
             code = 0
             inside = True
             for k in ti.static(range(K - 1)):
                 code = code * 3 + ti.select(t[k] == 0, 0, ti.select(t[k] == T - 1, 2, 1))
-                if base[k] + t[k] - 1 < 0 or base[k] + t[k] - 1 >= self.padded[k]:
+                if base[k] + t[k] - 1 < 0 or base[k] + t[k] - 1 >= self.index.padded[k]:
                     inside = False
             row = sw + self._tile_flat(t)
             for z in range(T):
                 t[K - 1] = z
                 I = base + t - 1
                 v = 0.0
-                if inside and I[K - 1] >= 0 and I[K - 1] < ti.static(self.padded[K - 1]):
+                if inside and I[K - 1] >= 0 and I[K - 1] < ti.static(self.index.padded[K - 1]):
                     c = code * 3 + ti.select(z == 0, 0, ti.select(z == T - 1, 2, 1))
                     v = lin[I] * self.block_factors[w, c]
                 self.tile_sums[row + z] = v
@@ -112,7 +148,7 @@ class Stencil:
             stride = ti.static(T ** (K - 1 - k))
             sbox = ti.static(self.box_stage[k])
             for r in range(ti.static(box_rows(sbox))):
-                row = sw + self._tile_flat(self._lead(r, 0, sbox))
+                row = sw + self._tile_flat(self.index.lead(r, 0, sbox))
                 for z in range(1, T - 1):
                     for m in ti.static(range(2 ** (K - 1 - k))):  # sets of the axes after k
                         i = row + z + ti.static((m << (k + 1)) * TK)
@@ -138,13 +174,11 @@ class Stencil:
         x' / e^R = own (1 - mu (a + S)) + mu b acc, own and acc from the scaled tile. The step
         also writes the block scaling of dst, so the next iteration needs no exp per cell."""
         self.delta[None] = 0.0
-        a, b = self.model[PAR_A], self.model[PAR_B]
-        floor, fast_range = self.model[PAR_FLOOR], self.model[PAR_FAST_RANGE]
-        top = ti.log(b) - floor
-        blk = ti.static(self.block)
+        floor, fast_range = self.state.model[PAR_FLOOR], self.state.model[PAR_FAST_RANGE]
+        blk = ti.static(self.index.block)
         TK = ti.static(self.tile_cells)
-        BK = ti.static(self.block**self.K)
-        n = self.n_todo[None]
+        BK = ti.static(self.index.block**self.index.K)
+        n = self.active_set.n_todo[None]
         self.blocks_computed[None] += ti.cast(n, ti.i64)
         nw = self.n_workers
         per = n // nw
@@ -155,10 +189,10 @@ class Stencil:
             w = g // self.worker_stride
             first = w * per + ti.min(w, extra)
             last = first + per + ti.select(w < extra, 1, 0)
-            sw = w * (2**self.K * TK)
+            sw = w * (2**self.index.K * TK)
             for q in range(first, last):
-                B = self._unravel(self.todo[q], self.nb)
-                if not self._block_active(src, B):
+                B = self.index.unravel(self.active_set.todo[q], self.index.nb)
+                if not self.state.block_active(src, B):
                     continue
                 R, fast = self._frame(B, w, ref, narrow)
                 eR = 0.0
@@ -173,36 +207,21 @@ class Stencil:
                 bbox = ti.static(self.box_block)
                 for r in range(ti.static(box_rows(bbox))):
                     for z in range(blk):
-                        L = self._lead(r, z, bbox)
+                        L = self.index.lead(r, z, bbox)
                         I = base + L
                         cell = w * BK + r * blk + z
                         self.scaled_next[cell] = -1.0  # lin from exp(s - ref) unless set below
-                        if not self._interior(I):
+                        if not self.index.interior(I):
                             continue
                         s0 = src[I]
-                        is_target = self.has_target[None] == 1 and (self.target[None] == I).all()
-                        occupied = self.occ[I] != 0
+                        is_target = self.state.is_target(I)
+                        occupied = self.state.occ[I] != 0
                         s1 = 0.0
                         if fast:
                             f = sw + self._tile_flat(L + 1)
-                            acc = 0.0
-                            for m in ti.static(range(1, 2**self.K)):
-                                acc += self.axis_set_weights[m] * self.tile_sums[f + m * TK]
-                            S = 0.0
-                            if acc > 1e-250:
-                                S = acc * eR
-                            if not occupied and not is_target:
-                                xr = self.tile_sums[f] * (1.0 - mu * (a + S)) + mu * b * acc
-                                if xr > 0:
-                                    s1 = R + ti.log(xr)
-                                    if s1 > top:
-                                        s1 = top
-                                    else:
-                                        self.scaled_next[cell] = xr
-                            else:
-                                s1 = self._linear(s0, S, mu, is_target, occupied)
+                            s1 = self._from_tile(f, cell, s0, R, eR, mu, is_target, occupied)
                         else:
-                            s1 = self._exact(src, I, s0, mu, is_target, occupied)
+                            s1 = self.cell_update.exact(src, I, s0, mu, is_target, occupied)
                         # Change over two iterations (dst still holds the state before src): with
                         # the seed's parameters the clamped target cell settles into a 2-cycle.
                         # Only positive activity reaches neighbours ([x]+) and paths, so an
@@ -220,42 +239,79 @@ class Stencil:
                             lo1 = ti.min(lo1, s1)
                 if self._may_reach_new_blocks(B, dst):
                     self._want_from_faces(B, dst)
-                gap = R - m1  # x' / e^ref1 = (x' / e^R) e^gap
-                scale = 0.0
-                if m1 > -1e299 and ti.abs(gap) < 700.0:
-                    scale = ti.exp(gap)
-                for r in range(ti.static(box_rows(bbox))):
-                    for z in range(blk):
-                        L = self._lead(r, z, bbox)
-                        I = base + L
-                        cell = w * BK + r * blk + z
-                        x = 0.0
-                        if self._interior(I):
-                            s1 = dst[I]
-                            if s1 > 0 and s1 - m1 >= -fast_range:
-                                xr = self.scaled_next[cell]
-                                if xr > 0 and scale > 0:  # noqa: SIM108 (a select pays the exp)
-                                    x = xr * scale
-                                else:
-                                    x = ti.exp(s1 - m1)
-                        lin_dst[I] = x
+                self._write_lin(B, w, dst, lin_dst, R, m1)
                 ref_dst[B] = m1
                 narrow_dst[B] = ti.u8(1 if m1 - lo1 <= fast_range or m1 < 0 else 0)
-                if bd > self.model[PAR_QUIET]:
-                    self.pend[B] = ti.u8(1)
+                if bd > self.state.model[PAR_QUIET]:
+                    self.state.pend[B] = ti.u8(1)
                 ti.atomic_max(self.delta[None], bd)
         return self.delta[None]
+
+    @ti.func
+    def _from_tile(self, f, cell, s0, R, eR, mu, is_target, occupied):
+        """A cell's update from its worker's scaled tile (slot sums at flat tile index f): a
+        free cell costs one log, and keeps x'/e^R in scaled_next for the block's lin."""
+        a, b = self.state.model[PAR_A], self.state.model[PAR_B]
+        top = ti.log(b) - self.state.model[PAR_FLOOR]
+        TK = ti.static(self.tile_cells)
+        acc = 0.0
+        for m in ti.static(range(1, 2**self.index.K)):
+            acc += self.axis_set_weights[m] * self.tile_sums[f + m * TK]
+        S = 0.0
+        if acc > 1e-250:
+            S = acc * eR
+        s1 = 0.0
+        if not occupied and not is_target:
+            xr = self.tile_sums[f] * (1.0 - mu * (a + S)) + mu * b * acc
+            if xr > 0:
+                s1 = R + ti.log(xr)
+                if s1 > top:
+                    s1 = top
+                else:
+                    self.scaled_next[cell] = xr
+        else:
+            s1 = self.cell_update.linear(s0, S, mu, is_target, occupied)
+        return s1
+
+    @ti.func
+    def _write_lin(self, B, w, dst: ti.template(), lin_dst: ti.template(), R, m1):
+        """lin of the block just written, relative to its largest positive s m1: from the
+        scaled values where the step kept them (no exp), else exp(s - m1)."""
+        fast_range = self.state.model[PAR_FAST_RANGE]
+        blk = ti.static(self.index.block)
+        BK = ti.static(self.index.block**self.index.K)
+        base = B * blk
+        gap = R - m1  # x' / e^ref1 = (x' / e^R) e^gap
+        scale = 0.0
+        if m1 > -1e299 and ti.abs(gap) < 700.0:
+            scale = ti.exp(gap)
+        bbox = ti.static(self.box_block)
+        for r in range(ti.static(box_rows(bbox))):
+            for z in range(blk):
+                L = self.index.lead(r, z, bbox)
+                I = base + L
+                cell = w * BK + r * blk + z
+                x = 0.0
+                if self.index.interior(I):
+                    s1 = dst[I]
+                    if s1 > 0 and s1 - m1 >= -fast_range:
+                        xr = self.scaled_next[cell]
+                        if xr > 0 and scale > 0:  # noqa: SIM108 (a select pays the exp)
+                            x = xr * scale
+                        else:
+                            x = ti.exp(s1 - m1)
+                lin_dst[I] = x
 
     @ti.func
     def _may_reach_new_blocks(self, B, dst: ti.template()):
         """Whether a block around B is still to be reached (in dst, the next iteration's
         source): where the wave has covered every block around, the face checks are skipped."""
         new = 0
-        for c in range(self.n_blocks_around):
-            J = self._block_around(B, c)
+        for c in range(self.index.n_blocks_around):
+            J = self.index.block_around(B, c)
             # not `and`: Taichi evaluates both sides, and J may lie outside the block grid
-            if self._block_in_range(J):  # noqa: SIM102
-                if not self._block_active(dst, J):
+            if self.index.block_in_range(J):  # noqa: SIM102
+                if not self.state.block_active(dst, J):
                     new = 1
         return new
 
@@ -266,24 +322,24 @@ class Stencil:
         changes of its tree. A loop of its own: inside the update's loop these checks cost
         1.35x a full iteration; and runtime loops over the offsets: unrolled, they took the
         dense step 3-7x as long to compile (measured)."""
-        base = B * self.block
+        base = B * self.index.block
         bbox = ti.static(self.box_block)
-        last = self.block - 1
+        last = self.index.block - 1
         for r in range(ti.static(box_rows(bbox))):
-            for z in range(self.block):
-                L = self._lead(r, z, bbox)
+            for z in range(self.index.block):
+                L = self.index.lead(r, z, bbox)
                 I = base + L
                 on_face = False
-                for k in ti.static(range(self.K)):
+                for k in ti.static(range(self.index.K)):
                     if L[k] == 0 or L[k] == last:
                         on_face = True
-                if on_face and self._interior(I) and dst[I] > 0:
-                    for j in range(self.n_offsets):
+                if on_face and self.index.interior(I) and dst[I] > 0:
+                    for j in range(self.index.n_offsets):
                         hit = True
-                        for k in ti.static(range(self.K)):
-                            o = self.offset_table[j, k]
+                        for k in ti.static(range(self.index.K)):
+                            o = self.index.offset_table[j, k]
                             if (o < 0 and L[k] != 0) or (o > 0 and L[k] != last):
                                 hit = False
-                        J = self._neighbour(B, j)
-                        if hit and self._block_in_range(J):
-                            self.wanted[J] = ti.u8(1)
+                        J = self.index.neighbour(B, j)
+                        if hit and self.index.block_in_range(J):
+                            self.state.wanted[J] = ti.u8(1)

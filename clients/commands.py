@@ -8,7 +8,6 @@ malformed argument, and ``EXIT_UNAVAILABLE`` when no service answered within ``-
 from __future__ import annotations
 
 import json
-import logging
 import math
 import sys
 import time
@@ -58,36 +57,6 @@ def _print_path(msg: dict, args) -> None:
         print("  " + _fmt(w, args.deg))
 
 
-def cmd_serve(args) -> int:
-    from neuroplan.service.runtime.server import EXIT_CONFIG, Server
-    from neuroplan.service.runtime.settings import ServeSettings
-    from neuroplan.service.view.settings import ViewSettings
-
-    view = ViewSettings(
-        save=args.rerun_save,
-        serve=args.rerun_serve,
-        grpc_port=args.rerun_grpc_port,
-        web_port=args.rerun_web_port,
-        playback=not args.no_playback,
-    )
-    base = ServeSettings(
-        robot=args.robot,
-        robot_id=args.robot_id,
-        listen=args.listen or [],
-        connect=args.connect or [],
-        zenoh_config=args.zenoh_config,
-        mode=args.mode,
-        state_dir=args.state_dir,
-        view=view,
-    )
-    try:
-        settings = base.with_config_file(args.config)
-    except ValueError as exc:
-        logging.getLogger("neuroplan.serve").error("bad configuration: %s", exc)
-        return EXIT_CONFIG
-    return Server(settings).run()
-
-
 def cmd_scenario(args) -> int:
     from .scenario_loop import run_cycles
 
@@ -110,17 +79,6 @@ def cmd_scenario(args) -> int:
                 flush=True,
             )
     return EXIT_REJECTED if failed else 0
-
-
-def cmd_demo(args) -> int:
-    from neuroplan.kernels.runtime import ArchUnavailable
-    from neuroplan.service.sim.demo import run_demo
-
-    try:
-        return run_demo(out_dir=args.out, cells=args.cells, arch=args.arch)
-    except ArchUnavailable as exc:
-        print(f"neuroplan demo: {exc}", file=sys.stderr)
-        return EXIT_REJECTED
 
 
 def cmd_plan(args) -> int:

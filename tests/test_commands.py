@@ -14,7 +14,7 @@ import zenoh
 
 from neuroplan.clients import PlannerClient, PlannerError
 from neuroplan.clients import protocol as proto
-from neuroplan.clients.cli import build_parser
+from neuroplan.service.cli import build_parser
 from neuroplan.service.cspace.grid import Grid
 from neuroplan.service.cspace.obstacles import parse_obstacle
 from neuroplan.service.planning.ends import SphereModel
@@ -59,7 +59,7 @@ def client(service):
 
 def cli(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "neuroplan.clients.cli", "--log-level", "ERROR", *args],
+        [sys.executable, "-m", "neuroplan.service.cli", "--log-level", "ERROR", *args],
         capture_output=True,
         text=True,
         timeout=timeout,

@@ -2,8 +2,9 @@ import numpy as np
 import pytest
 
 from neuroplan.service.cspace.grid import Grid, OutOfRangeError
-from neuroplan.service.cspace.obstacles import ObstacleError, parse_obstacle
+from neuroplan.service.cspace.obstacles import parse_obstacle
 from neuroplan.service.cspace.occupancy import CSpace
+from neuroplan.service.planning.errors import InvalidObstacle
 from neuroplan.service.view.bullet_world import BulletWorld
 
 from .support.oracles import brute_force_occupancy, random_world
@@ -133,10 +134,10 @@ def test_malformed_obstacles_name_the_field_and_change_nothing(puma, msg, field)
     cs = CSpace(puma, Grid.for_chain(puma, 8))
     cs.put("keep", SHAPES[1])
     before = cs.occupied.copy()
-    with pytest.raises(ObstacleError) as err:
+    with pytest.raises(InvalidObstacle) as err:
         cs.put("bad", msg)
     assert err.value.field == field
-    with pytest.raises(ObstacleError):
+    with pytest.raises(InvalidObstacle):
         cs.replace_all({"a": SHAPES[0], "bad": msg})
     np.testing.assert_array_equal(cs.occupied, before)
     assert set(cs.obstacles) == {"keep"}

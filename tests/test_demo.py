@@ -21,7 +21,7 @@ def demo(tmp_path_factory):
     """One run of ``neuroplan demo`` as a user types it, shared by the checks below."""
     out = tmp_path_factory.mktemp("demo") / "out"
     proc = subprocess.run(
-        [sys.executable, "-m", "neuroplan.clients.cli", "demo", "--out", str(out)],
+        [sys.executable, "-m", "neuroplan.service.cli", "demo", "--out", str(out)],
         capture_output=True,
         text=True,
         timeout=900,

@@ -14,7 +14,7 @@ import pytest
 import yaml
 
 from neuroplan.clients import PlannerClient
-from neuroplan.clients.cli import build_parser
+from neuroplan.service.cli import build_parser
 
 from .support.service_proc import free_port, service_output, start_router, stop
 
@@ -134,7 +134,7 @@ def _container_env(service: str, router: str, **over) -> dict:
 def _health(env: dict) -> int:
     cmd = healthcheck()
     return subprocess.run(
-        [sys.executable, "-m", "neuroplan.clients.cli", *cmd[1:]],
+        [sys.executable, "-m", "neuroplan.service.cli", *cmd[1:]],
         env=env,
         capture_output=True,
         timeout=60,
@@ -161,7 +161,7 @@ def test_compose_topology_on_loopback(tmp_path):
             [
                 sys.executable,
                 "-m",
-                "neuroplan.clients.cli",
+                "neuroplan.service.cli",
                 *compose()["services"]["planner"]["command"][1:],
             ],
             env=env,
@@ -184,7 +184,7 @@ def test_compose_topology_on_loopback(tmp_path):
                 [
                     sys.executable,
                     "-m",
-                    "neuroplan.clients.cli",
+                    "neuroplan.service.cli",
                     *cmd,
                     "--cycles",
                     "1",

@@ -43,7 +43,7 @@ def test_console_script_entry_point():
     from importlib.metadata import entry_points
 
     (ep,) = [e for e in entry_points(group="console_scripts") if e.name == "neuroplan"]
-    assert ep.value == "neuroplan.clients.cli:main"
+    assert ep.value == "neuroplan.service.cli:main"
 
 
 def test_kernels_import_starts_nothing():

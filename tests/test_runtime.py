@@ -71,7 +71,7 @@ except runtime.ArchUnavailable:
         [
             sys.executable,
             "-m",
-            "neuroplan.clients.cli",
+            "neuroplan.service.cli",
             "serve",
             "--config",
             str(cfg),
@@ -88,7 +88,7 @@ except runtime.ArchUnavailable:
         [
             sys.executable,
             "-m",
-            "neuroplan.clients.cli",
+            "neuroplan.service.cli",
             "demo",
             "--arch",
             "opengl",

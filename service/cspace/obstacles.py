@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from neuroplan.clients.protocol import ProtocolError
+from neuroplan.service.planning.errors import InvalidObstacle
 from neuroplan.service.robot.geometry import quat_matrix
 
 SHAPES = ("box", "sphere", "capsule", "plane", "points")
@@ -25,48 +25,34 @@ DEFAULT_MAX_POINTS = 20_000
 MAX_COORDINATE = 1000.0
 
 
-class ObstacleError(ProtocolError):
-    """An obstacle message is malformed; ``field`` names the offending part, ``reason`` says
-    what is wrong with it."""
-
-    def __init__(self, field: str, reason: str):
-        super().__init__("invalid", f"{field}: {reason}")
-        self.field = field
-        self.reason = reason
-
-    def within(self, prefix: str) -> ObstacleError:
-        """The same error for an obstacle nested in a larger message (``world``)."""
-        return ObstacleError(f"{prefix}.{self.field}", self.reason)
-
-
 def _vector(msg: dict, key: str, n: int = 3) -> np.ndarray:
     if key not in msg:
-        raise ObstacleError(key, "missing")
+        raise InvalidObstacle(key, "missing")
     value = msg[key]
     if not isinstance(value, (list, tuple)) or len(value) != n:
-        raise ObstacleError(key, f"expected a list of {n} numbers")
+        raise InvalidObstacle(key, f"expected a list of {n} numbers")
     out = []
     for v in value:
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise ObstacleError(key, f"expected numbers, got {type(v).__name__}")
+            raise InvalidObstacle(key, f"expected numbers, got {type(v).__name__}")
         if not math.isfinite(v):
-            raise ObstacleError(key, "values must be finite")
+            raise InvalidObstacle(key, "values must be finite")
         if abs(v) > MAX_COORDINATE:
-            raise ObstacleError(key, f"|value| must be at most {MAX_COORDINATE:g} m")
+            raise InvalidObstacle(key, f"|value| must be at most {MAX_COORDINATE:g} m")
         out.append(float(v))
     return np.array(out)
 
 
 def _positive(msg: dict, key: str) -> float:
     if key not in msg:
-        raise ObstacleError(key, "missing")
+        raise InvalidObstacle(key, "missing")
     v = msg[key]
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise ObstacleError(key, "expected a finite number")
+        raise InvalidObstacle(key, "expected a finite number")
     if v <= 0:
-        raise ObstacleError(key, "must be > 0")
+        raise InvalidObstacle(key, "must be > 0")
     if v > MAX_COORDINATE:
-        raise ObstacleError(key, f"must be at most {MAX_COORDINATE:g} m")
+        raise InvalidObstacle(key, f"must be at most {MAX_COORDINATE:g} m")
     return float(v)
 
 
@@ -92,21 +78,21 @@ def _row(code: int, *values: float) -> np.ndarray:
 def parse_obstacle(msg: object, max_points: int = DEFAULT_MAX_POINTS) -> Obstacle:
     """Validate one obstacle message and build its primitives."""
     if not isinstance(msg, dict):
-        raise ObstacleError("obstacle", f"expected a JSON object, got {type(msg).__name__}")
+        raise InvalidObstacle("obstacle", f"expected a JSON object, got {type(msg).__name__}")
     shape = msg.get("shape")
     if shape not in SHAPES:
-        raise ObstacleError(
+        raise InvalidObstacle(
             "shape", f"unknown shape {shape!r}; expected one of {', '.join(SHAPES)}"
         )
     if shape == "box":
         centre = _vector(msg, "center")
         half = _vector(msg, "half_extents")
         if np.any(half <= 0):
-            raise ObstacleError("half_extents", "every half extent must be > 0")
+            raise InvalidObstacle("half_extents", "every half extent must be > 0")
         quat = _vector(msg, "quat", 4) if "quat" in msg else np.array([0.0, 0.0, 0.0, 1.0])
         norm = np.linalg.norm(quat)
         if norm < 1e-9:
-            raise ObstacleError("quat", "zero quaternion")
+            raise InvalidObstacle("quat", "zero quaternion")
         quat = quat / norm
         R = quat_matrix(quat)
         clean = {
@@ -131,7 +117,7 @@ def parse_obstacle(msg: object, max_points: int = DEFAULT_MAX_POINTS) -> Obstacl
         normal = _vector(msg, "normal")
         norm = np.linalg.norm(normal)
         if norm < 1e-9:
-            raise ObstacleError("normal", "zero normal")
+            raise InvalidObstacle("normal", "zero normal")
         normal = normal / norm
         clean = {"shape": "plane", "point": point.tolist(), "normal": normal.tolist()}
         prims = _row(PRIM_PLANE, *point, *normal)[None]
@@ -139,9 +125,9 @@ def parse_obstacle(msg: object, max_points: int = DEFAULT_MAX_POINTS) -> Obstacl
         r = _positive(msg, "radius")
         pts = msg.get("points")
         if not isinstance(pts, list) or not pts:
-            raise ObstacleError("points", "expected a non-empty list of [x, y, z]")
+            raise InvalidObstacle("points", "expected a non-empty list of [x, y, z]")
         if len(pts) > max_points:
-            raise ObstacleError("points", f"{len(pts)} points exceed the limit of {max_points}")
+            raise InvalidObstacle("points", f"{len(pts)} points exceed the limit of {max_points}")
         arr = np.empty((len(pts), 3))
         for i, p in enumerate(pts):
             arr[i] = _vector({f"points[{i}]": p}, f"points[{i}]")
@@ -152,7 +138,7 @@ def parse_obstacle(msg: object, max_points: int = DEFAULT_MAX_POINTS) -> Obstacl
         prims[:, 4] = r
     unknown = sorted(set(msg) - set(clean) - {"shape"})
     if unknown:
-        raise ObstacleError(unknown[0], f"unknown field for a {shape}")
+        raise InvalidObstacle(unknown[0], f"unknown field for a {shape}")
     return Obstacle(shape, clean, prims)
 
 

@@ -1,35 +1,46 @@
-"""The requests a planner refuses, each carrying the protocol's error code."""
+"""The requests the planning library refuses. The library knows nothing of the wire: the
+service's protocol layer maps each error to its wire code (``runtime.wire_errors``)."""
 
 from __future__ import annotations
 
-from neuroplan.clients.protocol import ProtocolError
 
-
-class PlanningError(ProtocolError):
-    """A request the planner cannot serve. A ``ProtocolError``: the service reports it with its
-    code as it reports a malformed message, through one error type."""
-
-    code = "invalid"
+class PlanningError(ValueError):
+    """A request the planner cannot serve; ``detail`` says why, for a person."""
 
     def __init__(self, detail: str):
-        super().__init__(type(self).code, detail)
+        super().__init__(detail)
+        self.detail = detail
 
 
 class StartInCollision(PlanningError):
-    code = "start_in_collision"
+    pass
 
 
 class GoalInCollision(PlanningError):
-    code = "goal_in_collision"
+    pass
 
 
 class Unreachable(PlanningError):
-    code = "unreachable"
+    pass
 
 
 class NoGoal(PlanningError):
-    code = "no_goal"
+    pass
 
 
 class OutOfRange(PlanningError):
-    code = "out_of_range"
+    pass
+
+
+class InvalidObstacle(PlanningError):
+    """An obstacle description is malformed; ``field`` names the offending part, ``reason``
+    says what is wrong with it."""
+
+    def __init__(self, field: str, reason: str):
+        super().__init__(f"{field}: {reason}")
+        self.field = field
+        self.reason = reason
+
+    def within(self, prefix: str) -> InvalidObstacle:
+        """The same error for an obstacle nested in a larger message (``world``)."""
+        return InvalidObstacle(f"{prefix}.{self.field}", self.reason)

@@ -12,6 +12,12 @@ from neuroplan.service.cspace.grid import Grid
 from neuroplan.service.planning.refine import shortest_in_tube
 
 
+def polyline_length(points) -> float:
+    """Joint-space length of a path (radians)."""
+    points = np.asarray(points, dtype=float)
+    return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum()) if len(points) > 1 else 0.0
+
+
 def box_free(occupied: np.ndarray, a, b) -> bool:
     """Whether every cell of the box spanned by cells a and b is free."""
     lo = np.minimum(a, b)

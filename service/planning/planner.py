@@ -12,7 +12,6 @@ import time
 import numpy as np
 from scipy import ndimage
 
-from neuroplan.clients.motion import polyline_length
 from neuroplan.service.cspace.grid import Grid
 from neuroplan.service.cspace.occupancy import CSpace, CSpaceChange
 from neuroplan.service.planning.ends import Anchor, EndAnchors, join_ends
@@ -23,7 +22,7 @@ from neuroplan.service.planning.errors import (
 from neuroplan.service.planning.field_pool import give_back, take_field
 from neuroplan.service.planning.goal import GoalEnds
 from neuroplan.service.planning.joint_limits import resolve as joint_limits_of
-from neuroplan.service.planning.paths import waypoints_along
+from neuroplan.service.planning.paths import polyline_length, waypoints_along
 from neuroplan.service.planning.result import PlanResult
 from neuroplan.service.planning.seed_rules import adapt_mu, valid_head
 from neuroplan.service.planning.settings import FieldParams, PlannerSettings

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from neuroplan.clients.protocol import ProtocolError
-from neuroplan.service.planning.errors import PlanningError, Unreachable
+from neuroplan.service.planning.errors import NoGoal, PlanningError, Unreachable
 from neuroplan.service.planning.planner import Planner
 from neuroplan.service.planning.result import PlanResult
 from neuroplan.service.runtime import snapshot
@@ -39,6 +39,7 @@ from neuroplan.service.runtime.commands import (
 )
 from neuroplan.service.runtime.limits import Limits
 from neuroplan.service.runtime.settings import ServeSettings
+from neuroplan.service.runtime.wire_errors import wire_error
 
 log = logging.getLogger(__name__)
 
@@ -133,8 +134,9 @@ class ServiceCore:
         arrived = time.perf_counter()
         try:
             changed = self._apply(command)
-        except ProtocolError as exc:
-            return self.rejected(source, ref, exc.code, exc.detail)
+        except (ProtocolError, PlanningError) as exc:
+            err = wire_error(exc)
+            return self.rejected(source, ref, err.code, err.detail)
         if changed:
             self.world_changed(source, arrived)
         else:
@@ -230,12 +232,13 @@ class ServiceCore:
                 reply(True, self._path_payload(r, start, arrived, goal_id=None))
                 return []
             if p.goal is None:
-                raise ProtocolError("no_goal", "no goal is set and the query names none")
+                raise NoGoal("no goal is set and the query names none")
             if not p.reachable(start_cell):
                 raise Unreachable("the goal is not connected to the start through free cells")
-        except ProtocolError as exc:
-            reply(False, {"code": exc.code, "detail": exc.detail})
-            return [self.event(source, exc.code, exc.detail)]
+        except (ProtocolError, PlanningError) as exc:
+            err = wire_error(exc)
+            reply(False, {"code": err.code, "detail": err.detail})
+            return [self.event(source, err.code, err.detail)]
         self._pending.append(PendingPlan(reply, start, arrived, arrived + self.plan_timeout_s))
         self._answer_pending()
         return []
@@ -256,7 +259,8 @@ class ServiceCore:
             try:
                 r = self.planner.path_from(q.start)
             except PlanningError as exc:  # the world changed under the query
-                q.reply(False, {"code": exc.code, "detail": exc.detail})
+                err = wire_error(exc)
+                q.reply(False, {"code": err.code, "detail": err.detail})
                 continue
             if r.reached:
                 q.reply(True, self._path_payload(r, q.start, q.arrived, self.goal_id))
@@ -343,12 +347,13 @@ class ServiceCore:
                 try:
                     out += self._plan_from_state(self.state)
                 except PlanningError as exc:  # e.g. an obstacle now covers the arm's state
-                    self.blocked = (exc.code, exc.detail)
+                    err = wire_error(exc)
+                    self.blocked = (err.code, err.detail)
                     out.append(
                         self.event(
                             self._last_input,
-                            exc.code,
-                            f"{exc.detail} (since {self._last_input}, world "
+                            err.code,
+                            f"{err.detail} (since {self._last_input}, world "
                             f"v{p.world_version}); planning resumes when that changes",
                         )
                     )

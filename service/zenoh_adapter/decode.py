@@ -13,7 +13,8 @@ from typing import Any
 
 from neuroplan.clients import protocol as proto
 from neuroplan.clients.protocol import ProtocolError
-from neuroplan.service.cspace.obstacles import ObstacleError, parse_obstacle
+from neuroplan.service.cspace.obstacles import Obstacle, parse_obstacle
+from neuroplan.service.planning.errors import InvalidObstacle
 from neuroplan.service.runtime.commands import (
     ClearGoal,
     ClearState,
@@ -62,9 +63,7 @@ class WireDecoder:
             oid = proto.validate_obstacle_id(key[len(self._obstacle_prefix) :])
             if deleted:
                 return RemoveObstacle(oid)
-            return PutObstacle(
-                oid, parse_obstacle(self._json(payload, key), self.limits.max_points)
-            )
+            return PutObstacle(oid, self._obstacle(self._json(payload, key)))
         if key == k.world:
             if deleted:
                 raise ProtocolError(
@@ -72,6 +71,13 @@ class WireDecoder:
                 )
             return self._world(self._json(payload, key))
         raise ProtocolError("invalid", f"not an input key: {key}")
+
+    def _obstacle(self, msg: Any, within: str | None = None) -> Obstacle:
+        try:
+            return parse_obstacle(msg, self.limits.max_points)
+        except InvalidObstacle as exc:
+            wrong = exc if within is None else exc.within(within)
+            raise ProtocolError("invalid", wrong.detail) from None
 
     def _world(self, msg: Any) -> SetWorld:
         msg = proto.expect_object(msg, "world", {"obstacles"})
@@ -87,10 +93,7 @@ class WireDecoder:
         parsed = {}
         for oid, o in obstacles.items():
             proto.validate_obstacle_id(oid)
-            try:
-                parsed[oid] = parse_obstacle(o, self.limits.max_points)
-            except ObstacleError as exc:
-                raise exc.within(f"obstacles.{oid}") from None
+            parsed[oid] = self._obstacle(o, within=f"obstacles.{oid}")
         return SetWorld(parsed)
 
     def query(self, key: str, payload: bytes | None) -> QueryCommand:

@@ -29,7 +29,7 @@ def start_service(
         [
             sys.executable,
             "-m",
-            "neuroplan.clients.cli",
+            "neuroplan.service.cli",
             "--log-level",
             "INFO",
             "serve",

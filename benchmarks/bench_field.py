@@ -62,7 +62,7 @@ def iteration_costs(sizes: list[int], rounds: int) -> list[dict]:
                 )
                 p.set_goal(p.grid.centre((n // 2,) * 3))
                 p.step(2)  # compile (each buffer order is its own kernel instance)
-                p._restart()
+                p.restart()
                 t0 = time.perf_counter()
                 p.step(5)
                 row[f"{layout}_first5_ms"] = (time.perf_counter() - t0) / 5 * 1e3

@@ -65,7 +65,7 @@ def main() -> None:
         reset = {}
         for rep in range(args.repeats + 1):  # the first round loads the kernels
             for method in METHODS:
-                planner._restart()
+                planner.restart()
                 planner.plan(start, until="converged")  # deterministic: the same field
                 t0 = time.perf_counter()
                 reset[method] = field.invalidate(roots, method=method)

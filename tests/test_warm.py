@@ -90,7 +90,7 @@ def test_search_and_pointer_jumping_reset_the_same_cells(seed_pair):
             continue  # covers the goal: not a case for this check
         resets = {}
         for method in ("search", "jump"):
-            warm._restart()
+            warm.restart()
             warm.plan(sc.start, until="converged")  # deterministic: the same field each time
             before = warm.field.encoded()
             n = warm.field.invalidate(roots, method=method)
@@ -98,7 +98,7 @@ def test_search_and_pointer_jumping_reset_the_same_cells(seed_pair):
             resets[method] = (n, (before != 0) & (after == 0))
             assert np.array_equal(after[~resets[method][1]], before[~resets[method][1]])
             if n > 1000:  # a limit below the share: refused, nothing reset
-                warm._restart()
+                warm.restart()
                 warm.plan(sc.start, until="converged")
                 before = warm.field.encoded()
                 assert warm.field.invalidate(roots, limit=n // 2, method=method) is None
@@ -106,7 +106,7 @@ def test_search_and_pointer_jumping_reset_the_same_cells(seed_pair):
         (n_s, reset_s), (n_j, reset_j) = resets["search"], resets["jump"]
         assert n_s == n_j and np.array_equal(reset_s, reset_j)
         shares.append(n_s / warm.grid.size)
-    warm._restart()
+    warm.restart()
     assert len(shares) >= 3 and max(shares) > 0.3 and min(shares) < 0.05, shares
 
 

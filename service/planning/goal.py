@@ -1,48 +1,57 @@
 """The planner's ends: where the goal and each start meet the field, kept valid as the world
-changes (a mixin of ``Planner``, which owns the field, the grid and the anchors)."""
+changes. ``GoalEnds`` owns the goal's anchor and decides; the planner applies its decisions to
+the field (a new target, kept warm or restarted)."""
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
-from typing import TYPE_CHECKING, Any
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
-from neuroplan.service.planning.ends import Anchor
+from neuroplan.service.cspace.occupancy import CSpace
+from neuroplan.service.planning.ends import Anchor, EndAnchors
 from neuroplan.service.planning.errors import GoalInCollision, NoGoal, StartInCollision
+from neuroplan.service.planning.settings import FieldParams
+
+
+@dataclass(frozen=True)
+class Retarget:
+    """The field's target moves to ``cell`` (None: no target); ``keep_warm`` when the old
+    target is near enough that the field keeps its activity (the old target then decays like
+    any free cell)."""
+
+    cell: tuple[int, ...] | None
+    keep_warm: bool
 
 
 class GoalEnds:
-    # what Planner provides
-    goal_anchor: Anchor | None
-    ends: Any
-    cspace: Any
-    field: Any
-    params: Any
-    warm: Any
-    settling: Any
-    iterations: int
-    changed_at: int
-    last_delta: float
-
-    if TYPE_CHECKING:
-
-        def _restart(self) -> None: ...
-
-        def component_labels(self) -> np.ndarray: ...
+    def __init__(
+        self,
+        ends: EndAnchors,
+        cspace: CSpace,
+        component_labels: Callable[[], np.ndarray],
+        params: FieldParams,
+    ) -> None:
+        """``component_labels``: the free cells' connected components, computed by the
+        planner only when an anchor needs them (a join)."""
+        self.ends = ends
+        self.cspace = cspace
+        self.component_labels = component_labels
+        self.params = params
+        self.anchor: Anchor | None = None  # the goal's
 
     @property
     def goal(self) -> np.ndarray | None:
-        return None if self.goal_anchor is None else self.goal_anchor.q
+        return None if self.anchor is None else self.anchor.q
 
     @property
     def goal_cell(self) -> tuple[int, ...] | None:
-        return None if self.goal_anchor is None else self.goal_anchor.cell
+        return None if self.anchor is None else self.anchor.cell
 
-    def _start_anchor(self, q) -> Anchor:
-        """The start's anchor; a joined start only in the goal's component (when set)."""
+    def start(self, q) -> Anchor:
+        """A start's anchor; a joined start only in the goal's component (when set).
+        OutOfRange, StartInCollision or Unreachable if unusable."""
         q = np.asarray(q, dtype=float)
         goal_cell = self.goal_cell
         component = None
@@ -51,7 +60,7 @@ class GoalEnds:
         return self.ends.anchor(q, "start", StartInCollision, component, escape=True)
 
     def _component(self, label_of: Callable[[np.ndarray], int]):
-        """Labels and one label, computed only if an anchor needs them (a join)."""
+        """Labels and one label, computed only if an anchor needs them."""
 
         def component() -> tuple[np.ndarray, int]:
             labels = self.component_labels()
@@ -59,67 +68,38 @@ class GoalEnds:
 
         return component
 
-    def start_cell(self, q) -> tuple[int, ...]:
-        """The cell a start configuration plans from: its own free cell or a joined one;
-        OutOfRange, StartInCollision or Unreachable if unusable."""
-        return self._start_anchor(q).cell
+    def goal_anchor(self, q) -> Anchor:
+        """A new goal's anchor (GoalInCollision, OutOfRange or Unreachable if unusable)."""
+        return self.ends.anchor(np.asarray(q, dtype=float), "goal", GoalInCollision)
 
-    def set_goal(self, q) -> None:
-        q = np.asarray(q, dtype=float)
-        self._retarget(self.ends.anchor(q, "goal", GoalInCollision))
-
-    def _live_goal(self, start_label: int | None = None) -> Anchor:
+    def live(self, start_label: int | None = None) -> tuple[Anchor, Retarget | None]:
         """The goal's anchor in the current world: re-anchored after a world change (its cell
-        may be occupied now, or its joining segment cut), or into the start's component."""
-        g = self.goal_anchor
+        may be occupied now, or its joining segment cut), or into the start's component; with
+        the retarget that asks for when its cell moved."""
+        g = self.anchor
         if g is None:
             raise NoGoal("no goal is set")
         if g.revision == self.cspace.revision and start_label is None:
-            return g
+            return g, None
         component = None
         if start_label is not None:
             label = start_label
             component = self._component(lambda _: label)
         new = self.ends.anchor(g.q, "the goal", GoalInCollision, component)
         if new.cell == g.cell:
-            self.goal_anchor = new  # same target: the field is untouched
-        else:
-            self._retarget(new)
-        return new
+            self.anchor = new  # same target: the field is untouched
+            return new, None
+        return new, self.retarget(new)
 
-    def _retarget(self, anchor: Anchor | None) -> None:
-        self.settling.changed()
+    def retarget(self, anchor: Anchor | None) -> Retarget:
+        """Make ``anchor`` the goal's; how the field follows."""
         previous = self.goal_cell
-        self.goal_anchor = anchor
+        self.anchor = anchor
         cell = None if anchor is None else anchor.cell
-        self.field.set_target(cell)
         near = (
             previous is not None
             and cell is not None
             and max(abs(a - b) for a, b in zip(previous, cell, strict=True))
             <= self.params.warm_goal_cells
         )
-        if self.params.warm_start and near:
-            # The old target now decays like any free cell; nothing else changed.
-            self.warm.kept()
-            self.last_delta = math.inf
-            self.changed_at = self.iterations
-        else:
-            self._restart()
-
-    @contextmanager
-    def borrowed_goal(self, q) -> Iterator[None]:
-        """Plan to another goal for a while, then give the field back to the live goal as it
-        was (even one that a world change has since put in an occupied cell): what a plan
-        query to its own goal does, without touching the live goal."""
-        live = self.goal_anchor
-        self.set_goal(q)
-        try:
-            yield
-        finally:
-            self._retarget(live)
-
-    def clear_goal(self) -> None:
-        self.goal_anchor = None
-        self.field.set_target(None)
-        self._restart()
+        return Retarget(cell, self.params.warm_start and near)

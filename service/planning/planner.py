@@ -8,6 +8,8 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import numpy as np
 from scipy import ndimage
@@ -20,7 +22,7 @@ from neuroplan.service.planning.errors import (
     Unreachable,
 )
 from neuroplan.service.planning.field_pool import give_back, take_field
-from neuroplan.service.planning.goal import GoalEnds
+from neuroplan.service.planning.goal import GoalEnds, Retarget
 from neuroplan.service.planning.joint_limits import resolve as joint_limits_of
 from neuroplan.service.planning.paths import polyline_length, waypoints_along
 from neuroplan.service.planning.result import PlanResult
@@ -37,7 +39,7 @@ log = logging.getLogger(__name__)
 __all__ = ["PlanResult", "Planner", "PlanningError", "Unreachable"]
 
 
-class Planner(GoalEnds):
+class Planner:
     """One robot's configuration space and live activity field; not thread-safe (one loop
     owns it)."""
 
@@ -89,7 +91,7 @@ class Planner(GoalEnds):
         self.field.set_occupancy(self.cspace.occupied)
         self.world_version = 0
         self.ends = EndAnchors(self.chain, self.grid, self.cspace)
-        self.goal_anchor: Anchor | None = None
+        self.goals = GoalEnds(self.ends, self.cspace, self.component_labels, self.params)
         self.mu = p.mu1
         self.iterations = 0
         self.last_delta = math.inf
@@ -113,10 +115,16 @@ class Planner(GoalEnds):
         )
 
     def warm_up(self) -> float:
-        """Compile every kernel before the first real request (``planning.warm_up``)."""
-        from neuroplan.service.planning.warm_up import compile_kernels
+        """Compile every kernel before the first real request: a fresh machine compiles for
+        tens of seconds, and the offline cache makes later starts fast. Leaves the planner as
+        it was (its goal kept, a zero field); returns the seconds it took."""
+        from neuroplan.service.planning.warm_up import exercise_kernels
 
-        return compile_kernels(self)
+        t0 = time.perf_counter()
+        exercise_kernels(self.field, self.cspace, self.chain, self.grid, self.mu)
+        self.field.set_target(self.goal_cell)
+        self.restart()
+        return time.perf_counter() - t0
 
     def close(self) -> None:
         """Give the field back for reuse by a later planner of the same grid."""
@@ -130,6 +138,52 @@ class Planner(GoalEnds):
     def __exit__(self, *exc):
         self.close()
 
+    # ------------------------------------------------------------------ goal and starts
+    @property
+    def goal(self) -> np.ndarray | None:
+        return self.goals.goal
+
+    @property
+    def goal_cell(self) -> tuple[int, ...] | None:
+        return self.goals.goal_cell
+
+    def start_cell(self, q) -> tuple[int, ...]:
+        """The cell a start configuration plans from: its own free cell or a joined one;
+        OutOfRange, StartInCollision or Unreachable if unusable."""
+        return self.goals.start(q).cell
+
+    def set_goal(self, q) -> None:
+        self._retarget(self.goals.retarget(self.goals.goal_anchor(q)))
+
+    def clear_goal(self) -> None:
+        self._retarget(self.goals.retarget(None))
+
+    @contextmanager
+    def borrowed_goal(self, q) -> Iterator[None]:
+        """Plan to another goal for a while, then give the field back to the live goal as it
+        was (even one that a world change has since put in an occupied cell): what a plan
+        query to its own goal does, without touching the live goal."""
+        live = self.goals.anchor
+        self.set_goal(q)
+        try:
+            yield
+        finally:
+            self._retarget(self.goals.retarget(live))
+
+    def _live_goal(self, start_label: int | None = None) -> Anchor:
+        anchor, retarget = self.goals.live(start_label)
+        if retarget is not None:
+            self._retarget(retarget)
+        return anchor
+
+    def _retarget(self, r: Retarget) -> None:
+        self.settling.changed()
+        self.field.set_target(r.cell)
+        if r.keep_warm:
+            self._keep_warm()
+        else:
+            self.restart()
+
     # ------------------------------------------------------------------ world
     def _world_changed(self, change: CSpaceChange) -> CSpaceChange:
         self.settling.changed()
@@ -142,12 +196,16 @@ class Planner(GoalEnds):
         if self.params.warm_start and self.warm.keep_after_change(
             self.params, self.field, change.occupied, change.freed, self.grid.size
         ):
-            self.warm.kept()
-            self.last_delta = math.inf
-            self.changed_at = self.iterations
+            self._keep_warm()
         else:
-            self._restart()
+            self.restart()
         return change
+
+    def _keep_warm(self) -> None:
+        """The field keeps its activity through a change: only the change's cells refill."""
+        self.warm.kept()
+        self.last_delta = math.inf
+        self.changed_at = self.iterations
 
     @property
     def last_reached_share(self) -> float:
@@ -163,6 +221,12 @@ class Planner(GoalEnds):
     def set_world(self, obstacles: dict) -> CSpaceChange:
         return self._world_changed(self.cspace.replace_all(obstacles))
 
+    def restore_world(self, obstacles: dict, world_version: int) -> CSpaceChange:
+        """A saved world back, its version continuing from the saved one (``--state-dir``)."""
+        change = self.set_world(obstacles)
+        self.world_version = int(world_version)
+        return change
+
     def load_occupancy(self, occupied: np.ndarray) -> CSpaceChange:
         """Plan on a raw occupancy grid instead of obstacles (mazes, benchmarks, tests)."""
         return self._world_changed(self.cspace.load_grid(occupied))
@@ -175,7 +239,8 @@ class Planner(GoalEnds):
         """Obstacle id -> the links no planned joint moves that it touches (ignored)."""
         return dict(self.cspace.touching)
 
-    def _restart(self) -> None:
+    def restart(self) -> None:
+        """Cold start: the field from zero, world and goal kept."""
         self.settling.changed()
         self.warm.restarted(self.field)
         self.field.reset()
@@ -212,7 +277,7 @@ class Planner(GoalEnds):
     def _error(self, head: np.ndarray) -> float:
         """The seed's e: mean squared joint error of the path head to the target (weight unit)."""
         scale = np.degrees(1.0) if self.params.unit == "deg" else 1.0
-        g = self.goal_anchor
+        g = self.goals.anchor
         assert g is not None
         target = g.q if g.via is None else g.via
         return float(np.mean(((self.grid.centre(head) - target) * scale) ** 2))
@@ -224,7 +289,7 @@ class Planner(GoalEnds):
             raise ValueError("until must be 'valid' or 'converged'")
         t0 = time.perf_counter()
         goal = self._live_goal()
-        start_anchor = self._start_anchor(start)
+        start_anchor = self.goals.start(start)
         start_cell = start_anchor.cell
         if not self.reachable(start_cell) and goal.via is not None:
             # A joined goal may have another free cell in the start's component.
@@ -272,7 +337,7 @@ class Planner(GoalEnds):
         """The current field's ascent from ``start``, without evolving."""
         t0 = time.perf_counter()
         goal = self._live_goal()
-        s = start_anchor or self._start_anchor(start)
+        s = start_anchor or self.goals.start(start)
         start_point = s.q if s.via is None else s.via
         goal_point = goal.q if goal.via is None else goal.via
         cells = self.field.ascend(s.cell)

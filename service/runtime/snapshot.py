@@ -70,10 +70,11 @@ def persistent_key(core: ServiceCore) -> tuple:
 def restore(core: ServiceCore, saved: dict[str, Any]) -> None:
     """Back to a saved state; versions continue from the saved one."""
     p = core.planner
-    p.set_world(
-        {k: parse_obstacle(o, core.limits.max_points) for k, o in saved["obstacles"].items()}
+    obstacles = saved["obstacles"].items()
+    p.restore_world(
+        {k: parse_obstacle(o, core.limits.max_points) for k, o in obstacles},
+        int(saved["world_version"]),
     )
-    p.world_version = int(saved["world_version"])
     if saved.get("goal") is not None:
         try:
             p.set_goal(saved["goal"])

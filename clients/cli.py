@@ -15,6 +15,7 @@ from typing import Any, NoReturn
 
 from . import commands
 from .commands import EXIT_REJECTED, EXIT_UNAVAILABLE, EXIT_USAGE, UsageError
+from .protocol import STREAMS
 
 DESCRIPTION = (
     "Real-time joint-space replanning for robot arms. 'neuroplan serve' runs the service; "
@@ -27,7 +28,7 @@ EPILOG = (
     "Environment: NEUROPLAN_CONNECT (comma-separated), NEUROPLAN_LISTEN, NEUROPLAN_MODE, "
     "NEUROPLAN_CONFIG, NEUROPLAN_ZENOH_CONFIG, NEUROPLAN_RERUN_SERVE=1, NEUROPLAN_LOG_LEVEL, ..."
 )
-STREAMS = ("path", "status", "events", "outcomes")
+
 # Adds commands to the parser's subparsers (argparse's private type: Any).
 Extension = Callable[[Any], None]
 

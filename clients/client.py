@@ -43,7 +43,6 @@ def client_config(
 
 
 MAX_ROUTES = 256
-STREAMS = ("path", "status", "events", "outcomes")  # what the service publishes
 
 
 class PlannerClient:
@@ -258,8 +257,8 @@ class PlannerClient:
     def on(self, stream: str, callback: Callable[[dict], None]):
         """Call ``callback(payload)`` for each message of ``path``, ``status`` or ``events``;
         returns the subscriber (undeclared on close, or earlier with ``.undeclare()``)."""
-        if stream not in STREAMS:
-            raise ValueError(f"stream must be one of {', '.join(STREAMS)}")
+        if stream not in proto.STREAMS:
+            raise ValueError(f"stream must be one of {', '.join(proto.STREAMS)}")
         sub = self.session.declare_subscriber(
             getattr(self.keys, stream), lambda s: callback(json.loads(s.payload.to_bytes()))
         )

@@ -35,6 +35,8 @@ ERROR_CODES = (
     "contact",
 )
 STATES = ("no_goal", "planning", "converged", "unreachable")
+# What the service publishes, each on neuroplan/<robot>/<stream>.
+STREAMS = ("path", "status", "events", "outcomes")
 # What became of one PUT or DELETE (published on ``outcomes``): applied, refused, or superseded
 # by a later write to the same key before it was applied.
 OUTCOMES = ("accepted", "rejected", "coalesced")

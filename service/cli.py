@@ -12,6 +12,7 @@ from neuroplan.clients import cli as client_cli
 from neuroplan.clients.cli import add_common, env, env_flag
 from neuroplan.clients.commands import EXIT_REJECTED
 from neuroplan.clients.protocol import DEFAULT_ENDPOINT
+from neuroplan.service.cspace.grid import DEFAULT_CELLS
 from neuroplan.service.view.settings import RERUN_GRPC_PORT, RERUN_WEB_PORT, ViewSettings
 
 
@@ -78,7 +79,12 @@ def add_serve(sub) -> None:
 def add_demo(sub) -> None:
     d = sub.add_parser("demo", help="the seed scenario end to end: figures, recording, summary")
     d.add_argument("--out", default="neuroplan-demo", help="output folder (default neuroplan-demo)")
-    d.add_argument("--cells", type=int, default=64, help="cells per joint (default 64)")
+    d.add_argument(
+        "--cells",
+        type=int,
+        default=DEFAULT_CELLS,
+        help=f"cells per joint (default {DEFAULT_CELLS})",
+    )
     d.add_argument(
         "--arch", default="cpu", help="Taichi arch: cpu, cuda, vulkan or amdgpu (default cpu)"
     )

@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+DEFAULT_CELLS = 64  # per grid joint: the seed's 64^3
+
 
 class OutOfRangeError(ValueError):
     """A configuration lies outside the grid's joint ranges."""
@@ -75,7 +77,7 @@ class Grid:
         return tuple(int(v) for v in np.unravel_index(flat, self.cells))
 
     @classmethod
-    def for_chain(cls, chain, cells: int | tuple[int, ...] = 64) -> Grid:
+    def for_chain(cls, chain, cells: int | tuple[int, ...] = DEFAULT_CELLS) -> Grid:
         """The grid over a chain's planned joint limits (the URDF's)."""
         shape = (cells,) * chain.dof if isinstance(cells, int) else tuple(cells)
         return cls(chain.lower.copy(), chain.upper.copy(), shape)

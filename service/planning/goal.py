@@ -25,6 +25,14 @@ class Retarget:
     keep_warm: bool
 
 
+@dataclass
+class GoalLoan:
+    """The live goal, kept aside while the field plans to another (``Planner.lend_goal``);
+    whoever holds the loan may replace it with a newer live goal (an anchor, or None)."""
+
+    live: Anchor | None
+
+
 class GoalEnds:
     def __init__(
         self,

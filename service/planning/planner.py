@@ -14,7 +14,7 @@ from contextlib import contextmanager
 import numpy as np
 from scipy import ndimage
 
-from neuroplan.service.cspace.grid import Grid
+from neuroplan.service.cspace.grid import DEFAULT_CELLS, Grid
 from neuroplan.service.cspace.occupancy import CSpace, CSpaceChange
 from neuroplan.service.planning.ends import Anchor, EndAnchors, join_ends
 from neuroplan.service.planning.errors import (
@@ -22,7 +22,7 @@ from neuroplan.service.planning.errors import (
     Unreachable,
 )
 from neuroplan.service.planning.field_pool import give_back, take_field
-from neuroplan.service.planning.goal import GoalEnds, Retarget
+from neuroplan.service.planning.goal import GoalEnds, GoalLoan, Retarget
 from neuroplan.service.planning.joint_limits import resolve as joint_limits_of
 from neuroplan.service.planning.paths import polyline_length, waypoints_along
 from neuroplan.service.planning.result import PlanResult
@@ -32,7 +32,7 @@ from neuroplan.service.planning.settling import SETTLE_EVERY, Settling
 from neuroplan.service.planning.trajectory import Trajectory, time_parametrize
 from neuroplan.service.planning.warm_start import WarmStart
 from neuroplan.service.robot.chain import DEFAULT_SPHERE_MARGIN, PlanningChain, build_chain
-from neuroplan.service.robot.urdf import load_robot
+from neuroplan.service.robot.urdf import DEFAULT_ROBOT, load_robot
 
 log = logging.getLogger(__name__)
 
@@ -45,8 +45,8 @@ class Planner:
 
     def __init__(
         self,
-        robot: str = "puma560",
-        cells: int | tuple[int, ...] = 64,
+        robot: str = DEFAULT_ROBOT,
+        cells: int | tuple[int, ...] = DEFAULT_CELLS,
         params: FieldParams | None = None,
         arch: str | None = None,
         chain: PlanningChain | None = None,
@@ -158,17 +158,31 @@ class Planner:
     def clear_goal(self) -> None:
         self._retarget(self.goals.retarget(None))
 
+    def anchor_goal(self, q) -> Anchor:
+        """Where a goal would meet the field, changing nothing: GoalInCollision, OutOfRange or
+        Unreachable if it is unusable."""
+        return self.goals.goal_anchor(q)
+
+    def lend_goal(self, q) -> GoalLoan:
+        """Target the field at another goal for a while (a plan query to its own goal); the
+        loan keeps the live goal, which ``end_loan`` gives the field back (even one that a
+        world change has since put in an occupied cell). Nothing changes if ``q`` is
+        unusable."""
+        loan = GoalLoan(self.goals.anchor)
+        self.set_goal(q)
+        return loan
+
+    def end_loan(self, loan: GoalLoan) -> None:
+        self._retarget(self.goals.retarget(loan.live))
+
     @contextmanager
     def borrowed_goal(self, q) -> Iterator[None]:
-        """Plan to another goal for a while, then give the field back to the live goal as it
-        was (even one that a world change has since put in an occupied cell): what a plan
-        query to its own goal does, without touching the live goal."""
-        live = self.goals.anchor
-        self.set_goal(q)
+        """``lend_goal`` for the duration of a block."""
+        loan = self.lend_goal(q)
         try:
             yield
         finally:
-            self._retarget(self.goals.retarget(live))
+            self.end_loan(loan)
 
     def _live_goal(self, start_label: int | None = None) -> Anchor:
         anchor, retarget = self.goals.live(start_label)

@@ -10,8 +10,9 @@ import math
 from dataclasses import dataclass, field, fields
 from typing import Any
 
+from neuroplan.service.cspace.grid import DEFAULT_CELLS
 from neuroplan.service.robot.chain import DEFAULT_SPHERE_MARGIN, PlanningChain, build_chain
-from neuroplan.service.robot.urdf import load_robot
+from neuroplan.service.robot.urdf import DEFAULT_ROBOT, load_robot
 
 # Both layouts compute the same blocks and hold the same field; dense reads a cell without a
 # pointer lookup, and benchmarks/bench_field.py finds it the faster one on CPUs
@@ -69,8 +70,8 @@ class FieldParams:
 class PlannerSettings:
     """Everything a ``Planner`` is built from."""
 
-    robot: str = "puma560"  # a built-in robot id or a URDF path
-    cells: int | tuple[int, ...] = 64  # per planned joint
+    robot: str = DEFAULT_ROBOT  # a built-in robot id or a URDF path
+    cells: int | tuple[int, ...] = DEFAULT_CELLS  # per planned joint
     arch: str | None = None  # Taichi arch; None: the one already running, else cpu
     sphere_margin: float = DEFAULT_SPHERE_MARGIN  # metres added to every covering sphere
     params: FieldParams = field(default_factory=FieldParams)

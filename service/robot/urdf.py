@@ -263,6 +263,7 @@ def parse_urdf(
 
 
 BUILTIN_ROBOTS = ("puma560", "planar2")
+DEFAULT_ROBOT = "puma560"  # the seed's arm
 
 
 def builtin_urdf(robot_id: str) -> str:

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
 
 from neuroplan.service.cspace.obstacles import Obstacle
+from neuroplan.service.runtime.messages import Message
 
 
 @dataclass(frozen=True)
@@ -56,7 +56,7 @@ InputCommand = (
 )
 
 # reply(ok, payload): how the core answers a query, whatever carried it.
-Reply = Callable[[bool, dict[str, Any]], None]
+Reply = Callable[[bool, Message], None]
 
 
 @dataclass(frozen=True)

@@ -18,9 +18,10 @@ import numpy as np
 
 from neuroplan.clients.protocol import ProtocolError
 from neuroplan.service.planning.errors import NoGoal, PlanningError, Unreachable
+from neuroplan.service.planning.goal import GoalLoan
 from neuroplan.service.planning.planner import Planner
 from neuroplan.service.planning.result import PlanResult
-from neuroplan.service.runtime import snapshot
+from neuroplan.service.runtime import messages, snapshot
 from neuroplan.service.runtime.commands import (
     ClearGoal,
     ClearState,
@@ -43,15 +44,31 @@ from neuroplan.service.runtime.wire_errors import wire_error
 
 log = logging.getLogger(__name__)
 
-Output = tuple[str, dict]  # (channel, payload): "path", "status", "events" or "outcomes"
+Output = tuple[str, messages.Message]  # (stream, message): one of protocol.STREAMS
 
 
 @dataclass
 class PendingPlan:
+    """A plan query waiting for a valid path of the live field."""
+
     reply: Reply
     start: np.ndarray
     arrived: float
     deadline: float
+
+
+@dataclass
+class LoanedPlan:
+    """A plan query to a goal of its own: planned a tick at a time on the field lent to it
+    (``Planner.lend_goal``), so status and other inputs go on meanwhile; queries of this kind
+    take turns."""
+
+    reply: Reply
+    start: np.ndarray
+    goal: np.ndarray
+    arrived: float
+    deadline: float
+    loan: GoalLoan | None = None  # while it plans
 
 
 @dataclass
@@ -79,6 +96,7 @@ class ServiceCore:
     _last_status_t: float = 0.0
     _status_due: bool = False
     _pending: list[PendingPlan] = field(default_factory=list)
+    _loaned: list[LoanedPlan] = field(default_factory=list)  # the first one plans
     # obstacle id -> the fixed links it was last reported touching (each contact once)
     _fixed_contacts: dict[str, list[str]] = field(default_factory=dict)
 
@@ -96,7 +114,7 @@ class ServiceCore:
     # ------------------------------------------------------------------ outputs
     def event(self, key: str, code: str, detail: str) -> Output:
         log.warning("%s: %s: %s", key, code, detail)
-        return ("events", {"key": key, "code": code, "detail": detail})
+        return ("events", messages.Event(key=key, code=code, detail=detail))
 
     def outcome(
         self,
@@ -108,14 +126,14 @@ class ServiceCore:
     ) -> Output:
         return (
             "outcomes",
-            {
-                "key": key,
-                "ref": ref,
-                "outcome": outcome,
-                "world_version": self.planner.world_version,
-                "code": code,
-                "detail": detail,
-            },
+            messages.Outcome(
+                key=key,
+                ref=ref,
+                outcome=outcome,
+                world_version=self.planner.world_version,
+                code=code,
+                detail=detail,
+            ),
         )
 
     def rejected(self, key: str, ref: str | None, code: str, detail: str) -> list[Output]:
@@ -172,10 +190,16 @@ class ServiceCore:
         p = self.planner
         match command:
             case SetGoal(q, goal_id):
-                p.set_goal(q)
+                if self._loaned and self._loaned[0].loan is not None:
+                    self._loaned[0].loan.live = p.anchor_goal(q)  # the field's after the loan
+                else:
+                    p.set_goal(q)
                 self.goal_id = goal_id
             case ClearGoal():
-                p.clear_goal()
+                if self._loaned and self._loaned[0].loan is not None:
+                    self._loaned[0].loan.live = None
+                else:
+                    p.clear_goal()
                 self.goal_id = None
             case ReportState(q, qd):
                 state = np.array(q)
@@ -210,26 +234,33 @@ class ServiceCore:
         """Answer a query: at once, or (``plan``) when a valid path exists or time runs out."""
         match query:
             case WorldQuery():
-                reply(True, snapshot.world(self))
+                reply(True, snapshot.world(self.planner))
             case ConfigQuery():
-                reply(True, snapshot.config(self))
+                reply(True, snapshot.config(self.planner, self.robot_id))
             case CSpaceQuery():
-                reply(True, snapshot.cspace(self))
+                reply(True, snapshot.cspace(self.planner))
             case PlanQuery():
                 return self._query_plan(query, reply, source)
         return []
 
     def _query_plan(self, query: PlanQuery, reply: Reply, source: str) -> list[Output]:
-        """From the live field, or, for a goal of the query's own, planned on the spot with the
-        live goal given back afterwards (``Planner.borrowed_goal``)."""
+        """From the live field, or, for a goal of the query's own, on the field lent to it a
+        tick at a time (``LoanedPlan``)."""
         arrived = time.perf_counter()
         p = self.planner
+        deadline = arrived + self.plan_timeout_s
+        live = self.live_goal
         try:
             start = np.array(query.start)
             start_cell = p.start_cell(start)  # in range, usable, or a typed error
-            if query.goal is not None and (p.goal is None or not np.allclose(query.goal, p.goal)):
-                r = self._plan_to(start, query.goal, arrived + self.plan_timeout_s)
-                reply(True, self._path_payload(r, start, arrived, goal_id=None))
+            if query.goal is not None and (live is None or not np.allclose(query.goal, live)):
+                goal = np.array(query.goal)
+                p.anchor_goal(goal)  # usable, or a typed error at once
+                self._loaned.append(LoanedPlan(reply, start, goal, arrived, deadline))
+                self._plan_loaned()
+                return []
+            if self._loaned:  # the live field is lent: its path waits until it is back
+                self._pending.append(PendingPlan(reply, start, arrived, deadline))
                 return []
             if p.goal is None:
                 raise NoGoal("no goal is set and the query names none")
@@ -237,20 +268,49 @@ class ServiceCore:
                 raise Unreachable("the goal is not connected to the start through free cells")
         except (ProtocolError, PlanningError) as exc:
             err = wire_error(exc)
-            reply(False, {"code": err.code, "detail": err.detail})
+            reply(False, messages.Error(code=err.code, detail=err.detail))
             return [self.event(source, err.code, err.detail)]
-        self._pending.append(PendingPlan(reply, start, arrived, arrived + self.plan_timeout_s))
+        self._pending.append(PendingPlan(reply, start, arrived, deadline))
         self._answer_pending()
         return []
 
-    def _plan_to(self, start: np.ndarray, goal, deadline: float) -> PlanResult:
-        with self.planner.borrowed_goal(goal):
-            while True:
-                r = self.planner.plan(start, max_iterations=self.tick_iterations)
+    @property
+    def live_goal(self) -> np.ndarray | None:
+        """The goal the arm is planned to: the planner's, or the one kept aside while the
+        field is lent to a query."""
+        if self._loaned and self._loaned[0].loan is not None:
+            live = self._loaned[0].loan.live
+            return None if live is None else live.q
+        return self.planner.goal
+
+    def _plan_loaned(self) -> None:
+        """A tick's iterations for the first loaned query; its reply once it has a valid path,
+        an error or its deadline, and the field back to the live goal."""
+        p = self.planner
+        while self._loaned:
+            q = self._loaned[0]
+            try:
+                if q.loan is None:
+                    q.loan = p.lend_goal(q.goal)
+                r = p.plan(q.start, max_iterations=self.tick_iterations)
+            except PlanningError as exc:  # the world changed since the query came
+                err = wire_error(exc)
+                q.reply(False, messages.Error(code=err.code, detail=err.detail))
+            else:
                 if r.reached:
-                    return r
-                if time.perf_counter() > deadline:
-                    raise ProtocolError("timeout", f"no valid path within {self.plan_timeout_s} s")
+                    q.reply(True, self._path_message(r, q.start, q.arrived, goal_id=None))
+                elif time.perf_counter() <= q.deadline:
+                    return
+                else:
+                    q.reply(False, self._timeout())
+            if q.loan is not None:
+                p.end_loan(q.loan)
+            self._loaned.pop(0)
+
+    def _timeout(self) -> messages.Error:
+        return messages.Error(
+            code="timeout", detail=f"no valid path within {self.plan_timeout_s} s"
+        )
 
     def _answer_pending(self) -> None:
         now = time.perf_counter()
@@ -260,48 +320,47 @@ class ServiceCore:
                 r = self.planner.path_from(q.start)
             except PlanningError as exc:  # the world changed under the query
                 err = wire_error(exc)
-                q.reply(False, {"code": err.code, "detail": err.detail})
+                q.reply(False, messages.Error(code=err.code, detail=err.detail))
                 continue
             if r.reached:
-                q.reply(True, self._path_payload(r, q.start, q.arrived, self.goal_id))
+                q.reply(True, self._path_message(r, q.start, q.arrived, self.goal_id))
             elif now > q.deadline:
-                q.reply(
-                    False,
-                    {"code": "timeout", "detail": f"no valid path within {self.plan_timeout_s} s"},
-                )
+                q.reply(False, self._timeout())
             else:
                 still.append(q)
         self._pending = still
 
     # ------------------------------------------------------------------ loop
-    def _path_payload(
+    def _path_message(
         self, r: PlanResult, start, since: float, goal_id: str | None, start_velocity=None
-    ) -> dict:
+    ) -> messages.Path:
         """A path message with its trajectory; every one, published or replied, gets a
         sequence number of its own, and ``planned_ms`` counts from ``since`` (the change, or
         the query's arrival)."""
         self.seq += 1
         trajectory = self.planner.trajectory(r.waypoints, start_velocity)
-        return {
-            "seq": self.seq,
-            "world_version": r.world_version,
-            "goal": r.goal.tolist(),
-            "goal_id": goal_id,
-            "start": list(map(float, start)),
-            "waypoints": r.waypoints.tolist(),
-            "length": r.length,
-            "iterations": r.iterations,
-            "converged": r.converged,
-            "trajectory": trajectory.to_message(),
-            "duration": trajectory.duration,
-            "planned_ms": (time.perf_counter() - since) * 1e3,
-        }
+        return messages.Path(
+            seq=self.seq,
+            world_version=r.world_version,
+            goal=r.goal.tolist(),
+            goal_id=goal_id,
+            start=list(map(float, start)),
+            waypoints=r.waypoints.tolist(),
+            length=r.length,
+            iterations=r.iterations,
+            converged=r.converged,
+            trajectory=trajectory.to_message(),
+            duration=trajectory.duration,
+            planned_ms=(time.perf_counter() - since) * 1e3,
+        )
 
     def state_name(self) -> str:
-        if self.planner.goal is None:
+        if self.live_goal is None:
             return "no_goal"
         if self.blocked is not None:
             return "unreachable"
+        if self._loaned:
+            return "planning"
         return "converged" if self.planner.converged else "planning"
 
     def status_outputs(self) -> list[Output]:
@@ -316,21 +375,25 @@ class ServiceCore:
         ):
             return []
         self._last_status, self._last_status_t, self._status_due = key, now, False
-        status = {
-            "state": key[0],
-            "world_version": p.world_version,
-            "iteration": p.iterations,
-            "mu": p.mu,
-            "obstacles": key[2],
-        }
-        if self.blocked is not None:
-            status["reason"] = {"code": self.blocked[0], "detail": self.blocked[1]}
+        reason = (
+            None
+            if self.blocked is None
+            else messages.Reason(code=self.blocked[0], detail=self.blocked[1])
+        )
+        status = messages.Status(
+            state=key[0],
+            world_version=p.world_version,
+            iteration=p.iterations,
+            mu=p.mu,
+            obstacles=key[2],
+            reason=reason,
+        )
         return [("status", status)]
 
     @property
     def idle(self) -> bool:
         """Nothing to compute until the next message: the loop may block."""
-        if self._pending:
+        if self._pending or self._loaned:
             return False
         if self.planner.goal is None or self.blocked is not None:
             return True
@@ -339,7 +402,9 @@ class ServiceCore:
     def tick(self) -> list[Output]:
         out: list[Output] = []
         p = self.planner
-        if p.goal is not None and self.blocked is None:
+        if self._loaned:
+            self._plan_loaned()
+        elif p.goal is not None and self.blocked is None:
             if self.state is None:
                 if not p.converged:
                     p.step(self.tick_iterations)
@@ -357,7 +422,7 @@ class ServiceCore:
                             f"v{p.world_version}); planning resumes when that changes",
                         )
                     )
-        if self._pending:
+        if self._pending and not self._loaned:
             self._answer_pending()
         return out + self.status_outputs()
 
@@ -389,4 +454,4 @@ class ServiceCore:
             return []
         self._last_path = key
         qd = self.state_velocity if start is self.state else None
-        return [("path", self._path_payload(r, start, self._changed_at, self.goal_id, qd))]
+        return [("path", self._path_message(r, start, self._changed_at, self.goal_id, qd))]

@@ -14,9 +14,9 @@ import time
 from collections.abc import Callable
 from contextlib import ExitStack
 from functools import partial
-from typing import Any
 
 from neuroplan.clients import protocol as proto
+from neuroplan.service.runtime import messages
 from neuroplan.service.runtime.inbox import Write
 from neuroplan.service.runtime.settings import ServeSettings
 
@@ -158,17 +158,12 @@ class Server:
         key = proto.Keys(self.robot_id).path
 
         def report(contact) -> None:
-            self.transport.publish(
-                "events",
-                {
-                    "key": key,
-                    "code": "contact",
-                    "detail": f"safety monitor: PyBullet finds path seq {contact.seq} (world "
-                    f"v{contact.world_version}) touching {', '.join(contact.obstacles)} "
-                    f"{contact.t:.2f} s into playback at q = "
-                    f"{[round(v, 4) for v in contact.q]} rad",
-                },
+            detail = (
+                f"safety monitor: PyBullet finds path seq {contact.seq} (world "
+                f"v{contact.world_version}) touching {', '.join(contact.obstacles)} "
+                f"{contact.t:.2f} s into playback at q = {[round(v, 4) for v in contact.q]} rad"
             )
+            self.transport.publish(*self.core.event(key, "contact", detail))
 
         try:
             view = LiveView(self.planner.chain, self.planner.grid, vs, on_contact=report)
@@ -230,13 +225,13 @@ class Server:
         return self.core.apply(command, write.key, write.ref)
 
     def _query(self, msg) -> list:
-        def reply(ok: bool, payload: dict[str, Any], handle=msg.handle) -> None:
-            self.transport.reply(handle, ok, payload, msg.key)
+        def reply(ok: bool, message: messages.Message, handle=msg.handle) -> None:
+            self.transport.reply(handle, ok, message, msg.key)
 
         try:
             query = self.decoder.query(msg.key, msg.payload)
         except proto.ProtocolError as exc:
-            reply(False, {"code": exc.code, "detail": exc.detail})
+            reply(False, messages.Error(code=exc.code, detail=exc.detail))
             return [self.core.event(msg.key, exc.code, exc.detail)]
         return self.core.answer(query, reply, msg.key)
 

@@ -13,16 +13,18 @@ from typing import Any
 
 from neuroplan.clients import protocol as proto
 from neuroplan.service.planning.settings import PlannerSettings
+from neuroplan.service.robot.urdf import DEFAULT_ROBOT
 from neuroplan.service.runtime.limits import Limits
 from neuroplan.service.view.settings import ViewSettings
 
 # --config keys that are not the planner's own.
-SERVE_KEYS = {"tick_iterations", "plan_timeout_s", "playback_speed", "playback_dt", "limits"}
+LOOP_KEYS = ("tick_iterations", "plan_timeout_s", "status_period_s")
+SERVE_KEYS = {*LOOP_KEYS, "playback_speed", "playback_dt", "limits"}
 
 
 @dataclass(frozen=True)
 class ServeSettings:
-    robot: str = proto.DEFAULT_ROBOT  # a built-in robot or a URDF file
+    robot: str = DEFAULT_ROBOT  # a built-in robot or a URDF file
     robot_id: str | None = None  # the id in the keys; None: the URDF's robot name
     listen: list[str] = field(default_factory=list)  # empty: DEFAULT_ENDPOINT, unless connecting
     connect: list[str] = field(default_factory=list)
@@ -70,8 +72,15 @@ class ServeSettings:
                 planner=PlannerSettings.from_dict({"robot": self.robot, **planner}, where),
                 limits=Limits.from_settings(serve.get("limits", {})),
                 view=view,
-                tick_iterations=serve.get("tick_iterations", self.tick_iterations),
-                plan_timeout_s=serve.get("plan_timeout_s", self.plan_timeout_s),
+                **{k: _positive(serve[k], k) for k in LOOP_KEYS if k in serve},
             )
         except TypeError as exc:
             raise ValueError(f"{where}: {exc}") from None
+
+
+def _positive(value: Any, key: str) -> Any:
+    kind = int if key == "tick_iterations" else int | float
+    if isinstance(value, bool) or not isinstance(value, kind) or not value > 0:
+        what = "integer" if kind is int else "number"
+        raise TypeError(f"{key} must be a positive {what}, got {value!r}")
+    return value

@@ -10,61 +10,60 @@ from typing import TYPE_CHECKING, Any
 from neuroplan.clients import protocol as proto
 from neuroplan.service.cspace.obstacles import parse_obstacle
 from neuroplan.service.planning.errors import PlanningError
+from neuroplan.service.runtime import messages
 
 if TYPE_CHECKING:
+    from neuroplan.service.planning.planner import Planner
     from neuroplan.service.runtime.core import ServiceCore
 
 log = logging.getLogger(__name__)
 
 
-def world(core: ServiceCore) -> dict[str, Any]:
-    p = core.planner
-    return {
-        "world_version": p.world_version,
-        "obstacles": {k: o.to_message() for k, o in p.cspace.obstacles.items()},
-    }
+def world(p: Planner) -> messages.World:
+    return messages.World(
+        world_version=p.world_version,
+        obstacles={k: o.to_message() for k, o in p.cspace.obstacles.items()},
+    )
 
 
-def config(core: ServiceCore) -> dict[str, Any]:
-    p = core.planner
-    return {
-        "robot": core.robot_id,
-        "protocol": proto.PROTOCOL_VERSION,
-        "urdf": p.chain.robot.urdf,
-        "joints": list(p.chain.planned),
-        "hold": dict(p.chain.held),
-        "lower": p.grid.lower.tolist(),
-        "upper": p.grid.upper.tolist(),
-        "cells": list(p.grid.cells),
-        "params": {**p.params.__dict__},
-        "joint_limits": p.joint_limits.to_message(),
-    }
+def config(p: Planner, robot_id: str) -> messages.Config:
+    return messages.Config(
+        robot=robot_id,
+        protocol=proto.PROTOCOL_VERSION,
+        urdf=p.chain.robot.urdf,
+        joints=list(p.chain.planned),
+        hold=dict(p.chain.held),
+        lower=p.grid.lower.tolist(),
+        upper=p.grid.upper.tolist(),
+        cells=list(p.grid.cells),
+        params={**p.params.__dict__},
+        joint_limits=p.joint_limits.to_message(),
+    )
 
 
-def cspace(core: ServiceCore) -> dict[str, Any]:
-    p = core.planner
-    return {
-        "shape": list(p.grid.cells),
-        "world_version": p.world_version,
-        "occupied": proto.pack_occupancy(p.occupied),
-    }
+def cspace(p: Planner) -> messages.CSpace:
+    return messages.CSpace(
+        shape=list(p.grid.cells),
+        world_version=p.world_version,
+        occupied=proto.pack_occupancy(p.occupied),
+    )
 
 
 def persistent_state(core: ServiceCore) -> dict[str, Any]:
     """What must survive a crash: the world with its version, and the goal (the arm's state is
     live data and is not kept)."""
-    p = core.planner
+    goal = core.live_goal
     return {
-        **world(core),
-        "goal": None if p.goal is None else [float(v) for v in p.goal],
+        **messages.as_dict(world(core.planner)),
+        "goal": None if goal is None else [float(v) for v in goal],
         "goal_id": core.goal_id,
     }
 
 
 def persistent_key(core: ServiceCore) -> tuple:
     """Changes exactly when ``persistent_state`` does, and costs nothing to compute."""
-    p = core.planner
-    return (p.world_version, None if p.goal is None else tuple(p.goal), core.goal_id)
+    goal = core.live_goal
+    return (core.planner.world_version, None if goal is None else tuple(goal), core.goal_id)
 
 
 def restore(core: ServiceCore, saved: dict[str, Any]) -> None:

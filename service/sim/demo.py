@@ -10,6 +10,8 @@ from pathlib import Path
 import numpy as np
 
 from neuroplan.clients.scenarios import seed_scenario
+from neuroplan.service.cspace.grid import DEFAULT_CELLS
+from neuroplan.service.robot.urdf import DEFAULT_ROBOT
 
 log = logging.getLogger(__name__)
 
@@ -18,7 +20,9 @@ def _progress(msg: str) -> None:
     print(f"[demo] {msg}", flush=True)
 
 
-def run_demo(out_dir: str | Path = "neuroplan-demo", cells: int = 64, arch: str = "cpu") -> int:
+def run_demo(
+    out_dir: str | Path = "neuroplan-demo", cells: int = DEFAULT_CELLS, arch: str = "cpu"
+) -> int:
     from neuroplan.service import Planner
     from neuroplan.service.view.bullet_world import BulletWorld
     from neuroplan.service.view.figures import (
@@ -35,7 +39,7 @@ def run_demo(out_dir: str | Path = "neuroplan-demo", cells: int = 64, arch: str 
         f"starting Taichi ({arch}) and the PUMA 560 planner on a {cells}^3 grid "
         "(first run compiles kernels, later runs use the offline cache)"
     )
-    planner = Planner("puma560", cells=cells, arch=arch)
+    planner = Planner(DEFAULT_ROBOT, cells=cells, arch=arch)
     # Compiling is not planning: every kernel the runs use is compiled (or loaded from the
     # offline cache) before anything is timed.
     compile_s = planner.warm_up()
@@ -130,7 +134,7 @@ def run_demo(out_dir: str | Path = "neuroplan-demo", cells: int = 64, arch: str 
         "recording": recording.name,
     }
     summary = {
-        "robot": "puma560",
+        "robot": DEFAULT_ROBOT,
         "grid": list(planner.grid.cells),
         "seconds": time.perf_counter() - t_start,
         "kernels_ready_s": compile_s,  # compiling or loading kernels, before any timing

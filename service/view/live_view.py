@@ -24,6 +24,7 @@ import numpy as np
 
 from neuroplan.service.cspace.grid import Grid
 from neuroplan.service.robot.chain import PlanningChain
+from neuroplan.service.runtime.messages import Message, as_dict
 from neuroplan.service.view.playback import ArmPlayback, Contact
 from neuroplan.service.view.settings import ViewSettings
 
@@ -82,7 +83,7 @@ class LiveView:
         self._reader.start()
 
     # ------------------------------------------------------------------ called by the loop
-    def observe(self, planner, outputs: list[tuple[str, dict]]) -> None:
+    def observe(self, planner, outputs: list[tuple[str, Message]]) -> None:
         """After each loop turn: snapshot what changed (cheap copies) and hand it over. The
         occupancy goes only on a new world version; the field slice at most twice a second
         (and for every converged path), read through a kernel that copies one plane. The view
@@ -100,7 +101,10 @@ class LiveView:
                 {k: o.to_message() for k, o in planner.cspace.obstacles.items()},
                 planner.occupied,
             )
-        for name, payload in outputs:
+        for name, message in outputs:
+            if name not in ("path", "status"):
+                continue
+            payload = as_dict(message)
             if name == "path":
                 self.path(payload)
                 if payload["converged"] or now - self._activity_t > ACTIVITY_PERIOD_S:

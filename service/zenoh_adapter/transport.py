@@ -13,6 +13,7 @@ import zenoh
 
 from neuroplan.clients import protocol as proto
 from neuroplan.clients.session import session_config
+from neuroplan.service.runtime import messages
 from neuroplan.service.runtime.inbox import Inbox, Notice, Query
 
 log = logging.getLogger(__name__)
@@ -63,7 +64,7 @@ class ZenohTransport:
             name: self.session.declare_publisher(
                 getattr(k, name), encoding=zenoh.Encoding.APPLICATION_JSON
             )
-            for name in ("path", "status", "events", "outcomes")
+            for name in proto.STREAMS
         }
         self._token = self.session.liveliness().declare_token(k.alive)
         self._events = None
@@ -106,22 +107,22 @@ class ZenohTransport:
         else:
             return
         self.inbox.notice(Notice(key, *problem))
-        self.reply(query, False, {"code": problem[0], "detail": problem[1]}, key)
+        self.reply(query, False, messages.Error(code=problem[0], detail=problem[1]), key)
 
-    def publish(self, name: str, payload: dict) -> None:
-        self._pubs[name].put(proto.encode(payload))
+    def publish(self, name: str, message: messages.Message) -> None:
+        self._pubs[name].put(messages.encode(message))
 
-    def reply(self, query, ok: bool, payload: dict, key: str | None = None) -> None:
+    def reply(self, query, ok: bool, message: messages.Message, key: str | None = None) -> None:
         """``key``: the queryable's own key (the reply's key must be concrete)."""
         try:
             if ok:
                 query.reply(
                     key or query.key_expr,
-                    proto.encode(payload),
+                    messages.encode(message),
                     encoding=zenoh.Encoding.APPLICATION_JSON,
                 )
             else:
-                query.reply_err(proto.encode(payload), encoding=zenoh.Encoding.APPLICATION_JSON)
+                query.reply_err(messages.encode(message), encoding=zenoh.Encoding.APPLICATION_JSON)
         except Exception as exc:  # the querier may have gone away: not our problem
             log.info("could not reply to %s: %s", query.key_expr, exc)
         finally:

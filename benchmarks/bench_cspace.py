@@ -68,31 +68,15 @@ def main() -> None:
     bullet_rate = args.samples / bullet_s
     bullet_full = grid.size / bullet_rate
     missed = int(np.sum(verdict & ~occ[sample]))  # PyBullet collides at a centre we call free
+    timed = {
+        "taichi rasterize (all 5 obstacles)": full,
+        "pybullet cell centres (extrapolated)": bullet_full,
+        "taichi re-rasterize one moved wall": move,
+        "taichi re-rasterize a moved 5 cm sphere": small,
+    }
     rows = [
-        {
-            "what": "taichi rasterize (all 5 obstacles)",
-            "cells": grid.size,
-            "seconds": full,
-            "configs_per_s": grid.size / full,
-        },
-        {
-            "what": "pybullet cell centres (extrapolated)",
-            "cells": grid.size,
-            "seconds": bullet_full,
-            "configs_per_s": bullet_rate,
-        },
-        {
-            "what": "taichi re-rasterize one moved wall",
-            "cells": grid.size,
-            "seconds": move,
-            "configs_per_s": grid.size / move,
-        },
-        {
-            "what": "taichi re-rasterize a moved 5 cm sphere",
-            "cells": grid.size,
-            "seconds": small,
-            "configs_per_s": grid.size / small,
-        },
+        {"what": what, "cells": grid.size, "seconds": t, "configs_per_s": grid.size / t}
+        for what, t in timed.items()
     ]
     print_table(f"C-space of the seed preset ({args.cells}^3) against the seed obstacles", rows)
     summary = {

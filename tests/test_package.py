@@ -1,5 +1,6 @@
 """The distribution installs the three code folders as neuroplan.* and nothing else."""
 
+import ast
 import subprocess
 import sys
 import zipfile
@@ -55,10 +56,14 @@ def test_kernels_import_starts_nothing():
     assert out.stdout.strip().endswith("ok")
 
 
-def _loaded_after(statement: str) -> set[str]:
+def _modules_after(statement: str) -> set[str]:
     code = f"import sys; {statement}; print(' '.join(sorted(sys.modules)))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    return {m.split(".")[0] for m in out.stdout.split()}
+    return set(out.stdout.split())
+
+
+def _loaded_after(statement: str) -> set[str]:
+    return {m.split(".")[0] for m in _modules_after(statement)}
 
 
 def test_import_boundaries():
@@ -70,6 +75,35 @@ def test_import_boundaries():
     loaded = _loaded_after("from neuroplan.service import Planner, PlanResult, PlannerSettings")
     assert not {"zenoh", "pybullet", "rerun"} & loaded
     assert "zenoh" in _loaded_after("from neuroplan.clients import PlannerClient")
+
+
+def test_the_planning_library_and_the_clients_do_not_import_each_other():
+    """The planner knows no wire; the clients (and their command line) know no service."""
+    planner = _modules_after("import neuroplan.service.planning.planner")
+    assert not {m for m in planner if m.startswith("neuroplan.clients")}
+    clients = _modules_after(
+        "import neuroplan.clients.cli, neuroplan.clients.commands, neuroplan.clients.client"
+    )
+    assert not {m for m in clients if m.startswith("neuroplan.service")}
+
+
+def _definitions(tree: ast.AST):
+    for node in ast.walk(tree):
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            yield node
+
+
+def test_functions_are_short():
+    """At most 80 lines a function, 120 a Taichi kernel (loops a kernel unrolls read better
+    in one piece)."""
+    long = []
+    for folder in (*FOLDERS, "benchmarks"):
+        for path in (ROOT / folder).rglob("*.py"):
+            for fn in _definitions(ast.parse(path.read_text())):
+                kernel = any(ast.unparse(d).endswith("kernel") for d in fn.decorator_list)
+                if fn.end_lineno - fn.lineno + 1 > (120 if kernel else 80):
+                    long.append(f"{path.relative_to(ROOT)}:{fn.lineno} {fn.name}")
+    assert not long, long
 
 
 def test_modules_are_small_and_say_what_they_are_for():

@@ -102,6 +102,43 @@ def build_chain(
     held: dict[str, float] | None = None,
     sphere_margin: float = DEFAULT_SPHERE_MARGIN,
 ) -> PlanningChain:
+    planned = _planned_joints(robot, dof, planned)
+    held_values = _held_values(robot, planned, held or {})
+    frames = _segment_frames(robot, planned, held_values)
+    seg_list, centres, radii, links = [], [], [], []
+    fixed: list[tuple[str, np.ndarray, float]] = []
+    for sph in cover_collisions(robot.collisions, sphere_margin):
+        seg, T = frames.link_segment[sph.link]
+        if seg == 0:
+            fixed.append((sph.link, T[:3, :3] @ sph.center + T[:3, 3], sph.radius))
+            continue
+        seg_list.append(seg)
+        links.append(sph.link)
+        centres.append(T[:3, :3] @ sph.center + T[:3, 3])
+        radii.append(sph.radius)
+    order = np.argsort(seg_list, kind="stable")
+    return PlanningChain(
+        robot,
+        tuple(planned),
+        held_values,
+        frames.origins,
+        frames.axes,
+        frames.link_segment,
+        np.array(seg_list, dtype=np.int32)[order],
+        np.array(centres).reshape(-1, 3)[order],
+        np.array(radii)[order],
+        tuple(links[i] for i in order),
+        frames.lower,
+        frames.upper,
+        sphere_margin,
+        np.array([c for _, c, _ in fixed]).reshape(-1, 3),
+        np.array([r for _, _, r in fixed]),
+        tuple(link for link, _, _ in fixed),
+    )
+
+
+def _planned_joints(robot: Robot, dof: int | None, planned: list[str] | None) -> list[str]:
+    """The planned joints (the first ``dof`` movable ones unless named), checked."""
     movable = robot.movable_joints
     if planned is None:
         k = dof if dof is not None else min(3, len(movable))
@@ -116,8 +153,22 @@ def build_chain(
     prismatic = [p for p in planned if by_name[p].kind == "prismatic"]
     if prismatic:
         raise RobotModelError(f"joints {prismatic} are prismatic: hold them, plan revolute ones")
-    held_values = _held_values(robot, planned, held or {})
+    return list(planned)
 
+
+@dataclass(frozen=True)
+class _SegmentFrames:
+    """Each planned joint's frame at zero (origins, axes, limits) and, per link, the segment
+    that moves it (0: none) with its pose in that segment's frame."""
+
+    origins: np.ndarray
+    axes: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    link_segment: dict[str, tuple[int, np.ndarray]]
+
+
+def _segment_frames(robot: Robot, planned: list[str], held: dict[str, float]) -> _SegmentFrames:
     origins, axes, lower, upper = [], [], [], []
     link_segment: dict[str, tuple[int, np.ndarray]] = {robot.root: (0, np.eye(4))}
     segment = 0
@@ -140,45 +191,16 @@ def build_chain(
             link_segment[joint.child] = (segment, np.eye(4))
         else:
             if joint.movable:
-                T = T @ joint_motion(joint.kind, joint.axis, held_values[joint.name])
+                T = T @ joint_motion(joint.kind, joint.axis, held[joint.name])
             link_segment[joint.child] = (seg, T)
     if met != list(planned):
         raise RobotModelError(f"list the planned joints from the base outwards: {met}")
-    K = len(origins)
-    origins_arr = np.array(origins).reshape(K, 4, 4)
-
-    seg_list, centres, radii, links = [], [], [], []
-    fixed: list[tuple[str, np.ndarray, float]] = []
-    for sph in cover_collisions(robot.collisions, sphere_margin):
-        seg, T = link_segment[sph.link]
-        if seg == 0:
-            fixed.append((sph.link, T[:3, :3] @ sph.center + T[:3, 3], sph.radius))
-            continue
-        seg_list.append(seg)
-        links.append(sph.link)
-        centres.append(T[:3, :3] @ sph.center + T[:3, 3])
-        radii.append(sph.radius)
-    order = np.argsort(seg_list, kind="stable")
-    seg_arr = np.array(seg_list, dtype=np.int32)[order]
-    centre_arr = np.array(centres).reshape(-1, 3)[order]
-    radius_arr = np.array(radii)[order]
-    return PlanningChain(
-        robot,
-        tuple(planned),
-        held_values,
-        origins_arr,
+    return _SegmentFrames(
+        np.array(origins).reshape(len(origins), 4, 4),
         np.array(axes),
-        link_segment,
-        seg_arr,
-        centre_arr,
-        radius_arr,
-        tuple(links[i] for i in order),
         np.array(lower),
         np.array(upper),
-        sphere_margin,
-        np.array([c for _, c, _ in fixed]).reshape(-1, 3),
-        np.array([r for _, _, r in fixed]),
-        tuple(link for link, _, _ in fixed),
+        link_segment,
     )
 
 

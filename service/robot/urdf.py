@@ -182,70 +182,17 @@ def parse_urdf(
     if root_el.tag != "robot":
         raise RobotModelError("URDF root element must be <robot>")
     links = [_required(el, "name", "a <link>") for el in root_el.findall("link")]
-    collisions: list[Collision] = []
-    for el in root_el.findall("link"):
-        name = _required(el, "name", "a <link>")
-        for i, col in enumerate(el.findall("collision")):
-            where = f"link {name!r} collision {i}"
-            geom = col.find("geometry")
-            if geom is None:
-                raise RobotModelError(f"{where}: missing <geometry>")
-            origin = _origin(col.find("origin"), where)
-            collisions.append(Collision(name, origin, _shape(geom, where, base, search)))
-
+    collisions = [c for el in root_el.findall("link") for c in _collisions(el, base, search)]
     by_parent: dict[str, list[Joint]] = {}
     children: set[str] = set()
     for el in root_el.findall("joint"):
-        name = _required(el, "name", "a <joint>")
-        where = f"joint {name!r}"
-        kind = _required(el, "type", where)
-        if kind not in JOINT_KINDS:
+        joint = _joint(el)
+        if joint.child in children:
             raise RobotModelError(
-                f"{where}: type {kind!r} is not supported ({', '.join(JOINT_KINDS)})"
+                f"joint {joint.name!r}: link {joint.child!r} has two parent joints"
             )
-        parent = _required(el.find("parent"), "link", f"{where} <parent>")
-        child = _required(el.find("child"), "link", f"{where} <child>")
-        axis_el = el.find("axis")
-        if axis_el is None:
-            axis = np.array([1.0, 0.0, 0.0])  # URDF's default axis
-        else:
-            axis = _floats(axis_el.get("xyz"), 3, 0.0, f"{where} axis")
-        norm = np.linalg.norm(axis)
-        if kind != "fixed" and norm == 0:
-            raise RobotModelError(f"{where}: zero axis")
-        limit = el.find("limit")
-        lower, upper = -np.pi, np.pi
-        if kind == "prismatic" and (
-            limit is None or limit.get("lower") is None or limit.get("upper") is None
-        ):
-            raise RobotModelError(f"{where}: a prismatic joint needs <limit lower upper>")
-        if limit is not None and kind in ("revolute", "prismatic"):
-            lower = (
-                _number(limit, "lower", f"{where} <limit>") if "lower" in limit.attrib else -np.pi
-            )
-            upper = (
-                _number(limit, "upper", f"{where} <limit>") if "upper" in limit.attrib else np.pi
-            )
-        velocity = None
-        if limit is not None and limit.get("velocity") is not None:
-            velocity = _number(limit, "velocity", f"{where} <limit>")
-        if child in children:
-            raise RobotModelError(f"{where}: link {child!r} has two parent joints")
-        by_parent.setdefault(parent, []).append(
-            Joint(
-                name,
-                kind,
-                parent,
-                child,
-                _origin(el.find("origin"), where),
-                axis / (norm if norm else 1.0),
-                lower,
-                upper,
-                velocity if velocity is not None and velocity > 0 else None,
-            )
-        )
-        children.add(child)
-
+        by_parent.setdefault(joint.parent, []).append(joint)
+        children.add(joint.child)
     roots = [n for n in links if n not in children]
     if len(roots) != 1:
         raise RobotModelError(f"URDF must have exactly one root link, found {roots}")
@@ -260,6 +207,67 @@ def parse_urdf(
     return Robot(
         name, roots[0], joints, collisions, text, links, None if path is None else str(path)
     )
+
+
+def _collisions(link_el, base: Path | None, search: tuple[Path, ...]) -> list[Collision]:
+    name = _required(link_el, "name", "a <link>")
+    out = []
+    for i, col in enumerate(link_el.findall("collision")):
+        where = f"link {name!r} collision {i}"
+        geom = col.find("geometry")
+        if geom is None:
+            raise RobotModelError(f"{where}: missing <geometry>")
+        origin = _origin(col.find("origin"), where)
+        out.append(Collision(name, origin, _shape(geom, where, base, search)))
+    return out
+
+
+def _joint(el) -> Joint:
+    name = _required(el, "name", "a <joint>")
+    where = f"joint {name!r}"
+    kind = _required(el, "type", where)
+    if kind not in JOINT_KINDS:
+        raise RobotModelError(f"{where}: type {kind!r} is not supported ({', '.join(JOINT_KINDS)})")
+    parent = _required(el.find("parent"), "link", f"{where} <parent>")
+    child = _required(el.find("child"), "link", f"{where} <child>")
+    axis_el = el.find("axis")
+    if axis_el is None:
+        axis = np.array([1.0, 0.0, 0.0])  # URDF's default axis
+    else:
+        axis = _floats(axis_el.get("xyz"), 3, 0.0, f"{where} axis")
+    norm = np.linalg.norm(axis)
+    if kind != "fixed" and norm == 0:
+        raise RobotModelError(f"{where}: zero axis")
+    lower, upper, velocity = _limits(el.find("limit"), kind, where)
+    return Joint(
+        name,
+        kind,
+        parent,
+        child,
+        _origin(el.find("origin"), where),
+        axis / (norm if norm else 1.0),
+        lower,
+        upper,
+        velocity,
+    )
+
+
+def _limits(limit, kind: str, where: str) -> tuple[float, float, float | None]:
+    """Lower and upper position (-pi..pi where the URDF gives none) and the velocity limit."""
+    if kind == "prismatic" and (
+        limit is None or limit.get("lower") is None or limit.get("upper") is None
+    ):
+        raise RobotModelError(f"{where}: a prismatic joint needs <limit lower upper>")
+    lower, upper = -np.pi, np.pi
+    if limit is not None and kind in ("revolute", "prismatic"):
+        if "lower" in limit.attrib:
+            lower = _number(limit, "lower", f"{where} <limit>")
+        if "upper" in limit.attrib:
+            upper = _number(limit, "upper", f"{where} <limit>")
+    velocity = None
+    if limit is not None and limit.get("velocity") is not None:
+        velocity = _number(limit, "velocity", f"{where} <limit>")
+    return lower, upper, velocity if velocity is not None and velocity > 0 else None
 
 
 BUILTIN_ROBOTS = ("puma560", "planar2")

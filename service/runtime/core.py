@@ -17,8 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from neuroplan.clients.protocol import ProtocolError
-from neuroplan.service.planning.errors import NoGoal, PlanningError, Unreachable
-from neuroplan.service.planning.goal import GoalLoan
+from neuroplan.service.planning.errors import PlanningError
 from neuroplan.service.planning.planner import Planner
 from neuroplan.service.planning.result import PlanResult
 from neuroplan.service.runtime import messages, snapshot
@@ -39,36 +38,13 @@ from neuroplan.service.runtime.commands import (
     WorldQuery,
 )
 from neuroplan.service.runtime.limits import Limits
+from neuroplan.service.runtime.plan_queries import PlanQueries
 from neuroplan.service.runtime.settings import ServeSettings
 from neuroplan.service.runtime.wire_errors import wire_error
 
 log = logging.getLogger(__name__)
 
 Output = tuple[str, messages.Message]  # (stream, message): one of protocol.STREAMS
-
-
-@dataclass
-class PendingPlan:
-    """A plan query waiting for a valid path of the live field."""
-
-    reply: Reply
-    start: np.ndarray
-    arrived: float
-    deadline: float
-
-
-@dataclass
-class LoanedPlan:
-    """A plan query to a goal of its own: planned a tick at a time on the field lent to it
-    (``Planner.lend_goal``), so status and other inputs go on meanwhile; queries of this kind
-    take turns."""
-
-    reply: Reply
-    start: np.ndarray
-    goal: np.ndarray
-    arrived: float
-    deadline: float
-    loan: GoalLoan | None = None  # while it plans
 
 
 @dataclass
@@ -95,10 +71,14 @@ class ServiceCore:
     _last_status: tuple | None = None
     _last_status_t: float = 0.0
     _status_due: bool = False
-    _pending: list[PendingPlan] = field(default_factory=list)
-    _loaned: list[LoanedPlan] = field(default_factory=list)  # the first one plans
+    plans: PlanQueries = field(init=False)
     # obstacle id -> the fixed links it was last reported touching (each contact once)
     _fixed_contacts: dict[str, list[str]] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.plans = PlanQueries(
+            self.planner, self._path_message, self.tick_iterations, self.plan_timeout_s
+        )
 
     @classmethod
     def from_settings(cls, planner: Planner, settings: ServeSettings, robot_id: str) -> ServiceCore:
@@ -190,14 +170,14 @@ class ServiceCore:
         p = self.planner
         match command:
             case SetGoal(q, goal_id):
-                if self._loaned and self._loaned[0].loan is not None:
-                    self._loaned[0].loan.live = p.anchor_goal(q)  # the field's after the loan
+                if (loan := self.plans.loan) is not None:
+                    loan.live = p.anchor_goal(q)  # the field's once the loan ends
                 else:
                     p.set_goal(q)
                 self.goal_id = goal_id
             case ClearGoal():
-                if self._loaned and self._loaned[0].loan is not None:
-                    self._loaned[0].loan.live = None
+                if (loan := self.plans.loan) is not None:
+                    loan.live = None
                 else:
                     p.clear_goal()
                 self.goal_id = None
@@ -244,91 +224,18 @@ class ServiceCore:
         return []
 
     def _query_plan(self, query: PlanQuery, reply: Reply, source: str) -> list[Output]:
-        """From the live field, or, for a goal of the query's own, on the field lent to it a
-        tick at a time (``LoanedPlan``)."""
-        arrived = time.perf_counter()
-        p = self.planner
-        deadline = arrived + self.plan_timeout_s
-        live = self.live_goal
         try:
-            start = np.array(query.start)
-            start_cell = p.start_cell(start)  # in range, usable, or a typed error
-            if query.goal is not None and (live is None or not np.allclose(query.goal, live)):
-                goal = np.array(query.goal)
-                p.anchor_goal(goal)  # usable, or a typed error at once
-                self._loaned.append(LoanedPlan(reply, start, goal, arrived, deadline))
-                self._plan_loaned()
-                return []
-            if self._loaned:  # the live field is lent: its path waits until it is back
-                self._pending.append(PendingPlan(reply, start, arrived, deadline))
-                return []
-            if p.goal is None:
-                raise NoGoal("no goal is set and the query names none")
-            if not p.reachable(start_cell):
-                raise Unreachable("the goal is not connected to the start through free cells")
+            self.plans.take(query, reply, self.goal_id)
         except (ProtocolError, PlanningError) as exc:
             err = wire_error(exc)
             reply(False, messages.Error(code=err.code, detail=err.detail))
             return [self.event(source, err.code, err.detail)]
-        self._pending.append(PendingPlan(reply, start, arrived, deadline))
-        self._answer_pending()
         return []
 
     @property
     def live_goal(self) -> np.ndarray | None:
-        """The goal the arm is planned to: the planner's, or the one kept aside while the
-        field is lent to a query."""
-        if self._loaned and self._loaned[0].loan is not None:
-            live = self._loaned[0].loan.live
-            return None if live is None else live.q
-        return self.planner.goal
-
-    def _plan_loaned(self) -> None:
-        """A tick's iterations for the first loaned query; its reply once it has a valid path,
-        an error or its deadline, and the field back to the live goal."""
-        p = self.planner
-        while self._loaned:
-            q = self._loaned[0]
-            try:
-                if q.loan is None:
-                    q.loan = p.lend_goal(q.goal)
-                r = p.plan(q.start, max_iterations=self.tick_iterations)
-            except PlanningError as exc:  # the world changed since the query came
-                err = wire_error(exc)
-                q.reply(False, messages.Error(code=err.code, detail=err.detail))
-            else:
-                if r.reached:
-                    q.reply(True, self._path_message(r, q.start, q.arrived, goal_id=None))
-                elif time.perf_counter() <= q.deadline:
-                    return
-                else:
-                    q.reply(False, self._timeout())
-            if q.loan is not None:
-                p.end_loan(q.loan)
-            self._loaned.pop(0)
-
-    def _timeout(self) -> messages.Error:
-        return messages.Error(
-            code="timeout", detail=f"no valid path within {self.plan_timeout_s} s"
-        )
-
-    def _answer_pending(self) -> None:
-        now = time.perf_counter()
-        still = []
-        for q in self._pending:
-            try:
-                r = self.planner.path_from(q.start)
-            except PlanningError as exc:  # the world changed under the query
-                err = wire_error(exc)
-                q.reply(False, messages.Error(code=err.code, detail=err.detail))
-                continue
-            if r.reached:
-                q.reply(True, self._path_message(r, q.start, q.arrived, self.goal_id))
-            elif now > q.deadline:
-                q.reply(False, self._timeout())
-            else:
-                still.append(q)
-        self._pending = still
+        """The goal the arm is planned to (``PlanQueries.live_goal``)."""
+        return self.plans.live_goal
 
     # ------------------------------------------------------------------ loop
     def _path_message(
@@ -359,7 +266,7 @@ class ServiceCore:
             return "no_goal"
         if self.blocked is not None:
             return "unreachable"
-        if self._loaned:
+        if self.plans.loaned:
             return "planning"
         return "converged" if self.planner.converged else "planning"
 
@@ -393,7 +300,7 @@ class ServiceCore:
     @property
     def idle(self) -> bool:
         """Nothing to compute until the next message: the loop may block."""
-        if self._pending or self._loaned:
+        if self.plans.busy:
             return False
         if self.planner.goal is None or self.blocked is not None:
             return True
@@ -402,8 +309,8 @@ class ServiceCore:
     def tick(self) -> list[Output]:
         out: list[Output] = []
         p = self.planner
-        if self._loaned:
-            self._plan_loaned()
+        if self.plans.loaned:
+            self.plans.advance(self.goal_id)
         elif p.goal is not None and self.blocked is None:
             if self.state is None:
                 if not p.converged:
@@ -422,8 +329,8 @@ class ServiceCore:
                             f"v{p.world_version}); planning resumes when that changes",
                         )
                     )
-        if self._pending and not self._loaned:
-            self._answer_pending()
+        if self.plans.pending and not self.plans.loaned:
+            self.plans.advance(self.goal_id)
         return out + self.status_outputs()
 
     def _plan_from_state(self, start: np.ndarray) -> list[Output]:

@@ -5,13 +5,19 @@ from __future__ import annotations
 import json
 import logging
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from neuroplan.clients.scenarios import seed_scenario
+from neuroplan.clients.scenarios import Scenario, seed_scenario
 from neuroplan.service.cspace.grid import DEFAULT_CELLS
 from neuroplan.service.robot.urdf import DEFAULT_ROBOT
+
+if TYPE_CHECKING:
+    from neuroplan.service.planning.result import PlanResult
+    from neuroplan.service.planning.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
 
@@ -25,11 +31,6 @@ def run_demo(
 ) -> int:
     from neuroplan.service import Planner
     from neuroplan.service.view.bullet_world import BulletWorld
-    from neuroplan.service.view.figures import (
-        joint_trajectories,
-        pose_sequence,
-        trajectory_timing,
-    )
     from neuroplan.service.view.rerun_log import RerunView
 
     out = Path(out_dir)
@@ -47,118 +48,126 @@ def run_demo(
     recording = out / "neuroplan-demo.rrd"
     view = RerunView(planner.chain, planner.grid, save=str(recording))
     playback_t = 0.0
-    runs = []
-    trajectories = []
+    runs: list[Run] = []
     with BulletWorld(planner.chain) as bullet:
         for with_obstacles in (False, True):
-            sc = seed_scenario(with_obstacles)
-            t0 = time.perf_counter()
-            change = planner.set_world(sc.obstacles)
-            raster_s = time.perf_counter() - t0
-            planner.set_goal(sc.goal)
-            result = planner.plan(sc.start, until="converged")
-            for k in list(bullet.bodies):
-                bullet.remove(k)
-            for k, v in sc.obstacles.items():
-                bullet.put(k, v)
-            contacts = bullet.path_contacts(result.waypoints)
-            view.obstacles(planner.cspace.obstacles, planner.world_version)
-            view.cspace(planner.occupied, planner.world_version)
-            view.path(
-                result.waypoints,
-                planner.world_version,
-                result.iterations,
-                result.timings["evolve"] * 1e3,
-            )
-            head = int(result.cells[-1][0])
-            view.activity_slice(
-                planner.field.encoded_slice(head), planner.floor, result.iterations, head
-            )
-            timing = planner.trajectory(result.waypoints)
-            trajectories.append(timing)
-            playback_t, _ = view.play_trajectory(timing.to_message(), playback_t)
-            playback_t += 1.0
-            run = {
-                "scenario": sc.name,
-                "obstacles": len(sc.obstacles),
-                "occupied_fraction": float(planner.occupied.mean()),
-                "rasterize_ms": raster_s * 1e3,
-                "changed_cells": int(change.occupied.size + change.freed.size),
-                "reached": result.reached,
-                "path_cells": len(result.cells),
-                "path_length_rad": result.length,
-                "iterations_to_valid": result.iterations_to_valid,
-                "iterations_to_converge": result.iterations,
-                "converged": result.converged,
-                "evolve_ms": result.timings["evolve"] * 1e3,
-                "pybullet_contacts": contacts,
-                "waypoints_deg": np.degrees(result.waypoints).round(3).tolist(),
-                "trajectory_s": timing.duration,
-                "trajectory_samples": len(timing.t),
-            }
-            runs.append((sc, result, run))
-            _progress(
-                f"{sc.name}: {'path found' if result.reached else 'NO PATH'} with "
-                f"{run['path_cells']} cells, length {result.length:.3f} rad, valid after "
-                f"{result.iterations_to_valid} iterations, converged after "
-                f"{result.iterations} ({run['evolve_ms']:.0f} ms), PyBullet contacts "
-                f"{contacts}"
-            )
-        # Fig. 3: poses along the obstacle path, rendered by PyBullet
-        obstacle_path = runs[1][1].waypoints
-        picks = np.linspace(0, len(obstacle_path) - 1, 6).round().astype(int)
-        frames = [
-            (
-                f"{np.degrees(obstacle_path[i]).round(0).astype(int).tolist()} deg",
-                bullet.render(obstacle_path[i]),
-            )
-            for i in picks
-        ]
+            run = _static_run(planner, bullet, view, seed_scenario(with_obstacles), playback_t)
+            playback_t = run.playback_end + 1.0
+            runs.append(run)
+        frames = _poses_along(bullet, runs[1].result.waypoints)
         moving = _moving_obstacle(planner, bullet, view, playback_t)
     view.close()
-    fig2 = joint_trajectories(
-        [
-            ("(a) without obstacles", runs[0][1].waypoints),
-            ("(b) with the open box and the plane", runs[1][1].waypoints),
-        ],
-        out / "fig2_joint_trajectories.png",
-    )
-    fig3 = pose_sequence(frames, out / "fig3_arm_poses.png")
-    fig4 = trajectory_timing(
-        trajectories[1], planner.joint_limits.velocity, out / "fig4_trajectory.png"
-    )
-    files = {
-        "fig2": fig2.name,
-        "fig3": fig3.name,
-        "fig4": fig4.name,
-        "recording": recording.name,
-    }
+    files = {**_figures(out, planner, runs, frames), "recording": recording.name}
     summary = {
         "robot": DEFAULT_ROBOT,
         "grid": list(planner.grid.cells),
         "seconds": time.perf_counter() - t_start,
         "kernels_ready_s": compile_s,  # compiling or loading kernels, before any timing
-        "runs": [r for _, _, r in runs],
+        "runs": [r.summary for r in runs],
         "moving_obstacle": moving,
         "files": files,
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     planner.close()
-    _print_table([r for _, _, r in runs])
-    _progress(
-        f"wrote {fig2}, {fig3}, {fig4} and {out / 'summary.json'} in {summary['seconds']:.1f} s"
-    )
+    _print_table([r.summary for r in runs])
+    figures = ", ".join(str(out / files[f]) for f in ("fig2", "fig3", "fig4"))
+    _progress(f"wrote {figures} and {out / 'summary.json'} in {summary['seconds']:.1f} s")
     _progress(f"open the recording with: rerun {recording}")
     _progress(
         f"or serve it to a browser: rerun --serve-web {recording}  "
         "(then open http://localhost:9090)"
     )
     ok = (
-        all(r["reached"] and r["pybullet_contacts"] == 0 for _, _, r in runs)
+        all(r.summary["reached"] and r.summary["pybullet_contacts"] == 0 for r in runs)
         and moving["reached"]
         and moving["pybullet_contacts"] == 0
     )
     return 0 if ok else 1
+
+
+@dataclass
+class Run:
+    """One static scenario: the planner's result, its trajectory, and the summary's row."""
+
+    result: PlanResult
+    timing: Trajectory
+    summary: dict
+    playback_end: float  # where its playback ends on the recording's timeline
+
+
+def _static_run(planner, bullet, view, sc: Scenario, playback_t: float) -> Run:
+    """Plan one seed scenario to convergence, check it in PyBullet, log it to Rerun."""
+    t0 = time.perf_counter()
+    change = planner.set_world(sc.obstacles)
+    raster_s = time.perf_counter() - t0
+    planner.set_goal(sc.goal)
+    result = planner.plan(sc.start, until="converged")
+    for k in list(bullet.bodies):
+        bullet.remove(k)
+    for k, v in sc.obstacles.items():
+        bullet.put(k, v)
+    contacts = bullet.path_contacts(result.waypoints)
+    view.obstacles(planner.cspace.obstacles, planner.world_version)
+    view.cspace(planner.occupied, planner.world_version)
+    view.path(
+        result.waypoints, planner.world_version, result.iterations, result.timings["evolve"] * 1e3
+    )
+    head = int(result.cells[-1][0])
+    view.activity_slice(planner.field.encoded_slice(head), planner.floor, result.iterations, head)
+    timing = planner.trajectory(result.waypoints)
+    playback_end, _ = view.play_trajectory(timing.to_message(), playback_t)
+    row = {
+        "scenario": sc.name,
+        "obstacles": len(sc.obstacles),
+        "occupied_fraction": float(planner.occupied.mean()),
+        "rasterize_ms": raster_s * 1e3,
+        "changed_cells": int(change.occupied.size + change.freed.size),
+        "reached": result.reached,
+        "path_cells": len(result.cells),
+        "path_length_rad": result.length,
+        "iterations_to_valid": result.iterations_to_valid,
+        "iterations_to_converge": result.iterations,
+        "converged": result.converged,
+        "evolve_ms": result.timings["evolve"] * 1e3,
+        "pybullet_contacts": contacts,
+        "waypoints_deg": np.degrees(result.waypoints).round(3).tolist(),
+        "trajectory_s": timing.duration,
+        "trajectory_samples": len(timing.t),
+    }
+    _progress(
+        f"{sc.name}: {'path found' if result.reached else 'NO PATH'} with "
+        f"{row['path_cells']} cells, length {result.length:.3f} rad, valid after "
+        f"{result.iterations_to_valid} iterations, converged after "
+        f"{result.iterations} ({row['evolve_ms']:.0f} ms), PyBullet contacts {contacts}"
+    )
+    return Run(result, timing, row, playback_end)
+
+
+def _poses_along(bullet, path: np.ndarray, n: int = 6) -> list[tuple[str, np.ndarray]]:
+    """Fig. 3's frames: n poses along the path, rendered by PyBullet, titled in degrees."""
+    picks = np.linspace(0, len(path) - 1, n).round().astype(int)
+    return [
+        (f"{np.degrees(path[i]).round(0).astype(int).tolist()} deg", bullet.render(path[i]))
+        for i in picks
+    ]
+
+
+def _figures(out: Path, planner, runs: list[Run], frames) -> dict[str, str]:
+    """The paper's Fig. 2 and 3, and the obstacle path's timing (fig4); their file names."""
+    from neuroplan.service.view.figures import joint_trajectories, pose_sequence, trajectory_timing
+
+    fig2 = joint_trajectories(
+        [
+            ("(a) without obstacles", runs[0].result.waypoints),
+            ("(b) with the open box and the plane", runs[1].result.waypoints),
+        ],
+        out / "fig2_joint_trajectories.png",
+    )
+    fig3 = pose_sequence(frames, out / "fig3_arm_poses.png")
+    fig4 = trajectory_timing(
+        runs[1].timing, planner.joint_limits.velocity, out / "fig4_trajectory.png"
+    )
+    return {"fig2": fig2.name, "fig3": fig3.name, "fig4": fig4.name}
 
 
 def _moving_obstacle(planner, bullet, view, t0: float) -> dict:

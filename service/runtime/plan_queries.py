@@ -1,0 +1,149 @@
+"""The ``plan`` queries the core is answering: from the live field once it has a valid path,
+or, for a goal of the query's own, on the field lent to it a tick at a time, so the loop goes
+on (status, other inputs) while such a query plans."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from neuroplan.service.planning.errors import NoGoal, PlanningError, Unreachable
+from neuroplan.service.planning.goal import GoalLoan
+from neuroplan.service.planning.planner import Planner
+from neuroplan.service.planning.result import PlanResult
+from neuroplan.service.runtime import messages
+from neuroplan.service.runtime.commands import PlanQuery, Reply
+from neuroplan.service.runtime.wire_errors import wire_error
+
+# (result, start, since, goal_id) -> the path message (it numbers every path the core sends)
+PathMessage = Callable[[PlanResult, np.ndarray, float, str | None], messages.Path]
+
+
+@dataclass
+class PendingPlan:
+    """A plan query waiting for a valid path of the live field."""
+
+    reply: Reply
+    start: np.ndarray
+    arrived: float
+    deadline: float
+
+
+@dataclass
+class LoanedPlan:
+    """A plan query to a goal of its own; queries of this kind take turns on the field."""
+
+    reply: Reply
+    start: np.ndarray
+    goal: np.ndarray
+    arrived: float
+    deadline: float
+    loan: GoalLoan | None = None  # while it plans
+
+
+@dataclass
+class PlanQueries:
+    planner: Planner
+    path_message: PathMessage
+    tick_iterations: int
+    timeout_s: float
+    pending: list[PendingPlan] = field(default_factory=list)
+    loaned: list[LoanedPlan] = field(default_factory=list)  # the first one plans
+
+    @property
+    def busy(self) -> bool:
+        return bool(self.pending or self.loaned)
+
+    @property
+    def loan(self) -> GoalLoan | None:
+        """The loan of the field, while a query to its own goal plans on it."""
+        return self.loaned[0].loan if self.loaned else None
+
+    @property
+    def live_goal(self) -> np.ndarray | None:
+        """The goal the arm is planned to: the planner's, or the one kept aside on loan."""
+        if self.loan is not None:
+            return None if self.loan.live is None else self.loan.live.q
+        return self.planner.goal
+
+    def take(self, query: PlanQuery, reply: Reply, goal_id: str | None) -> None:
+        """Queue a query, and answer what can be answered now; a start or goal that cannot
+        be used raises its planning error before anything is queued."""
+        arrived = time.perf_counter()
+        p = self.planner
+        deadline = arrived + self.timeout_s
+        live = self.live_goal
+        start = np.array(query.start)
+        start_cell = p.start_cell(start)  # in range, usable, or a typed error
+        if query.goal is not None and (live is None or not np.allclose(query.goal, live)):
+            goal = np.array(query.goal)
+            p.anchor_goal(goal)  # usable, or a typed error at once
+            self.loaned.append(LoanedPlan(reply, start, goal, arrived, deadline))
+        elif self.loaned:  # the live field is lent: its path waits until it is back
+            self.pending.append(PendingPlan(reply, start, arrived, deadline))
+        else:
+            if p.goal is None:
+                raise NoGoal("no goal is set and the query names none")
+            if not p.reachable(start_cell):
+                raise Unreachable("the goal is not connected to the start through free cells")
+            self.pending.append(PendingPlan(reply, start, arrived, deadline))
+        self.advance(goal_id)
+
+    def advance(self, goal_id: str | None) -> None:
+        """A tick's work: the loaned query plans, or the live field answers who waits for it
+        (its paths carry the live ``goal_id``)."""
+        if self.loaned:
+            self._plan_loaned()
+        else:
+            self._answer_pending(goal_id)
+
+    def _plan_loaned(self) -> None:
+        """The first loaned query's iterations; its reply once it has a valid path, an error
+        or its deadline, and the field back to the live goal."""
+        p = self.planner
+        while self.loaned:
+            q = self.loaned[0]
+            try:
+                if q.loan is None:
+                    q.loan = p.lend_goal(q.goal)
+                r = p.plan(q.start, max_iterations=self.tick_iterations)
+            except PlanningError as exc:  # the world changed since the query came
+                q.reply(False, _error(exc))
+            else:
+                if r.reached:
+                    q.reply(True, self.path_message(r, q.start, q.arrived, None))
+                elif time.perf_counter() <= q.deadline:
+                    return
+                else:
+                    q.reply(False, self._timeout())
+            if q.loan is not None:
+                p.end_loan(q.loan)
+            self.loaned.pop(0)
+
+    def _answer_pending(self, goal_id: str | None) -> None:
+        now = time.perf_counter()
+        still = []
+        for q in self.pending:
+            try:
+                r = self.planner.path_from(q.start)
+            except PlanningError as exc:  # the world changed under the query
+                q.reply(False, _error(exc))
+                continue
+            if r.reached:
+                q.reply(True, self.path_message(r, q.start, q.arrived, goal_id))
+            elif now > q.deadline:
+                q.reply(False, self._timeout())
+            else:
+                still.append(q)
+        self.pending = still
+
+    def _timeout(self) -> messages.Error:
+        return messages.Error(code="timeout", detail=f"no valid path within {self.timeout_s} s")
+
+
+def _error(exc: PlanningError) -> messages.Error:
+    err = wire_error(exc)
+    return messages.Error(code=err.code, detail=err.detail)

@@ -70,14 +70,15 @@ non_finite = st.sampled_from([b"NaN", b"Infinity", b"-Infinity"])
 bad_number = st.one_of(
     st.floats(min_value=7.0, max_value=1e300), st.floats(max_value=-7.0, min_value=-1e300)
 )
+
+
+def _is_vector3(v) -> bool:
+    return isinstance(v, list) and len(v) == 3 and all(isinstance(x, (int, float)) for x in v)
+
+
+not_a_vector3 = json_value.filter(lambda v: not _is_vector3(v))
 bad_joints = st.one_of(
-    json_value.filter(
-        lambda v: (
-            not (
-                isinstance(v, list) and len(v) == 3 and all(isinstance(x, (int, float)) for x in v)
-            )
-        )
-    ),
+    not_a_vector3,
     st.lists(bad_number, min_size=3, max_size=3),  # far outside the joint ranges
     st.lists(st.floats(-1, 1), min_size=0, max_size=2),
     st.lists(st.floats(-1, 1), min_size=4, max_size=6),
@@ -139,7 +140,7 @@ bad_obstacle = st.one_of(
         }
     ),
     st.fixed_dictionaries(
-        {"shape": st.just("capsule"), "p0": coords, "p1": json_value, "radius": st.just(0.05)}
+        {"shape": st.just("capsule"), "p0": coords, "p1": not_a_vector3, "radius": st.just(0.05)}
     ),
 )
 common_bad = st.one_of(garbage, huge, nested, non_finite, not_an_object.map(_dump))

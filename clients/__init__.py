@@ -10,9 +10,21 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from .client import PlannerClient, PlannerError, PlannerUnavailable
+    from .client import (
+        OutcomeTimeout,
+        PlannerClient,
+        PlannerError,
+        PlannerUnavailable,
+        SeveralServices,
+    )
 
-__all__ = ["PlannerClient", "PlannerError", "PlannerUnavailable"]
+__all__ = [
+    "OutcomeTimeout",
+    "PlannerClient",
+    "PlannerError",
+    "PlannerUnavailable",
+    "SeveralServices",
+]
 
 
 def __getattr__(name: str) -> Any:

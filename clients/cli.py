@@ -14,7 +14,14 @@ from collections.abc import Callable, Sequence
 from typing import Any, NoReturn
 
 from . import commands
-from .commands import EXIT_REJECTED, EXIT_UNAVAILABLE, EXIT_USAGE, UsageError
+from .commands import (
+    DEFAULT_TIMEOUT,
+    EXIT_REJECTED,
+    EXIT_TIMEOUT,
+    EXIT_UNAVAILABLE,
+    EXIT_USAGE,
+    UsageError,
+)
 from .protocol import STREAMS
 
 DESCRIPTION = (
@@ -24,7 +31,8 @@ DESCRIPTION = (
 )
 EPILOG = (
     "Client commands exit 0 when the service did what was asked, 1 when it refused (its reason "
-    "on stderr), 2 for a malformed argument, 4 when no service answered within --timeout. "
+    "on stderr), 2 for a malformed argument, 4 when no service answered within --timeout, 5 "
+    "when it did not answer in time (a write's outcome, watch's next message). "
     "Environment: NEUROPLAN_CONNECT (comma-separated), NEUROPLAN_LISTEN, NEUROPLAN_MODE, "
     "NEUROPLAN_CONFIG, NEUROPLAN_ZENOH_CONFIG, NEUROPLAN_RERUN_SERVE=1, NEUROPLAN_LOG_LEVEL, ..."
 )
@@ -57,14 +65,20 @@ def env_list(name: str) -> list[str] | None:
 def add_common(p: argparse.ArgumentParser, client: bool = True) -> argparse.ArgumentParser:
     from .protocol import DEFAULT_ENDPOINT, DEFAULT_ROBOT
 
-    p.add_argument(
-        "--robot",
-        default=env("ROBOT", DEFAULT_ROBOT),
-        help=f"the robot id in the service's keys, neuroplan/<robot>/... (default {DEFAULT_ROBOT})"
-        if client
-        else "the robot: built in (puma560, planar2) or a URDF file; its meshes are looked up "
-        f"beside it and in the config's search_path (default {DEFAULT_ROBOT})",
-    )
+    if client:
+        p.add_argument(
+            "--robot",
+            default=env("ROBOT"),
+            help="the robot id in the service's keys, neuroplan/<robot>/... (default: the "
+            "only service that answers; env NEUROPLAN_ROBOT)",
+        )
+    else:
+        p.add_argument(
+            "--robot",
+            default=env("ROBOT", DEFAULT_ROBOT),
+            help="the robot: built in (puma560, planar2) or a URDF file; its meshes are looked "
+            f"up beside it and in the config's search_path (default {DEFAULT_ROBOT})",
+        )
     p.add_argument(
         "--connect",
         action="append",
@@ -84,9 +98,9 @@ def add_common(p: argparse.ArgumentParser, client: bool = True) -> argparse.Argu
         p.add_argument(
             "--timeout",
             type=float,
-            default=5.0,
             metavar="SECONDS",
-            help="how long to wait for the service (default 5 s)",
+            help=f"how long to wait for the service and its answer (default {DEFAULT_TIMEOUT:g} "
+            "s; watch: for the next message, default forever)",
         )
     return p
 
@@ -145,7 +159,17 @@ def build_parser(extensions: Sequence[Extension] = ()) -> argparse.ArgumentParse
     o.add_argument("action", choices=["put", "rm"], help="put (replace) or rm (remove)")
     o.add_argument("id", help="the obstacle id")
     o.add_argument("json_obstacle", nargs="?", metavar="JSON", help="the obstacle (for put)")
+    o.add_argument(
+        "--file", help="read the obstacle's JSON from this file ('-': standard input) instead"
+    )
     o.set_defaults(func=commands.cmd_obstacle)
+
+    cf = add_common(
+        sub.add_parser(
+            "config", help="show the service's robot, joints, ranges, held values and limits"
+        )
+    )
+    cf.set_defaults(func=commands.cmd_config)
 
     w = add_common(sub.add_parser("world", help="show the world, or replace it from a file"))
     w.add_argument("--file", help='JSON {"obstacles": {...}} to replace the world with, at once')
@@ -164,16 +188,20 @@ def build_parser(extensions: Sequence[Extension] = ()) -> argparse.ArgumentParse
     return parser
 
 
+def _commands(parser: argparse.ArgumentParser) -> list[str]:
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return list(action.choices)
+    return []
+
+
 def main(argv: list[str] | None = None, extensions: Sequence[Extension] = ()) -> int:
     parser = build_parser(extensions)
     args, unknown = parser.parse_known_args(argv)
     if unknown:
         parser.error(f"unrecognized arguments: {' '.join(unknown)}")
     if args.command is None:
-        parser.error(
-            "a command is required: serve, demo, plan, goal, state, obstacle, world, "
-            "watch or scenario"
-        )
+        parser.error(f"a command is required: {', '.join(_commands(parser))}")
     if getattr(args, "connect", None) is None and hasattr(args, "connect"):
         args.connect = env_list("CONNECT")
     if getattr(args, "listen", None) is None and hasattr(args, "listen"):
@@ -183,7 +211,7 @@ def main(argv: list[str] | None = None, extensions: Sequence[Extension] = ()) ->
         stream=sys.stderr,
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",
     )
-    from .client import PlannerError, PlannerUnavailable
+    from .client import OutcomeTimeout, PlannerError, PlannerUnavailable, SeveralServices
 
     name = f"neuroplan {args.command}"
     try:
@@ -191,11 +219,18 @@ def main(argv: list[str] | None = None, extensions: Sequence[Extension] = ()) ->
     except UsageError as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except SeveralServices as exc:
+        print(f"{name}: {exc.detail}", file=sys.stderr)
+        return EXIT_USAGE
     except PlannerUnavailable as exc:
         print(f"{name}: {exc.detail}", file=sys.stderr)
         return EXIT_UNAVAILABLE
+    except (OutcomeTimeout, commands.WatchTimeout) as exc:
+        print(f"{name}: {exc}", file=sys.stderr)
+        return EXIT_TIMEOUT
     except PlannerError as exc:
-        print(f"{name}: rejected: {exc.code}: {exc.detail}", file=sys.stderr)
+        hint = commands.degrees_hint(exc, args)
+        print(f"{name}: rejected: {exc.code}: {exc.detail}{hint}", file=sys.stderr)
         return EXIT_REJECTED
     except KeyboardInterrupt:
         return 130

@@ -33,6 +33,40 @@ class PlannerUnavailable(PlannerError):
         super().__init__("unavailable", detail)
 
 
+class OutcomeTimeout(PlannerError):
+    """A write reached the service, which has not said what became of it within the timeout:
+    it may still apply it (a large change takes its time), so this is no failure of the
+    write, only of the wait."""
+
+    def __init__(self, detail: str):
+        super().__init__("timeout", detail)
+
+
+class SeveralServices(PlannerError):
+    """No robot id was given and more than one service answers: which one is meant?"""
+
+    def __init__(self, robots: list[str]):
+        super().__init__(
+            "ambiguous",
+            f"several neuroplan services answer ({', '.join(robots)}): choose one with --robot",
+        )
+        self.robots = robots
+
+
+ALIVE_ANY = "neuroplan/*/alive"
+
+
+def services(session: zenoh.Session, timeout: float = 0.5) -> list[str]:
+    """The robot ids of the neuroplan services this session sees (their ``alive`` tokens)."""
+    found = set()
+    for reply in session.liveliness().get(ALIVE_ANY, timeout=timeout):
+        if reply.ok is not None:
+            parts = str(reply.ok.key_expr).split("/")
+            if len(parts) == 3:
+                found.add(parts[1])
+    return sorted(found)
+
+
 def client_config(
     connect: list[str] | None, listen: list[str] | None = None, config_file: str | None = None
 ) -> zenoh.Config:
@@ -48,15 +82,24 @@ MAX_ROUTES = 256
 class PlannerClient:
     def __init__(
         self,
-        robot: str = proto.DEFAULT_ROBOT,
+        robot: str | None = proto.DEFAULT_ROBOT,
         connect: list[str] | None = None,
         listen: list[str] | None = None,
         zenoh_config: str | None = None,
         timeout: float = 5.0,
     ):
-        self.keys = proto.Keys(robot)
+        """``robot`` None: the only service there is (``PlannerUnavailable`` when none
+        answers within ``timeout``, ``SeveralServices`` when more than one does)."""
         self.timeout = timeout
         self.session = zenoh.open(client_config(connect, listen, zenoh_config))
+        if robot is None:
+            try:
+                robot = self._only_service()
+            except PlannerError:
+                self.session.close()
+                raise
+        self.robot = robot
+        self.keys = proto.Keys(robot)
         self._subs: list = []
         self._routes: OrderedDict[tuple, Any] = OrderedDict()
         self._routes_lock = threading.Lock()
@@ -68,6 +111,19 @@ class PlannerClient:
         self._outcomes: dict[str, dict | None] = {}  # ref -> outcome; None while waited for
         self._outcome_cond = threading.Condition()
         self._subs.append(self.session.declare_subscriber(self.keys.outcomes, self._on_outcome))
+
+    def _only_service(self) -> str:
+        deadline = time.monotonic() + self.timeout
+        while True:
+            found = services(self.session, timeout=min(1.0, self.timeout))
+            if len(found) == 1:
+                return found[0]
+            if found:
+                raise SeveralServices(found)
+            if time.monotonic() > deadline:
+                raise PlannerUnavailable(
+                    f"no neuroplan service answers (waited {self.timeout:g} s)"
+                )
 
     def close(self) -> None:
         for s in self._subs:
@@ -104,9 +160,18 @@ class PlannerClient:
         deadline = time.monotonic() + timeout
         while not entity.matching_status.matching:
             if time.monotonic() > deadline:
-                raise PlannerUnavailable(f"no neuroplan service {what} (waited {timeout:g} s)")
+                raise PlannerUnavailable(
+                    f"no neuroplan service {what} (waited {timeout:g} s){self._others()}"
+                )
             time.sleep(0.005)
         return entity
+
+    def _others(self) -> str:
+        """A hint naming the services that do answer, when this client's robot is not one."""
+        found = [r for r in services(self.session) if r != self.robot]
+        if not found:
+            return ""
+        return f"; services found: {', '.join(found)} (use --robot {found[0]})"
 
     # ------------------------------------------------------------------ inputs
     def _publisher(self, key: str) -> zenoh.Publisher:
@@ -166,8 +231,10 @@ class PlannerClient:
                 left = deadline - time.monotonic()
                 if left <= 0:
                     del self._outcomes[ref]
-                    raise PlannerUnavailable(
-                        f"no outcome for {key} from the service within {self.timeout:g} s"
+                    raise OutcomeTimeout(
+                        f"sent {key}, but the service has not said what became of it within "
+                        f"{self.timeout:g} s: it may still apply it (see the world's version, "
+                        "or wait longer with --timeout)"
                     )
                 self._outcome_cond.wait(left)
             outcome = self._outcomes.pop(ref)

@@ -2,7 +2,9 @@
 
 Client commands exit 0 only when the service did what was asked (a write it accepted, a query
 it answered), ``EXIT_REJECTED`` with the service's reason when it refused, ``EXIT_USAGE`` for a
-malformed argument, and ``EXIT_UNAVAILABLE`` when no service answered within ``--timeout``.
+malformed argument, ``EXIT_UNAVAILABLE`` when no service answered within ``--timeout``, and
+``EXIT_TIMEOUT`` when one did but its answer did not come in time (a write's outcome, the next
+message ``watch`` waits for): a slow answer is not reported as a failure of the service.
 """
 
 from __future__ import annotations
@@ -13,13 +15,29 @@ import sys
 import time
 from pathlib import Path
 
-from .client import PlannerUnavailable
+from . import protocol as proto
+from .client import PlannerError, PlannerUnavailable
 
-EXIT_REJECTED, EXIT_USAGE, EXIT_UNAVAILABLE = 1, 2, 4
+EXIT_REJECTED, EXIT_USAGE, EXIT_UNAVAILABLE, EXIT_TIMEOUT = 1, 2, 4, 5
+DEFAULT_TIMEOUT = 5.0  # seconds
 
 
 class UsageError(ValueError):
     """A malformed argument: exit EXIT_USAGE with a one-line message naming it."""
+
+
+class WatchTimeout(Exception):
+    """``watch --timeout``: no message came for that long."""
+
+
+def degrees_hint(exc: PlannerError, args) -> str:
+    """For a refusal of values out of range that look like degrees sent as radians."""
+    if exc.code != "out_of_range" or getattr(args, "deg", True):
+        return ""
+    values = [v for k in ("q", "start", "goal") for v in getattr(args, k, None) or []]
+    if any(abs(v) > 2 * math.pi for v in values):
+        return " (these values look like degrees: add --deg)"
+    return ""
 
 
 def _joints(values: list[float], deg: bool) -> list[float]:
@@ -39,7 +57,7 @@ def _client(args):
         args.robot,
         connect=args.connect or None,
         zenoh_config=args.zenoh_config,
-        timeout=args.timeout,
+        timeout=DEFAULT_TIMEOUT if args.timeout is None else args.timeout,
     )
 
 
@@ -128,10 +146,22 @@ def _json_arg(text: str | None, what: str):
         raise UsageError(f"{what} is not valid JSON: {exc}") from None
 
 
+def _read(path: str) -> str:
+    if path == "-":
+        return sys.stdin.read()
+    try:
+        return Path(path).read_text()
+    except OSError as exc:
+        raise UsageError(f"--file: {exc.strerror}: {path}") from None
+
+
 def cmd_obstacle(args) -> int:
     if args.action == "put":
-        obstacle = _json_arg(args.json_obstacle, "the obstacle")
-    elif args.json_obstacle is not None:
+        if (args.file is None) == (args.json_obstacle is None):
+            raise UsageError("give the obstacle as JSON or with --file, one of them")
+        text = args.json_obstacle if args.file is None else _read(args.file)
+        obstacle = _json_arg(text, "the obstacle" if args.file is None else args.file)
+    elif args.json_obstacle is not None or args.file is not None:
         raise UsageError("obstacle rm takes no JSON")
     with _client(args) as c:
         if args.action == "put":
@@ -141,15 +171,17 @@ def cmd_obstacle(args) -> int:
 
 def cmd_world(args) -> int:
     if args.file:
-        try:
-            text = Path(args.file).read_text()
-        except OSError as exc:
-            raise UsageError(f"--file: {exc.strerror}: {args.file}") from None
-        msg = _json_arg(text, args.file)
+        msg = _json_arg(_read(args.file), args.file)
+        expected = 'expected {"obstacles": {id: obstacle, ...}}'
         if not isinstance(msg, dict):
-            raise UsageError(f'{args.file}: expected a JSON object {{"obstacles": {{...}}}}')
+            raise UsageError(f"{args.file}: {expected}")
+        other = sorted(set(msg) - {"obstacles"})
+        if other or "obstacles" not in msg:
+            hint = proto.did_you_mean(other[0], ["obstacles"]) if other else ""
+            found = f", found {', '.join(map(repr, other))}{hint}" if other else ""
+            raise UsageError(f"{args.file}: {expected}{found}")
         with _client(args) as c:
-            return _report(c.set_world(msg.get("obstacles", msg)), args)
+            return _report(c.set_world(msg["obstacles"]), args)
     with _client(args) as c:
         w = c.world()
         if args.json:
@@ -165,15 +197,21 @@ def cmd_watch(args) -> int:
     import queue
 
     with _client(args) as c:
-        if not c.alive(timeout=args.timeout):
-            raise PlannerUnavailable(f"no neuroplan service answered within {args.timeout:g} s")
+        if not c.alive(timeout=c.timeout):
+            raise PlannerUnavailable(f"no neuroplan service answered within {c.timeout:g} s")
         q: queue.Queue = queue.Queue()
         for stream in args.streams:
             c.on(stream, lambda m, s=stream: q.put((s, m)))
         seen = 0
         try:
             while args.count is None or seen < args.count:
-                stream, msg = q.get()
+                try:
+                    stream, msg = q.get(timeout=args.timeout)
+                except queue.Empty:
+                    raise WatchTimeout(
+                        f"no message on {', '.join(args.streams)} for {args.timeout:g} s "
+                        f"({seen} received)"
+                    ) from None
                 seen += 1
                 if stream == "path":
                     _print_path(msg, args)
@@ -184,4 +222,28 @@ def cmd_watch(args) -> int:
                 sys.stdout.flush()
         except KeyboardInterrupt:
             pass
+    return 0
+
+
+def cmd_config(args) -> int:
+    with _client(args) as c:
+        cfg = c.config()
+    if args.json:
+        print(json.dumps(cfg))
+        return 0
+    cells = cfg.get("cells", [])
+    print(f"robot {cfg['robot']} (protocol {cfg['protocol']}), grid {' x '.join(map(str, cells))}")
+    unit = "deg" if args.deg else "rad"
+    print(f"joints, in the order every q is given ({unit}; limits per second):")
+    limits = cfg.get("joint_limits", {})
+    for name, lo, hi in zip(cfg["joints"], cfg["lower"], cfg["upper"], strict=True):
+        lo, hi = (math.degrees(lo), math.degrees(hi)) if args.deg else (lo, hi)
+        lim = limits.get(name, {})
+        print(
+            f"  {name}: {lo:.3f} .. {hi:.3f} {unit}, velocity {lim.get('velocity', float('nan')):g}"
+            f" rad/s, acceleration {lim.get('acceleration', float('nan')):g} rad/s^2"
+        )
+    if cfg.get("hold"):
+        held = ", ".join(f"{k} = {v:g}" for k, v in cfg["hold"].items())
+        print(f"held (radians or metres): {held}")
     return 0

@@ -8,6 +8,7 @@ JSON payloads, SI units, radians.
 from __future__ import annotations
 
 import base64
+import difflib
 import json
 import math
 import re
@@ -157,12 +158,23 @@ def joint_vector(value: Any, field: str, dof: int | None = None) -> list[float]:
     return out
 
 
+def did_you_mean(word: str, known) -> str:
+    """`` (did you mean 'x'?)`` for the known word closest to a typo, or nothing."""
+    close = difflib.get_close_matches(str(word), sorted(known), n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
 def expect_object(msg: Any, what: str, allowed: set[str]) -> dict:
+    """A JSON object with no field outside ``allowed``: an unknown field is named before any
+    missing one, since a typo is the likely cause of both."""
     if not isinstance(msg, dict):
         raise ProtocolError("invalid", f"{what}: expected a JSON object")
     unknown = sorted(set(msg) - allowed)
     if unknown:
-        raise ProtocolError("invalid", f"{what}: unknown field {unknown[0]!r}")
+        raise ProtocolError(
+            "invalid",
+            f"{what}: unknown field {unknown[0]!r}{did_you_mean(unknown[0], allowed)}",
+        )
     return msg
 
 

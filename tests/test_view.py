@@ -53,7 +53,7 @@ def test_service_recording_reads_back(tmp_path):
         "/cspace/path",
         "/joints/q3",
         "/world/end_effector_path",
-        "/metrics/replan_ms",
+        "/metrics/first_valid_ms",
         "/metrics/world_version",
         "/metrics/mu",
         "/cspace/log_activity_slice",
@@ -67,6 +67,14 @@ def test_service_recording_reads_back(tmp_path):
         for s in row
     ]
     np.testing.assert_allclose(np.array(strips[-1]), np.degrees(last["waypoints"]), atol=1e-3)
+    # one time-to-first-valid-path per change (world version, goal), not one per improvement
+    firsts = column(ents["/metrics/first_valid_ms"], "Scalars:scalars")
+    changes = {
+        (version, tuple(np.round(strip[-1], 6)))
+        for version, row in rows_with(ents["/cspace/path"], "LineStrips3D:strips", "world_version")
+        for strip in row
+    }
+    assert len(firsts) == len(changes) >= 1
     # the occupancy logged for the world version the path was planned for
     occ_rows = rows_with(ents["/cspace/occupied"], "Points3D:positions", "world_version")
     assert occ_rows[-1][0] == version == world["world_version"]

@@ -6,6 +6,7 @@ is rejected before it can touch the planner's state.
 
 from __future__ import annotations
 
+import difflib
 import math
 from dataclasses import dataclass
 
@@ -15,6 +16,13 @@ from neuroplan.service.planning.errors import InvalidObstacle
 from neuroplan.service.robot.geometry import quat_matrix
 
 SHAPES = ("box", "sphere", "capsule", "plane", "points")
+SHAPE_FIELDS = {
+    "box": {"center", "half_extents", "quat"},
+    "sphere": {"center", "radius"},
+    "capsule": {"p0", "p1", "radius"},
+    "plane": {"point", "normal"},
+    "points": {"points", "radius"},
+}
 
 # Primitive codes shared with kernels/occupancy.py (one row of PRIMITIVE_WIDTH floats each).
 PRIM_SPHERE, PRIM_CAPSULE, PRIM_BOX, PRIM_PLANE = 1, 2, 3, 4
@@ -80,10 +88,19 @@ def parse_obstacle(msg: object, max_points: int = DEFAULT_MAX_POINTS) -> Obstacl
     if not isinstance(msg, dict):
         raise InvalidObstacle("obstacle", f"expected a JSON object, got {type(msg).__name__}")
     shape = msg.get("shape")
+    if "shape" not in msg:
+        raise InvalidObstacle("shape", f"missing; expected one of {', '.join(SHAPES)}")
     if shape not in SHAPES:
         raise InvalidObstacle(
-            "shape", f"unknown shape {shape!r}; expected one of {', '.join(SHAPES)}"
+            "shape",
+            f"unknown shape {shape!r}{_did_you_mean(shape, SHAPES)}; expected one of "
+            f"{', '.join(SHAPES)}",
         )
+    # A typo makes a field unknown and another missing: the unknown one is named first.
+    unknown = sorted(set(msg) - SHAPE_FIELDS[shape] - {"shape"})
+    if unknown:
+        hint = _did_you_mean(unknown[0], SHAPE_FIELDS[shape])
+        raise InvalidObstacle(unknown[0], f"unknown field for a {shape}{hint}")
     if shape == "box":
         centre = _vector(msg, "center")
         half = _vector(msg, "half_extents")
@@ -136,10 +153,12 @@ def parse_obstacle(msg: object, max_points: int = DEFAULT_MAX_POINTS) -> Obstacl
         prims[:, 0] = PRIM_SPHERE
         prims[:, 1:4] = arr
         prims[:, 4] = r
-    unknown = sorted(set(msg) - set(clean) - {"shape"})
-    if unknown:
-        raise InvalidObstacle(unknown[0], f"unknown field for a {shape}")
     return Obstacle(shape, clean, prims)
+
+
+def _did_you_mean(word, known) -> str:
+    close = difflib.get_close_matches(str(word), sorted(known), n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
 
 
 def primitive_sdf(prims: np.ndarray, p: np.ndarray) -> np.ndarray:

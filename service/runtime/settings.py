@@ -46,10 +46,10 @@ class ServeSettings:
         return [proto.DEFAULT_ENDPOINT]
 
     def with_config_file(self, path: str | None) -> ServeSettings:
-        """These settings with a ``--config`` file's applied; ``ValueError`` names what is
-        wrong with it."""
+        """These settings with a ``--config`` file's applied (none: the defaults for the
+        robot); ``ValueError`` names what is wrong with it."""
         if not path:
-            return self
+            return self.with_values({}, "settings")
         try:
             values = json.loads(Path(path).read_text())
         except (OSError, ValueError) as exc:

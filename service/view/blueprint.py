@@ -37,7 +37,7 @@ def layout(reach_m: float = 1.0) -> rrb.Blueprint:
     metrics = rrb.TimeSeriesView(
         origin="metrics",
         contents=[f"/{paths.METRIC_REPLAN_MS}", f"/{paths.METRIC_ITERATIONS}"],
-        name="replanning (ms, iterations)",
+        name="each change: ms and iterations to its first valid path",
     )
     return rrb.Blueprint(
         rrb.Horizontal(

@@ -24,8 +24,10 @@ OCCUPIED = "cspace/occupied"
 JOINT_PATH = "cspace/path"
 ACTIVITY = "cspace/log_activity_slice"
 JOINTS = ("joints/q1", "joints/q2", "joints/q3")
-METRIC_ITERATIONS = "metrics/iterations"
-METRIC_REPLAN_MS = "metrics/replan_ms"
+# Per change of the world or the goal, its first valid path: how long it took (from the change's
+# arrival) and the field's iteration count then. Later paths of the same change only improve it.
+METRIC_ITERATIONS = "metrics/first_valid_iterations"
+METRIC_REPLAN_MS = "metrics/first_valid_ms"
 METRIC_WORLD_VERSION = "metrics/world_version"
 METRIC_FIELD_ITERATION = "metrics/field_iteration"
 METRIC_MU = "metrics/mu"
@@ -54,6 +56,7 @@ class RerunView:
         elif save:
             self.rec.save(save)
         self.cursor = 0.0  # playback seconds reached so far
+        self._change: tuple | None = None  # (world version, goal) of the last path
         reach = float(np.linalg.norm(chain.sphere_centers(np.zeros(grid.dof)), axis=1).max())
         self.rec.send_blueprint(layout(reach))
         self._static_arm()
@@ -188,8 +191,10 @@ class RerunView:
 
     # ------------------------------------------------------------------ paths
     def path(
-        self, waypoints: np.ndarray, world_version: int, iterations: int, replan_ms: float
+        self, waypoints: np.ndarray, world_version: int, iterations: int, planned_ms: float
     ) -> None:
+        """A path, in C-space and as the end effector's; ``planned_ms`` (since its change
+        arrived) goes to the metrics for the first path of each change only."""
         self.at(world_version=world_version, iteration=iterations)
         self.rec.log(
             JOINT_PATH,
@@ -197,8 +202,11 @@ class RerunView:
         )
         ee = np.array([self.chain.link_frames(q)["flange"][:3, 3] for q in waypoints])
         self.rec.log(EE_PATH, rr.LineStrips3D([ee], radii=[0.006], colors=[(40, 160, 255)]))
-        self.rec.log(METRIC_ITERATIONS, rr.Scalars([float(iterations)]))
-        self.rec.log(METRIC_REPLAN_MS, rr.Scalars([float(replan_ms)]))
+        change = (world_version, tuple(np.round(waypoints[-1], 9)))
+        if change != self._change:
+            self._change = change
+            self.rec.log(METRIC_ITERATIONS, rr.Scalars([float(iterations)]))
+            self.rec.log(METRIC_REPLAN_MS, rr.Scalars([float(planned_ms)]))
         self.rec.log(METRIC_WORLD_VERSION, rr.Scalars([float(world_version)]))
         for k, q in enumerate(waypoints):  # the seed's Fig. 2, on its own timeline
             self.at(cursor=False, waypoint=k)

@@ -63,5 +63,5 @@ def assert_laid_out(rrd) -> None:
     assert views["workspace (m)"] == ("3D", "world"), views
     assert views["configuration space (deg)"] == ("3D", "cspace")
     assert views["joint angles along the motion (deg)"] == ("TimeSeries", "joints")
-    assert views["replanning (ms, iterations)"][0] == "TimeSeries"
+    assert views["each change: ms and iterations to its first valid path"][0] == "TimeSeries"
     assert views["log10 activity on the q1 slice"][0] == "Tensor"

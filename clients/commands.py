@@ -157,8 +157,10 @@ def _read(path: str) -> str:
 
 def cmd_obstacle(args) -> int:
     if args.action == "put":
-        if (args.file is None) == (args.json_obstacle is None):
-            raise UsageError("give the obstacle as JSON or with --file, one of them")
+        if args.file is None and args.json_obstacle is None:
+            raise UsageError("the obstacle: missing (give it as JSON, or --file)")
+        if args.file is not None and args.json_obstacle is not None:
+            raise UsageError("the obstacle: give it as JSON or with --file, not both")
         text = args.json_obstacle if args.file is None else _read(args.file)
         obstacle = _json_arg(text, "the obstacle" if args.file is None else args.file)
     elif args.json_obstacle is not None or args.file is not None:

@@ -62,7 +62,7 @@ def test_demo_recording_reads_back(demo):
         "/cspace/path",
         "/joints/q1",
         "/world/end_effector_path",
-        "/metrics/iterations",
+        "/metrics/first_valid_iterations",
         "/world/obstacles/plane",
         "/cspace/log_activity_slice",
     ):

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from neuroplan.service.planning.errors import (
         GoalInCollision,
+        InvalidObstacle,
         NoGoal,
         OutOfRange,
         PlanningError,
@@ -38,12 +39,14 @@ _EXPORTS = {
     "GoalInCollision": "planning.errors",
     "Unreachable": "planning.errors",
     "NoGoal": "planning.errors",
+    "InvalidObstacle": "planning.errors",
     "OutOfRange": "planning.errors",
 }
 
 __all__ = [
     "FieldParams",
     "GoalInCollision",
+    "InvalidObstacle",
     "NoGoal",
     "OutOfRange",
     "PlanResult",

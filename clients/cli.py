@@ -122,6 +122,13 @@ def build_parser(extensions: Sequence[Extension] = ()) -> argparse.ArgumentParse
     for add in extensions:
         add(sub)
 
+    _add_scenario(sub)
+    _add_writes(sub)
+    _add_views(sub)
+    return parser
+
+
+def _add_scenario(sub) -> None:
     sc = add_common(
         sub.add_parser(
             "scenario",
@@ -140,6 +147,9 @@ def build_parser(extensions: Sequence[Extension] = ()) -> argparse.ArgumentParse
     )
     sc.set_defaults(func=commands.cmd_scenario)
 
+
+def _add_writes(sub) -> None:
+    """The commands that ask for a path or change what the service plans for."""
     p = add_common(sub.add_parser("plan", help="ask for a path (changes nothing in the service)"))
     p.add_argument("--start", type=float, nargs="+", required=True, help="start configuration")
     p.add_argument("--goal", type=float, nargs="+", help="goal (default: the live goal)")
@@ -164,6 +174,9 @@ def build_parser(extensions: Sequence[Extension] = ()) -> argparse.ArgumentParse
     )
     o.set_defaults(func=commands.cmd_obstacle)
 
+
+def _add_views(sub) -> None:
+    """The commands that show what the service holds or publishes."""
     cf = add_common(
         sub.add_parser(
             "config", help="show the service's robot, joints, ranges, held values and limits"
@@ -185,7 +198,6 @@ def build_parser(extensions: Sequence[Extension] = ()) -> argparse.ArgumentParse
     )
     wa.add_argument("--count", type=int, help="stop after this many messages (default: never)")
     wa.set_defaults(func=commands.cmd_watch)
-    return parser
 
 
 def _commands(parser: argparse.ArgumentParser) -> list[str]:

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from neuroplan.clients import PlannerClient, PlannerUnavailable
+from neuroplan.clients import OutcomeTimeout, PlannerClient, PlannerUnavailable
 
 from .support.scenarios import SEED_GOAL as GOAL
 from .support.scenarios import SMALL_SPHERE as BALL
@@ -42,7 +42,7 @@ def test_acl_only_the_operator_changes_the_world(tmp_path):
             before = viewer.world()
             status = viewer.subscribe("status")
             # the ACL drops a viewer's write before the service sees it: no outcome comes
-            with pytest.raises(PlannerUnavailable, match="no outcome"):
+            with pytest.raises(OutcomeTimeout, match="has not said what became of it"):
                 viewer.put_obstacle("intruder", BALL)
             viewer.set_world({"intruder": BALL}, wait=False)
             viewer.set_goal(GOAL, wait=False)

@@ -150,3 +150,15 @@ def test_seed_preset_grid(puma):
         grid.cell_of(np.radians(q))
     with pytest.raises(OutOfRangeError, match="outside"):
         grid.cell_of(np.radians([179, 0, 150]))
+
+
+def test_a_grid_is_checked_against_the_memory_there_is():
+    from neuroplan.service.cspace.grid import BYTES_PER_CELL, GridTooLarge, check_fits
+
+    check_fits((64, 64, 64), available=2**30)
+    with pytest.raises(GridTooLarge) as err:
+        check_fits((64, 64, 64, 64), available=2**30)
+    room = 2**30 // BYTES_PER_CELL
+    assert f"room for about {room:.3g} cells" in str(err.value)
+    assert "(64 per joint for 4 joints)" not in str(err.value)
+    assert "about 2 GiB) does not fit in the 1 GiB" in str(err.value)

@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 
-from neuroplan.clients import PlannerClient, PlannerUnavailable
+from neuroplan.clients import OutcomeTimeout, PlannerClient, PlannerUnavailable
 
 from .support.load import burst
 from .support.scenarios import SEED_GOAL as GOAL
@@ -72,7 +72,7 @@ def test_kill_9_during_updates_loses_no_published_version(tmp_path):
                             "radius": 0.01 + 0.0001 * k,
                         },
                     )
-                except PlannerUnavailable:  # the service is gone: no outcome for this one
+                except (PlannerUnavailable, OutcomeTimeout):  # gone: no outcome for this one
                     return
                 acknowledged.append(outcome["world_version"])
                 k += 1

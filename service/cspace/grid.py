@@ -2,15 +2,62 @@
 
 from __future__ import annotations
 
+import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
 
 DEFAULT_CELLS = 64  # per grid joint: the seed's 64^3
+# An upper bound of what a planner holds per cell: the field's buffers and bookkeeping, the
+# occupancy and the rasterizer's levels (docs/performance.md, memory).
+BYTES_PER_CELL = 128
 
 
 class OutOfRangeError(ValueError):
     """A configuration lies outside the grid's joint ranges."""
+
+
+class GridTooLarge(ValueError):
+    """A grid this machine cannot hold: the message says its size, the room there is, and
+    what to change."""
+
+
+def available_memory() -> int:
+    """Bytes this machine can still give (Linux's MemAvailable; all of memory elsewhere)."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+
+
+def check_fits(cells: tuple[int, ...], available: int | None = None) -> None:
+    """GridTooLarge unless a planner on this grid fits in the memory available."""
+    available = available_memory() if available is None else available
+    n = math.prod(cells)
+    if n * BYTES_PER_CELL <= available:
+        return
+    room = available // BYTES_PER_CELL
+    per_joint = int(room ** (1 / len(cells)))
+    raise GridTooLarge(
+        f"a grid of {' x '.join(map(str, cells))} cells ({n:.3g} cells, about "
+        f"{_bytes(n * BYTES_PER_CELL)}) does not fit in the {_bytes(available)} this machine "
+        f"has available, room for about {room:.3g} cells ({per_joint} per joint for "
+        f"{len(cells)} joints): list fewer joints in 'joints' (hold the others with 'hold') "
+        "or fewer 'cells'"
+    )
+
+
+def _bytes(n: float) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if n < 1024 or unit == "PiB":
+            return f"{n:.3g} {unit}"
+        n /= 1024
+    raise AssertionError("unreachable")
 
 
 @dataclass(frozen=True)

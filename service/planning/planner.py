@@ -14,7 +14,7 @@ from contextlib import contextmanager
 import numpy as np
 from scipy import ndimage
 
-from neuroplan.service.cspace.grid import DEFAULT_CELLS, Grid
+from neuroplan.service.cspace.grid import DEFAULT_CELLS, Grid, check_fits
 from neuroplan.service.cspace.occupancy import CSpace, CSpaceChange
 from neuroplan.service.planning.ends import Anchor, EndAnchors, join_ends
 from neuroplan.service.planning.errors import (
@@ -62,6 +62,7 @@ class Planner:
         self.params = params or FieldParams()
         self.chain = chain or build_chain(load_robot(robot), sphere_margin=sphere_margin)
         self.grid = grid or Grid.for_chain(self.chain, cells)
+        check_fits(self.grid.cells)  # before anything is allocated: a clear refusal, no crash
         self.cspace = CSpace(self.chain, self.grid, allowed_contacts)
         self.joint_limits = joint_limits_of(self.chain, joint_limits)
         p = self.params

@@ -384,4 +384,5 @@ class Planner:
             self.world_version,
             goal.q.copy(),
             {"extract": time.perf_counter() - t0},
+            self.iterations - self.changed_at,
         )

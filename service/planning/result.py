@@ -20,3 +20,4 @@ class PlanResult:
     world_version: int
     goal: np.ndarray
     timings: dict[str, float] = field(default_factory=dict)  # seconds
+    iterations_since_change: int = 0  # field iterations since the last world or goal change

@@ -255,6 +255,7 @@ class ServiceCore:
             waypoints=r.waypoints.tolist(),
             length=r.length,
             iterations=r.iterations,
+            iterations_since_change=r.iterations_since_change,
             converged=r.converged,
             trajectory=trajectory.to_message(),
             duration=trajectory.duration,

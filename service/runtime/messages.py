@@ -54,6 +54,7 @@ class Path(Message):
     waypoints: list[list[float]]
     length: float
     iterations: int
+    iterations_since_change: int  # the field's, since the world or goal change this path answers
     converged: bool
     trajectory: dict[str, list]
     duration: float

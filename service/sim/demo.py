@@ -109,7 +109,7 @@ def _static_run(planner, bullet, view, sc: Scenario, playback_t: float) -> Run:
     contacts = bullet.path_contacts(result.waypoints)
     view.obstacles(planner.cspace.obstacles, planner.world_version)
     view.cspace(planner.occupied, planner.world_version)
-    view.path(
+    view.path(  # planned to convergence: its iterations and time, from the change
         result.waypoints, planner.world_version, result.iterations, result.timings["evolve"] * 1e3
     )
     head = int(result.cells[-1][0])
@@ -193,7 +193,7 @@ def _moving_obstacle(planner, bullet, view, t0: float) -> dict:
         if step.world_version != last["version"]:
             last["version"] = step.world_version
             view.obstacles(planner.cspace.obstacles, step.world_version)
-            view.path(path, step.world_version, planner.iterations, step.replan_ms)
+            view.path(path, step.world_version, step.iterations or 0, step.replan_ms)
 
     result = follow(planner, sc.start, sc.goal, track, bullet=bullet, dt=0.1, on_step=record)
     replan = [s.replan_ms for s in result.steps[1:]]

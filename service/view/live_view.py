@@ -262,7 +262,8 @@ class _ViewWorker:
         elif kind == "path":
             p = item[1]
             waypoints = np.asarray(p["waypoints"], dtype=float)
-            v.path(waypoints, p["world_version"], p["iterations"], p["planned_ms"])
+            since_change = p.get("iterations_since_change", p["iterations"])
+            v.path(waypoints, p["world_version"], since_change, p["planned_ms"])
             if play and self.arm is not None:
                 self.arm.follow(p, self._now())
         elif kind == "activity":

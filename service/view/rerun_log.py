@@ -193,8 +193,8 @@ class RerunView:
     def path(
         self, waypoints: np.ndarray, world_version: int, iterations: int, planned_ms: float
     ) -> None:
-        """A path, in C-space and as the end effector's; ``planned_ms`` (since its change
-        arrived) goes to the metrics for the first path of each change only."""
+        """A path, in C-space and as the end effector's; ``iterations`` and ``planned_ms``
+        (since its change arrived) go to the metrics for the first path of each change only."""
         self.at(world_version=world_version, iteration=iterations)
         self.rec.log(
             JOINT_PATH,

@@ -87,14 +87,16 @@ class PlannerClient:
         listen: list[str] | None = None,
         zenoh_config: str | None = None,
         timeout: float = 5.0,
+        find_within: float | None = None,
     ):
         """``robot`` None: the only service there is (``PlannerUnavailable`` when none
-        answers within ``timeout``, ``SeveralServices`` when more than one does)."""
+        answers within ``find_within``, by default ``timeout``; ``SeveralServices`` when more
+        than one does)."""
         self.timeout = timeout
         self.session = zenoh.open(client_config(connect, listen, zenoh_config))
         if robot is None:
             try:
-                robot = self._only_service()
+                robot = self._only_service(timeout if find_within is None else find_within)
             except PlannerError:
                 self.session.close()
                 raise
@@ -112,18 +114,16 @@ class PlannerClient:
         self._outcome_cond = threading.Condition()
         self._subs.append(self.session.declare_subscriber(self.keys.outcomes, self._on_outcome))
 
-    def _only_service(self) -> str:
-        deadline = time.monotonic() + self.timeout
+    def _only_service(self, within: float) -> str:
+        deadline = time.monotonic() + within
         while True:
-            found = services(self.session, timeout=min(1.0, self.timeout))
+            found = services(self.session, timeout=min(1.0, within))
             if len(found) == 1:
                 return found[0]
             if found:
                 raise SeveralServices(found)
             if time.monotonic() > deadline:
-                raise PlannerUnavailable(
-                    f"no neuroplan service answers (waited {self.timeout:g} s)"
-                )
+                raise PlannerUnavailable(f"no neuroplan service answers (waited {within:g} s)")
 
     def close(self) -> None:
         for s in self._subs:

@@ -50,7 +50,9 @@ def _fmt(q, deg: bool) -> str:
     return "[" + ", ".join(f"{v:.3f}" for v in vals) + f"] {unit}"
 
 
-def _client(args):
+def _client(args, find_within: float | None = None):
+    """A client of ``--robot``, or of the only service found within ``find_within`` (by
+    default the timeout)."""
     from .client import PlannerClient
 
     return PlannerClient(
@@ -58,6 +60,7 @@ def _client(args):
         connect=args.connect or None,
         zenoh_config=args.zenoh_config,
         timeout=DEFAULT_TIMEOUT if args.timeout is None else args.timeout,
+        find_within=find_within,
     )
 
 
@@ -78,7 +81,7 @@ def _print_path(msg: dict, args) -> None:
 def cmd_scenario(args) -> int:
     from .scenario_loop import run_cycles
 
-    with _client(args) as c:
+    with _client(args, find_within=args.wait) as c:
         deadline = time.monotonic() + args.wait
         while not c.alive(timeout=1.0):  # in compose the service may still be compiling
             if time.monotonic() > deadline:

@@ -8,8 +8,6 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 
 import numpy as np
 from scipy import ndimage
@@ -175,15 +173,6 @@ class Planner:
 
     def end_loan(self, loan: GoalLoan) -> None:
         self._retarget(self.goals.retarget(loan.live))
-
-    @contextmanager
-    def borrowed_goal(self, q) -> Iterator[None]:
-        """``lend_goal`` for the duration of a block."""
-        loan = self.lend_goal(q)
-        try:
-            yield
-        finally:
-            self.end_loan(loan)
 
     def _live_goal(self, start_label: int | None = None) -> Anchor:
         anchor, retarget = self.goals.live(start_label)

@@ -275,3 +275,56 @@ def test_convergence_ends_once_the_path_settles(puma):
                 assert not p.converged
     assert runs[30][0] < runs[0][0] / 2
     np.testing.assert_array_equal(runs[30][1], runs[0][1])
+
+
+def _numpy_ascent(s: np.ndarray, occ: np.ndarray, start, target) -> list[tuple[int, ...]]:
+    """Greedy ascent over the encoded field: the free neighbour with the most activity above
+    the current cell's, the first in offset order on a tie, until the target or a peak."""
+    import itertools
+
+    offsets = [o for o in itertools.product((-1, 0, 1), repeat=s.ndim) if any(o)]
+    path = [tuple(start)]
+    while path[-1] != tuple(target):
+        cur, best, nxt = path[-1], s[path[-1]], None
+        for o in offsets:
+            J = tuple(c + d for c, d in zip(cur, o, strict=True))
+            inside = all(0 <= j < n for j, n in zip(J, s.shape, strict=True))
+            if inside and not occ[J] and s[J] > best:
+                best, nxt = s[J], J
+        if nxt is None:
+            break
+        path.append(nxt)
+    return path
+
+
+def test_a_four_joint_field_equals_numpy_and_ascends_as_numpy_does():
+    """The kernels are K-dimensional: four joints on the grid, where the ascent loops over the
+    offset table instead of unrolling 80 offsets."""
+    from neuroplan.kernels import runtime
+    from neuroplan.kernels.field import ActivityField, log_floor
+
+    runtime.init()
+    cells, fp = (6, 5, 5, 4), FieldParams()
+    widths = np.array([14.0, 11.0, 9.0, 16.0])  # degrees
+    rng = np.random.default_rng(4)
+    occ = _random_cells(rng, cells, 0.15)
+    target, start = (4, 3, 1, 2), (0, 0, 4, 0)
+    occ[target] = occ[start] = False
+    field = ActivityField(cells, layout="dense")
+    assert not field.index.unroll_offsets
+    floor = log_floor(cells, widths, fp.a, fp.b, fp.E, fp.d_mu)
+    field.configure(widths, fp.a, fp.b, fp.c, fp.E, floor, quiet=-1.0)
+    field.set_occupancy(occ)
+    field.set_target(target)
+    field.reset()
+    x = np.zeros(cells)
+    for it in range(16):
+        mu = 0.01 + 0.002 * (it % 4)
+        field.step(mu)
+        x = numpy_step(x, occ, target, widths, mu)
+    got = decode(field.encoded(), floor)
+    np.testing.assert_allclose(got, x, rtol=1e-10, atol=1e-14)
+    path = field.ascend(start)
+    assert [tuple(c) for c in path] == _numpy_ascent(field.encoded(), occ, start, target)
+    assert len(path) > 2 and tuple(path[-1]) == target
+    field.destroy()

@@ -52,6 +52,10 @@ class GridIndex:
         self.n_offsets = len(self.offsets)
         self.block_offsets = list(itertools.product((-1, 0, 1), repeat=K))
         self.n_blocks_around = len(self.block_offsets)
+        # Up to 3 joints the neighbour loops of the ascent unroll (26 offsets: fastest); past
+        # that they loop over the offset table, since 80 unrolled offsets take minutes to
+        # compile (docs/performance.md).
+        self.unroll_offsets = K <= 3
         assert all(block_code(o) == c for c, o in enumerate(self.block_offsets))
         # The offsets as fields, for loops that are not unrolled (less to compile).
         self.offset_table = ti.field(ti.i32, shape=(self.n_offsets, K))

@@ -94,12 +94,24 @@ class Invalidation:
         tie), I itself when none: one step of every ascent chain the warm start follows."""
         p = I
         best = src[I]
-        for j in ti.static(range(len(self.index.offsets))):
-            J = I + ti.Vector(self.index.offsets[j])
-            if self.index.interior(J) and src[J] > best:
-                best = src[J]
-                p = J
+        if ti.static(self.index.unroll_offsets):
+            for j in ti.static(range(len(self.index.offsets))):
+                J = I + ti.Vector(self.index.offsets[j])
+                if self._above(src, J, best):
+                    best, p = src[J], J
+        else:
+            for j in range(self.index.n_offsets):
+                J = self.index.neighbour(I, j)
+                if self._above(src, J, best):
+                    best, p = src[J], J
         return p
+
+    @ti.func
+    def _above(self, src: ti.template(), J, best):
+        up = False
+        if self.index.interior(J):  # Taichi's `and` evaluates both sides: J may be outside
+            up = src[J] > best
+        return up
 
     @ti.kernel
     def _jump(self, src: ti.template()) -> ti.i32:

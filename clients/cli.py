@@ -62,23 +62,10 @@ def env_list(name: str) -> list[str] | None:
     return [v.strip() for v in value.split(",") if v.strip()] if value else None
 
 
-def add_common(p: argparse.ArgumentParser, client: bool = True) -> argparse.ArgumentParser:
-    from .protocol import DEFAULT_ENDPOINT, DEFAULT_ROBOT
+def add_session_options(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Where the Zenoh session connects, for the service and its clients alike."""
+    from .protocol import DEFAULT_ENDPOINT
 
-    if client:
-        p.add_argument(
-            "--robot",
-            default=env("ROBOT"),
-            help="the robot id in the service's keys, neuroplan/<robot>/... (default: the "
-            "only service that answers; env NEUROPLAN_ROBOT)",
-        )
-    else:
-        p.add_argument(
-            "--robot",
-            default=env("ROBOT", DEFAULT_ROBOT),
-            help="the robot: built in (puma560, planar2) or a URDF file; its meshes are looked "
-            f"up beside it and in the config's search_path (default {DEFAULT_ROBOT})",
-        )
     p.add_argument(
         "--connect",
         action="append",
@@ -92,16 +79,27 @@ def add_common(p: argparse.ArgumentParser, client: bool = True) -> argparse.Argu
         default=env("ZENOH_CONFIG"),
         help="Zenoh JSON5 config (TLS, authentication, routers); endpoints given here win",
     )
-    if client:
-        p.add_argument("--deg", action="store_true", help="joint values in degrees, not radians")
-        p.add_argument("--json", action="store_true", help="print the protocol payloads")
-        p.add_argument(
-            "--timeout",
-            type=float,
-            metavar="SECONDS",
-            help=f"how long to wait for the service and its answer (default {DEFAULT_TIMEOUT:g} "
-            "s; watch: for the next message, default forever)",
-        )
+    return p
+
+
+def add_common(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The options of every client command."""
+    p.add_argument(
+        "--robot",
+        default=env("ROBOT"),
+        help="the robot id in the service's keys, neuroplan/<robot>/... (default: the "
+        "only service that answers; env NEUROPLAN_ROBOT)",
+    )
+    add_session_options(p)
+    p.add_argument("--deg", action="store_true", help="joint values in degrees, not radians")
+    p.add_argument("--json", action="store_true", help="print the protocol payloads")
+    p.add_argument(
+        "--timeout",
+        type=float,
+        metavar="SECONDS",
+        help=f"how long to wait for the service and its answer (default {DEFAULT_TIMEOUT:g} "
+        "s; watch: for the next message, default forever)",
+    )
     return p
 
 

@@ -9,15 +9,24 @@ import logging
 import sys
 
 from neuroplan.clients import cli as client_cli
-from neuroplan.clients.cli import add_common, env, env_flag
+from neuroplan.clients.cli import add_session_options, env, env_flag
 from neuroplan.clients.commands import EXIT_REJECTED
 from neuroplan.clients.protocol import DEFAULT_ENDPOINT
 from neuroplan.service.cspace.grid import DEFAULT_CELLS
+from neuroplan.service.robot.urdf import BUILTIN_ROBOTS, DEFAULT_ROBOT
 from neuroplan.service.view.settings import RERUN_GRPC_PORT, RERUN_WEB_PORT, ViewSettings
 
 
 def add_serve(sub) -> None:
-    s = add_common(sub.add_parser("serve", help="run the replanning service"), client=False)
+    s = sub.add_parser("serve", help="run the replanning service")
+    s.add_argument(
+        "--robot",
+        default=env("ROBOT", DEFAULT_ROBOT),
+        help=f"the robot: built in ({', '.join(BUILTIN_ROBOTS)}) or a URDF file; its meshes are "
+        "looked "
+        f"up beside it and in the config's search_path (default {DEFAULT_ROBOT})",
+    )
+    add_session_options(s)
     s.add_argument(
         "--robot-id",
         default=env("ROBOT_ID"),

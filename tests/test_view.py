@@ -74,7 +74,7 @@ def test_service_recording_reads_back(tmp_path):
         for version, row in rows_with(ents["/cspace/path"], "LineStrips3D:strips", "world_version")
         for strip in row
     }
-    assert len(firsts) == len(changes) >= 1
+    assert len(firsts) == len(changes) >= 1 and len(strips) > len(changes)  # improvements too
     # the occupancy logged for the world version the path was planned for
     occ_rows = rows_with(ents["/cspace/occupied"], "Points3D:positions", "world_version")
     assert occ_rows[-1][0] == version == world["world_version"]

@@ -46,18 +46,7 @@ class Ascent:
         while n < max_steps:
             if self.state.is_target(cur):
                 break
-            best = src[cur]
-            nxt = cur
-            if ti.static(self.index.unroll_offsets):
-                for j in ti.static(range(len(self.index.offsets))):
-                    J = cur + ti.Vector(self.index.offsets[j])
-                    if self._climbs(src, J, best):
-                        best, nxt = src[J], J
-            else:
-                for j in range(self.index.n_offsets):
-                    J = self.index.neighbour(cur, j)
-                    if self._climbs(src, J, best):
-                        best, nxt = src[J], J
+            nxt = self.state.steepest(src, cur, True)
             if (nxt == cur).all():
                 break
             cur = nxt
@@ -66,14 +55,6 @@ class Ascent:
         out[0] = n
         for k in ti.static(range(self.index.K)):
             out[k + 1] = cur[k] - 1
-
-    @ti.func
-    def _climbs(self, src: ti.template(), J, best):
-        """Whether the ascent may step to J: a free interior cell above ``best``."""
-        up = False
-        if self.index.interior(J) and self.state.occ[J] == 0:
-            up = src[J] > best
-        return up
 
     @ti.kernel
     def _copy_path(self, n: ti.i32, out: ti.types.ndarray()):

@@ -85,33 +85,8 @@ class Invalidation:
         for I in ti.grouped(src):
             p = I
             if self.index.interior(I) and src[I] > 0:
-                p = self.steepest(src, I)
+                p = self.state.steepest(src, I, False)
             self.parent[I] = self.index.ravel(p, self.index.padded)
-
-    @ti.func
-    def steepest(self, src: ti.template(), I):
-        """The neighbour with the most activity above I's (the first in offset order on a
-        tie), I itself when none: one step of every ascent chain the warm start follows."""
-        p = I
-        best = src[I]
-        if ti.static(self.index.unroll_offsets):
-            for j in ti.static(range(len(self.index.offsets))):
-                J = I + ti.Vector(self.index.offsets[j])
-                if self._above(src, J, best):
-                    best, p = src[J], J
-        else:
-            for j in range(self.index.n_offsets):
-                J = self.index.neighbour(I, j)
-                if self._above(src, J, best):
-                    best, p = src[J], J
-        return p
-
-    @ti.func
-    def _above(self, src: ti.template(), J, best):
-        up = False
-        if self.index.interior(J):  # Taichi's `and` evaluates both sides: J may be outside
-            up = src[J] > best
-        return up
 
     @ti.kernel
     def _jump(self, src: ti.template()) -> ti.i32:
@@ -213,7 +188,7 @@ class Invalidation:
     def _ascent_step(self, src: ti.template(), I, epoch):
         """``_mark_parents``' parent of an interior cell with activity, memoised per epoch."""
         if self.parent_epoch[I] != epoch:
-            self.parent[I] = self.index.ravel(self.steepest(src, I), self.index.padded)
+            self.parent[I] = self.index.ravel(self.state.steepest(src, I, False), self.index.padded)
             self.parent_epoch[I] = epoch
         return self.parent[I]
 

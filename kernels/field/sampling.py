@@ -104,7 +104,7 @@ class StaleSampling:
                 if self.invalidation.stale[cur] != 0:
                     stale = 1
                     break
-                nxt = self.invalidation.steepest(src, cur)
+                nxt = self.state.steepest(src, cur, False)
                 if (nxt == cur).all():
                     break
                 cur = nxt

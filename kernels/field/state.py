@@ -72,11 +72,6 @@ class FieldState:
         """The buffer that holds the current state."""
         return self.buffers[self.current]
 
-    @property
-    def dst(self):
-        """The buffer the next iteration writes."""
-        return self.buffers[1 - self.current]
-
     def clear_activity(self) -> None:
         """x = 0 everywhere, every block unreached (sparse: deactivated), no block pending."""
         for i, f in enumerate(self.buffers):
@@ -113,6 +108,36 @@ class FieldState:
         else:
             active = self.live[B] != 0
         return active
+
+    @ti.func
+    def steepest(self, src: ti.template(), I, free_only: ti.template()):
+        """The neighbour with the most activity above I's (the first in offset order on a
+        tie), I itself when none: the greedy ascent's step (``free_only``: into free cells,
+        seed equation (2)) and the chain the warm start's invalidation follows (through any
+        cell: a newly occupied one still holds the activity that reached past it)."""
+        p = I
+        best = src[I]
+        if ti.static(self.index.unroll_offsets):
+            for j in ti.static(range(len(self.index.offsets))):
+                J = I + ti.Vector(self.index.offsets[j])
+                if self._above(src, J, best, free_only):
+                    best, p = src[J], J
+        else:
+            for j in range(self.index.n_offsets):
+                J = self.index.neighbour(I, j)
+                if self._above(src, J, best, free_only):
+                    best, p = src[J], J
+        return p
+
+    @ti.func
+    def _above(self, src: ti.template(), J, best, free_only: ti.template()):
+        up = False
+        if self.index.interior(J):  # Taichi's `and` evaluates both sides: J may be outside
+            if ti.static(free_only):  # noqa: SIM108 (a compile-time branch)
+                up = self.occ[J] == 0 and src[J] > best
+            else:
+                up = src[J] > best
+        return up
 
     @ti.func
     def is_target(self, I):

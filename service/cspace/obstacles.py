@@ -157,6 +157,7 @@ def parse_obstacle(msg: object, max_points: int = DEFAULT_MAX_POINTS) -> Obstacl
 
 
 def _did_you_mean(word, known) -> str:
+    """``protocol.did_you_mean``'s twin: the planning library imports nothing of clients."""
     close = difflib.get_close_matches(str(word), sorted(known), n=1, cutoff=0.6)
     return f" (did you mean {close[0]!r}?)" if close else ""
 

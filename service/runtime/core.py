@@ -40,7 +40,7 @@ from neuroplan.service.runtime.commands import (
 from neuroplan.service.runtime.limits import Limits
 from neuroplan.service.runtime.plan_queries import PlanQueries
 from neuroplan.service.runtime.settings import ServeSettings
-from neuroplan.service.runtime.wire_errors import wire_error
+from neuroplan.service.runtime.wire_errors import error_reply, wire_error
 
 log = logging.getLogger(__name__)
 
@@ -227,9 +227,9 @@ class ServiceCore:
         try:
             self.plans.take(query, reply, self.goal_id)
         except (ProtocolError, PlanningError) as exc:
-            err = wire_error(exc)
-            reply(False, messages.Error(code=err.code, detail=err.detail))
-            return [self.event(source, err.code, err.detail)]
+            error = error_reply(exc)
+            reply(False, error)
+            return [self.event(source, error.code, error.detail)]
         return []
 
     @property
@@ -310,9 +310,7 @@ class ServiceCore:
     def tick(self) -> list[Output]:
         out: list[Output] = []
         p = self.planner
-        if self.plans.loaned:
-            self.plans.advance(self.goal_id)
-        elif p.goal is not None and self.blocked is None:
+        if not self.plans.loaned and p.goal is not None and self.blocked is None:
             if self.state is None:
                 if not p.converged:
                     p.step(self.tick_iterations)
@@ -330,7 +328,7 @@ class ServiceCore:
                             f"v{p.world_version}); planning resumes when that changes",
                         )
                     )
-        if self.plans.pending and not self.plans.loaned:
+        if self.plans.busy:
             self.plans.advance(self.goal_id)
         return out + self.status_outputs()
 

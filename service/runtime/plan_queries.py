@@ -16,7 +16,7 @@ from neuroplan.service.planning.planner import Planner
 from neuroplan.service.planning.result import PlanResult
 from neuroplan.service.runtime import messages
 from neuroplan.service.runtime.commands import PlanQuery, Reply
-from neuroplan.service.runtime.wire_errors import wire_error
+from neuroplan.service.runtime.wire_errors import error_reply
 
 # (result, start, since, goal_id) -> the path message (it numbers every path the core sends)
 PathMessage = Callable[[PlanResult, np.ndarray, float, str | None], messages.Path]
@@ -84,6 +84,7 @@ class PlanQueries:
             self.loaned.append(LoanedPlan(reply, start, goal, arrived, deadline))
         elif self.loaned:  # the live field is lent: its path waits until it is back
             self.pending.append(PendingPlan(reply, start, arrived, deadline))
+            return
         else:
             if p.goal is None:
                 raise NoGoal("no goal is set and the query names none")
@@ -111,7 +112,7 @@ class PlanQueries:
                     q.loan = p.lend_goal(q.goal)
                 r = p.plan(q.start, max_iterations=self.tick_iterations)
             except PlanningError as exc:  # the world changed since the query came
-                q.reply(False, _error(exc))
+                q.reply(False, error_reply(exc))
             else:
                 if r.reached:
                     q.reply(True, self.path_message(r, q.start, q.arrived, None))
@@ -130,7 +131,7 @@ class PlanQueries:
             try:
                 r = self.planner.path_from(q.start)
             except PlanningError as exc:  # the world changed under the query
-                q.reply(False, _error(exc))
+                q.reply(False, error_reply(exc))
                 continue
             if r.reached:
                 q.reply(True, self.path_message(r, q.start, q.arrived, goal_id))
@@ -142,8 +143,3 @@ class PlanQueries:
 
     def _timeout(self) -> messages.Error:
         return messages.Error(code="timeout", detail=f"no valid path within {self.timeout_s} s")
-
-
-def _error(exc: PlanningError) -> messages.Error:
-    err = wire_error(exc)
-    return messages.Error(code=err.code, detail=err.detail)

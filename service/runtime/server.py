@@ -19,6 +19,7 @@ from neuroplan.clients import protocol as proto
 from neuroplan.service.runtime import messages
 from neuroplan.service.runtime.inbox import Write
 from neuroplan.service.runtime.settings import ServeSettings
+from neuroplan.service.runtime.wire_errors import error_reply
 
 log = logging.getLogger("neuroplan.serve")
 
@@ -231,7 +232,7 @@ class Server:
         try:
             query = self.decoder.query(msg.key, msg.payload)
         except proto.ProtocolError as exc:
-            reply(False, messages.Error(code=exc.code, detail=exc.detail))
+            reply(False, error_reply(exc))
             return [self.core.event(msg.key, exc.code, exc.detail)]
         return self.core.answer(query, reply, msg.key)
 

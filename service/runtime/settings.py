@@ -18,7 +18,12 @@ from neuroplan.service.runtime.limits import Limits
 from neuroplan.service.view.settings import ViewSettings
 
 # --config keys that are not the planner's own.
-LOOP_KEYS = ("tick_iterations", "plan_timeout_s", "status_period_s")
+# The loop's settings, each a positive number of its type.
+LOOP_KEYS: dict[str, Any] = {  # key -> the type(s) isinstance takes
+    "tick_iterations": int,
+    "plan_timeout_s": int | float,
+    "status_period_s": int | float,
+}
 SERVE_KEYS = {*LOOP_KEYS, "playback_speed", "playback_dt", "limits"}
 
 
@@ -79,7 +84,7 @@ class ServeSettings:
 
 
 def _positive(value: Any, key: str) -> Any:
-    kind = int if key == "tick_iterations" else int | float
+    kind = LOOP_KEYS[key]
     if isinstance(value, bool) or not isinstance(value, kind) or not value > 0:
         what = "integer" if kind is int else "number"
         raise TypeError(f"{key} must be a positive {what}, got {value!r}")

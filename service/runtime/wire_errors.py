@@ -13,6 +13,7 @@ from neuroplan.service.planning.errors import (
     StartInCollision,
     Unreachable,
 )
+from neuroplan.service.runtime import messages
 
 WIRE_CODES: dict[type[PlanningError], str] = {
     StartInCollision: "start_in_collision",
@@ -35,3 +36,9 @@ def wire_error(exc: Refusal) -> ProtocolError:
         if kind in WIRE_CODES:
             return ProtocolError(WIRE_CODES[kind], exc.detail)
     return ProtocolError("invalid", exc.detail)
+
+
+def error_reply(exc: Refusal) -> messages.Error:
+    """A query's error reply for it."""
+    err = wire_error(exc)
+    return messages.Error(code=err.code, detail=err.detail)

@@ -15,7 +15,8 @@ at least 2 cm clearance), in one process:
 Every path of every planner is checked the same way, every 0.25 degrees per joint in PyBullet.
 Lengths are joint-space polylines in radians, also against the grid optimum (Dijkstra over the
 free cells between the ends' cells, plus the straight joins of the exact ends). OMPL needs
-``pip install ompl`` (the ``peers`` extra).
+``pip install ompl`` (the ``peers`` extra). ``--arm panda|kuka``: the 7-joint arms instead
+(benchmarks/peers_arms.py).
 """
 
 from __future__ import annotations
@@ -35,6 +36,8 @@ from neuroplan.service.view.bullet_world import BulletWorld
 from tests.support.oracles import dijkstra_length, random_world
 
 from .common import print_table, write_json
+from .peers_arms import ARMS
+from .peers_arms import run as run_arm
 
 CHECK_STEP = math.radians(0.25)
 MOTION_STEP = math.radians(0.5)
@@ -308,7 +311,11 @@ def main() -> None:
     ap.add_argument("--problems", type=int, default=3)
     ap.add_argument("--cells", type=int, default=64)
     ap.add_argument("--seed", type=int, default=1912)
+    ap.add_argument("--arm", choices=sorted(ARMS), help="the 7-joint comparison instead")
     args = ap.parse_args()
+    if args.arm:
+        run_arm(args.arm, args.worlds * args.problems, args.cells, args.seed)
+        return
     from ompl import util as ou
 
     ou.setLogLevel(ou.LOG_WARN)

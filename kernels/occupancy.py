@@ -207,6 +207,67 @@ def refine(
 
 
 @ti.kernel
+def self_contact_kernel(
+    K: ti.template(),
+    lower: ND(),
+    widths: ND(),
+    cells: ND(),
+    origins: ND(),
+    axes: ND(),
+    seg: ND(),
+    sph: ND(),
+    pairs: ND(),
+    shrink: ti.f64,
+    out: ND(),
+):
+    """out[n] = 1 when some configuration of cell n (C order) may bring a pair of the arm's
+    own spheres, each less ``shrink``, into contact. Joints above both spheres of a pair
+    turn them together and keep their distance; only those between them (the later one's
+    levers times the half cell widths) can close it, by the cell bound of
+    service/robot/chain.py."""
+    for n in range(out.shape[0]):
+        coords = ti.Vector([0] * K)
+        rest = n
+        for k in ti.static(range(K)):
+            kk = K - 1 - k
+            coords[kk] = rest % cells[kk]
+            rest = rest // cells[kk]
+        frame = ti.Matrix.zero(ti.f64, K + 1, 12)  # as in refine: all frames first
+        F = ti.Matrix.identity(ti.f64, 4)
+        for j in ti.static(range(K + 1)):
+            if ti.static(j > 0):
+                q = lower[j - 1] + (coords[j - 1] + 0.5) * widths[j - 1]
+                F = segment_step(F, origins, axes, j - 1, q)
+            for r in ti.static(range(3)):
+                for c in ti.static(range(4)):
+                    frame[j, 3 * r + c if c < 3 else 9 + r] = F[r, c]
+        hit = 0
+        for p in range(pairs.shape[0]):
+            if hit == 1:
+                break
+            a, b = pairs[p, 0], pairs[p, 1]
+            ca = ti.Vector([0.0, 0.0, 0.0])
+            cb = ti.Vector([0.0, 0.0, 0.0])
+            for j in ti.static(range(K + 1)):
+                R = ti.Matrix([[frame[j, 3 * r + c] for c in range(3)] for r in range(3)])
+                t = ti.Vector([frame[j, 9 + r] for r in range(3)])
+                if seg[a] == j:
+                    ca = R @ ti.Vector([sph[a, 0], sph[a, 1], sph[a, 2]]) + t
+                if seg[b] == j:
+                    cb = R @ ti.Vector([sph[b, 0], sph[b, 1], sph[b, 2]]) + t
+            grow = 0.0
+            for i in ti.static(range(K)):
+                if seg[a] <= i and i < seg[b]:  # joint i moves b but not a
+                    Ri = ti.Matrix([[frame[i + 1, 3 * r + c] for c in range(3)] for r in range(3)])
+                    point = ti.Vector([frame[i + 1, 9 + r] for r in range(3)])
+                    direction = Ri @ ti.Vector([axes[i, 0], axes[i, 1], axes[i, 2]])
+                    grow += axis_lever(cb, point, direction) * widths[i] * 0.5
+            if (ca - cb).norm() <= sph[a, 3] + sph[b, 3] - 2 * shrink + grow + EPS:
+                hit = 1
+        out[n] = ti.u8(hit)
+
+
+@ti.kernel
 def sphere_centres_kernel(
     K: ti.template(), origins: ND(), axes: ND(), seg_start: ND(), sph: ND(), q: ND(), out: ND()
 ):
@@ -334,6 +395,29 @@ class OccupancyRaster:
         if candidates.size == 0:
             return np.empty(0, dtype=np.int64)
         return np.sort(np.ravel_multi_index(tuple(coords[candidates].T), tuple(self.cells)))
+
+    def self_contacts(self, pairs: np.ndarray, shrink: float = 0.0) -> np.ndarray:
+        """Sorted flat indices of the cells where a pair of the chain's own spheres (P, 2),
+        each ``shrink`` metres smaller, may touch."""
+        pairs = np.ascontiguousarray(pairs, dtype=np.int32).reshape(-1, 2)
+        if pairs.shape[0] == 0:
+            return np.empty(0, dtype=np.int64)
+        seg = np.searchsorted(self.seg_start, np.arange(self.S), side="right").astype(np.int32)
+        out = np.zeros(int(np.prod(self.cells)), dtype=np.uint8)
+        self_contact_kernel(
+            self.K,
+            self.lower,
+            self.widths,
+            self.cells,
+            self.origins,
+            self.axes,
+            seg - 1,
+            self.sph,
+            pairs,
+            shrink,
+            out,
+        )
+        return np.flatnonzero(out).astype(np.int64)
 
     def sphere_centres(self, q: np.ndarray) -> np.ndarray:
         """Forward kinematics in Taichi: (N, S, 3) sphere centres for N configurations."""

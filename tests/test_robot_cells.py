@@ -201,16 +201,20 @@ def test_the_service_plans_a_urdf_file_with_chosen_joints(tmp_path):
 
 def test_a_grid_this_machine_cannot_hold_is_refused_with_what_to_change(tmp_path):
     """Every joint of the iiwa on the grid would be 64^7 cells: serve stops with exit 3 and
-    one message saying the grid's size, the room there is and what to change."""
+    one message saying the grid's size, the room there is and what to change (by default
+    three of the seven are on the grid: test_whole_arm)."""
     from .support.service_proc import free_port, service_output, start_service
 
     path = str(Path(pybullet_data.getDataPath()) / "kuka_iiwa" / "model.urdf")
     joints = [f"lbr_iiwa_joint_{i}" for i in range(1, 8)]
     proc = start_service(
-        tmp_path, free_port(), extra=["--robot", path], settings={"cells": 64, "joints": joints}
+        tmp_path,
+        free_port(),
+        extra=["--robot", path],
+        settings={"cells": 64, "joints": joints, "grid_joints": joints},
     )
     assert proc.wait(timeout=120) == 3
     out = service_output(proc)
     assert "a grid of 64 x 64 x 64 x 64 x 64 x 64 x 64 cells" in out
-    assert "does not fit in the" in out and "list fewer joints in 'joints'" in out
+    assert "does not fit in the" in out and "put fewer joints in 'grid_joints'" in out
     assert "Traceback" not in out and "MemoryError" not in out

@@ -33,7 +33,7 @@ class Transport:
 
     def __init__(self, core: ServiceCore):
         self.core = core
-        self.decoder = WireDecoder(KEYS, core.planner.grid.dof, core.limits)
+        self.decoder = WireDecoder(KEYS, core.planner.dof, core.limits)
         self.published: list[tuple[str, dict]] = []
         self.replies: list[tuple[bool, dict]] = []
 

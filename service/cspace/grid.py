@@ -47,8 +47,8 @@ def check_fits(cells: tuple[int, ...], available: int | None = None) -> None:
         f"a grid of {' x '.join(map(str, cells))} cells ({n:.3g} cells, about "
         f"{_bytes(n * BYTES_PER_CELL)}) does not fit in the {_bytes(available)} this machine "
         f"has available, room for about {room:.3g} cells ({per_joint} per joint for "
-        f"{len(cells)} joints): list fewer joints in 'joints' (hold the others with 'hold') "
-        "or fewer 'cells'"
+        f"{len(cells)} joints): put fewer joints in 'grid_joints' (the others are carried "
+        "along the path) or fewer 'cells'"
     )
 
 

@@ -17,6 +17,7 @@ import numpy as np
 from neuroplan.service.cspace.grid import Grid
 from neuroplan.service.cspace.obstacles import Obstacle, parse_obstacle, primitive_sdf
 from neuroplan.service.robot.chain import PlanningChain
+from neuroplan.service.robot.self_collision import SelfPairs, fixed_link_spheres
 
 log = logging.getLogger(__name__)
 
@@ -37,37 +38,73 @@ class CSpaceChange:
 
 
 class CSpace:
-    """``allowed_contacts``: obstacle id -> links that obstacle may touch (ignored for it)."""
+    """``allowed_contacts``: obstacle id -> links that obstacle may touch (ignored for it);
+    ``own``: the link pairs of the arm checked against each other (their cells are occupied
+    like an obstacle's, whatever the world holds)."""
 
     def __init__(
         self,
         chain: PlanningChain,
         grid: Grid,
         allowed_contacts: dict[str, list[str]] | None = None,
+        own: SelfPairs | None = None,
     ):
         from neuroplan.kernels import runtime
-        from neuroplan.kernels.occupancy import OccupancyRaster
 
         runtime.init()
-        self.chain = chain
         self.grid = grid
+        self.own = own
+        self.count = np.zeros(grid.size, dtype=np.int32)
+        self._use_chain(chain)
+        self.count[self._own_cells] += 1
+        self.allowed_contacts = {k: set(v) for k, v in (allowed_contacts or {}).items()}
+        self.obstacles: dict[str, Obstacle] = {}
+        self._cells: dict[str, np.ndarray] = {}
+        self.touching: dict[str, list[str]] = {}  # obstacle id -> fixed links it touches
+        self.raw_grid = False  # loaded as cells (load_grid): no obstacle geometry behind it
+        self.revision = 0  # counts every change; what caches of this world are keyed on
+
+    def _use_chain(self, chain: PlanningChain) -> None:
+        from neuroplan.kernels.occupancy import OccupancyRaster
+
+        self.chain = chain
         self.raster = OccupancyRaster(
-            grid.lower,
-            grid.widths,
-            grid.cells,
+            self.grid.lower,
+            self.grid.widths,
+            self.grid.cells,
             chain.origins,
             chain.axes,
             chain.sphere_segment,
             chain.sphere_center,
             chain.sphere_radius,
         )
-        self.allowed_contacts = {k: set(v) for k, v in (allowed_contacts or {}).items()}
-        self.count = np.zeros(grid.size, dtype=np.int32)
-        self.obstacles: dict[str, Obstacle] = {}
-        self._cells: dict[str, np.ndarray] = {}
-        self.touching: dict[str, list[str]] = {}  # obstacle id -> fixed links it touches
-        self.raw_grid = False  # loaded as cells (load_grid): no obstacle geometry behind it
-        self.revision = 0  # counts every change; what caches of this world are keyed on
+        self._own_cells = self._self_contacts()
+
+    def _self_contacts(self) -> np.ndarray:
+        """Cells where the arm may touch itself: pairs of moving links, and moving links
+        against those no joint moves (rasterized as obstacles made of their spheres)."""
+        if self.own is None:
+            return np.empty(0, dtype=np.int64)
+        chain = self.chain
+        parts = [self.raster.self_contacts(self.own.sphere_pairs(chain), chain.sphere_margin)]
+        for link in sorted(set(chain.fixed_link)):
+            checked = self.own.against_fixed(chain, link)
+            if checked.any():
+                parts.append(self.raster.rasterize(fixed_link_spheres(chain, link), ~checked))
+        return np.unique(np.concatenate(parts))
+
+    @property
+    def own_cells(self) -> int:
+        """How many cells the arm's own links make occupied."""
+        return int(self._own_cells.size)
+
+    def rechain(self, chain: PlanningChain) -> CSpaceChange:
+        """The same obstacles rasterized for another chain of the same grid joints (the
+        carried joints' interval moved); a raw grid has no obstacles to rasterize again."""
+        self._use_chain(chain)
+        if self.raw_grid:
+            return CSpaceChange()
+        return self.replace_all(dict(self.obstacles))
 
     @property
     def occupied(self) -> np.ndarray:
@@ -145,6 +182,7 @@ class CSpace:
         t0 = time.perf_counter()
         before = self.count > 0
         self.count[:] = 0
+        self.count[self._own_cells] += 1
         self.obstacles, self._cells = {}, {}
         self.raw_grid = False
         self.revision += 1

@@ -17,8 +17,10 @@ import numpy as np
 
 from neuroplan.service.cspace.grid import OutOfRangeError
 from neuroplan.service.cspace.obstacles import Obstacle, primitive_sdf
+from neuroplan.service.planning.carried import CarriedJoints, CarryBasis
 from neuroplan.service.planning.errors import OutOfRange, PlanningError, Unreachable
 from neuroplan.service.robot.chain import PlanningChain
+from neuroplan.service.robot.self_collision import SelfPairs, fixed_link_spheres
 
 JOIN_RADIUS = 6  # cells (Chebyshev) searched around an end for a free cell to join
 JOIN_TRIES = 48  # the nearest free candidates whose segment is tried
@@ -40,8 +42,13 @@ class Anchor:
 @dataclass(frozen=True)
 class Contact:
     link: str
-    obstacle: str
+    obstacle: str  # an obstacle id, or the arm's own link it hits (``own``)
     depth: float  # metres the sphere (margin included) reaches into the obstacle
+    own: bool = False
+
+    def describe(self) -> str:
+        into = f"link {self.obstacle}" if self.own else f"obstacle {self.obstacle!r}"
+        return f"link {self.link} reaches {self.depth * 1e3:.1f} mm into {into}"
 
 
 class SphereModel:
@@ -53,52 +60,95 @@ class SphereModel:
         obstacles: dict[str, Obstacle],
         shrink: float = 0.0,
         allowed_contacts: dict[str, set[str]] | None = None,
+        own: SelfPairs | None = None,
     ):
+        """``own``: the arm's link pairs checked against each other; the links no joint
+        moves count as obstacles (``own`` set) for the spheres checked against them."""
         self.chain = chain
         self.ids = list(obstacles)
         self.prims = [obstacles[k].primitives for k in self.ids]
-        self.radius = chain.sphere_radius - shrink
-        allowed = allowed_contacts or {}
+        self.own = [False] * len(self.ids)
         links = np.array(chain.sphere_link)
+        allowed = {k: np.isin(links, list(v)) for k, v in (allowed_contacts or {}).items()}
+        ignored = [allowed.get(k, np.zeros(len(links), dtype=bool)) for k in self.ids]
+        self.pairs = np.empty((0, 2), dtype=int)
+        if own is not None:
+            self.pairs = own.sphere_pairs(chain)
+            for link in sorted(set(chain.fixed_link)):
+                checked = own.against_fixed(chain, link)
+                if checked.any():
+                    self.ids.append(link)
+                    self.prims.append(fixed_link_spheres(chain, link))
+                    self.own.append(True)
+                    ignored.append(~checked)
+        self.radius = chain.sphere_radius - shrink
         # (S, obstacles): the pairs whose contact is allowed never count
-        self.ignored = np.array(
-            [np.isin(links, list(allowed.get(k, ()))) for k in self.ids]
-        ).T.reshape(len(links), len(self.ids))
+        self.ignored = np.array(ignored).T.reshape(len(links), len(self.ids))
+
+    @property
+    def empty(self) -> bool:
+        return not self.prims and not len(self.pairs)
 
     def distances(self, q: np.ndarray) -> np.ndarray:
         """(S, obstacles) signed distances from the sphere centres, less their radii."""
-        centres = self.chain.sphere_centers(q)
+        return self._distances(self.chain.sphere_centers(q))
+
+    def _distances(self, centres: np.ndarray) -> np.ndarray:
         out = np.empty((len(centres), len(self.prims)))
         for k, prims in enumerate(self.prims):
             out[:, k] = primitive_sdf(prims, centres) - self.radius
         out[self.ignored] = np.inf
         return out
 
+    def own_gaps(self, centres: np.ndarray) -> np.ndarray:
+        """(P,) the gaps between the arm's own sphere pairs (as they cover the links: without
+        the margin kept from obstacles)."""
+        a, b = self.pairs[:, 0], self.pairs[:, 1]
+        gap = np.linalg.norm(centres[a] - centres[b], axis=1)
+        return gap - self.radius[a] - self.radius[b] + 2 * self.chain.sphere_margin
+
     def contact(self, q: np.ndarray) -> Contact | None:
         """The deepest contact at q, or None when q is collision-free in this model."""
-        if not self.prims:
+        if self.empty:
             return None
-        d = self.distances(q)
-        s, k = np.unravel_index(int(np.argmin(d)), d.shape)
-        if d[s, k] > 0:
-            return None
-        return Contact(self.chain.sphere_link[s], self.ids[k], float(-d[s, k]))
+        centres = self.chain.sphere_centers(q)
+        links = self.chain.sphere_link
+        found = None
+        if self.prims:
+            d = self._distances(centres)
+            s, k = np.unravel_index(int(np.argmin(d)), d.shape)
+            if d[s, k] <= 0:
+                found = Contact(links[s], self.ids[k], float(-d[s, k]), self.own[k])
+        if len(self.pairs):
+            gaps = self.own_gaps(centres)
+            p = int(np.argmin(gaps))
+            if gaps[p] <= 0 and (found is None or -gaps[p] > found.depth):
+                a, b = self.pairs[p]
+                found = Contact(links[b], links[a], float(-gaps[p]), True)
+        return found
 
     def segment_free(self, a: np.ndarray, b: np.ndarray) -> bool:
         """Whether the straight motion from a to b is collision-free, certified: each step
-        advances by what the smallest clearance allows under the axis-distance bound."""
-        if not self.prims:
+        advances by what the smallest clearance allows under the axis-distance bound (a pair
+        of the arm's own spheres closes at most at the sum of their speeds)."""
+        if self.empty:
             return True
         u = np.asarray(b, dtype=float) - np.asarray(a, dtype=float)
         t = 0.0
         for _ in range(MAX_STEPS):
             x = a + t * u
-            clearance = self.distances(x).min(axis=1)
-            if clearance.min() <= MIN_CLEARANCE:
-                return False
+            centres = self.chain.sphere_centers(x)
+            clearance = self._distances(centres).min(axis=1, initial=np.inf)
             speed = self.chain.axis_distances(x) @ np.abs(u)  # metres per unit t, per sphere
+            gaps = self.own_gaps(centres)
+            if min(clearance.min(), gaps.min(initial=np.inf)) <= MIN_CLEARANCE:
+                return False
+            closing = speed[self.pairs[:, 0]] + speed[self.pairs[:, 1]]
             with np.errstate(divide="ignore"):
-                step = np.where(speed > 0, clearance / speed, np.inf).min()
+                step = min(
+                    np.where(speed > 0, clearance / speed, np.inf).min(),
+                    np.where(closing > 0, gaps / closing, np.inf).min(initial=np.inf),
+                )
             t += step
             if t >= 1.0:
                 return True
@@ -154,20 +204,56 @@ def join_ends(
 
 class EndAnchors:
     """Anchors the planner's ends in its current world; the sphere model is rebuilt only when
-    the configuration space changed."""
+    the configuration space changed.
 
-    def __init__(self, chain: PlanningChain, grid, cspace):
+    Configurations are over every joint the path moves (``chain``); the field's side of a join
+    has the carried joints within the current basis (planning/carried.py), so a carried joint
+    outside it turns along the certified join."""
+
+    def __init__(
+        self,
+        chain: PlanningChain,
+        grid,
+        cspace,
+        carried: CarriedJoints,
+        basis: Callable[[], CarryBasis | None],
+        own: SelfPairs | None = None,
+    ):
         self.chain, self.grid, self.cspace = chain, grid, cspace
+        self.own = own
+        self.carried, self.basis = carried, basis
         self._model: SphereModel | None = None
         self._revision = -1
 
     def model(self) -> SphereModel:
         if self._model is None or self._revision != self.cspace.revision:
             self._model = SphereModel(
-                self.chain, self.cspace.obstacles, allowed_contacts=self.cspace.allowed_contacts
+                self.chain,
+                self.cspace.obstacles,
+                allowed_contacts=self.cspace.allowed_contacts,
+                own=self.own,
             )
             self._revision = self.cspace.revision
         return self._model
+
+    def cell_of(self, q: np.ndarray, what: str) -> tuple[int, ...]:
+        """q's grid cell; OutOfRange when q has the wrong length or lies outside the grid's
+        ranges or a carried joint's limits."""
+        c = self.chain
+        q = np.asarray(q, dtype=float)
+        if q.shape != (c.dof,) or not np.all(np.isfinite(q)):
+            raise OutOfRange(f"{what}: expected {c.dof} finite joint values, got {q.tolist()}")
+        outside = [
+            f"{c.planned[i]} = {q[i]:.4g} not in [{c.lower[i]:.4g}, {c.upper[i]:.4g}]"
+            for i in self.carried.carried_index
+            if not c.lower[i] <= q[i] <= c.upper[i]
+        ]
+        if outside:
+            raise OutOfRange(f"{what}: outside the joint ranges: {'; '.join(outside)}")
+        try:
+            return self.grid.cell_of(self.carried.grid_part(q))
+        except OutOfRangeError as exc:
+            raise OutOfRange(f"{what}: {exc}") from None
 
     def anchor(
         self,
@@ -184,12 +270,14 @@ class EndAnchors:
         ``escape`` (the arm's own state): an obstacle that came closer than the margin does
         not freeze the arm where it would be hit next; it may leave by a segment certified
         against the spheres without the margin, which still cover the links."""
-        try:
-            cell = self.grid.cell_of(q)
-        except OutOfRangeError as exc:
-            raise OutOfRange(f"{what}: {exc}") from None
+        q = np.asarray(q, dtype=float)
+        cell = self.cell_of(q, what)
+        basis = self.basis()
+        carried = self.carried.carried_part(q)
+        inside = basis.clamp(carried) if basis is not None else carried
+        turns = not np.array_equal(inside, carried)
         occupied = self.cspace.occupied
-        if not occupied[cell]:
+        if not occupied[cell] and not turns:
             return Anchor(q, cell, None, self.cspace.revision)
         where = f"{what} {np.round(q, 4).tolist()} rad"
         if self.cspace.raw_grid:  # no geometry to check against: the cell is all we know
@@ -199,21 +287,27 @@ class EndAnchors:
         margin = self.chain.sphere_margin
         if contact is not None and escape and contact.depth < margin - MIN_CLEARANCE:
             model = SphereModel(
-                self.chain, self.cspace.obstacles, margin, self.cspace.allowed_contacts
+                self.chain, self.cspace.obstacles, margin, self.cspace.allowed_contacts, self.own
             )
             contact = None
         if contact is not None:
             raise error(
-                f"{where} collides: link {contact.link} reaches {contact.depth * 1e3:.1f} mm into "
-                f"obstacle {contact.obstacle!r} (the planner's spheres, margin included)"
+                f"{where} collides: {contact.describe()} (the planner's spheres, margin included)"
             )
+        grid_q = self.carried.grid_part(q)
+        vias = [(cell, grid_q)] if turns and not occupied[cell] else []
         labels, label = component() if component is not None else (None, None)
-        for c in join_candidates(occupied, self.grid, q, labels, label):
-            via = self.grid.centre(c)
+        vias += [
+            (c, self.grid.centre(c))
+            for c in join_candidates(occupied, self.grid, grid_q, labels, label)
+        ]
+        for c, point in vias:
+            via = self.carried.compose(point, inside)
             if model.segment_free(q, via):
                 return Anchor(q, c, via, self.cspace.revision)
         within = " in the other end's component" if label is not None else ""
+        turning = " with the carried joints turned into the field's interval" if turns else ""
         raise Unreachable(
             f"{where} is collision-free, but no certified straight motion joins it to a free "
-            f"cell within {JOIN_RADIUS} cells{within}"
+            f"cell within {JOIN_RADIUS} cells{within}{turning}"
         )

@@ -14,6 +14,7 @@ from scipy import ndimage
 
 from neuroplan.service.cspace.grid import DEFAULT_CELLS, Grid, check_fits
 from neuroplan.service.cspace.occupancy import CSpace, CSpaceChange
+from neuroplan.service.planning.carried import CarriedJoints, CarryBasis
 from neuroplan.service.planning.ends import Anchor, EndAnchors, join_ends
 from neuroplan.service.planning.errors import (
     PlanningError,
@@ -30,9 +31,12 @@ from neuroplan.service.planning.settling import SETTLE_EVERY, Settling
 from neuroplan.service.planning.trajectory import Trajectory, time_parametrize
 from neuroplan.service.planning.warm_start import WarmStart
 from neuroplan.service.robot.chain import DEFAULT_SPHERE_MARGIN, PlanningChain, build_chain
+from neuroplan.service.robot.self_collision import self_pairs
 from neuroplan.service.robot.urdf import DEFAULT_ROBOT, load_robot
 
 log = logging.getLogger(__name__)
+
+SELF_COLLISION_FROM = 3  # path joints beyond which the arm is checked against itself by default
 
 __all__ = ["PlanResult", "Planner", "PlanningError", "Unreachable"]
 
@@ -52,16 +56,32 @@ class Planner:
         sphere_margin: float = DEFAULT_SPHERE_MARGIN,
         joint_limits: dict[str, dict[str, float]] | None = None,
         allowed_contacts: dict[str, list[str]] | None = None,
+        grid_joints: tuple[str, ...] | None = None,
+        self_collision: bool | None = None,
     ):
+        """``chain``: every joint a path moves; ``grid_joints`` the 2-4 of them on the field's
+        grid (None: the service chooses, planning.carried), the others carried along."""
         from neuroplan.kernels import runtime
         from neuroplan.kernels.field import log_floor, neighbour_offsets
 
         runtime.init(arch)  # None: the arch Taichi already runs on in this process, else cpu
         self.params = params or FieldParams()
         self.chain = chain or build_chain(load_robot(robot), sphere_margin=sphere_margin)
-        self.grid = grid or Grid.for_chain(self.chain, cells)
+        self.carried = CarriedJoints(self.chain, grid_joints)
+        # the carried joints' interval the cells hold for: their held values until a goal
+        self.basis = (
+            CarryBasis.at(self.carried.carried_part(self._held_middle()))
+            if self.carried.any
+            else None
+        )
+        field_chain = self.carried.field_chain(self.basis)
+        self.grid = grid or Grid.for_chain(field_chain, cells)
         check_fits(self.grid.cells)  # before anything is allocated: a clear refusal, no crash
-        self.cspace = CSpace(self.chain, self.grid, allowed_contacts)
+        # the arm's own link pairs that can meet (robot.self_collision), checked everywhere
+        if self_collision is None:
+            self_collision = self.chain.dof > SELF_COLLISION_FROM
+        self.own = self_pairs(self.chain) if self_collision else None
+        self.cspace = CSpace(field_chain, self.grid, allowed_contacts, self.own)
         self.joint_limits = joint_limits_of(self.chain, joint_limits)
         p = self.params
         self.layout = layout = p.resolved_layout
@@ -89,7 +109,9 @@ class Planner:
         )
         self.field.set_occupancy(self.cspace.occupied)
         self.world_version = 0
-        self.ends = EndAnchors(self.chain, self.grid, self.cspace)
+        self.ends = EndAnchors(
+            self.chain, self.grid, self.cspace, self.carried, lambda: self.basis, self.own
+        )
         self.goals = GoalEnds(self.ends, self.cspace, self.component_labels, self.params)
         self.mu = p.mu1
         self.iterations = 0
@@ -111,7 +133,31 @@ class Planner:
             chain=settings.chain(),
             joint_limits=settings.joint_limits,
             allowed_contacts=settings.allowed_contacts,
+            grid_joints=settings.grid_joints,
+            self_collision=settings.self_collision,
         )
+
+    def _held_middle(self) -> np.ndarray:
+        """The path's joints at the middle of their ranges (where carried joints start out)."""
+        return (self.chain.lower + self.chain.upper) / 2
+
+    @property
+    def dof(self) -> int:
+        """How many joints a path moves (every ``q`` has this many values)."""
+        return self.chain.dof
+
+    @property
+    def lower(self) -> np.ndarray:
+        """Each path joint's lowest value: the grid's range, a carried joint's limit."""
+        return self.carried.compose(self.grid.lower, self.carried.carried_part(self.chain.lower))
+
+    @property
+    def upper(self) -> np.ndarray:
+        return self.carried.compose(self.grid.upper, self.carried.carried_part(self.chain.upper))
+
+    def contains(self, q) -> bool:
+        q = np.asarray(q, dtype=float)
+        return bool(q.shape == (self.dof,) and np.all(q >= self.lower) and np.all(q <= self.upper))
 
     def warm_up(self) -> float:
         """Compile every kernel before the first real request: a fresh machine compiles for
@@ -120,7 +166,7 @@ class Planner:
         from neuroplan.service.planning.warm_up import exercise_kernels
 
         t0 = time.perf_counter()
-        exercise_kernels(self.field, self.cspace, self.chain, self.grid, self.mu)
+        exercise_kernels(self.field, self.cspace, self.cspace.chain, self.grid, self.mu)
         self.field.set_target(self.goal_cell)
         self.restart()
         return time.perf_counter() - t0
@@ -152,7 +198,31 @@ class Planner:
         return self.goals.start(q).cell
 
     def set_goal(self, q) -> None:
-        self._retarget(self.goals.retarget(self.goals.goal_anchor(q)))
+        self._retarget(self.goals.retarget(self._goal_in_basis(q)))
+
+    def _goal_in_basis(self, q) -> Anchor:
+        """The goal's anchor, the field's cells now holding the carried joints at the goal's
+        values (they turn at the start); the basis is put back if the goal is unusable."""
+        q = np.asarray(q, dtype=float)
+        if not self.carried.any:
+            return self.goals.goal_anchor(q)
+        self.ends.cell_of(q, "goal")
+        before = self.basis
+        self._use_basis(CarryBasis.at(self.carried.carried_part(q)))
+        try:
+            return self.goals.goal_anchor(q)
+        except PlanningError:
+            assert before is not None
+            self._use_basis(before)
+            raise
+
+    def _use_basis(self, basis: CarryBasis) -> None:
+        """Rasterize the world again for another carried interval: a change of the cells like
+        a world change (the warm start keeps what it can), the world's version unchanged."""
+        if basis.same(self.basis):
+            return
+        self.basis = basis
+        self._world_changed(self.cspace.rechain(self.carried.field_chain(basis)), bump=False)
 
     def clear_goal(self) -> None:
         self._retarget(self.goals.retarget(None))
@@ -189,11 +259,11 @@ class Planner:
             self.restart()
 
     # ------------------------------------------------------------------ world
-    def _world_changed(self, change: CSpaceChange) -> CSpaceChange:
+    def _world_changed(self, change: CSpaceChange, bump: bool = True) -> CSpaceChange:
         self.settling.changed()
         self.field.set_cells(change.occupied, 1)
         self.field.set_cells(change.freed, 0)
-        self.world_version += 1
+        self.world_version += int(bump)
         self._labels = None
         if change.empty:
             return change
@@ -283,7 +353,7 @@ class Planner:
         scale = np.degrees(1.0) if self.params.unit == "deg" else 1.0
         g = self.goals.anchor
         assert g is not None
-        target = g.q if g.via is None else g.via
+        target = self.carried.grid_part(g.q if g.via is None else g.via)
         return float(np.mean(((self.grid.centre(head) - target) * scale) ** 2))
 
     def plan(self, start, until: str = "valid", max_iterations: int | None = None) -> PlanResult:
@@ -292,18 +362,8 @@ class Planner:
         if until not in ("valid", "converged"):
             raise ValueError("until must be 'valid' or 'converged'")
         t0 = time.perf_counter()
-        goal = self._live_goal()
-        start_anchor = self.goals.start(start)
-        start_cell = start_anchor.cell
-        if not self.reachable(start_cell) and goal.via is not None:
-            # A joined goal may have another free cell in the start's component.
-            goal = self._live_goal(start_label=int(self.component_labels()[start_cell]))
-        goal_cell = goal.cell
-        if not self.reachable(start_cell):
-            raise Unreachable(
-                f"the goal cell {list(goal_cell)} is not connected to the "
-                f"start cell {list(start_cell)} through free cells"
-            )
+        start_anchor, goal = self._connected_ends(np.asarray(start, dtype=float))
+        start_cell, goal_cell = start_anchor.cell, goal.cell
         self.warm.last_start_cell = start_cell
         limit = max_iterations or 4 * self.grid.size + 100
         _, head = self.field.ascend_head(start_cell)
@@ -332,18 +392,64 @@ class Planner:
         result.timings["evolve"] = t1 - t0
         return result
 
+    def _connected_ends(self, start: np.ndarray) -> tuple[Anchor, Anchor]:
+        """The start's and the goal's anchors, connected through free cells. When the carried
+        joints cannot turn at the start, they are tried held at the start's values (turning at
+        the goal); Unreachable when neither connects. (Cells that hold for the carried joints
+        anywhere between the two are nearly all occupied for a 7-joint arm: docs/performance.md,
+        carried joints.)"""
+        first = self.basis
+        tried: list[str] = []
+        for name, basis in self._bases(start):
+            if basis is not None:
+                self._use_basis(basis)
+            try:
+                return self._ends_in_basis(start)
+            except Unreachable as exc:
+                if not self.carried.any:
+                    raise
+                tried.append(f"{name}: {exc}")
+        assert first is not None
+        self._use_basis(first)
+        raise Unreachable("; ".join(tried))
+
+    def _bases(self, start: np.ndarray):
+        """The carried joints' intervals to try, the current one first."""
+        yield "the carried joints' current interval", None
+        goal = self.goals.goal
+        if not self.carried.any or goal is None:
+            return
+        yield "held at the start's values", CarryBasis.at(self.carried.carried_part(start))
+
+    def _ends_in_basis(self, start: np.ndarray) -> tuple[Anchor, Anchor]:
+        goal = self._live_goal()
+        start_anchor = self.goals.start(start)
+        start_cell = start_anchor.cell
+        if not self.reachable(start_cell) and goal.via is not None:
+            # A joined goal may have another free cell in the start's component.
+            goal = self._live_goal(start_label=int(self.component_labels()[start_cell]))
+        if not self.reachable(start_cell):
+            raise Unreachable(
+                f"the goal cell {list(goal.cell)} is not connected to the "
+                f"start cell {list(start_cell)} through free cells"
+            )
+        return start_anchor, goal
+
     def trajectory(self, waypoints: np.ndarray, start_velocity=None) -> Trajectory:
-        """A path's timing within the joint limits, never leaving its free cells."""
+        """A path's timing within the joint limits, never leaving its free cells (nor the
+        carried joints' interval)."""
         qd = None if start_velocity is None else np.asarray(start_velocity, dtype=float)
-        return time_parametrize(waypoints, self.grid.widths / 2, self.joint_limits, qd)
+        half = self.carried.half_widths(self.grid.widths / 2, self.basis)
+        return time_parametrize(waypoints, half, self.joint_limits, qd)
 
     def path_from(self, start, start_anchor: Anchor | None = None) -> PlanResult:
         """The current field's ascent from ``start``, without evolving."""
         t0 = time.perf_counter()
         goal = self._live_goal()
         s = start_anchor or self.goals.start(start)
-        start_point = s.q if s.via is None else s.via
-        goal_point = goal.q if goal.via is None else goal.via
+        start_full = s.q if s.via is None else s.via
+        goal_full = goal.q if goal.via is None else goal.via
+        start_point, goal_point = (self.carried.grid_part(x) for x in (start_full, goal_full))
         cells = self.field.ascend(s.cell)
         head = cells[-1]
         if tuple(s.cell) == goal.cell:  # one convex cell: the straight segment
@@ -360,6 +466,8 @@ class Planner:
                 reached,
                 self.params.refine_radius,
             )
+        c_goal = self.carried.carried_part(goal_full if reached else start_full)
+        waypoints = self.carried.lift(waypoints, self.carried.carried_part(start_full), c_goal)
         waypoints = join_ends(self.ends.model(), waypoints, s, goal if reached else None)
         return PlanResult(
             waypoints,

@@ -78,9 +78,16 @@ class PlannerSettings:
     # per planned joint {"velocity": v, "acceleration": a}, either optional: overrides the
     # URDF's velocity limit and the default acceleration (planning.trajectory)
     joint_limits: dict[str, dict[str, float]] = field(default_factory=dict)
-    # the 2 or 3 joints to plan, from the base outwards (None: the first movable ones), and
-    # the value (radians, metres) of every other movable joint (default 0 clamped into limits)
+    # every joint a path moves, from the base outwards (None: the robot's first movable ones,
+    # up to three), and the value (radians, metres) of every other movable joint (default 0
+    # clamped into limits)
     joints: tuple[str, ...] | None = None
+    # the 2-4 of ``joints`` on the field's grid (None: chosen, planning.carried); the others
+    # are carried along the path
+    grid_joints: tuple[str, ...] | None = None
+    # check the arm's own links against each other (robot.self_collision); None: when a path
+    # moves more than three joints (the forearm and wrist then move, and can reach the arm)
+    self_collision: bool | None = None
     hold: dict[str, float] = field(default_factory=dict)
     # obstacle id -> links it may touch (MoveIt's allowed collisions); links that no planned
     # joint moves are always allowed, and a contact with them is reported on ``events``
@@ -111,7 +118,7 @@ class PlannerSettings:
         unknown = sorted(set(params) - {f.name for f in fields(FieldParams)})
         if unknown:
             raise ValueError(f"{where}: unknown params {unknown}")
-        for key in ("joints", "search_path"):
+        for key in ("joints", "grid_joints", "search_path"):
             if kwargs.get(key) is not None:
                 if not isinstance(kwargs[key], list | tuple) or not all(
                     isinstance(v, str) for v in kwargs[key]

@@ -13,6 +13,7 @@ evaluates the path itself, so every sample lies on it.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,6 +54,31 @@ class Trajectory:
         }
 
 
+def corner_reach(u_in, u_out, half_widths, before: float, after: float) -> float:
+    """How far from a corner its blend may start: within ``half_widths`` of it along every
+    joint that moves there, and within half of either segment."""
+    moving = np.maximum(abs(u_in), abs(u_out))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        reach = np.where(moving > 1e-12, half_widths / moving, np.inf)
+    return float(min(np.min(reach), 0.5 * before, 0.5 * after))
+
+
+def stops(waypoints: np.ndarray, half_widths: np.ndarray) -> list[int]:
+    """Interior waypoints whose corner cannot be blended (a joint that may not stray turns
+    there): the arm passes them at rest."""
+    w = np.asarray(waypoints, dtype=float)
+    seg = np.diff(w, axis=0)
+    lengths = np.linalg.norm(seg, axis=1)
+    units = seg / np.maximum(lengths, 1e-300)[:, None]
+    out = []
+    for i in range(1, len(w) - 1):
+        if lengths[i - 1] < 1e-12 or lengths[i] < 1e-12 or np.allclose(units[i - 1], units[i]):
+            continue
+        if corner_reach(units[i - 1], units[i], half_widths, lengths[i - 1], lengths[i]) <= 0:
+            out.append(i)
+    return out
+
+
 class BlendedPath(AbstractGeometricPath):
     """Straight segments joined by in-cell blends, parametrized by s (arc length on the
     segments; a blend spans twice its distance to the corner)."""
@@ -68,8 +94,7 @@ class BlendedPath(AbstractGeometricPath):
             u_in, u_out = units[i - 1], units[i]
             if lengths[i - 1] < 1e-12 or lengths[i] < 1e-12 or np.allclose(u_in, u_out):
                 continue
-            reach = np.min(half_widths / np.maximum(np.maximum(abs(u_in), abs(u_out)), 1e-300))
-            corner_cut[i] = min(reach, 0.5 * lengths[i - 1], 0.5 * lengths[i])
+            corner_cut[i] = corner_reach(u_in, u_out, half_widths, lengths[i - 1], lengths[i])
         for i in range(len(w) - 1):
             a = w[i] + units[i] * corner_cut[i]
             b = w[i + 1] - units[i] * corner_cut[i + 1]
@@ -145,7 +170,16 @@ def time_parametrize(
     w = np.asarray(waypoints, dtype=float)
     if len(w) < 2 or np.abs(np.diff(w, axis=0)).sum() < 1e-12:
         return _at_rest(w[0])
-    path = BlendedPath(w, np.asarray(half_widths, dtype=float))
+    half_widths = np.asarray(half_widths, dtype=float)
+    rest = stops(w, half_widths)
+    if rest:  # timed piece by piece, each at rest at its ends
+        bounds = [0, *rest, len(w) - 1]
+        pieces = [
+            time_parametrize(w[a : b + 1], half_widths, limits, start_velocity if a == 0 else None)
+            for a, b in itertools.pairwise(bounds)
+        ]
+        return _joined(pieces)
+    path = BlendedPath(w, half_widths)
     grid = path.gridpoints(GRID_STEP)
     sd_start = 0.0
     if start_velocity is not None:
@@ -193,6 +227,19 @@ def _timed(path: BlendedPath, grid: np.ndarray, limits: JointLimits, margin: flo
     qd = timed(t, 1)
     qd[-1] = 0.0
     return t, timed(t), qd, timed(t, 2)
+
+
+def _joined(pieces: list[Trajectory]) -> Trajectory:
+    """Trajectories one after the other (each starts where the one before ends, at rest)."""
+    t, q, qd, qdd = [pieces[0].t], [pieces[0].q], [pieces[0].qd], [pieces[0].qdd]
+    offset = pieces[0].duration
+    for p in pieces[1:]:
+        t.append(p.t[1:] + offset)
+        q.append(p.q[1:])
+        qd.append(p.qd[1:])
+        qdd.append(p.qdd[1:])
+        offset += p.duration
+    return Trajectory(np.concatenate(t), np.vstack(q), np.vstack(qd), np.vstack(qdd))
 
 
 def _at_rest(q: np.ndarray) -> Trajectory:

@@ -10,11 +10,16 @@ joints after j still have their values at q, and the point's distance from that 
 only on those later joints. So |p(q') - p(q)| <= sum_j r_j(q) |q'_j - q_j|, with r_j(q) the
 distance from joint j's axis *at q* (``axis_distances``): a bound taken at the cell, not over
 every configuration.
+
+Carried joints (moved along a path but not on the field's grid) are folded in at the middle of
+the interval they sweep, and every sphere they move grows by each one's half-interval times a
+bound of the sphere's distance from its axis over every configuration (the lengths of the chain
+between them): cells are then conservative for the carried joints anywhere in their intervals.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -45,6 +50,9 @@ class PlanningChain:
     fixed_center: np.ndarray  # (F, 3)
     fixed_radius: np.ndarray  # (F,)
     fixed_link: tuple[str, ...]  # (F,)
+    # joints folded in at the middle of an interval they may sweep, with its ends (radians);
+    # sphere_radius already holds what they add
+    carried: dict[str, tuple[float, float]] = field(default_factory=dict)
 
     def fixed_links_touched(self, distance) -> list[str]:
         """The fixed links an obstacle touches, given its signed distance function."""
@@ -56,6 +64,13 @@ class PlanningChain:
     @property
     def dof(self) -> int:
         return len(self.planned)
+
+    @property
+    def tip(self) -> str:
+        """The link the end effector's path is drawn for: ``flange`` where the robot names
+        one, else the last link the last planned joint moves."""
+        links = [j.child for j in self.robot.joints if self.link_segment[j.child][0] == self.dof]
+        return "flange" if "flange" in links else links[-1]
 
     def segment_frames(self, q: np.ndarray) -> np.ndarray:
         """(K+1, 4, 4) world poses of the segments for planned joint values q."""
@@ -101,21 +116,38 @@ def build_chain(
     planned: list[str] | None = None,
     held: dict[str, float] | None = None,
     sphere_margin: float = DEFAULT_SPHERE_MARGIN,
+    carried: dict[str, tuple[float, float]] | None = None,
 ) -> PlanningChain:
+    """``carried``: joint -> (low, high), folded in at the middle, spheres grown for the rest
+    (their ``held`` values are ignored)."""
     planned = _planned_joints(robot, dof, planned)
-    held_values = _held_values(robot, planned, held or {})
+    carried = {k: (float(min(v)), float(max(v))) for k, v in (carried or {}).items()}
+    middles = {k: (lo + hi) / 2 for k, (lo, hi) in carried.items()}
+    held_values = _held_values(robot, planned, {**(held or {}), **middles})
     frames = _segment_frames(robot, planned, held_values)
+    lengths = _chain_lengths(robot, list(carried))
     seg_list, centres, radii, links = [], [], [], []
     fixed: list[tuple[str, np.ndarray, float]] = []
     for sph in cover_collisions(robot.collisions, sphere_margin):
         seg, T = frames.link_segment[sph.link]
+        below = lengths.get(sph.link, {})
+        grow = sum(
+            (below[j] + float(np.linalg.norm(sph.center))) * (hi - lo) / 2
+            for j, (lo, hi) in carried.items()
+            if j in below
+        )
         if seg == 0:
+            if grow > 0:
+                raise RobotModelError(
+                    f"link {sph.link!r} is moved by a carried joint but by no grid joint: "
+                    "the grid joints must include the first joint of the path's joints"
+                )
             fixed.append((sph.link, T[:3, :3] @ sph.center + T[:3, 3], sph.radius))
             continue
         seg_list.append(seg)
         links.append(sph.link)
         centres.append(T[:3, :3] @ sph.center + T[:3, 3])
-        radii.append(sph.radius)
+        radii.append(sph.radius + grow)
     order = np.argsort(seg_list, kind="stable")
     return PlanningChain(
         robot,
@@ -134,7 +166,24 @@ def build_chain(
         np.array([c for _, c, _ in fixed]).reshape(-1, 3),
         np.array([r for _, _, r in fixed]),
         tuple(link for link, _, _ in fixed),
+        carried,
     )
+
+
+def _chain_lengths(robot: Robot, joints: list[str]) -> dict[str, dict[str, float]]:
+    """link -> {joint: a bound of the link frame's distance from that joint's axis over every
+    configuration}, for the named joints upstream of the link: the lengths of the chain's
+    joint offsets between them (the axis passes through the joint's origin)."""
+    out: dict[str, dict[str, float]] = {robot.root: {}}
+    for joint in robot.joints:
+        step = float(np.linalg.norm(joint.origin[:3, 3]))
+        if joint.kind == "prismatic":
+            step += max(abs(joint.lower), abs(joint.upper))
+        lengths = {j: d + step for j, d in out[joint.parent].items()}
+        if joint.name in joints:
+            lengths[joint.name] = 0.0
+        out[joint.child] = lengths
+    return out
 
 
 def _planned_joints(robot: Robot, dof: int | None, planned: list[str] | None) -> list[str]:

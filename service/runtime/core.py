@@ -183,7 +183,7 @@ class ServiceCore:
                 self.goal_id = None
             case ReportState(q, qd):
                 state = np.array(q)
-                if not p.grid.contains(state):
+                if not p.contains(state):
                     raise ProtocolError(
                         "out_of_range",
                         f"state {state.round(4).tolist()} rad is outside the joint ranges",

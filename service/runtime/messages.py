@@ -70,11 +70,12 @@ class Config(Message):
     robot: str
     protocol: int
     urdf: str | None
-    joints: list[str]
+    joints: list[str]  # every joint a path moves: every q on the wire is over these
+    grid_joints: list[str]  # those on the field's grid; the others are carried along
     hold: dict[str, float]
-    lower: list[float]
+    lower: list[float]  # per joint in ``joints``
     upper: list[float]
-    cells: list[int]
+    cells: list[int]  # per grid joint
     params: dict[str, Any]
     joint_limits: dict[str, dict[str, float]]
 

@@ -92,7 +92,7 @@ class Server:
         self.core = ServiceCore.from_settings(planner, s, self.robot_id)
         self.store = self._restore_state()
         keys = proto.Keys(self.robot_id)
-        self.decoder = WireDecoder(keys, planner.grid.dof, s.limits)
+        self.decoder = WireDecoder(keys, planner.dof, s.limits)
         self.inbox = Inbox(s.limits, keys.world, keys.obstacles + "/")
         self.transport = self._open_transport()
         resources.callback(self.transport.close)
@@ -167,7 +167,10 @@ class Server:
             self.transport.publish(*self.core.event(key, "contact", detail))
 
         try:
-            view = LiveView(self.planner.chain, self.planner.grid, vs, on_contact=report)
+            p = self.planner
+            view = LiveView(
+                p.chain, p.grid, vs, report, grid_index=p.carried.grid_index.tolist(), own=p.own
+            )
         except ViewError as exc:
             raise StartFailed(EXIT_STARTUP, str(exc)) from None
         if vs.save:

@@ -46,10 +46,15 @@ def run_demo(
     compile_s = planner.warm_up()
     _progress(f"kernels ready in {compile_s:.1f} s")
     recording = out / "neuroplan-demo.rrd"
-    view = RerunView(planner.chain, planner.grid, save=str(recording))
+    view = RerunView(
+        planner.chain,
+        planner.grid,
+        save=str(recording),
+        grid_index=planner.carried.grid_index.tolist(),
+    )
     playback_t = 0.0
     runs: list[Run] = []
-    with BulletWorld(planner.chain) as bullet:
+    with BulletWorld(planner.chain, own=planner.own) as bullet:
         for with_obstacles in (False, True):
             run = _static_run(planner, bullet, view, seed_scenario(with_obstacles), playback_t)
             playback_t = run.playback_end + 1.0

@@ -15,6 +15,7 @@ import pybullet as pb
 
 from neuroplan.service.cspace.obstacles import Obstacle, parse_obstacle
 from neuroplan.service.robot.chain import PlanningChain
+from neuroplan.service.robot.self_collision import SelfPairs
 
 PLANE_EXTENT = 50.0  # metres: a half-space is a box this deep behind its plane
 OBSTACLE_RGBA = (0.85, 0.25, 0.25, 0.6)
@@ -24,7 +25,14 @@ class BulletWorld:
     """``allowed_contacts`` (obstacle id -> links) and the links no planned joint moves are the
     contacts that do not count, as they do not for the planner."""
 
-    def __init__(self, chain: PlanningChain, allowed_contacts: dict[str, list[str]] | None = None):
+    def __init__(
+        self,
+        chain: PlanningChain,
+        allowed_contacts: dict[str, list[str]] | None = None,
+        own: SelfPairs | None = None,
+    ):
+        """``own``: the arm's link pairs checked against each other (contacts of the arm with
+        itself then count as the obstacle ``self``)."""
         self.chain = chain
         self.client = pb.connect(pb.DIRECT)
         if chain.robot.path is not None:  # from its file: meshes resolve beside it
@@ -50,6 +58,11 @@ class BulletWorld:
         for j in chain.robot.joints:
             link_index[j.child] = self.joint_index[j.name]
         self.fixed_links = {link_index[name] for name in chain.fixed_link}
+        self.own_pairs = [
+            (link_index[a], link_index[b])
+            for a, b in (own.pairs if own is not None else ())
+            if a in link_index and b in link_index
+        ]
         self.allowed = {
             oid: {link_index[name] for name in links if name in link_index}
             for oid, links in (allowed_contacts or {}).items()
@@ -153,7 +166,26 @@ class BulletWorld:
                 if depth is not None:
                     hits.append((oid, float(depth)))
                     break
+        depth = self._own_depth()
+        if depth is not None:
+            hits.append(("self", depth))
         return hits
+
+    def in_self_contact(self) -> bool:
+        """Whether the arm, as it stands, touches itself in a checked pair."""
+        return self._own_depth() is not None
+
+    def _own_depth(self) -> float | None:
+        """The deepest contact of the arm with itself among the checked pairs, or None."""
+        deepest = None
+        for a, b in self.own_pairs:
+            pts = pb.getClosestPoints(
+                self.robot, self.robot, 0.0, a, b, physicsClientId=self.client
+            )
+            depth = min((p[8] for p in pts if p[8] < 0), default=None)
+            if depth is not None and (deepest is None or depth < deepest):
+                deepest = float(depth)
+        return deepest
 
     def in_collision(self, q: np.ndarray) -> bool:
         return bool(self.contacts(q))

@@ -18,12 +18,13 @@ import os
 import queue
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from neuroplan.service.cspace.grid import Grid
 from neuroplan.service.robot.chain import PlanningChain
+from neuroplan.service.robot.self_collision import SelfPairs
 from neuroplan.service.runtime.messages import Message, as_dict
 from neuroplan.service.view.playback import ArmPlayback, Contact
 from neuroplan.service.view.settings import ViewSettings
@@ -47,7 +48,11 @@ class LiveView:
         grid: Grid,
         settings: ViewSettings,
         on_contact: Callable[[Contact], None] | None = None,
+        grid_index: Sequence[int] | None = None,
+        own: SelfPairs | None = None,
     ):
+        """``grid_index``: which of the chain's joints the grid spans; ``own``: the arm's
+        link pairs the playback's contact monitor checks against each other."""
         self.settings = settings
         self.on_contact = on_contact
         ctx = mp.get_context("spawn")  # never fork a process that runs Taichi's threads
@@ -57,7 +62,7 @@ class LiveView:
             target=_worker_main,
             name="neuroplan-view",
             daemon=True,
-            args=(chain, grid, settings, self._inbox, self._outbox, os.getpid()),
+            args=(chain, grid, grid_index, own, settings, self._inbox, self._outbox, os.getpid()),
         )
         self._proc.start()
         kind, detail = "error", f"no answer in {START_TIMEOUT_S} s"
@@ -109,7 +114,7 @@ class LiveView:
                 self.path(payload)
                 if payload["converged"] or now - self._activity_t > ACTIVITY_PERIOD_S:
                     self._activity_t = now
-                    i = planner.grid.cell_of(payload["start"])[0]
+                    i = planner.grid.cell_of(planner.carried.grid_part(payload["start"]))[0]
                     self.activity(
                         planner.field.encoded_slice(i), planner.floor, i, planner.iterations
                     )
@@ -150,11 +155,13 @@ class LiveView:
 
 
 # ---------------------------------------------------------------------- the view process
-def _worker_main(chain, grid, settings: ViewSettings, inbox, outbox, service_pid: int) -> None:
+def _worker_main(
+    chain, grid, grid_index, own, settings: ViewSettings, inbox, outbox, service_pid: int
+) -> None:
     with contextlib.suppress(OSError):
         os.nice(10)  # planning first when the cores are busy
     try:
-        worker = _ViewWorker(chain, grid, settings, outbox)
+        worker = _ViewWorker(chain, grid, grid_index, own, settings, outbox)
     except Exception as exc:
         outbox.put(("error", f"{type(exc).__name__}: {exc}"))
         return
@@ -166,7 +173,15 @@ def _worker_main(chain, grid, settings: ViewSettings, inbox, outbox, service_pid
 
 
 class _ViewWorker:
-    def __init__(self, chain: PlanningChain, grid: Grid, settings: ViewSettings, outbox):
+    def __init__(
+        self,
+        chain: PlanningChain,
+        grid: Grid,
+        grid_index: Sequence[int] | None,
+        own: SelfPairs | None,
+        settings: ViewSettings,
+        outbox,
+    ):
         import rerun as rr
 
         from neuroplan.service.view.rerun_log import RerunView
@@ -184,7 +199,9 @@ class _ViewWorker:
             # it binds every interface; a browser on this host (or a published container
             # port) reaches it as localhost
             self.grpc_uri = server.uri.replace("0.0.0.0", "localhost")
-        self.view = RerunView(chain, grid, sinks=sinks, app="neuroplan-serve")
+        self.view = RerunView(
+            chain, grid, sinks=sinks, app="neuroplan-serve", grid_index=grid_index
+        )
         if settings.serve:
             rr.serve_web_viewer(
                 web_port=settings.web_port, open_browser=False, connect_to=self.grpc_uri
@@ -194,7 +211,7 @@ class _ViewWorker:
         if settings.playback:
             from neuroplan.service.view.bullet_world import BulletWorld
 
-            self.bullet = BulletWorld(chain)
+            self.bullet = BulletWorld(chain, own=own)
             self.arm = ArmPlayback(
                 self.view, self.bullet, settings.speed, settings.dt, self._contact
             )

@@ -23,7 +23,7 @@ EE_PATH = "world/end_effector_path"
 OCCUPIED = "cspace/occupied"
 JOINT_PATH = "cspace/path"
 ACTIVITY = "cspace/log_activity_slice"
-JOINTS = ("joints/q1", "joints/q2", "joints/q3")
+JOINTS = tuple(f"joints/q{k}" for k in range(1, 8))
 # Per change of the world or the goal, its first valid path: how long it took (from the change's
 # arrival) and the field's iteration count then. Later paths of the same change only improve it.
 METRIC_ITERATIONS = "metrics/first_valid_iterations"
@@ -46,10 +46,14 @@ class RerunView:
         save: str | None = None,
         app: str = "neuroplan",
         sinks: Sequence = (),
+        grid_index: Sequence[int] | None = None,
     ):
+        """``chain``: every joint a path moves; ``grid_index``: which of them the grid's
+        axes are (the configuration-space view shows those)."""
         from neuroplan.service.view.blueprint import layout
 
         self.chain, self.grid = chain, grid
+        self.grid_index = np.arange(chain.dof) if grid_index is None else np.array(grid_index)
         self.rec = rr.RecordingStream(app)
         if sinks:
             self.rec.set_sinks(*sinks)
@@ -57,7 +61,7 @@ class RerunView:
             self.rec.save(save)
         self.cursor = 0.0  # playback seconds reached so far
         self._change: tuple | None = None  # (world version, goal) of the last path
-        reach = float(np.linalg.norm(chain.sphere_centers(np.zeros(grid.dof)), axis=1).max())
+        reach = float(np.linalg.norm(chain.sphere_centers(np.zeros(chain.dof)), axis=1).max())
         self.rec.send_blueprint(layout(reach))
         self._static_arm()
 
@@ -198,9 +202,14 @@ class RerunView:
         self.at(world_version=world_version, iteration=iterations)
         self.rec.log(
             JOINT_PATH,
-            rr.LineStrips3D([np.degrees(waypoints)], radii=[0.6], colors=[(40, 160, 255)]),
+            rr.LineStrips3D(
+                [np.degrees(np.asarray(waypoints)[:, self.grid_index])],
+                radii=[0.6],
+                colors=[(40, 160, 255)],
+            ),
         )
-        ee = np.array([self.chain.link_frames(q)["flange"][:3, 3] for q in waypoints])
+        tip = self.chain.tip
+        ee = np.array([self.chain.link_frames(q)[tip][:3, 3] for q in waypoints])
         self.rec.log(EE_PATH, rr.LineStrips3D([ee], radii=[0.006], colors=[(40, 160, 255)]))
         change = (world_version, tuple(np.round(waypoints[-1], 9)))
         if change != self._change:

@@ -1,0 +1,144 @@
+"""Which of the arm's own links can hit each other, the way MoveIt's setup assistant decides.
+
+Once the forearm and wrist move, the arm can reach itself. Links joined by one joint (parent and
+child) always touch at the joint and are never checked, nor links that no joint moves apart; of
+the others, pairs whose covering spheres touch in nearly every sampled configuration are
+disabled too (they touch by construction, like a gripper's fingers). The rest are checked by
+the occupancy, the exact ends' checks and the PyBullet oracle alike, with the spheres as they
+cover the links (without the clearance the planner keeps from obstacles: MoveIt pads nothing
+either). Sampling a robot takes a
+moment, so the result is cached on disk by the robot, its path joints and held values.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from neuroplan.service.robot.chain import PlanningChain
+from neuroplan.service.robot.spheres import cache_dir
+
+log = logging.getLogger(__name__)
+
+SAMPLES = 2000  # random configurations per robot
+ALWAYS = 0.95  # a pair touching in at least this share of them is disabled
+PAIRS_VERSION = 2  # bumped when the rule changes: older cached results are then ignored
+
+
+@dataclass(frozen=True)
+class SelfPairs:
+    """The link pairs checked against each other, and how often the arm touched itself in the
+    sample (the share of configurations with a contact of a checked pair)."""
+
+    pairs: tuple[tuple[str, str], ...]
+    contact_share: float
+
+    def sphere_pairs(self, chain: PlanningChain) -> np.ndarray:
+        """(P, 2) indices of the chain's moving spheres, lower segment first, of the pairs (a
+        chain with carried joints folded in may hold both links of a pair on one segment)."""
+        checked = {frozenset(p) for p in self.pairs}
+        links = chain.sphere_link
+        out = [
+            (a, b)
+            for a in range(len(links))
+            for b in range(a + 1, len(links))
+            if frozenset((links[a], links[b])) in checked
+        ]  # spheres are sorted by segment: a's is never after b's
+        return np.array(out, dtype=np.int32).reshape(-1, 2)
+
+    def against_fixed(self, chain: PlanningChain, fixed_link: str) -> np.ndarray:
+        """(S,) the moving spheres checked against one of the links no joint moves."""
+        checked = {b for a, b in self.pairs if a == fixed_link} | {
+            a for a, b in self.pairs if b == fixed_link
+        }
+        return np.array([link in checked for link in chain.sphere_link], dtype=bool)
+
+
+def fixed_link_spheres(chain: PlanningChain, link: str) -> np.ndarray:
+    """(n, PRIMITIVE_WIDTH) the spheres of a link no joint moves, as obstacle primitives,
+    less the planner's margin (the moving spheres keep theirs: one margin between the two)."""
+    from neuroplan.service.cspace.obstacles import PRIM_SPHERE, PRIMITIVE_WIDTH
+
+    mine = [i for i, name in enumerate(chain.fixed_link) if name == link]
+    rows = np.zeros((len(mine), PRIMITIVE_WIDTH))
+    rows[:, 0] = PRIM_SPHERE
+    rows[:, 1:4] = chain.fixed_center[mine]
+    rows[:, 4] = chain.fixed_radius[mine] - 2 * chain.sphere_margin
+    return rows
+
+
+def self_pairs(chain: PlanningChain, samples: int = SAMPLES) -> SelfPairs:
+    """The pairs to check for ``chain`` (every joint a path moves), from the cache when it
+    has them."""
+    key = hashlib.sha256(
+        json.dumps(
+            [
+                PAIRS_VERSION,
+                chain.robot.urdf,
+                list(chain.planned),
+                sorted(chain.held.items()),
+                chain.sphere_margin,
+                samples,
+            ]
+        ).encode()
+    ).hexdigest()[:32]
+    path = cache_dir() / f"self-{key}.json"
+    if path.is_file():
+        try:
+            data = json.loads(path.read_text())
+            return SelfPairs(tuple(tuple(p) for p in data["pairs"]), data["contact_share"])
+        except (OSError, ValueError, KeyError):
+            log.warning("ignoring unreadable self-collision cache %s", path)
+    result = _sample(chain, samples)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps({"pairs": result.pairs, "contact_share": result.contact_share}))
+    except OSError as exc:
+        log.warning("cannot cache the self-collision pairs in %s: %s", path, exc)
+    return result
+
+
+def _segments(chain: PlanningChain) -> dict[str, int]:
+    """Each link with spheres and the segment (path joints above it) that moves it."""
+    out = {link: chain.link_segment[link][0] for link in chain.sphere_link}
+    out.update({link: 0 for link in chain.fixed_link})
+    return out
+
+
+def _sample(chain: PlanningChain, samples: int) -> SelfPairs:
+    segment = _segments(chain)
+    links = sorted(segment, key=lambda name: (segment[name], name))
+    candidates = [
+        (a, b) for i, a in enumerate(links) for b in links[i + 1 :] if segment[b] - segment[a] > 1
+    ]
+    if not candidates:
+        return SelfPairs((), 0.0)
+    names = list(chain.sphere_link) + list(chain.fixed_link)
+    radius = np.concatenate([chain.sphere_radius, chain.fixed_radius]) - chain.sphere_margin
+    index = {link: np.flatnonzero([n == link for n in names]) for link in links}
+    rng = np.random.default_rng(0)
+    touching = np.zeros((samples, len(candidates)), dtype=bool)
+    for n in range(samples):
+        q = rng.uniform(chain.lower, chain.upper)
+        centres = np.vstack([chain.sphere_centers(q), chain.fixed_center])
+        for k, (a, b) in enumerate(candidates):
+            ia, ib = index[a], index[b]
+            gap = np.linalg.norm(centres[ia][:, None] - centres[ib][None], axis=2)
+            touching[n, k] = bool(np.any(gap <= radius[ia][:, None] + radius[ib][None]))
+    share = touching.mean(axis=0)
+    keep = share < ALWAYS
+    pairs = tuple(pair for pair, k in zip(candidates, keep, strict=True) if k)
+    contact = float(touching[:, keep].any(axis=1).mean()) if keep.any() else 0.0
+    log.info(
+        "self-collision: %d link pairs checked, %d touch nearly always; the arm touches itself "
+        "in %.0f%% of %d random configurations",
+        len(pairs),
+        int((~keep).sum()),
+        100 * contact,
+        samples,
+    )
+    return SelfPairs(pairs, contact)

@@ -1,0 +1,164 @@
+"""Every joint moves: 7-joint arms with three joints on the grid and four carried, the arm
+checked against itself, all against PyBullet on the URDF's own geometry."""
+
+import math
+
+import numpy as np
+import pybullet_data
+import pytest
+
+from neuroplan.service import Planner
+from neuroplan.service.cspace.grid import Grid
+from neuroplan.service.cspace.obstacles import parse_obstacle
+from neuroplan.service.cspace.occupancy import CSpace
+from neuroplan.service.planning.carried import CarriedJoints, CarryBasis
+from neuroplan.service.planning.ends import SphereModel
+from neuroplan.service.planning.errors import PlanningError
+from neuroplan.service.planning.trajectory import stops, time_parametrize
+from neuroplan.service.robot.chain import build_chain
+from neuroplan.service.robot.urdf import RobotModelError, load_robot
+from neuroplan.service.runtime import snapshot
+from neuroplan.service.view.bullet_world import BulletWorld
+
+DATA = pybullet_data.getDataPath()
+KUKA = f"{DATA}/kuka_iiwa/model.urdf"
+PANDA = f"{DATA}/franka_panda/panda.urdf"
+KUKA_JOINTS = [f"lbr_iiwa_joint_{i}" for i in range(1, 8)]
+PANDA_JOINTS = [f"panda_joint{i}" for i in range(1, 8)]
+FLOOR = {"shape": "plane", "point": [0, 0, -0.01], "normal": [0, 0, 1]}
+WORLD = {
+    "floor": FLOOR,
+    "box": {"shape": "box", "center": [0.45, 0.25, 0.55], "half_extents": [0.06, 0.06, 0.06]},
+    "ball": {"shape": "sphere", "center": [-0.35, 0.35, 0.7], "radius": 0.08},
+}
+CHECK_STEP = math.radians(0.25)
+
+
+@pytest.fixture(autouse=True)
+def covering_cache(tmp_path_factory, monkeypatch):
+    monkeypatch.setenv("NEUROPLAN_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "coverings"))
+
+
+@pytest.fixture(scope="module")
+def kuka():
+    chain = build_chain(load_robot(KUKA), planned=KUKA_JOINTS)
+    with Planner(chain=chain, cells=32) as p:
+        yield p
+
+
+def contacts_along(bullet: BulletWorld, waypoints: np.ndarray) -> int:
+    """Configurations in contact (obstacles or the arm itself) every 0.25 degrees per joint."""
+    hits = 0
+    for a, b in zip(waypoints[:-1], waypoints[1:], strict=True):
+        n = max(2, int(np.ceil(np.abs(b - a).max() / CHECK_STEP)) + 1)
+        hits += sum(bullet.in_collision(a + (b - a) * t) for t in np.linspace(0, 1, n))
+    return hits
+
+
+def test_the_service_chooses_the_grid_joints_and_config_reports_every_joint(kuka):
+    assert kuka.carried.grid_joints == ("lbr_iiwa_joint_1", "lbr_iiwa_joint_2", "lbr_iiwa_joint_4")
+    c = snapshot.config(kuka, "iiwa")
+    assert c.joints == KUKA_JOINTS and c.grid_joints == list(kuka.carried.grid_joints)
+    assert len(c.lower) == len(c.upper) == 7 and c.cells == [32, 32, 32]
+    np.testing.assert_allclose(c.lower, kuka.chain.lower)
+
+
+def test_grid_joints_that_cannot_be_are_refused_by_name():
+    chain = build_chain(load_robot(KUKA), planned=KUKA_JOINTS)
+    with pytest.raises(RobotModelError, match="must start with the first"):
+        CarriedJoints(chain, ("lbr_iiwa_joint_2", "lbr_iiwa_joint_3", "lbr_iiwa_joint_4"))
+    with pytest.raises(RobotModelError, match="not in joints"):
+        CarriedJoints(chain, ("lbr_iiwa_joint_1", "elbow"))
+    with pytest.raises(RobotModelError, match="2-4 on the grid"):
+        CarriedJoints(chain, tuple(KUKA_JOINTS[:5]))
+
+
+def test_cells_hold_for_carried_joints_anywhere_in_their_interval():
+    """A basis of +-0.15 rad on the carried joints: configurations with the grid joints in a
+    free cell and the carried ones anywhere in the interval never touch the obstacle (the
+    NumPy sphere model of the whole arm as the oracle)."""
+    chain = build_chain(load_robot(KUKA), planned=KUKA_JOINTS)
+    carried = CarriedJoints(chain)
+    rng = np.random.default_rng(4)
+    middle = carried.carried_part((chain.lower + chain.upper) / 2) + rng.uniform(-1, 1, 4)
+    basis = CarryBasis(middle - 0.15, middle + 0.15)
+    field_chain = carried.field_chain(basis)
+    grid = Grid.for_chain(field_chain, 24)
+    cspace = CSpace(field_chain, grid)
+    box = {"shape": "box", "center": [0.35, 0.0, 0.75], "half_extents": [0.08, 0.08, 0.08]}
+    cspace.put("box", box)
+    model = SphereModel(chain, {"box": parse_obstacle(box)})
+    free = np.flatnonzero(~cspace.occupied.reshape(-1))
+    assert 0 < free.size < grid.size
+    cells = np.array(np.unravel_index(rng.choice(free, 3000), grid.cells)).T
+    grid_q = grid.lower + (cells + rng.uniform(0, 1, cells.shape)) * grid.widths
+    carried_q = rng.uniform(basis.lower, basis.upper, (len(cells), 4))
+    hits = sum(model.contact(q) is not None for q in carried.compose(grid_q, carried_q))
+    assert hits == 0
+
+
+def test_seven_joint_paths_run_exactly_from_start_to_goal_without_contacts(kuka):
+    """Random 7-joint problems in a world with a floor: every path starts and ends exactly,
+    stays within the limits, and PyBullet finds no contact of the arm with the world or
+    itself every 0.25 degrees; so does its trajectory."""
+    kuka.set_world(WORLD)
+    rng = np.random.default_rng(11)
+    solved = 0
+    with BulletWorld(kuka.chain, own=kuka.own) as bullet:
+        for name, o in WORLD.items():
+            bullet.put(name, o)
+
+        def free():
+            while True:
+                q = rng.uniform(kuka.lower, kuka.upper)
+                if not bullet.in_collision(q) and kuka.ends.model().contact(q) is None:
+                    return q
+
+        for _ in range(6):
+            start, goal = free(), free()
+            try:
+                kuka.set_goal(goal)
+                r = kuka.plan(start)
+            except PlanningError:
+                continue
+            w = r.waypoints
+            assert r.reached and w.shape[1] == 7
+            np.testing.assert_array_equal(w[0], start)
+            np.testing.assert_array_equal(w[-1], goal)
+            assert np.all(w >= kuka.lower - 1e-12) and np.all(w <= kuka.upper + 1e-12)
+            assert contacts_along(bullet, w) == 0
+            tr = kuka.trajectory(w)
+            np.testing.assert_allclose(tr.q[[0, -1]], w[[0, -1]])
+            assert np.all(tr.q >= kuka.lower - 1e-9) and np.all(tr.q <= kuka.upper + 1e-9)
+            solved += 1
+    assert solved >= 3
+
+
+def test_free_cells_of_the_panda_hold_no_contact_of_the_arm_with_itself():
+    """With its wrist held, the Panda's own-link cells (which pairs: sampled, as MoveIt's
+    setup assistant does) leave free only configurations where PyBullet finds the arm clear
+    of itself."""
+    chain = build_chain(load_robot(PANDA), planned=PANDA_JOINTS)
+    with Planner(chain=chain, cells=24) as p:
+        assert p.own is not None and p.own.pairs
+        goal = np.array([0.0, -0.4, 0.0, -2.2, 0.0, 1.9, 0.8])
+        p.set_goal(goal)  # the wrist held at the goal's values
+        assert 0 < p.cspace.own_cells < p.grid.size
+        free = np.flatnonzero(~p.occupied.reshape(-1))
+        rng = np.random.default_rng(2)
+        cells = np.array(np.unravel_index(rng.choice(free, 1500), p.grid.cells)).T
+        grid_q = p.grid.lower + (cells + rng.uniform(0, 1, cells.shape)) * p.grid.widths
+        qs = p.carried.compose(grid_q, np.tile(p.carried.carried_part(goal), (len(cells), 1)))
+        with BulletWorld(chain, own=p.own) as bullet:
+            assert sum(bullet.in_collision(q) for q in qs) == 0
+
+
+def test_a_corner_where_a_held_joint_turns_is_passed_at_rest(kuka):
+    """A carried joint held on the grid's side turns only along its certified join: the
+    trajectory does not blend that corner, it stops there."""
+    w = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.5], [0.4, 0.2, 0.5], [0.8, 0.0, 0.5]])
+    half = np.array([0.05, 0.05, 0.0])  # the third joint may not stray
+    assert stops(w, half) == [1]
+    tr = time_parametrize(w, half, kuka.joint_limits.__class__(("a", "b", "c"), *[np.ones(3)] * 2))
+    at_corner = np.flatnonzero(np.all(np.isclose(tr.q, w[1]), axis=1))
+    assert at_corner.size and np.allclose(tr.qd[at_corner], 0.0)

@@ -38,6 +38,9 @@ MOTION_STEP = math.radians(0.5)
 CLEARANCE = 0.02
 TIME_LIMIT = 5.0
 FLOOR = {"shape": "plane", "point": [0.0, 0.0, -0.01], "normal": [0.0, 0.0, 1.0]}
+# VAMP checks its base link against obstacles too: its Panda's base spheres reach 3-5 cm below
+# the base, so its floor lies 4 cm lower than the others' (a little more room for VAMP)
+VAMP_FLOOR_TOP = -0.05
 
 
 def reach_world(rng: np.random.Generator, n: int = 4) -> dict:
@@ -130,8 +133,9 @@ def vamp_plan(world: dict, start, goal):
             env.add_sphere(vamp.Sphere(o["center"], o["radius"]))
         elif o["shape"] == "box":
             env.add_cuboid(vamp.Cuboid(o["center"], [0.0, 0.0, 0.0], o["half_extents"]))
-        elif o["shape"] == "plane":  # the floor as a thick slab
-            env.add_cuboid(vamp.Cuboid([0.0, 0.0, -0.51], [0.0, 0.0, 0.0], [5.0, 5.0, 0.5]))
+        elif o["shape"] == "plane":  # the floor as a slab, its top where VAMP's base clears
+            top = VAMP_FLOOR_TOP
+            env.add_cuboid(vamp.Cuboid([0.0, 0.0, top - 0.5], [0.0, 0.0, 0.0], [5.0, 5.0, 0.5]))
     sampler = robot.halton()
     t0 = time.perf_counter()
     result = plan(list(start), list(goal), env, settings, sampler)

@@ -211,7 +211,8 @@ def self_contact_kernel(
     K: ti.template(),
     lower: ND(),
     widths: ND(),
-    cells: ND(),
+    size: ti.i32,
+    coords: ND(),
     origins: ND(),
     axes: ND(),
     seg: ND(),
@@ -220,23 +221,17 @@ def self_contact_kernel(
     shrink: ti.f64,
     out: ND(),
 ):
-    """out[n] = 1 when some configuration of cell n (C order) may bring a pair of the arm's
-    own spheres, each less ``shrink``, into contact. Joints above both spheres of a pair
-    turn them together and keep their distance; only those between them (the later one's
-    levers times the half cell widths) can close it, by the cell bound of
-    service/robot/chain.py."""
+    """out[n] = 1 when some configuration of block n (``coords[n]``, ``size`` cells a side)
+    may bring a pair of the arm's own spheres, each less ``shrink``, into contact. Joints
+    above both spheres of a pair turn them together and keep their distance; only those
+    between them (the later one's levers times the block's half widths) can close it, by
+    the cell bound of service/robot/chain.py."""
     for n in range(out.shape[0]):
-        coords = ti.Vector([0] * K)
-        rest = n
-        for k in ti.static(range(K)):
-            kk = K - 1 - k
-            coords[kk] = rest % cells[kk]
-            rest = rest // cells[kk]
         frame = ti.Matrix.zero(ti.f64, K + 1, 12)  # as in refine: all frames first
         F = ti.Matrix.identity(ti.f64, 4)
         for j in ti.static(range(K + 1)):
             if ti.static(j > 0):
-                q = lower[j - 1] + (coords[j - 1] + 0.5) * widths[j - 1]
+                q = lower[j - 1] + (coords[n, j - 1] + 0.5) * size * widths[j - 1]
                 F = segment_step(F, origins, axes, j - 1, q)
             for r in ti.static(range(3)):
                 for c in ti.static(range(4)):
@@ -261,7 +256,7 @@ def self_contact_kernel(
                     Ri = ti.Matrix([[frame[i + 1, 3 * r + c] for c in range(3)] for r in range(3)])
                     point = ti.Vector([frame[i + 1, 9 + r] for r in range(3)])
                     direction = Ri @ ti.Vector([axes[i, 0], axes[i, 1], axes[i, 2]])
-                    grow += axis_lever(cb, point, direction) * widths[i] * 0.5
+                    grow += axis_lever(cb, point, direction) * widths[i] * size * 0.5
             if (ca - cb).norm() <= sph[a, 3] + sph[b, 3] - 2 * shrink + grow + EPS:
                 hit = 1
         out[n] = ti.u8(hit)
@@ -307,6 +302,7 @@ class OccupancyRaster:
     # Cells per block edge at each level. Measured on the seed world (same cells): 8, 2, 1 took
     # 1.00; 8, 4, 2, 1 0.90; 16, 4, 2, 1 0.82-0.91 at 64^3 (0.96 at 32^3, 0.88 at 128^3).
     LEVELS = (16, 4, 2, 1)
+    SELF_BLOCK = 4  # cells a side of the blocks the self-contact pass culls first
 
     def __init__(
         self,
@@ -403,21 +399,35 @@ class OccupancyRaster:
         if pairs.shape[0] == 0:
             return np.empty(0, dtype=np.int64)
         seg = np.searchsorted(self.seg_start, np.arange(self.S), side="right").astype(np.int32)
-        out = np.zeros(int(np.prod(self.cells)), dtype=np.uint8)
-        self_contact_kernel(
-            self.K,
-            self.lower,
-            self.widths,
-            self.cells,
-            self.origins,
-            self.axes,
-            seg - 1,
-            self.sph,
-            pairs,
-            shrink,
-            out,
-        )
-        return np.flatnonzero(out).astype(np.int64)
+        size = self.SELF_BLOCK
+        blocks = np.indices(-(-self.cells // size)).reshape(self.K, -1).T
+        flagged = blocks[self._self_test(blocks, size, seg - 1, pairs, shrink)]
+        # the cells of the flagged blocks, within the grid
+        local = np.indices((size,) * self.K).reshape(self.K, -1).T
+        cells = (flagged[:, None, :] * size + local[None]).reshape(-1, self.K)
+        cells = cells[np.all(cells < self.cells, axis=1)]
+        hit = cells[self._self_test(cells, 1, seg - 1, pairs, shrink)]
+        return np.sort(np.ravel_multi_index(tuple(hit.T), tuple(self.cells))).astype(np.int64)
+
+    def _self_test(self, coords, size, seg, pairs, shrink) -> np.ndarray:
+        coords = np.ascontiguousarray(coords, dtype=np.int32)
+        out = np.zeros(len(coords), dtype=np.uint8)
+        if len(coords):
+            self_contact_kernel(
+                self.K,
+                self.lower,
+                self.widths,
+                size,
+                coords,
+                self.origins,
+                self.axes,
+                seg,
+                self.sph,
+                pairs,
+                shrink,
+                out,
+            )
+        return out.astype(bool)
 
     def sphere_centres(self, q: np.ndarray) -> np.ndarray:
         """Forward kinematics in Taichi: (N, S, 3) sphere centres for N configurations."""

@@ -1,6 +1,7 @@
 """Every joint moves: 7-joint arms with three joints on the grid and four carried, the arm
 checked against itself, all against PyBullet on the URDF's own geometry."""
 
+import itertools
 import math
 
 import numpy as np
@@ -49,7 +50,7 @@ def kuka():
 def contacts_along(bullet: BulletWorld, waypoints: np.ndarray) -> int:
     """Configurations in contact (obstacles or the arm itself) every 0.25 degrees per joint."""
     hits = 0
-    for a, b in zip(waypoints[:-1], waypoints[1:], strict=True):
+    for a, b in itertools.pairwise(waypoints):
         n = max(2, int(np.ceil(np.abs(b - a).max() / CHECK_STEP)) + 1)
         hits += sum(bullet.in_collision(a + (b - a) * t) for t in np.linspace(0, 1, n))
     return hits

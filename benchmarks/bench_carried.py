@@ -67,7 +67,7 @@ def main() -> None:
                 row["occupied_held"] = float(p.occupied.mean())
                 cs, cg = c.carried_part(start), c.carried_part(goal)
                 for share in SHARES:
-                    p._use_basis(CarryBasis.spanning(cg, cg + share * (cs - cg)))
+                    p.bases.use(CarryBasis.spanning(cg, cg + share * (cs - cg)))
                     row[f"occupied_interval_{share:g}"] = float(p.occupied.mean())
             rows.append(row)
     summary = {

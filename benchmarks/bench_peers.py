@@ -312,9 +312,12 @@ def main() -> None:
     ap.add_argument("--cells", type=int, default=64)
     ap.add_argument("--seed", type=int, default=1912)
     ap.add_argument("--arm", choices=sorted(ARMS), help="the 7-joint comparison instead")
+    ap.add_argument(
+        "--grid-joints", type=int, nargs="+", help="with --arm: the grid's joints, 1-based"
+    )
     args = ap.parse_args()
     if args.arm:
-        run_arm(args.arm, args.worlds * args.problems, args.cells, args.seed)
+        run_arm(args.arm, args.worlds * args.problems, args.cells, args.seed, args.grid_joints)
         return
     from ompl import util as ou
 

@@ -146,7 +146,10 @@ def vamp_plan(world: dict, start, goal):
     return {"ok": True, "s": seconds, "path": np.array(simple.path.numpy(), dtype=float)}
 
 
-def run(arm: str, problems: int, cells: int, seed: int) -> None:
+def run(
+    arm: str, problems: int, cells: int, seed: int, grid_joints: list[int] | None = None
+) -> None:
+    """``grid_joints``: which joints (1-based) lie on the grid (None: the service's choice)."""
     from ompl import util as ou
 
     ou.setLogLevel(ou.LOG_WARN)
@@ -154,7 +157,9 @@ def run(arm: str, problems: int, cells: int, seed: int) -> None:
     chain = build_chain(load_robot(urdf), planned=joints)
     rng = np.random.default_rng(seed)
     rows = []
-    with Planner(chain=chain, cells=cells) as p, BulletWorld(chain, own=p.own) as bullet:
+    grid = None if grid_joints is None else tuple(joints[j - 1] for j in grid_joints)
+    planner = Planner(chain=chain, cells=cells, grid_joints=grid)
+    with planner as p, BulletWorld(chain, own=p.own) as bullet:
         p.warm_up()
         while len(rows) < problems:
             world = reach_world(rng)
@@ -203,6 +208,8 @@ def run(arm: str, problems: int, cells: int, seed: int) -> None:
         f"{arm}, all seven joints: neuroplan against OMPL and VAMP on the same problems",
         [{"metric": k, "value": v} for k, v in summary.items()],
     )
+    summary["grid_joints"] = list(p.carried.grid_joints)
+    summary["cells"] = list(p.grid.cells)
     write_json(f"bench_peers_{arm}", {"rows": rows, "summary": summary})
 
 

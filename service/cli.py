@@ -97,6 +97,11 @@ def add_demo(sub) -> None:
     d.add_argument(
         "--arch", default="cpu", help="Taichi arch: cpu, cuda, vulkan or amdgpu (default cpu)"
     )
+    d.add_argument(
+        "--arm",
+        action="store_true",
+        help="instead: the KUKA iiwa with all seven joints turning its wrist past a post",
+    )
     d.set_defaults(func=cmd_demo)
 
 
@@ -134,6 +139,10 @@ def cmd_demo(args) -> int:
     from neuroplan.service.sim.demo import run_demo
 
     try:
+        if args.arm:
+            from neuroplan.service.sim.whole_arm import run_whole_arm_demo
+
+            return run_whole_arm_demo(args.out, args.cells, args.arch)
         return run_demo(out_dir=args.out, cells=args.cells, arch=args.arch)
     except ArchUnavailable as exc:
         print(f"neuroplan demo: {exc}", file=sys.stderr)

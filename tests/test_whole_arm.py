@@ -2,6 +2,7 @@
 checked against itself, all against PyBullet on the URDF's own geometry."""
 
 import itertools
+import json
 import math
 
 import numpy as np
@@ -163,3 +164,20 @@ def test_a_corner_where_a_held_joint_turns_is_passed_at_rest(kuka):
     tr = time_parametrize(w, half, kuka.joint_limits.__class__(("a", "b", "c"), *[np.ones(3)] * 2))
     at_corner = np.flatnonzero(np.all(np.isclose(tr.q, w[1]), axis=1))
     assert at_corner.size and np.allclose(tr.qd[at_corner], 0.0)
+
+
+def test_the_whole_arm_demo_turns_the_wrist_past_the_post(tmp_path):
+    """``neuroplan demo --arm``: a path over all seven joints, exactly between the scenario's
+    grasps, without contacts; its figures and a recording in which every link moves."""
+    from neuroplan.service.sim.whole_arm import run_whole_arm_demo
+
+    from .support.rrd import column, entities
+
+    assert run_whole_arm_demo(tmp_path, cells=32, arch="cpu") == 0
+    summary = json.loads((tmp_path / "whole_arm_summary.json").read_text())
+    assert summary["reached"] and summary["exact_ends"] and summary["pybullet_contacts"] == 0
+    for f in summary["files"].values():
+        assert (tmp_path / f).stat().st_size > 0
+    ents = entities(tmp_path / summary["files"]["recording"])
+    wrist = np.array(column(ents["/world/arm/lbr_iiwa_link_7"], "Transform3D:mat3x3"))
+    assert len(wrist) > 50 and np.ptp(wrist, axis=0).max() > 1.0  # the wrist turns

@@ -86,7 +86,10 @@ class CSpace:
         if self.own is None:
             return np.empty(0, dtype=np.int64)
         chain = self.chain
-        parts = [self.raster.self_contacts(self.own.sphere_pairs(chain), chain.sphere_margin)]
+        from neuroplan.kernels.self_contact import self_contacts
+
+        pairs = self.own.sphere_pairs(chain)
+        parts = [self_contacts(self.raster, pairs, chain.sphere_margin)]
         for link in sorted(set(chain.fixed_link)):
             checked = self.own.against_fixed(chain, link)
             if checked.any():

@@ -2,8 +2,9 @@
 
 Cells are conservative, so a configuration the arm can really hold may lie in an occupied cell.
 Such a configuration is checked in the planner's own geometric model (the spheres covering the
-URDF, margin included) and, when free, joined to a nearby free cell by a straight joint-space
-motion certified collision-free by conservative advancement: from x, every sphere's centre
+URDF, without the margin when it lies that close) and, when free, joined to a nearby free cell
+by a straight joint-space motion (or, turning carried joints, one joint at a time) certified
+collision-free by conservative advancement: from x, every sphere's centre
 moves by at most sum_j r_j(x) |dq_j| (service/robot/chain.py), so a step that keeps that below
 the sphere's clearance cannot touch anything. The field then plans from and to the joined cell.
 """
@@ -37,6 +38,8 @@ class Anchor:
     cell: tuple[int, ...]
     via: np.ndarray | None = None
     revision: int = -1  # the configuration space's revision it was anchored in
+    # corners of the certified join between q and via, when it is not one straight motion
+    through: tuple[np.ndarray, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -191,11 +194,11 @@ def join_ends(
     if start.via is None and (goal is None or goal.via is None):
         return waypoints
     if start.via is not None:
-        waypoints = np.vstack([start.q, waypoints])
+        waypoints = np.vstack([start.q, *start.through, waypoints])
         skip = _shortened(model, start.q, waypoints)
         waypoints = np.delete(waypoints, range(1, 1 + skip), axis=0)
     if goal is not None and goal.via is not None:
-        back = np.vstack([goal.q, waypoints[::-1]])
+        back = np.vstack([goal.q, *goal.through, waypoints[::-1]])
         skip = _shortened(model, goal.q, back)
         waypoints = np.delete(back, range(1, 1 + skip), axis=0)[::-1]
     keep = np.r_[True, np.any(np.diff(waypoints, axis=0) != 0, axis=1)]
@@ -255,21 +258,40 @@ class EndAnchors:
         except OutOfRangeError as exc:
             raise OutOfRange(f"{what}: {exc}") from None
 
+    def _joint_by_joint(
+        self, model: SphereModel, q: np.ndarray, via: np.ndarray
+    ) -> tuple[np.ndarray, ...] | None:
+        """A turn of the carried joints one at a time, the wrist's first or the one nearest
+        the base first, each move certified; its corners, or None when neither order is."""
+        moving = [int(i) for i in self.carried.carried_index if q[i] != via[i]]
+        for order in (moving[::-1], moving):
+            corners, x = [], q.copy()
+            for i in order:
+                y = x.copy()
+                y[i] = via[i]
+                if not model.segment_free(x, y):
+                    break
+                corners.append(y)
+                x = y
+            else:
+                return tuple(corners[:-1])  # the last corner is via itself
+        return None
+
     def anchor(
         self,
         q: np.ndarray,
         what: str,
         error: type[PlanningError],
         component: Callable[[], tuple[np.ndarray, int]] | None = None,
-        escape: bool = False,
     ) -> Anchor:
         """q's own free cell, or a free cell (of the component ``component()`` names: labels
         and label, asked only when a join is needed) joined to q by a certified segment.
         Raises ``error`` when q itself collides, ``Unreachable`` when no join is found.
 
-        ``escape`` (the arm's own state): an obstacle that came closer than the margin does
-        not freeze the arm where it would be hit next; it may leave by a segment certified
-        against the spheres without the margin, which still cover the links."""
+        An end closer to an obstacle than the margin is not refused: an obstacle that came
+        that close does not freeze the arm where it would be hit next, and a grasp lies close
+        to its table. It is joined by a segment certified against the spheres without the
+        margin, which still cover the links."""
         q = np.asarray(q, dtype=float)
         cell = self.cell_of(q, what)
         basis = self.basis()
@@ -285,14 +307,15 @@ class EndAnchors:
         model = self.model()
         contact = model.contact(q)
         margin = self.chain.sphere_margin
-        if contact is not None and escape and contact.depth < margin - MIN_CLEARANCE:
+        if contact is not None and contact.depth < margin - MIN_CLEARANCE:
             model = SphereModel(
                 self.chain, self.cspace.obstacles, margin, self.cspace.allowed_contacts, self.own
             )
             contact = None
         if contact is not None:
             raise error(
-                f"{where} collides: {contact.describe()} (the planner's spheres, margin included)"
+                f"{where} collides: {contact.describe()} (the planner's spheres, "
+                f"{margin * 1e3:g} mm margin included)"
             )
         grid_q = self.carried.grid_part(q)
         vias = [(cell, grid_q)] if turns and not occupied[cell] else []
@@ -305,6 +328,11 @@ class EndAnchors:
             via = self.carried.compose(point, inside)
             if model.segment_free(q, via):
                 return Anchor(q, c, via, self.cspace.revision)
+        if turns and not occupied[cell]:
+            via = self.carried.compose(grid_q, inside)
+            through = self._joint_by_joint(model, q, via)
+            if through is not None:
+                return Anchor(q, cell, via, self.cspace.revision, through)
         within = " in the other end's component" if label is not None else ""
         turning = " with the carried joints turned into the field's interval" if turns else ""
         raise Unreachable(

@@ -65,7 +65,7 @@ class GoalEnds:
         component = None
         if goal_cell is not None and not self.cspace.occupied[goal_cell]:
             component = self._component(lambda labels: int(labels[goal_cell]))
-        return self.ends.anchor(q, "start", StartInCollision, component, escape=True)
+        return self.ends.anchor(q, "start", StartInCollision, component)
 
     def _component(self, label_of: Callable[[np.ndarray], int]):
         """Labels and one label, computed only if an anchor needs them."""

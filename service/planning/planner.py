@@ -14,12 +14,14 @@ from scipy import ndimage
 
 from neuroplan.service.cspace.grid import DEFAULT_CELLS, Grid, check_fits
 from neuroplan.service.cspace.occupancy import CSpace, CSpaceChange
+from neuroplan.service.planning.basis import BasisChoice
 from neuroplan.service.planning.carried import CarriedJoints, CarryBasis
 from neuroplan.service.planning.ends import Anchor, EndAnchors, join_ends
 from neuroplan.service.planning.errors import (
     PlanningError,
     Unreachable,
 )
+from neuroplan.service.planning.field_model import configure as configure_field
 from neuroplan.service.planning.field_pool import give_back, take_field
 from neuroplan.service.planning.goal import GoalEnds, GoalLoan, Retarget
 from neuroplan.service.planning.joint_limits import resolve as joint_limits_of
@@ -62,51 +64,38 @@ class Planner:
         """``chain``: every joint a path moves; ``grid_joints`` the 2-4 of them on the field's
         grid (None: the service chooses, planning.carried), the others carried along."""
         from neuroplan.kernels import runtime
-        from neuroplan.kernels.field import log_floor, neighbour_offsets
 
         runtime.init(arch)  # None: the arch Taichi already runs on in this process, else cpu
         self.params = params or FieldParams()
         self.chain = chain or build_chain(load_robot(robot), sphere_margin=sphere_margin)
         self.carried = CarriedJoints(self.chain, grid_joints)
-        # the carried joints' interval the cells hold for: their held values until a goal
-        self.basis = (
-            CarryBasis.at(self.carried.carried_part(self._held_middle()))
+        c = self.chain
+        # the carried joints held at the middle of their ranges until a goal is set
+        basis = (
+            CarryBasis.at(self.carried.carried_part((self.chain.lower + self.chain.upper) / 2))
             if self.carried.any
             else None
         )
-        field_chain = self.carried.field_chain(self.basis)
+        field_chain = self.carried.field_chain(basis)
         self.grid = grid or Grid.for_chain(field_chain, cells)
         check_fits(self.grid.cells)  # before anything is allocated: a clear refusal, no crash
+        # each path joint's range: the grid's for grid joints, the URDF's for carried ones
+        self.lower = self.carried.compose(self.grid.lower, self.carried.carried_part(c.lower))
+        self.upper = self.carried.compose(self.grid.upper, self.carried.carried_part(c.upper))
         # the arm's own link pairs that can meet (robot.self_collision), checked everywhere
         if self_collision is None:
             self_collision = self.chain.dof > SELF_COLLISION_FROM
         self.own = self_pairs(self.chain) if self_collision else None
         self.cspace = CSpace(field_chain, self.grid, allowed_contacts, self.own)
+        self.bases = BasisChoice(
+            self.carried, self.cspace, basis, lambda c: self._world_changed(c, bump=False)
+        )
         self.joint_limits = joint_limits_of(self.chain, joint_limits)
         p = self.params
         self.layout = layout = p.resolved_layout
         self.field = take_field(self.grid.cells, layout, p.block)
-        self.widths_unit = (
-            np.degrees(self.grid.widths) if p.unit == "deg" else self.grid.widths.copy()
-        )
-        weight_sum = sum(
-            1.0 / np.linalg.norm(np.array(o) * self.widths_unit)
-            for o in neighbour_offsets(self.grid.dof)
-        )
-        # Explicit Euler keeps free cells positive and contracting while mu (a + b sum w) <= 1.
-        self.mu_max = float(1.0 / (p.a + p.b * weight_sum))
-        if p.mu1 > self.mu_max:
-            raise ValueError(f"mu1 = {p.mu1} exceeds the stability bound {self.mu_max:.4f}")
-        self.floor = log_floor(self.grid.cells, self.widths_unit, p.a, p.b, p.E, p.d_mu)
-        self.field.configure(
-            self.widths_unit,
-            p.a,
-            p.b,
-            p.c,
-            p.E,
-            self.floor,
-            quiet=p.quiet_tol if p.active_set else -1.0,
-        )
+        model = configure_field(self.field, self.grid, p)
+        self.widths_unit, self.mu_max, self.floor = model.widths_unit, model.mu_max, model.floor
         self.field.set_occupancy(self.cspace.occupied)
         self.world_version = 0
         self.ends = EndAnchors(
@@ -137,23 +126,10 @@ class Planner:
             self_collision=settings.self_collision,
         )
 
-    def _held_middle(self) -> np.ndarray:
-        """The path's joints at the middle of their ranges (where carried joints start out)."""
-        return (self.chain.lower + self.chain.upper) / 2
-
     @property
     def dof(self) -> int:
         """How many joints a path moves (every ``q`` has this many values)."""
         return self.chain.dof
-
-    @property
-    def lower(self) -> np.ndarray:
-        """Each path joint's lowest value: the grid's range, a carried joint's limit."""
-        return self.carried.compose(self.grid.lower, self.carried.carried_part(self.chain.lower))
-
-    @property
-    def upper(self) -> np.ndarray:
-        return self.carried.compose(self.grid.upper, self.carried.carried_part(self.chain.upper))
 
     def contains(self, q) -> bool:
         q = np.asarray(q, dtype=float)
@@ -198,31 +174,14 @@ class Planner:
         return self.goals.start(q).cell
 
     def set_goal(self, q) -> None:
-        self._retarget(self.goals.retarget(self._goal_in_basis(q)))
-
-    def _goal_in_basis(self, q) -> Anchor:
-        """The goal's anchor, the field's cells now holding the carried joints at the goal's
-        values (they turn at the start); the basis is put back if the goal is unusable."""
         q = np.asarray(q, dtype=float)
-        if not self.carried.any:
-            return self.goals.goal_anchor(q)
-        self.ends.cell_of(q, "goal")
-        before = self.basis
-        self._use_basis(CarryBasis.at(self.carried.carried_part(q)))
-        try:
-            return self.goals.goal_anchor(q)
-        except PlanningError:
-            assert before is not None
-            self._use_basis(before)
-            raise
+        self.ends.cell_of(q, "goal")  # in range before the cells move
+        self._retarget(self.goals.retarget(self.bases.for_goal(q, self.goals.goal_anchor)))
 
-    def _use_basis(self, basis: CarryBasis) -> None:
-        """Rasterize the world again for another carried interval: a change of the cells like
-        a world change (the warm start keeps what it can), the world's version unchanged."""
-        if basis.same(self.basis):
-            return
-        self.basis = basis
-        self._world_changed(self.cspace.rechain(self.carried.field_chain(basis)), bump=False)
+    @property
+    def basis(self) -> CarryBasis | None:
+        """The carried joints' interval the cells hold for (None: nothing is carried)."""
+        return self.bases.current
 
     def clear_goal(self) -> None:
         self._retarget(self.goals.retarget(None))
@@ -362,7 +321,10 @@ class Planner:
         if until not in ("valid", "converged"):
             raise ValueError("until must be 'valid' or 'converged'")
         t0 = time.perf_counter()
-        start_anchor, goal = self._connected_ends(np.asarray(start, dtype=float))
+        start = np.asarray(start, dtype=float)
+        start_anchor, goal = self.bases.connect(
+            start, self.goals.goal, lambda: self._ends_in_basis(start)
+        )
         start_cell, goal_cell = start_anchor.cell, goal.cell
         self.warm.last_start_cell = start_cell
         limit = max_iterations or 4 * self.grid.size + 100
@@ -391,35 +353,6 @@ class Planner:
         result.iterations_to_valid = first_valid
         result.timings["evolve"] = t1 - t0
         return result
-
-    def _connected_ends(self, start: np.ndarray) -> tuple[Anchor, Anchor]:
-        """The start's and the goal's anchors, connected through free cells. When the carried
-        joints cannot turn at the start, they are tried held at the start's values (turning at
-        the goal); Unreachable when neither connects. (Cells that hold for the carried joints
-        anywhere between the two are nearly all occupied for a 7-joint arm: docs/performance.md,
-        carried joints.)"""
-        first = self.basis
-        tried: list[str] = []
-        for name, basis in self._bases(start):
-            if basis is not None:
-                self._use_basis(basis)
-            try:
-                return self._ends_in_basis(start)
-            except Unreachable as exc:
-                if not self.carried.any:
-                    raise
-                tried.append(f"{name}: {exc}")
-        assert first is not None
-        self._use_basis(first)
-        raise Unreachable("; ".join(tried))
-
-    def _bases(self, start: np.ndarray):
-        """The carried joints' intervals to try, the current one first."""
-        yield "the carried joints' current interval", None
-        goal = self.goals.goal
-        if not self.carried.any or goal is None:
-            return
-        yield "held at the start's values", CarryBasis.at(self.carried.carried_part(start))
 
     def _ends_in_basis(self, start: np.ndarray) -> tuple[Anchor, Anchor]:
         goal = self._live_goal()

@@ -49,7 +49,11 @@ def pose_sequence(frames: list[tuple[str, np.ndarray]], path: Path) -> Path:
 
 
 def trajectory_timing(
-    trajectory, velocity_limits: np.ndarray, path: Path, joint_names=("θ1", "θ2", "θ3")
+    trajectory,
+    velocity_limits: np.ndarray,
+    path: Path,
+    joint_names=("θ1", "θ2", "θ3"),
+    title: str = "trajectory along the obstacle path",
 ) -> Path:
     """Joint positions and velocities over time along one trajectory, the velocity limits
     drawn: what a controller is asked to follow."""
@@ -64,7 +68,7 @@ def trajectory_timing(
     pos.set_ylabel("joint angle (deg)")
     vel.set_ylabel("joint velocity (rad/s)\n(dashed: limits)")
     vel.set_xlabel("time (s)")
-    pos.set_title(f"trajectory along the obstacle path: {trajectory.duration:.2f} s")
+    pos.set_title(f"{title}: {trajectory.duration:.2f} s")
     pos.legend(loc="best")
     for ax in (pos, vel):
         ax.grid(alpha=0.3)

@@ -210,7 +210,8 @@ def run(
     )
     summary["grid_joints"] = list(p.carried.grid_joints)
     summary["cells"] = list(p.grid.cells)
-    write_json(f"bench_peers_{arm}", {"rows": rows, "summary": summary})
+    grid_name = "" if grid_joints is None else "_grid" + "".join(map(str, grid_joints))
+    write_json(f"bench_peers_{arm}{grid_name}", {"rows": rows, "summary": summary})
 
 
 def summarize(rows: list[dict]) -> dict:

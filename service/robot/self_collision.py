@@ -2,12 +2,14 @@
 
 Once the forearm and wrist move, the arm can reach itself. Links joined by one joint (parent and
 child) always touch at the joint and are never checked, nor links that no joint moves apart; of
-the others, pairs whose covering spheres touch in nearly every sampled configuration are
-disabled too (they touch by construction, like a gripper's fingers). The rest are checked by
-the occupancy, the exact ends' checks and the PyBullet oracle alike, with the spheres as they
-cover the links (without the clearance the planner keeps from obstacles: MoveIt pads nothing
-either). Sampling a robot takes a
-moment, so the result is cached on disk by the robot, its path joints and held values.
+the others, the pairs that never touch in a sample of random configurations, and those that
+touch in nearly all of them (by construction, like a gripper's fingers), are disabled, decided
+on the URDF's own geometry (PyBullet) as the assistant decides on the meshes. Our covering
+spheres would otherwise refuse configurations for contacts the links cannot make. The rest are
+checked by the occupancy, the exact ends' checks and the PyBullet oracle alike, with the spheres
+as they cover the links (without the clearance the planner keeps from obstacles: MoveIt pads
+nothing either). Sampling a robot takes seconds, so the result is cached on disk by the robot,
+its path joints and held values.
 """
 
 from __future__ import annotations
@@ -24,18 +26,27 @@ from neuroplan.service.robot.spheres import cache_dir
 
 log = logging.getLogger(__name__)
 
-SAMPLES = 2000  # random configurations per robot
+SAMPLES = 5000  # random configurations per robot
 ALWAYS = 0.95  # a pair touching in at least this share of them is disabled
-PAIRS_VERSION = 2  # bumped when the rule changes: older cached results are then ignored
+SPHERE_SAMPLES = 500  # of them, for whether the covering spheres can tell a pair apart
+PAIRS_VERSION = 4  # bumped when the rule changes: older cached results are then ignored
 
 
 @dataclass(frozen=True)
 class SelfPairs:
-    """The link pairs checked against each other, and how often the arm touched itself in the
-    sample (the share of configurations with a contact of a checked pair)."""
+    """The link pairs the planner checks against each other; those it cannot (``unresolved``:
+    its spheres of the two overlap in nearly every configuration, though the links do not
+    touch), which only the PyBullet oracle checks; and how often the arm touched itself in the
+    sample (the share of configurations with a contact of either)."""
 
     pairs: tuple[tuple[str, str], ...]
     contact_share: float
+    unresolved: tuple[tuple[str, str], ...] = ()
+
+    @property
+    def real(self) -> tuple[tuple[str, str], ...]:
+        """Every pair the links' own geometry can bring into contact: what the oracle checks."""
+        return self.pairs + self.unresolved
 
     def sphere_pairs(self, chain: PlanningChain) -> np.ndarray:
         """(P, 2) indices of the chain's moving spheres, lower segment first, of the pairs (a
@@ -90,13 +101,17 @@ def self_pairs(chain: PlanningChain, samples: int = SAMPLES) -> SelfPairs:
     if path.is_file():
         try:
             data = json.loads(path.read_text())
-            return SelfPairs(tuple(tuple(p) for p in data["pairs"]), data["contact_share"])
+            return SelfPairs(
+                tuple(tuple(p) for p in data["pairs"]),
+                data["contact_share"],
+                tuple(tuple(p) for p in data["unresolved"]),
+            )
         except (OSError, ValueError, KeyError):
             log.warning("ignoring unreadable self-collision cache %s", path)
     result = _sample(chain, samples)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps({"pairs": result.pairs, "contact_share": result.contact_share}))
+        path.write_text(json.dumps(result.__dict__))
     except OSError as exc:
         log.warning("cannot cache the self-collision pairs in %s: %s", path, exc)
     return result
@@ -117,28 +132,90 @@ def _sample(chain: PlanningChain, samples: int) -> SelfPairs:
     ]
     if not candidates:
         return SelfPairs((), 0.0)
-    names = list(chain.sphere_link) + list(chain.fixed_link)
-    radius = np.concatenate([chain.sphere_radius, chain.fixed_radius]) - chain.sphere_margin
-    index = {link: np.flatnonzero([n == link for n in names]) for link in links}
     rng = np.random.default_rng(0)
-    touching = np.zeros((samples, len(candidates)), dtype=bool)
-    for n in range(samples):
-        q = rng.uniform(chain.lower, chain.upper)
-        centres = np.vstack([chain.sphere_centers(q), chain.fixed_center])
-        for k, (a, b) in enumerate(candidates):
-            ia, ib = index[a], index[b]
-            gap = np.linalg.norm(centres[ia][:, None] - centres[ib][None], axis=2)
-            touching[n, k] = bool(np.any(gap <= radius[ia][:, None] + radius[ib][None]))
-    share = touching.mean(axis=0)
-    keep = share < ALWAYS
-    pairs = tuple(pair for pair, k in zip(candidates, keep, strict=True) if k)
-    contact = float(touching[:, keep].any(axis=1).mean()) if keep.any() else 0.0
+    qs = rng.uniform(chain.lower, chain.upper, (samples, chain.dof))
+    share = _touching(chain, candidates, qs)
+    real = share.mean(axis=0)
+    spheres = _sphere_touching(chain, candidates, qs[:SPHERE_SAMPLES]).mean(axis=0)
+    keep = (real > 0) & (real < ALWAYS)
+    unresolved = keep & (spheres >= ALWAYS)
+    checked = keep & ~unresolved
+
+    def pick(mask: np.ndarray) -> tuple[tuple[str, str], ...]:
+        return tuple(p for p, k in zip(candidates, mask, strict=True) if k)
+
+    contact = float(share[:, keep].any(axis=1).mean()) if keep.any() else 0.0
     log.info(
-        "self-collision: %d link pairs checked, %d touch nearly always; the arm touches itself "
-        "in %.0f%% of %d random configurations",
-        len(pairs),
-        int((~keep).sum()),
+        "self-collision: %d link pairs checked, %d never touch, %d nearly always; the arm "
+        "touches itself in %.0f%% of %d random configurations",
+        int(keep.sum()),
+        int((real == 0).sum()),
+        int((real >= ALWAYS).sum()),
         100 * contact,
         samples,
     )
-    return SelfPairs(pairs, contact)
+    if unresolved.any():
+        log.warning(
+            "self-collision: the covering spheres of %s overlap in nearly every configuration: "
+            "the planner cannot check these pairs (PyBullet's checks still count them)",
+            ", ".join(f"{a} and {b}" for a, b in pick(unresolved)),
+        )
+    return SelfPairs(pick(checked), contact, pick(unresolved))
+
+
+def _sphere_touching(chain: PlanningChain, pairs: list[tuple[str, str]], qs) -> np.ndarray:
+    """(configurations, pairs): where the covering spheres (without the margin) of each pair
+    overlap."""
+    names = list(chain.sphere_link) + list(chain.fixed_link)
+    radius = np.concatenate([chain.sphere_radius, chain.fixed_radius]) - chain.sphere_margin
+    index = {n: np.flatnonzero([m == n for m in names]) for pair in pairs for n in pair}
+    out = np.zeros((len(qs), len(pairs)), dtype=bool)
+    for n, q in enumerate(qs):
+        centres = np.vstack([chain.sphere_centers(q), chain.fixed_center])
+        for k, (a, b) in enumerate(pairs):
+            ia, ib = index[a], index[b]
+            gap = np.linalg.norm(centres[ia][:, None] - centres[ib][None], axis=2)
+            out[n, k] = bool(np.any(gap <= radius[ia][:, None] + radius[ib][None]))
+    return out
+
+
+def _touching(chain: PlanningChain, pairs: list[tuple[str, str]], qs) -> np.ndarray:
+    """(samples, pairs): which link pairs touch in random configurations, on the URDF's own
+    geometry (PyBullet), as the setup assistant decides on the robot's meshes."""
+    import os
+    import tempfile
+
+    import pybullet as pb
+
+    client = pb.connect(pb.DIRECT)
+    try:
+        if chain.robot.path is not None:
+            body = pb.loadURDF(chain.robot.path, useFixedBase=True, physicsClientId=client)
+        else:
+            fd, path = tempfile.mkstemp(suffix=".urdf")
+            with os.fdopen(fd, "w") as f:
+                f.write(chain.robot.urdf)
+            try:
+                body = pb.loadURDF(path, useFixedBase=True, physicsClientId=client)
+            finally:
+                os.unlink(path)
+        index = {chain.robot.root: -1}
+        joint_of = {}
+        for i in range(pb.getNumJoints(body, physicsClientId=client)):
+            info = pb.getJointInfo(body, i, physicsClientId=client)
+            index[info[12].decode()] = i
+            joint_of[info[1].decode()] = i
+        movable = [joint_of[j.name] for j in chain.robot.movable_joints]
+        out = np.zeros((len(qs), len(pairs)), dtype=bool)
+        for n, q in enumerate(qs):
+            full = chain.full_configuration(q)
+            for j, v in zip(movable, full, strict=True):
+                pb.resetJointState(body, j, float(v), physicsClientId=client)
+            for k, (a, b) in enumerate(pairs):
+                pts = pb.getClosestPoints(
+                    body, body, 0.0, index[a], index[b], physicsClientId=client
+                )
+                out[n, k] = any(p[8] < 0 for p in pts)
+        return out
+    finally:
+        pb.disconnect(client)

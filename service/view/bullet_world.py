@@ -60,7 +60,7 @@ class BulletWorld:
         self.fixed_links = {link_index[name] for name in chain.fixed_link}
         self.own_pairs = [
             (link_index[a], link_index[b])
-            for a, b in (own.pairs if own is not None else ())
+            for a, b in (own.real if own is not None else ())
             if a in link_index and b in link_index
         ]
         self.allowed = {

@@ -7,6 +7,8 @@ Per problem (a floor, a box and a sphere; start and goal drawn free in the plann
 model): the share of occupied cells with the carried joints held at the goal's values, and over
 5%, 25% and 100% of the interval from the goal's values towards the start's; whether the straight
 turn of the carried joints at the start (grid joints still), or at the goal, is certified.
+Then, over 600 random configurations, how often the planner's spheres have the arm touch itself
+against how often the URDF's meshes do in PyBullet (what its own-link cells cost).
 """
 
 from __future__ import annotations
@@ -70,6 +72,7 @@ def main() -> None:
                     p.bases.use(CarryBasis.spanning(cg, cg + share * (cs - cg)))
                     row[f"occupied_interval_{share:g}"] = float(p.occupied.mean())
             rows.append(row)
+        own = _self_contact_shares(p, rng)
     summary = {
         "problems": len(rows),
         "turn_at_start_certified": sum(r["turn_at_start"] for r in rows),
@@ -82,12 +85,32 @@ def main() -> None:
             )
             for s in SHARES
         },
+        **own,
     }
     print_table(
         f"{args.arm}: carried joints, held or over an interval",
         [{"metric": k, "value": v} for k, v in summary.items()],
     )
     write_json(f"bench_carried_{args.arm}", {"args": vars(args), "rows": rows, "summary": summary})
+
+
+def _self_contact_shares(p: Planner, rng: np.random.Generator) -> dict:
+    from neuroplan.service.planning.ends import SphereModel
+    from neuroplan.service.view.bullet_world import BulletWorld
+
+    model = SphereModel(p.chain, {}, own=p.own)
+    qs = rng.uniform(p.lower, p.upper, (600, p.dof))
+    spheres = [model.contact(q) is not None for q in qs]
+    with BulletWorld(p.chain, own=p.own) as bullet:
+        meshes = []
+        for q in qs:
+            bullet.set_configuration(q)
+            meshes.append(bullet.in_self_contact())
+    return {
+        "self_contact_share_spheres": float(np.mean(spheres)),
+        "self_contact_share_meshes": float(np.mean(meshes)),
+        "self_contact_missed_by_spheres": int(np.sum(np.array(meshes) & ~np.array(spheres))),
+    }
 
 
 if __name__ == "__main__":

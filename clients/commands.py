@@ -241,12 +241,14 @@ def cmd_config(args) -> int:
     unit = "deg" if args.deg else "rad"
     print(f"joints, in the order every q is given ({unit}; limits per second):")
     limits = cfg.get("joint_limits", {})
+    on_grid = set(cfg.get("grid_joints", cfg["joints"]))
     for name, lo, hi in zip(cfg["joints"], cfg["lower"], cfg["upper"], strict=True):
         lo, hi = (math.degrees(lo), math.degrees(hi)) if args.deg else (lo, hi)
         lim = limits.get(name, {})
         print(
             f"  {name}: {lo:.3f} .. {hi:.3f} {unit}, velocity {lim.get('velocity', float('nan')):g}"
-            f" rad/s, acceleration {lim.get('acceleration', float('nan')):g} rad/s^2"
+            f" rad/s, acceleration {lim.get('acceleration', float('nan')):g} rad/s^2, "
+            + ("on the grid" if name in on_grid else "carried")
         )
     if cfg.get("hold"):
         held = ", ".join(f"{k} = {v:g}" for k, v in cfg["hold"].items())

@@ -181,3 +181,41 @@ def test_the_whole_arm_demo_turns_the_wrist_past_the_post(tmp_path):
     ents = entities(tmp_path / summary["files"]["recording"])
     wrist = np.array(column(ents["/world/arm/lbr_iiwa_link_7"], "Transform3D:mat3x3"))
     assert len(wrist) > 50 and np.ptp(wrist, axis=0).max() > 1.0  # the wrist turns
+
+
+def test_the_service_serves_all_seven_joints_of_the_iiwa(tmp_path):
+    """The 7-joint config that used to crash the service: ``config`` reports every joint
+    and the grid's, and a plan query over all seven answers with a path that starts and ends
+    exactly; a state with six values is refused by name."""
+    from neuroplan.clients import PlannerClient
+    from neuroplan.clients.client import PlannerError
+
+    from .support.service_proc import free_port, start_service, stop, wait_alive
+
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    proc = start_service(
+        tmp_path,
+        port,
+        extra=["--robot", KUKA, "--no-playback"],
+        settings={"cells": 24, "joints": KUKA_JOINTS},
+    )
+    try:
+        wait_alive(proc, endpoint, robot="lbr_iiwa")
+        with PlannerClient(robot="lbr_iiwa", connect=[endpoint], timeout=30) as c:
+            cfg = c.config()
+            assert cfg["joints"] == KUKA_JOINTS
+            assert cfg["grid_joints"] == [KUKA_JOINTS[0], KUKA_JOINTS[1], KUKA_JOINTS[3]]
+            assert len(cfg["lower"]) == 7 and cfg["cells"] == [24, 24, 24]
+            c.set_world({"floor": FLOOR})
+            start = [0.3, 0.5, 0.2, -1.0, 0.4, 0.8, -0.5]
+            goal = [-0.6, 0.6, -0.4, -1.2, -0.6, 1.1, 0.9]
+            path = c.plan(start, goal, timeout=30)
+            w = np.array(path["waypoints"])
+            assert w.shape[1] == 7
+            np.testing.assert_allclose(w[[0, -1]], [start, goal], atol=1e-9)
+            assert np.array(path["trajectory"]["q"]).shape[1] == 7
+            with pytest.raises(PlannerError, match="7"):
+                c.report_state([0.0] * 6)
+    finally:
+        assert stop(proc) == 0

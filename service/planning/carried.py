@@ -5,8 +5,9 @@ carried: the field's cells are made conservative for the carried joints anywhere
 interval, the *basis* (``CarryBasis``). A basis of zero width holds them at one value (no false
 occupancy at all): at the goal's values the carried joints turn at the start, at the start's
 values they turn at the end, and each turn is one of the certified joins of an exact end
-(planning/ends.py). A basis spanning start and goal lets them move along the whole path instead,
-in proportion to its progress, at the price of the grown spheres.
+(planning/ends.py; which basis when: planning/basis.py). A basis spanning start and goal would
+let them move along the whole path, in proportion to its progress, at the price of the grown
+spheres (``bench_carried`` measures it).
 """
 
 from __future__ import annotations
@@ -39,9 +40,6 @@ class CarryBasis:
 
     def clamp(self, values: np.ndarray) -> np.ndarray:
         return np.clip(values, self.lower, self.upper)
-
-    def holds(self, values: np.ndarray) -> bool:
-        return bool(np.all(values >= self.lower - 1e-12) and np.all(values <= self.upper + 1e-12))
 
     def same(self, other: CarryBasis | None) -> bool:
         return (

@@ -277,6 +277,30 @@ class EndAnchors:
                 return tuple(corners[:-1])  # the last corner is via itself
         return None
 
+    def check(self, q: np.ndarray, what: str, error: type[PlanningError]) -> None:
+        """OutOfRange or ``error`` unless q could be a path's end: in range and clear itself
+        (whether it joins the field depends on the goal's cells when joints are carried)."""
+        self.cell_of(q, what)
+        self.clear(q, what, error)
+
+    def clear(self, q: np.ndarray, what: str, error: type[PlanningError]) -> SphereModel:
+        """``error`` unless q itself is clear of the world and the arm; the sphere model its
+        joins are certified in (without the margin when q lies that close)."""
+        model = self.model()
+        contact = model.contact(q)
+        margin = self.chain.sphere_margin
+        if contact is not None and contact.depth < margin - MIN_CLEARANCE:
+            model = SphereModel(
+                self.chain, self.cspace.obstacles, margin, self.cspace.allowed_contacts, self.own
+            )
+            contact = None
+        if contact is not None:
+            raise error(
+                f"{what} {np.round(q, 4).tolist()} rad collides: {contact.describe()} (the "
+                f"planner's spheres, {margin * 1e3:g} mm margin included)"
+            )
+        return model
+
     def anchor(
         self,
         q: np.ndarray,
@@ -304,19 +328,7 @@ class EndAnchors:
         where = f"{what} {np.round(q, 4).tolist()} rad"
         if self.cspace.raw_grid:  # no geometry to check against: the cell is all we know
             raise error(f"{where} lies in an occupied cell {list(cell)}")
-        model = self.model()
-        contact = model.contact(q)
-        margin = self.chain.sphere_margin
-        if contact is not None and contact.depth < margin - MIN_CLEARANCE:
-            model = SphereModel(
-                self.chain, self.cspace.obstacles, margin, self.cspace.allowed_contacts, self.own
-            )
-            contact = None
-        if contact is not None:
-            raise error(
-                f"{where} collides: {contact.describe()} (the planner's spheres, "
-                f"{margin * 1e3:g} mm margin included)"
-            )
+        model = self.clear(q, what, error)
         grid_q = self.carried.grid_part(q)
         vias = [(cell, grid_q)] if turns and not occupied[cell] else []
         labels, label = component() if component is not None else (None, None)

@@ -94,6 +94,7 @@ def self_pairs(chain: PlanningChain, samples: int = SAMPLES) -> SelfPairs:
                 sorted(chain.held.items()),
                 chain.sphere_margin,
                 samples,
+                np.round(chain.sphere_radius, 6).tolist(),  # which pairs spheres tell apart
             ]
         ).encode()
     ).hexdigest()[:32]

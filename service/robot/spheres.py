@@ -90,7 +90,7 @@ def cover_collisions(collisions: list[Collision], margin: float) -> list[LinkSph
 
 # Mesh coverings ------------------------------------------------------------------------------
 
-COVERING_VERSION = 1  # bumped when the covering changes: older cached coverings are then ignored
+COVERING_VERSION = 2  # bumped when the covering changes: older cached coverings are then ignored
 
 
 def cache_dir() -> Path:
@@ -121,10 +121,22 @@ def _hull(mesh: Mesh):
     return loaded.convex_hull
 
 
+def _enclosing_centre(points: np.ndarray, iterations: int = 1000) -> np.ndarray:
+    """Nearly the centre of the smallest ball around the points (Badoiu and Clarkson: step
+    towards the farthest point by 1/(i+1)); any centre gives an enclosing ball once its
+    radius is the farthest point's distance, this one a smaller ball than the box's centre."""
+    c = (points.min(axis=0) + points.max(axis=0)) / 2
+    for i in range(1, iterations + 1):
+        far = points[int(np.argmax(np.linalg.norm(points - c, axis=1)))]
+        c = c + (far - c) / (i + 1)
+    return c
+
+
 def _slab_spheres(hull) -> list[tuple[np.ndarray, float]]:
     """Slabs across the hull's longest principal axis, each as wide as half the cross-section:
-    a slab of a convex hull is convex, so the sphere around the slab's vertices (those of the
-    hull inside it and where its edges cross the two cut planes) contains all of it."""
+    a slab of a convex hull is convex, so a ball around the slab's vertices (those of the hull
+    inside it and where its edges cross the two cut planes) contains all of it; the nearly
+    smallest such ball, which stands less proud of the link than one about the slab's box."""
     v = hull.vertices
     centre = v.mean(axis=0)
     _, _, axes = np.linalg.svd(v - centre, full_matrices=False)
@@ -147,7 +159,7 @@ def _slab_spheres(hull) -> list[tuple[np.ndarray, float]]:
         slab = np.vstack(pts)
         if len(slab) == 0:
             continue
-        c = (slab.min(axis=0) + slab.max(axis=0)) / 2
+        c = _enclosing_centre(slab)
         out.append((c, float(np.linalg.norm(slab - c, axis=1).max()) + 1e-9))
     return out
 

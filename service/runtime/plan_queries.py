@@ -10,7 +10,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from neuroplan.service.planning.errors import NoGoal, PlanningError, Unreachable
+from neuroplan.service.planning.errors import (
+    GoalInCollision,
+    NoGoal,
+    PlanningError,
+    StartInCollision,
+    Unreachable,
+)
 from neuroplan.service.planning.goal import GoalLoan
 from neuroplan.service.planning.planner import Planner
 from neuroplan.service.planning.result import PlanResult
@@ -77,8 +83,15 @@ class PlanQueries:
         deadline = arrived + self.timeout_s
         live = self.live_goal
         start = np.array(query.start)
+        own_goal = query.goal is not None and (live is None or not np.allclose(query.goal, live))
+        if own_goal and p.carried.any:  # its cells will hold the carried joints at its goal
+            p.ends.check(start, "start", StartInCollision)
+            p.ends.check(np.array(query.goal), "goal", GoalInCollision)
+            self.loaned.append(LoanedPlan(reply, start, np.array(query.goal), arrived, deadline))
+            self.advance(goal_id)
+            return
         start_cell = p.start_cell(start)  # in range, usable, or a typed error
-        if query.goal is not None and (live is None or not np.allclose(query.goal, live)):
+        if own_goal:
             goal = np.array(query.goal)
             p.anchor_goal(goal)  # usable, or a typed error at once
             self.loaned.append(LoanedPlan(reply, start, goal, arrived, deadline))

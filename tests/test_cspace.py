@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from neuroplan.service.cspace.grid import Grid, OutOfRangeError
-from neuroplan.service.cspace.obstacles import parse_obstacle
+from neuroplan.service.cspace.obstacles import distance_function, parse_obstacle, primitive_sdf
 from neuroplan.service.cspace.occupancy import CSpace
 from neuroplan.service.planning.errors import InvalidObstacle
 from neuroplan.service.view.bullet_world import BulletWorld
@@ -162,3 +162,24 @@ def test_a_grid_is_checked_against_the_memory_there_is():
     assert f"room for about {room:.3g} cells" in str(err.value)
     assert "(64 per joint for 4 joints)" not in str(err.value)
     assert "about 2 GiB) does not fit in the 1 GiB" in str(err.value)
+
+
+def test_a_large_cloud_is_rasterized_through_its_voxels_and_stays_conservative(puma):
+    """2,000 points on a patch bin into fewer voxel spheres; their cells contain every cell
+    the points' own spheres occupy, and the k-d tree's distances equal the NumPy reference."""
+    rng = np.random.default_rng(5)
+    pts = np.column_stack(
+        [np.full(2000, 0.6), rng.uniform(-0.2, 0.2, 2000), rng.uniform(0.6, 1.0, 2000)]
+    )
+    cloud = parse_obstacle({"shape": "points", "points": pts.tolist(), "radius": 0.02})
+    assert cloud.coarse is not None and len(cloud.coarse) < len(pts) / 4
+    grid = Grid.for_chain(puma, (10, 9, 7))
+    cs = CSpace(puma, grid)
+    exact = cs.raster.rasterize(cloud.primitives)
+    cs.put("cloud", cloud)
+    binned = np.flatnonzero(cs.occupied.reshape(-1))
+    assert exact.size > 0 and np.all(np.isin(exact, binned))
+    probe = rng.uniform(-1, 1, (500, 3))
+    np.testing.assert_allclose(
+        distance_function(cloud.primitives)(probe), primitive_sdf(cloud.primitives, probe)
+    )

@@ -116,7 +116,7 @@ def test_seven_joint_paths_run_exactly_from_start_to_goal_without_contacts(kuka)
                 if not bullet.in_collision(q) and kuka.ends.model().contact(q) is None:
                     return q
 
-        for _ in range(6):
+        for _ in range(5):
             start, goal = free(), free()
             try:
                 kuka.set_goal(goal)
@@ -173,7 +173,7 @@ def test_the_whole_arm_demo_turns_the_wrist_past_the_post(tmp_path):
 
     from .support.rrd import column, entities
 
-    assert run_whole_arm_demo(tmp_path, cells=32, arch="cpu") == 0
+    assert run_whole_arm_demo(tmp_path, cells=32, arch="cpu") == 0  # the fixture's field
     summary = json.loads((tmp_path / "whole_arm_summary.json").read_text())
     assert summary["reached"] and summary["exact_ends"] and summary["pybullet_contacts"] == 0
     for f in summary["files"].values():

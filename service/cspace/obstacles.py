@@ -8,12 +8,18 @@ from __future__ import annotations
 
 import difflib
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from neuroplan.service.planning.errors import InvalidObstacle
 from neuroplan.service.robot.geometry import quat_matrix
+
+SDF_BLOCK = 2_000_000  # point-sphere distances computed at once (memory, not speed)
+TREE_FROM = 64  # spheres of one radius from which a k-d tree answers distances
+BIN_FROM = 256  # points from which a cloud is rasterized through its voxels
+MIN_VOXEL = 0.005  # metres
 
 SHAPES = ("box", "sphere", "capsule", "plane", "points")
 SHAPE_FIELDS = {
@@ -71,9 +77,16 @@ class Obstacle:
     shape: str
     message: dict
     primitives: np.ndarray  # (P, PRIMITIVE_WIDTH)
+    # what the rasterizer tests instead, when cheaper and containing the primitives (a cloud
+    # binned into voxels); None: the primitives themselves
+    coarse: np.ndarray | None = None
 
     def to_message(self) -> dict:
         return dict(self.message)
+
+    @property
+    def raster_primitives(self) -> np.ndarray:
+        return self.primitives if self.coarse is None else self.coarse
 
 
 def _row(code: int, *values: float) -> np.ndarray:
@@ -153,7 +166,26 @@ def parse_obstacle(msg: object, max_points: int = DEFAULT_MAX_POINTS) -> Obstacl
         prims[:, 0] = PRIM_SPHERE
         prims[:, 1:4] = arr
         prims[:, 4] = r
+        return Obstacle(shape, clean, prims, voxel_spheres(arr, r))
     return Obstacle(shape, clean, prims)
+
+
+def voxel_spheres(points: np.ndarray, radius: float) -> np.ndarray | None:
+    """A cloud's spheres binned into voxels as wide as their radius: one sphere per voxel that
+    holds points, about its centre, grown by half the voxel's diagonal, so it contains every
+    point's sphere in it. The rasterizer's cost follows the space the cloud fills, not its
+    points; None for clouds too small to gain."""
+    if len(points) < BIN_FROM:
+        return None
+    edge = max(radius, MIN_VOXEL)
+    voxels = np.unique(np.floor(points / edge).astype(np.int64), axis=0)
+    if len(voxels) >= len(points) / 2:
+        return None
+    rows = np.zeros((len(voxels), PRIMITIVE_WIDTH))
+    rows[:, 0] = PRIM_SPHERE
+    rows[:, 1:4] = (voxels + 0.5) * edge
+    rows[:, 4] = radius + edge * math.sqrt(3) / 2
+    return rows
 
 
 def _did_you_mean(word, known) -> str:
@@ -165,12 +197,12 @@ def _did_you_mean(word, known) -> str:
 def primitive_sdf(prims: np.ndarray, p: np.ndarray) -> np.ndarray:
     """Signed distance from points p (..., 3) to the union of primitives (NumPy reference)."""
     p = np.asarray(p, dtype=float)
-    best = np.full(p.shape[:-1], np.inf)
-    for row in prims:
+    prims = np.asarray(prims, dtype=float).reshape(-1, PRIMITIVE_WIDTH)
+    spheres = prims[:, 0] == PRIM_SPHERE
+    best = _spheres_sdf(prims[spheres, 1:4], prims[spheres, 4], p)
+    for row in prims[~spheres]:
         code = int(row[0])
-        if code == PRIM_SPHERE:
-            d = np.linalg.norm(p - row[1:4], axis=-1) - row[4]
-        elif code == PRIM_CAPSULE:
+        if code == PRIM_CAPSULE:
             a, b, r = row[1:4], row[4:7], row[7]
             ba = b - a
             denom = float(ba @ ba)
@@ -185,3 +217,38 @@ def primitive_sdf(prims: np.ndarray, p: np.ndarray) -> np.ndarray:
             d = (p - row[1:4]) @ row[4:7]
         best = np.minimum(best, d)
     return best
+
+
+def _spheres_sdf(centres: np.ndarray, radii: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """The union of spheres' signed distance at points p (..., 3), spheres taken a block at a
+    time (a point cloud's thousands in one array operation, not a Python loop per point)."""
+    flat = p.reshape(-1, 3)
+    best = np.full(len(flat), np.inf)
+    block = max(1, SDF_BLOCK // max(len(flat), 1))
+    for k in range(0, len(radii), block):
+        c, r = centres[k : k + block], radii[k : k + block]
+        d = np.linalg.norm(flat[:, None, :] - c[None], axis=-1) - r[None]
+        best = np.minimum(best, d.min(axis=1))
+    return best.reshape(p.shape[:-1])
+
+
+def distance_function(prims: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+    """The union's signed distance as a function of points (..., 3); for a point cloud (many
+    spheres of one radius) through a k-d tree built once, so a query costs a logarithm of the
+    points, not their number."""
+    prims = np.asarray(prims, dtype=float).reshape(-1, PRIMITIVE_WIDTH)
+    cloud = (
+        len(prims) >= TREE_FROM and np.all(prims[:, 0] == PRIM_SPHERE) and np.ptp(prims[:, 4]) == 0
+    )
+    if not cloud:
+        return lambda p: primitive_sdf(prims, p)
+    from scipy.spatial import cKDTree
+
+    tree, radius = cKDTree(prims[:, 1:4]), float(prims[0, 4])
+
+    def distance(p: np.ndarray) -> np.ndarray:
+        p = np.asarray(p, dtype=float)
+        nearest, _ = tree.query(p.reshape(-1, 3))
+        return (nearest - radius).reshape(p.shape[:-1])
+
+    return distance

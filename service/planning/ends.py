@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from neuroplan.service.cspace.grid import OutOfRangeError
-from neuroplan.service.cspace.obstacles import Obstacle, primitive_sdf
+from neuroplan.service.cspace.obstacles import Obstacle, distance_function
 from neuroplan.service.planning.carried import CarriedJoints, CarryBasis
 from neuroplan.service.planning.errors import OutOfRange, PlanningError, Unreachable
 from neuroplan.service.robot.chain import PlanningChain
@@ -85,6 +85,7 @@ class SphereModel:
                     self.own.append(True)
                     ignored.append(~checked)
         self.radius = chain.sphere_radius - shrink
+        self.distance = [distance_function(prims) for prims in self.prims]
         # (S, obstacles): the pairs whose contact is allowed never count
         self.ignored = np.array(ignored).T.reshape(len(links), len(self.ids))
 
@@ -98,8 +99,8 @@ class SphereModel:
 
     def _distances(self, centres: np.ndarray) -> np.ndarray:
         out = np.empty((len(centres), len(self.prims)))
-        for k, prims in enumerate(self.prims):
-            out[:, k] = primitive_sdf(prims, centres) - self.radius
+        for k, distance in enumerate(self.distance):
+            out[:, k] = distance(centres) - self.radius
         out[self.ignored] = np.inf
         return out
 

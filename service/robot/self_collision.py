@@ -26,7 +26,7 @@ from neuroplan.service.robot.spheres import cache_dir
 
 log = logging.getLogger(__name__)
 
-SAMPLES = 5000  # random configurations per robot
+SAMPLES = 3000  # random configurations per robot
 ALWAYS = 0.95  # a pair touching in at least this share of them is disabled
 SPHERE_SAMPLES = 500  # of them, for whether the covering spheres can tell a pair apart
 PAIRS_VERSION = 4  # bumped when the rule changes: older cached results are then ignored

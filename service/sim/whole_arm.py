@@ -20,10 +20,10 @@ WORLD = {
     "table": {"shape": "box", "center": [0.6, 0.0, 0.2], "half_extents": [0.2, 0.5, 0.2]},
     "post": {"shape": "capsule", "p0": [0.55, 0.0, 0.4], "p1": [0.55, 0.0, 1.0], "radius": 0.05},
 }
-# Two grasps above the table, either side of the post, the wrist turned 127, -147 and 141
+# Two grasps above the table, either side of the post, the wrist turned -84, -75 and 89
 # degrees between them (joints 5, 6, 7).
-START = [-2.029, -0.798, 1.806, -0.941, 0.492, 1.88, -1.392]
-GOAL = [-2.855, -0.43, -1.242, 1.5, 2.709, -0.688, 1.068]
+START = [-0.228, 0.896, 1.352, -1.301, 0.527, 1.09, -2.847]
+GOAL = [-1.455, 0.165, 1.046, -1.799, -0.942, -0.223, -1.299]
 CAMERA = {"eye": (1.7, -1.3, 1.4), "target": (0.3, 0.0, 0.5)}
 
 

@@ -1,3 +1,5 @@
+import base64
+
 import numpy as np
 import pytest
 
@@ -183,3 +185,95 @@ def test_a_large_cloud_is_rasterized_through_its_voxels_and_stays_conservative(p
     np.testing.assert_allclose(
         distance_function(cloud.primitives)(probe), primitive_sdf(cloud.primitives, probe)
     )
+
+
+def _packed(cells: np.ndarray) -> str:
+    return base64.b64encode(np.packbits(cells.reshape(-1)).tobytes()).decode()
+
+
+def test_a_binary_cloud_is_the_same_obstacle_as_its_json_list():
+    pts = np.random.default_rng(1).uniform(-0.5, 0.5, (300, 3)).astype("<f4")
+    binary = parse_obstacle(
+        {"shape": "points", "radius": 0.02, "points_f32": base64.b64encode(pts.tobytes()).decode()}
+    )
+    listed = parse_obstacle({"shape": "points", "radius": 0.02, "points": pts.tolist()})
+    np.testing.assert_array_equal(binary.primitives, listed.primitives)
+    np.testing.assert_array_equal(binary.raster_primitives, listed.raster_primitives)
+
+
+def test_a_voxel_map_covers_its_occupied_voxels_in_pybullet(puma):
+    """A 2 cm voxel slice: no configuration in a free cell touches PyBullet's boxes of its
+    occupied voxels."""
+    cells = np.zeros((12, 10, 8), dtype=bool)
+    cells[2:9, 3:7, 1:6] = True
+    cells[5, 0, 7] = True
+    voxels = {
+        "shape": "voxels",
+        "origin": [0.45, -0.1, 0.7],
+        "resolution": 0.02,
+        "dims": [12, 10, 8],
+        "occupancy": _packed(cells),
+    }
+    o = parse_obstacle(voxels)
+    assert len(o.primitives) == cells.sum()
+    grid = Grid.for_chain(puma, (10, 9, 7))
+    cs = CSpace(puma, grid)
+    cs.put("map", o)
+    free = np.argwhere(~cs.occupied)
+    rng = np.random.default_rng(2)
+    qs = grid.lower + (free + rng.uniform(0, 1, free.shape)) * grid.widths
+    with BulletWorld(puma) as bullet:
+        bullet.put("map", o)
+        assert cs.occupied.sum() > 0 and sum(bullet.in_collision(q) for q in qs) == 0
+
+
+@pytest.mark.parametrize(
+    "msg, field",
+    [
+        ({"shape": "points", "radius": 0.1, "points_f32": "AAAA"}, "points_f32"),
+        ({"shape": "points", "radius": 0.1, "points_f32": "not base64!"}, "points_f32"),
+        (
+            {
+                "shape": "points",
+                "radius": 0.1,
+                "points_f32": base64.b64encode(np.array([0, np.nan, 0], "<f4").tobytes()).decode(),
+            },
+            "points_f32[0]",
+        ),
+        ({"shape": "points", "radius": 0.1, "points": [[0, 0, 0]], "points_f32": ""}, "points"),
+        (
+            {
+                "shape": "voxels",
+                "origin": [0, 0, 0],
+                "resolution": 0.1,
+                "dims": [4, 4],
+                "occupancy": "",
+            },
+            "dims",
+        ),
+        (
+            {
+                "shape": "voxels",
+                "origin": [0, 0, 0],
+                "resolution": 0.1,
+                "dims": [4, 4, 4],
+                "occupancy": _packed(np.ones(10, dtype=bool)),
+            },
+            "occupancy",
+        ),
+        (
+            {
+                "shape": "voxels",
+                "origin": [0, 0, 0],
+                "resolution": -1,
+                "dims": [1, 1, 1],
+                "occupancy": "gA==",
+            },
+            "resolution",
+        ),
+    ],
+)
+def test_sensor_input_that_cannot_be_is_refused_by_field(msg, field):
+    with pytest.raises(InvalidObstacle) as err:
+        parse_obstacle(msg)
+    assert err.value.field == field

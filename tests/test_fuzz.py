@@ -101,7 +101,7 @@ bad_joints_message = st.one_of(  # for goal and state alike
 
 
 shape_name = st.text(max_size=10).filter(
-    lambda s: s not in ("box", "sphere", "capsule", "plane", "points")
+    lambda s: s not in ("box", "sphere", "capsule", "plane", "points", "voxels")
 )
 coords = st.lists(st.floats(-2, 2), min_size=3, max_size=3)
 bad_obstacle = st.one_of(

@@ -6,6 +6,8 @@ is rejected before it can touch the planner's state.
 
 from __future__ import annotations
 
+import base64
+import binascii
 import difflib
 import math
 from collections.abc import Callable
@@ -20,14 +22,16 @@ SDF_BLOCK = 2_000_000  # point-sphere distances computed at once (memory, not sp
 TREE_FROM = 64  # spheres of one radius from which a k-d tree answers distances
 BIN_FROM = 256  # points from which a cloud is rasterized through its voxels
 MIN_VOXEL = 0.005  # metres
+MAX_VOXEL_GRID = 1 << 24  # voxels a ``voxels`` obstacle's grid may span
 
-SHAPES = ("box", "sphere", "capsule", "plane", "points")
+SHAPES = ("box", "sphere", "capsule", "plane", "points", "voxels")
 SHAPE_FIELDS = {
     "box": {"center", "half_extents", "quat"},
     "sphere": {"center", "radius"},
     "capsule": {"p0", "p1", "radius"},
     "plane": {"point", "normal"},
-    "points": {"points", "radius"},
+    "points": {"points", "points_f32", "radius"},
+    "voxels": {"origin", "resolution", "dims", "occupancy"},
 }
 
 # Primitive codes shared with kernels/occupancy.py (one row of PRIMITIVE_WIDTH floats each).
@@ -151,9 +155,42 @@ def parse_obstacle(msg: object, max_points: int = DEFAULT_MAX_POINTS) -> Obstacl
         normal = normal / norm
         clean = {"shape": "plane", "point": point.tolist(), "normal": normal.tolist()}
         prims = _row(PRIM_PLANE, *point, *normal)[None]
+    elif shape == "voxels":
+        return _voxels(msg, max_points)
     else:  # points
         r = _positive(msg, "radius")
-        pts = msg.get("points")
+        arr = _cloud(msg, max_points)
+        clean = {"shape": "points", "points": arr.tolist(), "radius": r}
+        return Obstacle(shape, clean, _spheres(arr, r), voxel_spheres(arr, r))
+    return Obstacle(shape, clean, prims)
+
+
+def _spheres(centres: np.ndarray, radius: float) -> np.ndarray:
+    prims = np.zeros((len(centres), PRIMITIVE_WIDTH))
+    prims[:, 0] = PRIM_SPHERE
+    prims[:, 1:4] = centres
+    prims[:, 4] = radius
+    return prims
+
+
+def _cloud(msg: dict, max_points: int) -> np.ndarray:
+    """A cloud's points: ``points`` as a JSON list, or ``points_f32`` as base64 of
+    little-endian float32 x, y, z (what a depth camera's driver hands over, a sixth the size)."""
+    if ("points" in msg) == ("points_f32" in msg):
+        raise InvalidObstacle("points", "give either points or points_f32")
+    if "points_f32" in msg:
+        try:
+            raw = base64.b64decode(msg["points_f32"], validate=True)
+        except (TypeError, ValueError, binascii.Error):
+            raise InvalidObstacle("points_f32", "expected base64 text") from None
+        if not raw or len(raw) % 12:
+            raise InvalidObstacle(
+                "points_f32", f"{len(raw)} bytes: expected 12 (x, y, z float32) a point"
+            )
+        arr = np.frombuffer(raw, dtype="<f4").reshape(-1, 3).astype(float)
+        where = "points_f32"
+    else:
+        pts = msg["points"]
         if not isinstance(pts, list) or not pts:
             raise InvalidObstacle("points", "expected a non-empty list of [x, y, z]")
         if len(pts) > max_points:
@@ -161,13 +198,59 @@ def parse_obstacle(msg: object, max_points: int = DEFAULT_MAX_POINTS) -> Obstacl
         arr = np.empty((len(pts), 3))
         for i, p in enumerate(pts):
             arr[i] = _vector({f"points[{i}]": p}, f"points[{i}]")
-        clean = {"shape": "points", "points": arr.tolist(), "radius": r}
-        prims = np.zeros((len(arr), PRIMITIVE_WIDTH))
-        prims[:, 0] = PRIM_SPHERE
-        prims[:, 1:4] = arr
-        prims[:, 4] = r
-        return Obstacle(shape, clean, prims, voxel_spheres(arr, r))
-    return Obstacle(shape, clean, prims)
+        where = "points"
+    if len(arr) > max_points:
+        raise InvalidObstacle(where, f"{len(arr)} points exceed the limit of {max_points}")
+    bad = ~np.all(np.isfinite(arr) & (np.abs(arr) <= MAX_COORDINATE), axis=1)
+    if bad.any():
+        raise InvalidObstacle(
+            f"{where}[{int(np.argmax(bad))}]",
+            f"values must be finite, at most {MAX_COORDINATE:g} m",
+        )
+    return arr
+
+
+def _voxels(msg: dict, max_points: int) -> Obstacle:
+    """An occupancy grid slice (an octomap or nvblox layer): ``origin`` (the corner of voxel
+    [0, 0, 0]), ``resolution`` (metres a voxel), ``dims`` and ``occupancy`` (base64 of
+    numpy.packbits over the dims, C order, as the ``cspace`` query packs its cells). Each
+    occupied voxel is covered by the sphere around its cube."""
+    origin = _vector(msg, "origin")
+    resolution = _positive(msg, "resolution")
+    dims = msg.get("dims")
+    if (
+        not isinstance(dims, list)
+        or len(dims) != 3
+        or not all(isinstance(d, int) and not isinstance(d, bool) and d > 0 for d in dims)
+    ):
+        raise InvalidObstacle("dims", "expected three positive integers")
+    if math.prod(dims) > MAX_VOXEL_GRID:
+        raise InvalidObstacle("dims", f"{math.prod(dims)} voxels exceed {MAX_VOXEL_GRID}")
+    try:
+        raw = base64.b64decode(msg.get("occupancy", ""), validate=True)
+    except (TypeError, ValueError, binascii.Error):
+        raise InvalidObstacle("occupancy", "expected base64 of packed bits") from None
+    n = math.prod(dims)
+    if len(raw) != -(-n // 8):
+        raise InvalidObstacle(
+            "occupancy", f"{len(raw)} bytes for {n} voxels: expected {-(-n // 8)}"
+        )
+    cells = np.unpackbits(np.frombuffer(raw, dtype=np.uint8))[:n].reshape(dims)
+    occupied = np.argwhere(cells)
+    if len(occupied) > max_points:
+        raise InvalidObstacle(
+            "occupancy", f"{len(occupied)} occupied voxels exceed the limit of {max_points}"
+        )
+    centres = origin + (occupied + 0.5) * resolution
+    radius = resolution * math.sqrt(3) / 2
+    clean = {
+        "shape": "voxels",
+        "origin": origin.tolist(),
+        "resolution": resolution,
+        "dims": list(dims),
+        "occupancy": base64.b64encode(raw).decode(),
+    }
+    return Obstacle("voxels", clean, _spheres(centres, radius), voxel_spheres(centres, radius))
 
 
 def voxel_spheres(points: np.ndarray, radius: float) -> np.ndarray | None:

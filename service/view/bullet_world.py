@@ -105,6 +105,11 @@ class BulletWorld:
             bodies.append(self._body(pb.GEOM_SPHERE, m["center"], radius=m["radius"]))
         elif m["shape"] == "points":
             bodies += [self._body(pb.GEOM_SPHERE, p, radius=m["radius"]) for p in m["points"]]
+        elif m["shape"] == "voxels":
+            half = [m["resolution"] / 2] * 3
+            bodies += [
+                self._body(pb.GEOM_BOX, c, halfExtents=half) for c in obstacle.primitives[:, 1:4]
+            ]
         elif m["shape"] == "capsule":
             p0, p1 = np.array(m["p0"]), np.array(m["p1"])
             axis = p1 - p0

@@ -14,6 +14,7 @@ import numpy as np
 import rerun as rr
 
 from neuroplan.service.cspace.grid import Grid
+from neuroplan.service.cspace.obstacles import parse_obstacle
 from neuroplan.service.robot.chain import PlanningChain
 from neuroplan.service.robot.geometry import Box, Capsule, Cylinder, Sphere
 
@@ -154,6 +155,10 @@ class RerunView:
                 self.rec.log(
                     path, rr.Points3D(m["points"], radii=[m["radius"]], colors=[OBSTACLE_COLOR])
                 )
+            elif m["shape"] == "voxels":  # the occupied voxels as boxes
+                centres = parse_obstacle(m, max_points=1 << 62).primitives[:, 1:4]
+                half = [[m["resolution"] / 2] * 3]
+                self.rec.log(path, rr.Boxes3D(centers=centres, half_sizes=half * len(centres)))
             elif m["shape"] == "plane":  # a 2 m square patch of the plane
                 n = np.array(m["normal"])
                 u = np.cross(n, [0, 0, 1] if abs(n[2]) < 0.9 else [1, 0, 0])

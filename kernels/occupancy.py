@@ -12,7 +12,7 @@ only those blocks. That is what makes re-rasterizing a small obstacle cheap.
 import numpy as np
 import taichi as ti
 
-PRIM_SPHERE, PRIM_CAPSULE, PRIM_BOX, PRIM_PLANE = 1, 2, 3, 4
+PRIM_SPHERE, PRIM_CAPSULE, PRIM_BOX, PRIM_PLANE, PRIM_FIELD = 1, 2, 3, 4, 5
 EPS = 1e-9  # metres; absorbs rounding, keeps the test conservative
 
 
@@ -33,11 +33,30 @@ def rotation4(axis, angle):
 
 
 @ti.func
-def primitive_sdf(p, prims: ti.types.ndarray(), k):
-    """Signed distance from p to primitive k (layout: service/obstacles.py)."""
+def primitive_sdf(p, prims: ti.types.ndarray(), k, field: ti.types.ndarray()):
+    """Signed distance from p to primitive k (layout: service/obstacles.py); a distance
+    field's is a lower bound: the distance stored at the voxel nearest p less p's distance
+    from that voxel's centre and the field's slack, or outside the field's box p's distance
+    from the box less the slack, whichever is larger."""
     code = ti.cast(prims[k, 0], ti.i32)
     d = 1e30
-    if code == PRIM_SPHERE:
+    if code == PRIM_FIELD:
+        edge = prims[k, 4]
+        flat = 0
+        gap = 0.0
+        outside = 0.0
+        for j in ti.static(range(3)):
+            n = ti.cast(prims[k, 5 + j], ti.i32)
+            i = ti.math.clamp(ti.cast(ti.floor((p[j] - prims[k, 1 + j]) / edge), ti.i32), 0, n - 1)
+            flat = flat * n + i
+            off = p[j] - (prims[k, 1 + j] + (i + 0.5) * edge)
+            gap += off * off
+            beyond = ti.max(prims[k, 1 + j] - p[j], p[j] - prims[k, 1 + j] - n * edge, 0.0)
+            outside += beyond * beyond
+        start = ti.cast(prims[k, 9], ti.i32)
+        slack = prims[k, 8]
+        d = ti.max(field[start + flat] - slack - ti.sqrt(gap), ti.sqrt(outside) - slack)
+    elif code == PRIM_SPHERE:
         c = ti.Vector([prims[k, 1], prims[k, 2], prims[k, 3]])
         d = (p - c).norm() - prims[k, 4]
     elif code == PRIM_CAPSULE:
@@ -76,11 +95,11 @@ def segment_step(F, origins: ND(), axes: ND(), j, angle):
 
 
 @ti.func
-def primitives_distance(c, prims: ND(), n_prims):
+def primitives_distance(c, prims: ND(), n_prims, field: ND()):
     """Smallest signed distance from point c to the primitives."""
     d = 1e30
     for k in range(n_prims):
-        d = ti.min(d, primitive_sdf(c, prims, k))
+        d = ti.min(d, primitive_sdf(c, prims, k, field))
     return d
 
 
@@ -104,6 +123,7 @@ def refine(
     sph: ND(),
     prims: ND(),
     n_prims: ti.i32,
+    field: ND(),
     parent_coords: ND(),
     parent_mask: ND(),
     parent_full: ND(),
@@ -177,7 +197,7 @@ def refine(
                     if (parent_mask[p, s // 32] >> ti.u32(s % 32)) & ti.u32(1) == 0:
                         continue
                     centre = R @ ti.Vector([sph[s, 0], sph[s, 1], sph[s, 2]]) + t
-                    d = primitives_distance(centre, prims, n_prims)
+                    d = primitives_distance(centre, prims, n_prims, field)
                     # Joint i turns segment i about its axis: through that frame's origin.
                     lever = ti.Vector([0.0] * K)
                     grow = 0.0  # how far the centre can move within the child
@@ -282,10 +302,17 @@ class OccupancyRaster:
         segment_table_kernel(self.K, self.lower, self.widths, size, self.origins, self.axes, table)
         return table
 
-    def rasterize(self, primitives: np.ndarray, exclude: np.ndarray | None = None) -> np.ndarray:
+    def rasterize(
+        self,
+        primitives: np.ndarray,
+        exclude: np.ndarray | None = None,
+        field: np.ndarray | None = None,
+    ) -> np.ndarray:
         """Sorted flat C-order indices of the cells this obstacle makes occupied; spheres
-        flagged in ``exclude`` (S,) are not tested against it (contacts allowed)."""
+        flagged in ``exclude`` (S,) are not tested against it (contacts allowed); ``field``:
+        the values distance-field primitives index into."""
         prims = np.ascontiguousarray(primitives, dtype=np.float64)
+        field = np.ascontiguousarray(np.zeros(1) if field is None else field, dtype=np.float64)
         if prims.ndim != 2 or prims.shape[0] == 0:
             return np.empty(0, dtype=np.int64)
         K = self.K
@@ -320,6 +347,7 @@ class OccupancyRaster:
                     self.sph,
                     prims,
                     prims.shape[0],
+                    field,
                     coords,
                     mask,
                     full,

@@ -135,32 +135,43 @@ def test_watch_ends_after_its_timeout_without_messages(puma):
 
 
 def test_a_late_outcome_is_no_failure_and_a_cloud_goes_by_file(puma, tmp_path):
-    """A 20,000-point wall takes the 64^3 service seconds to rasterize, longer than the 0.5 s
-    the command waits: it says the write may still apply (exit 5, not 'no service'), and the
-    world shows it applied."""
+    """A world of 300 obstacles takes the 64^3 service seconds to rasterize, longer than the
+    0.5 s the command waits: it says the write may still apply (exit 5, not 'no service'), and
+    the world shows it applied. A 20,000-point camera frame goes by file and is accepted."""
     rng = np.random.default_rng(3)
-    n = 20_000  # a depth camera's view of a wall 0.8 m in front of the arm
-    wall = np.column_stack([np.full(n, 0.8), rng.uniform(-0.4, 0.4, n), rng.uniform(0.2, 1, n)])
-    cloud = {"shape": "points", "points": wall.round(4).tolist(), "radius": 0.01}
-    path = tmp_path / "cloud.json"
-    path.write_text(json.dumps(cloud))
+    crowd = {
+        f"b{i}": {"shape": "sphere", "center": c.round(3).tolist(), "radius": 0.03}
+        for i, c in enumerate(rng.uniform([-1.0, -1.0, 0.2], [1.0, 1.0, 1.4], (300, 3)))
+    }
+    path = tmp_path / "crowd.json"
+    path.write_text(json.dumps({"obstacles": crowd}))
     before = json.loads(neuroplan("world", "--json", *AT_PUMA).stdout)["world_version"]
-    out = neuroplan("obstacle", "put", "cloud", "--file", str(path), "--timeout", "0.5", *AT_PUMA)
+    out = neuroplan("world", "--file", str(path), "--timeout", "0.5", *AT_PUMA)
     assert out.returncode == EXIT_TIMEOUT, out.stderr
     assert "it may still apply it" in out.stderr and "no neuroplan service" not in out.stderr
     deadline = time.monotonic() + 60
     while True:
         # the loop is busy rasterizing meanwhile (queries wait for it): a long timeout
         world = json.loads(neuroplan("world", "--json", "--timeout", "60", *AT_PUMA).stdout)
-        if "cloud" in world["obstacles"] or time.monotonic() > deadline:
+        if "b299" in world["obstacles"] or time.monotonic() > deadline:
             break
         time.sleep(0.5)
-    assert "cloud" in world["obstacles"] and world["world_version"] > before
-    small = json.dumps({"shape": "sphere", "center": [0.5, 0.5, 1.2], "radius": 0.05})
-    out = neuroplan("obstacle", "put", "ball", "--file", "-", *AT_PUMA, stdin=small)
+    assert len(world["obstacles"]) == 300 and world["world_version"] > before
+    n = 20_000  # a depth camera's view of a wall 0.8 m in front of the arm
+    wall = np.column_stack([np.full(n, 0.8), rng.uniform(-0.4, 0.4, n), rng.uniform(0.2, 1, n)])
+    cloud = tmp_path / "cloud.json"
+    cloud.write_text(
+        json.dumps({"shape": "points", "points": wall.round(4).tolist(), "radius": 0.01})
+    )
+    out = neuroplan("obstacle", "put", "cloud", "--file", str(cloud), "--timeout", "30", *AT_PUMA)
     assert out.returncode == 0 and out.stdout.startswith("accepted:"), out.stderr
-    for oid in ("cloud", "ball"):
-        assert neuroplan("obstacle", "rm", oid, *AT_PUMA).returncode == 0
+    assert neuroplan("world", "--file", str(_empty_world(tmp_path)), *AT_PUMA).returncode == 0
+
+
+def _empty_world(tmp_path):
+    path = tmp_path / "empty.json"
+    path.write_text(json.dumps({"obstacles": {}}))
+    return path
 
 
 def test_errors_name_the_typo_and_the_closest_known_word(puma, tmp_path):

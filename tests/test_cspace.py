@@ -166,21 +166,22 @@ def test_a_grid_is_checked_against_the_memory_there_is():
     assert "about 2 GiB) does not fit in the 1 GiB" in str(err.value)
 
 
-def test_a_large_cloud_is_rasterized_through_its_voxels_and_stays_conservative(puma):
-    """2,000 points on a patch bin into fewer voxel spheres; their cells contain every cell
-    the points' own spheres occupy, and the k-d tree's distances equal the NumPy reference."""
+def test_a_large_cloud_is_rasterized_through_its_distance_field_and_stays_conservative(puma):
+    """2,000 points on a patch become one distance-field primitive; its cells contain every
+    cell the points' own spheres occupy, few more, and the k-d tree's distances equal the NumPy
+    reference."""
     rng = np.random.default_rng(5)
     pts = np.column_stack(
         [np.full(2000, 0.6), rng.uniform(-0.2, 0.2, 2000), rng.uniform(0.6, 1.0, 2000)]
     )
     cloud = parse_obstacle({"shape": "points", "points": pts.tolist(), "radius": 0.02})
-    assert cloud.coarse is not None and len(cloud.coarse) < len(pts) / 4
+    assert cloud.coarse is not None and len(cloud.coarse) == 1
     grid = Grid.for_chain(puma, (10, 9, 7))
     cs = CSpace(puma, grid)
     exact = cs.raster.rasterize(cloud.primitives)
     cs.put("cloud", cloud)
     binned = np.flatnonzero(cs.occupied.reshape(-1))
-    assert exact.size > 0 and np.all(np.isin(exact, binned))
+    assert exact.size > 0 and np.all(np.isin(exact, binned)) and binned.size < 1.5 * exact.size
     probe = rng.uniform(-1, 1, (500, 3))
     np.testing.assert_allclose(
         distance_function(cloud.primitives)(probe), primitive_sdf(cloud.primitives, probe)
@@ -199,6 +200,7 @@ def test_a_binary_cloud_is_the_same_obstacle_as_its_json_list():
     listed = parse_obstacle({"shape": "points", "radius": 0.02, "points": pts.tolist()})
     np.testing.assert_array_equal(binary.primitives, listed.primitives)
     np.testing.assert_array_equal(binary.raster_primitives, listed.raster_primitives)
+    np.testing.assert_array_equal(binary.field, listed.field)
 
 
 def test_a_voxel_map_covers_its_occupied_voxels_in_pybullet(puma):

@@ -20,7 +20,8 @@ from neuroplan.service.robot.geometry import quat_matrix
 
 SDF_BLOCK = 2_000_000  # point-sphere distances computed at once (memory, not speed)
 TREE_FROM = 64  # spheres of one radius from which a k-d tree answers distances
-BIN_FROM = 256  # points from which a cloud is rasterized through its voxels
+BIN_FROM = 256  # points from which a cloud is rasterized through its distance field
+MAX_FIELD_VOXELS = 1 << 21  # a distance field's voxels; coarser voxels beyond
 MIN_VOXEL = 0.005  # metres
 MAX_VOXEL_GRID = 1 << 24  # voxels a ``voxels`` obstacle's grid may span
 
@@ -35,7 +36,7 @@ SHAPE_FIELDS = {
 }
 
 # Primitive codes shared with kernels/occupancy.py (one row of PRIMITIVE_WIDTH floats each).
-PRIM_SPHERE, PRIM_CAPSULE, PRIM_BOX, PRIM_PLANE = 1, 2, 3, 4
+PRIM_SPHERE, PRIM_CAPSULE, PRIM_BOX, PRIM_PLANE, PRIM_FIELD = 1, 2, 3, 4, 5
 PRIMITIVE_WIDTH = 16
 DEFAULT_MAX_POINTS = 20_000
 # Metres. An arm's world is a room, not the solar system: larger values are typos or garbage
@@ -81,9 +82,10 @@ class Obstacle:
     shape: str
     message: dict
     primitives: np.ndarray  # (P, PRIMITIVE_WIDTH)
-    # what the rasterizer tests instead, when cheaper and containing the primitives (a cloud
-    # binned into voxels); None: the primitives themselves
+    # what the rasterizer tests instead, when cheaper and never nearer than the primitives (a
+    # cloud's distance field) and the values it indexes; None: the primitives themselves
     coarse: np.ndarray | None = None
+    field: np.ndarray | None = None
 
     def to_message(self) -> dict:
         return dict(self.message)
@@ -161,7 +163,7 @@ def parse_obstacle(msg: object, max_points: int = DEFAULT_MAX_POINTS) -> Obstacl
         r = _positive(msg, "radius")
         arr = _cloud(msg, max_points)
         clean = {"shape": "points", "points": arr.tolist(), "radius": r}
-        return Obstacle(shape, clean, _spheres(arr, r), voxel_spheres(arr, r))
+        return Obstacle(shape, clean, _spheres(arr, r), *(distance_field(arr, r, r) or ()))
     return Obstacle(shape, clean, prims)
 
 
@@ -250,25 +252,40 @@ def _voxels(msg: dict, max_points: int) -> Obstacle:
         "dims": list(dims),
         "occupancy": base64.b64encode(raw).decode(),
     }
-    return Obstacle("voxels", clean, _spheres(centres, radius), voxel_spheres(centres, radius))
+    field = distance_field(centres, radius, resolution)
+    return Obstacle("voxels", clean, _spheres(centres, radius), *(field or ()))
 
 
-def voxel_spheres(points: np.ndarray, radius: float) -> np.ndarray | None:
-    """A cloud's spheres binned into voxels as wide as their radius: one sphere per voxel that
-    holds points, about its centre, grown by half the voxel's diagonal, so it contains every
-    point's sphere in it. The rasterizer's cost follows the space the cloud fills, not its
-    points; None for clouds too small to gain."""
-    if len(points) < BIN_FROM:
+def distance_field(
+    centres: np.ndarray, radius: float, edge: float
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """A cloud of balls (``radius`` about ``centres``) as one distance-field primitive and its
+    values, or None for clouds too small to gain: the balls' centres binned into voxels of
+    ``edge``, and per voxel the Euclidean distance to the nearest occupied one. At a point x
+    whose nearest voxel centre is c, the cloud is at least field(c) - |x - c| - slack away,
+    slack being the radius plus the farthest any centre lies from its voxel's centre (the
+    triangle inequality twice), and outside the field's box at least the distance from the box
+    less the slack: lower bounds, so the cells stay conservative, and one look-up a test however
+    many points the cloud has (kernels/occupancy.py)."""
+    if len(centres) < BIN_FROM:
         return None
-    edge = max(radius, MIN_VOXEL)
-    voxels = np.unique(np.floor(points / edge).astype(np.int64), axis=0)
-    if len(voxels) >= len(points) / 2:
-        return None
-    rows = np.zeros((len(voxels), PRIMITIVE_WIDTH))
-    rows[:, 0] = PRIM_SPHERE
-    rows[:, 1:4] = (voxels + 0.5) * edge
-    rows[:, 4] = radius + edge * math.sqrt(3) / 2
-    return rows
+    from scipy import ndimage
+
+    edge = max(edge, MIN_VOXEL)
+    lower = centres.min(axis=0) - edge / 2
+    while True:
+        dims = np.floor((centres.max(axis=0) - lower) / edge).astype(np.int64) + 1
+        if np.prod(dims) <= MAX_FIELD_VOXELS:
+            break
+        edge *= 1.25
+    index = np.minimum(np.floor((centres - lower) / edge).astype(np.int64), dims - 1)
+    occupied = np.zeros(dims, dtype=bool)
+    occupied[tuple(index.T)] = True
+    values = ndimage.distance_transform_edt(~occupied, sampling=edge)
+    offset = np.linalg.norm(centres - (lower + (index + 0.5) * edge), axis=1).max()
+    row = np.zeros((1, PRIMITIVE_WIDTH))
+    row[0, :10] = [PRIM_FIELD, *lower, edge, *dims, radius + offset + 1e-9, 0]
+    return row, values.reshape(-1)
 
 
 def _did_you_mean(word, known) -> str:
@@ -296,8 +313,10 @@ def primitive_sdf(prims: np.ndarray, p: np.ndarray) -> np.ndarray:
             q = (p - row[1:4]) @ R
             e = np.abs(q) - row[13:16]
             d = np.linalg.norm(np.maximum(e, 0), axis=-1) + np.minimum(e.max(axis=-1), 0)
-        else:
+        elif code == PRIM_PLANE:
             d = (p - row[1:4]) @ row[4:7]
+        else:
+            raise ValueError(f"no NumPy distance for primitive code {code}")
         best = np.minimum(best, d)
     return best
 

@@ -132,7 +132,9 @@ class CSpace:
         return np.array([link in links for link in self.chain.sphere_link], dtype=bool)
 
     def _rasterize(self, obstacle_id: str, obstacle: Obstacle) -> np.ndarray:
-        return self.raster.rasterize(obstacle.raster_primitives, self.excluded(obstacle_id))
+        return self.raster.rasterize(
+            obstacle.raster_primitives, self.excluded(obstacle_id), obstacle.field
+        )
 
     def fixed_contacts(self, obstacle_id: str, obstacle: Obstacle) -> list[str]:
         allowed = self.allowed_contacts.get(obstacle_id, set())

@@ -1,14 +1,18 @@
 """Point clouds in the planner: what a depth camera's frame costs, through its distance field
 against one sphere a point, in the same run.
 
-    python -m benchmarks.bench_perception [--cells 64] [--sizes 1000 5000 20000]
+    python -m benchmarks.bench_perception [--cells 64] [--sizes 1000 5000 20000] [--service]
 
-Per size, a wall 0.8 m in front of the PUMA (0.8 x 0.8 m, as a camera sees it) with 1 cm
-points: parsing; rasterizing through the cloud's distance field (what the service does) and,
-as the baseline, one sphere per point; the cells the field adds (false occupancy against the
-points' own spheres); one distance query of the arm's spheres through the k-d tree against
-the NumPy loop over the points (what the exact ends' and joins' checks call). Medians of
-``--repeat`` runs. Not yet measured here: the service's PUT-to-answer time and a 10 Hz stream.
+Per shape (a wall, a person) and size, 1 cm points in front of the PUMA: parsing; rasterizing
+through the cloud's distance field (what the service does) and, as the baseline, one sphere
+per point; the cells the field adds (false occupancy against the points' own spheres); one
+distance query of the arm's spheres through the k-d tree against the NumPy loop over the
+points (what the exact ends' and joins' checks call); configurations inside free cells
+touching a point in PyBullet. Medians of ``--repeat`` runs.
+
+With ``--service``, the same sizes as binary clouds through the real service process: the time
+from a frame's PUT to its answer, and a stream of ``--stream-points`` frames at ``--hz`` for
+``--seconds`` (``perception_service``).
 """
 
 from __future__ import annotations
@@ -24,12 +28,22 @@ from neuroplan.service.cspace.obstacles import distance_function, parse_obstacle
 from neuroplan.service.cspace.occupancy import CSpace
 from neuroplan.service.robot.chain import build_chain
 from neuroplan.service.robot.urdf import load_robot
+from neuroplan.service.view.bullet_world import BulletWorld
 
+from . import perception_service
 from .common import print_table, write_json
 
 
-def wall(n: int, rng: np.random.Generator) -> dict:
-    pts = np.column_stack([np.full(n, 0.8), rng.uniform(-0.4, 0.4, n), rng.uniform(0.2, 1.0, n)])
+def cloud(shape: str, n: int, rng: np.random.Generator) -> dict:
+    """A wall 0.8 x 0.8 m at 0.8 m in front of the PUMA, or the surface of a person (a
+    cylinder 0.4 m wide and 1.2 m tall, 0.7 m away), as a camera samples them."""
+    if shape == "wall":
+        pts = np.column_stack(
+            [np.full(n, 0.8), rng.uniform(-0.4, 0.4, n), rng.uniform(0.2, 1.0, n)]
+        )
+    else:
+        a = rng.uniform(0, 2 * np.pi, n)
+        pts = np.column_stack([0.7 + 0.2 * np.cos(a), 0.2 * np.sin(a), rng.uniform(0, 1.2, n)])
     return {"shape": "points", "points": pts.round(4).tolist(), "radius": 0.01}
 
 
@@ -42,51 +56,93 @@ def seconds(fn, repeat: int) -> float:
     return statistics.median(out)
 
 
+def free_cell_contacts(
+    chain, grid: Grid, occupied: np.ndarray, obstacle: dict, samples: int, rng
+) -> tuple[int, int]:
+    """Configurations drawn inside free cells next to occupied ones (where a loose bound would
+    show first), checked in PyBullet against a sphere for every point: (checked, touching)."""
+    from scipy import ndimage
+
+    cells = occupied.reshape(grid.cells)
+    border = np.flatnonzero(ndimage.binary_dilation(cells) & ~cells)
+    picks = rng.choice(border, size=min(samples, border.size), replace=False)
+    index = np.array(np.unravel_index(picks, grid.cells)).T
+    qs = grid.lower + (index + rng.uniform(size=index.shape)) * grid.widths
+    with BulletWorld(chain) as bullet:
+        bullet.put("cloud", obstacle)
+        return len(qs), sum(bullet.in_collision(q) for q in qs)
+
+
+def measure(cspace: CSpace, shape: str, n: int, repeat: int, samples: int, rng) -> dict:
+    msg = cloud(shape, n, rng)
+    obstacle = parse_obstacle(msg)
+    binned = cspace.raster.rasterize(obstacle.raster_primitives, field=obstacle.field)
+    exact = cspace.raster.rasterize(obstacle.primitives)
+    tree = distance_function(obstacle.primitives)
+    centres = cspace.chain.sphere_centers(np.zeros(cspace.chain.dof))
+    occupied = np.zeros(cspace.grid.size, dtype=bool)
+    occupied[binned] = True
+    checked, touching = free_cell_contacts(cspace.chain, cspace.grid, occupied, msg, samples, rng)
+    row = {
+        "cloud": shape,
+        "points": n,
+        "field_voxels": 0 if obstacle.field is None else len(obstacle.field),
+        "parse_ms": seconds(lambda: parse_obstacle(msg), repeat) * 1e3,
+        "raster_field_ms": seconds(
+            lambda: cspace.raster.rasterize(obstacle.raster_primitives, field=obstacle.field),
+            repeat,
+        )
+        * 1e3,
+        "raster_per_point_ms": seconds(lambda: cspace.raster.rasterize(obstacle.primitives), 1)
+        * 1e3,
+        "cells_exact": int(exact.size),
+        "cells_field": int(binned.size),
+        "false_occupancy": binned.size / max(exact.size, 1) - 1,
+        "exact_inside_field": bool(np.all(np.isin(exact, binned))),
+        "free_checked": checked,
+        "free_touching": touching,
+        "distance_tree_ms": seconds(lambda: tree(centres), repeat) * 1e3,
+        "distance_numpy_ms": seconds(lambda: primitive_sdf(obstacle.primitives, centres), repeat)
+        * 1e3,
+    }
+    row["raster_ratio"] = row["raster_field_ms"] / row["raster_per_point_ms"]
+    print(row, flush=True)
+    return row
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--cells", type=int, default=64)
     ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 5000, 20000])
+    ap.add_argument("--shapes", nargs="+", default=["wall", "person"])
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--samples", type=int, default=500, help="free configurations checked")
+    ap.add_argument("--service", action="store_true", help="through the service as well")
+    ap.add_argument("--stream-points", type=int, default=20000)
+    ap.add_argument("--hz", type=float, default=10.0)
+    ap.add_argument("--seconds", type=float, default=3.0)
     args = ap.parse_args()
     chain = build_chain(load_robot("puma560"))
     cspace = CSpace(chain, Grid.for_chain(chain, args.cells))
     rng = np.random.default_rng(3)
-    warm = parse_obstacle(wall(300, rng))  # compile first
+    warm = parse_obstacle(cloud("wall", 300, rng))  # compile first
     cspace.raster.rasterize(warm.primitives)
     cspace.raster.rasterize(warm.raster_primitives, field=warm.field)
-    centres = chain.sphere_centers(np.zeros(chain.dof))
-    rows = []
-    for n in args.sizes:
-        msg = wall(n, rng)
-        cloud = parse_obstacle(msg)
-        binned = cspace.raster.rasterize(cloud.raster_primitives, field=cloud.field)
-        exact = cspace.raster.rasterize(cloud.primitives)
-        tree = distance_function(cloud.primitives)
-        row = {
-            "points": n,
-            "field_voxels": 0 if cloud.field is None else len(cloud.field),
-            "parse_ms": seconds(lambda m=msg: parse_obstacle(m), args.repeat) * 1e3,
-            "raster_field_ms": seconds(
-                lambda c=cloud: cspace.raster.rasterize(c.raster_primitives, field=c.field),
-                args.repeat,
-            )
-            * 1e3,
-            "raster_per_point_ms": seconds(lambda c=cloud: cspace.raster.rasterize(c.primitives), 1)
-            * 1e3,
-            "cells_exact": int(exact.size),
-            "cells_field": int(binned.size),
-            "exact_inside_field": bool(np.all(np.isin(exact, binned))),
-            "distance_tree_ms": seconds(lambda t=tree: t(centres), args.repeat) * 1e3,
-            "distance_numpy_ms": seconds(
-                lambda c=cloud: primitive_sdf(c.primitives, centres), args.repeat
-            )
-            * 1e3,
-        }
-        row["raster_ratio"] = row["raster_field_ms"] / row["raster_per_point_ms"]
-        rows.append(row)
-        print(row, flush=True)
+    rows = [
+        measure(cspace, shape, n, args.repeat, args.samples, rng)
+        for shape in args.shapes
+        for n in args.sizes
+    ]
     print_table("point clouds: a distance field against one sphere a point (ms, medians)", rows)
-    write_json("bench_perception", {"args": vars(args), "rows": rows})
+    result = {"args": vars(args), "rows": rows}
+    if args.service:
+        answered, stream = perception_service.run(
+            args.cells, args.sizes, args.repeat, args.stream_points, args.hz, args.seconds
+        )
+        print_table("through the service: a frame's PUT to its answer (ms, medians)", answered)
+        print_table(f"a stream of frames at {args.hz:g} Hz", [stream])
+        result |= {"service": answered, "stream": stream}
+    write_json("bench_perception", result)
 
 
 if __name__ == "__main__":

@@ -35,9 +35,10 @@ def rotation4(axis, angle):
 @ti.func
 def primitive_sdf(p, prims: ti.types.ndarray(), k, field: ti.types.ndarray()):
     """Signed distance from p to primitive k (layout: service/obstacles.py); a distance
-    field's is a lower bound: the distance stored at the voxel nearest p less p's distance
-    from that voxel's centre and the field's slack, or outside the field's box p's distance
-    from the box less the slack, whichever is larger."""
+    field's is a lower bound. With c the point of the field's box nearest p and v the voxel
+    centre nearest c, every ball centre x lies in the box, so |p - x|^2 >= |p - c|^2 +
+    |c - x|^2 (c is p's projection on a convex set), and |c - x| >= field(v) - |c - v| - the
+    farthest a centre lies from its voxel's centre (the triangle inequality twice)."""
     code = ti.cast(prims[k, 0], ti.i32)
     d = 1e30
     if code == PRIM_FIELD:
@@ -47,15 +48,16 @@ def primitive_sdf(p, prims: ti.types.ndarray(), k, field: ti.types.ndarray()):
         outside = 0.0
         for j in ti.static(range(3)):
             n = ti.cast(prims[k, 5 + j], ti.i32)
-            i = ti.math.clamp(ti.cast(ti.floor((p[j] - prims[k, 1 + j]) / edge), ti.i32), 0, n - 1)
+            c = ti.math.clamp(p[j], prims[k, 1 + j], prims[k, 1 + j] + n * edge)
+            outside += (p[j] - c) * (p[j] - c)
+            i = ti.math.clamp(ti.cast(ti.floor((c - prims[k, 1 + j]) / edge), ti.i32), 0, n - 1)
             flat = flat * n + i
-            off = p[j] - (prims[k, 1 + j] + (i + 0.5) * edge)
+            off = c - (prims[k, 1 + j] + (i + 0.5) * edge)
             gap += off * off
-            beyond = ti.max(prims[k, 1 + j] - p[j], p[j] - prims[k, 1 + j] - n * edge, 0.0)
-            outside += beyond * beyond
         start = ti.cast(prims[k, 9], ti.i32)
-        slack = prims[k, 8]
-        d = ti.max(field[start + flat] - slack - ti.sqrt(gap), ti.sqrt(outside) - slack)
+        radius = prims[k, 10]
+        inner = ti.max(field[start + flat] - (prims[k, 8] - radius) - ti.sqrt(gap), 0.0)
+        d = ti.sqrt(outside + inner * inner) - radius
     elif code == PRIM_SPHERE:
         c = ti.Vector([prims[k, 1], prims[k, 2], prims[k, 3]])
         d = (p - c).norm() - prims[k, 4]
@@ -224,6 +226,24 @@ def refine(
                         if d + grow <= sph[s, 3]:
                             full = 1
         out_full[slot] = ti.u8(full)
+
+
+@ti.kernel
+def distances_kernel(points: ND(), prims: ND(), n_prims: ti.i32, field: ND(), out: ND()):
+    for n in range(points.shape[0]):
+        c = ti.Vector([points[n, 0], points[n, 1], points[n, 2]])
+        out[n] = primitives_distance(c, prims, n_prims, field)
+
+
+def distances(points: np.ndarray, primitives: np.ndarray, field: np.ndarray | None = None):
+    """The distances the rasterizer uses, at points (N, 3): exact for shapes, a lower bound for
+    a distance field; what tests hold against the exact distances."""
+    out = np.zeros(len(points))
+    prims = np.ascontiguousarray(primitives, dtype=np.float64)
+    values = np.ascontiguousarray(np.zeros(1) if field is None else field, dtype=np.float64)
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    distances_kernel(pts, prims, prims.shape[0], values, out)
+    return out
 
 
 @ti.kernel

@@ -3,6 +3,7 @@ import base64
 import numpy as np
 import pytest
 
+from neuroplan.kernels import occupancy
 from neuroplan.service.cspace.grid import Grid, OutOfRangeError
 from neuroplan.service.cspace.obstacles import distance_function, parse_obstacle, primitive_sdf
 from neuroplan.service.cspace.occupancy import CSpace
@@ -186,6 +187,32 @@ def test_a_large_cloud_is_rasterized_through_its_distance_field_and_stays_conser
     np.testing.assert_allclose(
         distance_function(cloud.primitives)(probe), primitive_sdf(cloud.primitives, probe)
     )
+
+
+@pytest.mark.parametrize("shape", ["wall", "hollow cylinder"])
+def test_a_distance_fields_bound_never_exceeds_the_distance_and_loses_little(shape):
+    """The kernel's distances to a cloud's field against the exact distances to its balls (a
+    k-d tree), at probes inside the field's box and up to 0.3 m outside it: never larger, and
+    inside the box smaller by at most a voxel diagonal and twice the binning offset."""
+    rng = np.random.default_rng(9)
+    n = 3000
+    if shape == "wall":
+        pts = np.column_stack([np.full(n, 0.7), rng.uniform(-0.3, 0.3, n), rng.uniform(0, 1, n)])
+    else:
+        a = rng.uniform(0, 2 * np.pi, n)
+        pts = np.column_stack([0.6 + 0.2 * np.cos(a), 0.2 * np.sin(a), rng.uniform(0, 1.2, n)])
+    cloud = parse_obstacle({"shape": "points", "points": pts.tolist(), "radius": 0.01})
+    row = cloud.coarse[0]
+    lower, edge, dims, offset = row[1:4], row[4], row[5:8], row[8] - 0.01
+    upper = lower + dims * edge
+    probes = np.vstack(
+        [rng.uniform(lower, upper, (10000, 3)), rng.uniform(lower - 0.3, upper + 0.3, (10000, 3))]
+    )
+    bound = occupancy.distances(probes, cloud.coarse, cloud.field)
+    exact = distance_function(cloud.primitives)(probes)
+    assert np.all(bound <= exact + 1e-9)
+    inside = np.all((probes >= lower) & (probes <= upper), axis=1)
+    assert np.max((exact - bound)[inside]) <= edge * np.sqrt(3) + 2 * offset + 1e-9
 
 
 def _packed(cells: np.ndarray) -> str:

@@ -10,9 +10,10 @@ from neuroplan.service.runtime.settings import ServeSettings
 
 def test_loop_settings_come_from_the_config_file(tmp_path):
     cfg = tmp_path / "planner.json"
-    cfg.write_text(json.dumps({"tick_iterations": 7, "plan_timeout_s": 2, "status_period_s": 0.5}))
+    values = {"tick_iterations": 7, "tick_s": 0.01, "plan_timeout_s": 2, "status_period_s": 0.5}
+    cfg.write_text(json.dumps(values))
     s = ServeSettings().with_config_file(str(cfg))
-    assert (s.tick_iterations, s.plan_timeout_s, s.status_period_s) == (7, 2, 0.5)
+    assert (s.tick_iterations, s.tick_s, s.plan_timeout_s, s.status_period_s) == (7, 0.01, 2, 0.5)
 
 
 @pytest.mark.parametrize(

@@ -212,3 +212,19 @@ def test_every_planning_error_has_a_wire_code():
     assert set(WIRE_CODES.values()) <= set(proto.ERROR_CODES)
     err = wire_error(errors.GoalInCollision("goal [..] collides"))
     assert (err.code, err.detail) == ("goal_in_collision", "goal [..] collides")
+
+
+def test_a_tick_ends_at_its_time_budget_so_inputs_are_looked_at_again(core):
+    """With ``tick_s`` spent after the first iteration, a tick runs one iteration of its 1,000
+    (the loop then takes what arrived meanwhile); without it, all of them or until valid."""
+    core.tick_iterations, core.tick_s = 1000, 1e-9
+    core.plans.tick_iterations, core.plans.tick_s = 1000, 1e-9
+    t = Transport(core)
+    t.put(KEYS.goal, {"q": GOAL})
+    t.put(KEYS.state, {"q": START})
+    before = core.planner.iterations
+    t.tick()
+    assert core.planner.iterations - before == 1
+    core.tick_s = 60.0
+    t.tick()
+    assert core.planner.iterations - before > 2

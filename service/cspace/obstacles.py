@@ -12,6 +12,7 @@ import difflib
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -21,7 +22,8 @@ from neuroplan.service.robot.geometry import quat_matrix
 SDF_BLOCK = 2_000_000  # point-sphere distances computed at once (memory, not speed)
 TREE_FROM = 64  # spheres of one radius from which a k-d tree answers distances
 BIN_FROM = 256  # points from which a cloud is rasterized through its distance field
-MAX_FIELD_VOXELS = 1 << 21  # a distance field's voxels; coarser voxels beyond
+# a distance field's voxels: its transform's time grows with them, so coarser voxels beyond
+MAX_FIELD_VOXELS = 1 << 18
 MIN_VOXEL = 0.005  # metres
 MAX_VOXEL_GRID = 1 << 24  # voxels a ``voxels`` obstacle's grid may span
 
@@ -89,6 +91,12 @@ class Obstacle:
 
     def to_message(self) -> dict:
         return dict(self.message)
+
+    @cached_property
+    def distance(self) -> Callable[[np.ndarray], np.ndarray]:
+        """The primitives' signed distance as a function of points (``distance_function``),
+        built once: every check of every plan in this world asks it."""
+        return distance_function(self.primitives)
 
     @property
     def raster_primitives(self) -> np.ndarray:
@@ -163,7 +171,8 @@ def parse_obstacle(msg: object, max_points: int = DEFAULT_MAX_POINTS) -> Obstacl
         r = _positive(msg, "radius")
         arr = _cloud(msg, max_points)
         clean = {"shape": "points", "points": arr.tolist(), "radius": r}
-        return Obstacle(shape, clean, _spheres(arr, r), *(distance_field(arr, r, r) or ()))
+        field = distance_field(arr, r, r / 2)
+        return Obstacle(shape, clean, _spheres(arr, r), *(field or ()))
     return Obstacle(shape, clean, prims)
 
 
@@ -261,12 +270,12 @@ def distance_field(
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """A cloud of balls (``radius`` about ``centres``) as one distance-field primitive and its
     values, or None for clouds too small to gain: the balls' centres binned into voxels of
-    ``edge``, and per voxel the Euclidean distance to the nearest occupied one. At a point x
-    whose nearest voxel centre is c, the cloud is at least field(c) - |x - c| - slack away,
-    slack being the radius plus the farthest any centre lies from its voxel's centre (the
-    triangle inequality twice), and outside the field's box at least the distance from the box
-    less the slack: lower bounds, so the cells stay conservative, and one look-up a test however
-    many points the cloud has (kernels/occupancy.py)."""
+    ``edge`` (wider where the cloud's box would need more than MAX_FIELD_VOXELS), and per voxel
+    the Euclidean distance to the nearest occupied one. The kernel turns that into a lower
+    bound of the distance to the balls (kernels/occupancy.py), so the cells stay conservative,
+    with one look-up a test however many points the cloud has; the bound loses at most about
+    two voxel diagonals against the exact distance, which is why a cloud's voxels are half
+    its radius where the budget allows."""
     if len(centres) < BIN_FROM:
         return None
     from scipy import ndimage
@@ -284,7 +293,7 @@ def distance_field(
     values = ndimage.distance_transform_edt(~occupied, sampling=edge)
     offset = np.linalg.norm(centres - (lower + (index + 0.5) * edge), axis=1).max()
     row = np.zeros((1, PRIMITIVE_WIDTH))
-    row[0, :10] = [PRIM_FIELD, *lower, edge, *dims, radius + offset + 1e-9, 0]
+    row[0, :11] = [PRIM_FIELD, *lower, edge, *dims, radius + offset + 1e-9, 0, radius]
     return row, values.reshape(-1)
 
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from neuroplan.service.cspace.grid import Grid
-from neuroplan.service.cspace.obstacles import Obstacle, parse_obstacle, primitive_sdf
+from neuroplan.service.cspace.obstacles import Obstacle, parse_obstacle
 from neuroplan.service.robot.chain import PlanningChain
 from neuroplan.service.robot.self_collision import SelfPairs, fixed_link_spheres
 
@@ -138,7 +138,7 @@ class CSpace:
 
     def fixed_contacts(self, obstacle_id: str, obstacle: Obstacle) -> list[str]:
         allowed = self.allowed_contacts.get(obstacle_id, set())
-        touched = self.chain.fixed_links_touched(lambda p: primitive_sdf(obstacle.primitives, p))
+        touched = self.chain.fixed_links_touched(obstacle.distance)
         return [link for link in touched if link not in allowed]
 
     def put(self, obstacle_id: str, obstacle: Obstacle | dict) -> CSpaceChange:

@@ -70,6 +70,7 @@ class SphereModel:
         self.chain = chain
         self.ids = list(obstacles)
         self.prims = [obstacles[k].primitives for k in self.ids]
+        self.distance = [obstacles[k].distance for k in self.ids]
         self.own = [False] * len(self.ids)
         links = np.array(chain.sphere_link)
         allowed = {k: np.isin(links, list(v)) for k, v in (allowed_contacts or {}).items()}
@@ -82,10 +83,10 @@ class SphereModel:
                 if checked.any():
                     self.ids.append(link)
                     self.prims.append(fixed_link_spheres(chain, link))
+                    self.distance.append(distance_function(self.prims[-1]))
                     self.own.append(True)
                     ignored.append(~checked)
         self.radius = chain.sphere_radius - shrink
-        self.distance = [distance_function(prims) for prims in self.prims]
         # (S, obstacles): the pairs whose contact is allowed never count
         self.ignored = np.array(ignored).T.reshape(len(links), len(self.ids))
 

@@ -17,10 +17,7 @@ from neuroplan.service.cspace.occupancy import CSpace, CSpaceChange
 from neuroplan.service.planning.basis import BasisChoice
 from neuroplan.service.planning.carried import CarriedJoints, CarryBasis
 from neuroplan.service.planning.ends import Anchor, EndAnchors, join_ends
-from neuroplan.service.planning.errors import (
-    PlanningError,
-    Unreachable,
-)
+from neuroplan.service.planning.errors import PlanningError, Unreachable
 from neuroplan.service.planning.field_model import configure as configure_field
 from neuroplan.service.planning.field_pool import give_back, take_field
 from neuroplan.service.planning.goal import GoalEnds, GoalLoan, Retarget
@@ -315,9 +312,10 @@ class Planner:
         target = self.carried.grid_part(g.q if g.via is None else g.via)
         return float(np.mean(((self.grid.centre(head) - target) * scale) ** 2))
 
-    def plan(self, start, until: str = "valid", max_iterations: int | None = None) -> PlanResult:
+    def plan(self, start, until="valid", max_iterations=None, max_seconds=None) -> PlanResult:
         """Evolve the field until the ascent from ``start`` is a valid path (``until="valid"``)
-        or the field has converged too (``until="converged"``)."""
+        or the field has converged too (``until="converged"``), or for at most
+        ``max_iterations`` iterations or (after the first) ``max_seconds``."""
         if until not in ("valid", "converged"):
             raise ValueError("until must be 'valid' or 'converged'")
         t0 = time.perf_counter()
@@ -333,7 +331,8 @@ class Planner:
         valid = valid_head(head, goal_cell, e_prev, self.widths_unit)
         first_valid = self.iterations - self.changed_at if valid else None
         evolve = 0
-        while evolve < limit:
+        deadline = math.inf if max_seconds is None else t0 + max_seconds
+        while evolve < limit and (evolve == 0 or time.perf_counter() < deadline):
             if valid and (until == "valid" or self.converged):
                 break
             self.step()

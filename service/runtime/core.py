@@ -57,6 +57,7 @@ class ServiceCore:
     plan_timeout_s: float
     status_period_s: float
     limits: Limits
+    tick_s: float = 0.03  # the most time one tick's iterations take (ServeSettings.tick_s)
     state: np.ndarray | None = None
     state_velocity: np.ndarray | None = None  # what the arm reported with its state
     goal_id: str | None = None
@@ -77,7 +78,11 @@ class ServiceCore:
 
     def __post_init__(self) -> None:
         self.plans = PlanQueries(
-            self.planner, self._path_message, self.tick_iterations, self.plan_timeout_s
+            self.planner,
+            self._path_message,
+            self.tick_iterations,
+            self.plan_timeout_s,
+            self.tick_s,
         )
 
     @classmethod
@@ -89,6 +94,7 @@ class ServiceCore:
             settings.plan_timeout_s,
             settings.status_period_s,
             settings.limits,
+            settings.tick_s,
         )
 
     # ------------------------------------------------------------------ outputs
@@ -341,7 +347,7 @@ class ServiceCore:
             return self._maybe_publish(p.path_from(start), start)
         key = (p.world_version, tuple(p.goal), tuple(start))
         until = "converged" if key == self._valid_for else "valid"
-        r = p.plan(start, until=until, max_iterations=self.tick_iterations)
+        r = p.plan(start, until=until, max_iterations=self.tick_iterations, max_seconds=self.tick_s)
         if r.reached:
             self._valid_for = key
         return self._maybe_publish(r, start)

@@ -56,6 +56,7 @@ class PlanQueries:
     path_message: PathMessage
     tick_iterations: int
     timeout_s: float
+    tick_s: float
     pending: list[PendingPlan] = field(default_factory=list)
     loaned: list[LoanedPlan] = field(default_factory=list)  # the first one plans
 
@@ -123,7 +124,7 @@ class PlanQueries:
             try:
                 if q.loan is None:
                     q.loan = p.lend_goal(q.goal)
-                r = p.plan(q.start, max_iterations=self.tick_iterations)
+                r = p.plan(q.start, max_iterations=self.tick_iterations, max_seconds=self.tick_s)
             except PlanningError as exc:  # the world changed since the query came
                 q.reply(False, error_reply(exc))
             else:

@@ -21,6 +21,7 @@ from neuroplan.service.view.settings import ViewSettings
 # The loop's settings, each a positive number of its type.
 LOOP_KEYS: dict[str, Any] = {  # key -> the type(s) isinstance takes
     "tick_iterations": int,
+    "tick_s": int | float,
     "plan_timeout_s": int | float,
     "status_period_s": int | float,
 }
@@ -40,6 +41,9 @@ class ServeSettings:
     limits: Limits = field(default_factory=Limits)
     view: ViewSettings = field(default_factory=ViewSettings)
     tick_iterations: int = 25  # field iterations per loop turn while planning
+    # and the most time they take: the loop then looks at its inputs again, so a new frame
+    # waits for at most this much planning of the world it replaces
+    tick_s: float = 0.03
     plan_timeout_s: float = 5.0  # a plan query's wait for a valid path
     status_period_s: float = 1.0  # status at least this often, besides on every change
 

@@ -24,6 +24,12 @@ class ArchUnavailable(ValueError):
     here, or not the one Taichi already runs on."""
 
 
+# Set (to 1) where kernels must compile fast more than they must run fast: Taichi's own IR
+# optimizations off cuts a kernel's compile time about five times, for kernels that run a
+# little slower (docs/performance.md). The test suite sets it; the service never does.
+QUICK_COMPILE_ENV = "NEUROPLAN_TAICHI_QUICK_COMPILE"
+
+
 def default_cache_dir() -> Path:
     return Path(
         os.environ.get("NEUROPLAN_TAICHI_CACHE", Path.home() / ".cache" / "neuroplan" / "taichi")
@@ -56,6 +62,8 @@ def init(arch: str | None = None, threads: int | None = None, debug: bool = Fals
     kwargs = {}
     if threads:
         kwargs["cpu_max_num_threads"] = threads
+    if os.environ.get(QUICK_COMPILE_ENV) == "1":
+        kwargs["advanced_optimization"] = False
     cache = default_cache_dir()
     cache.mkdir(parents=True, exist_ok=True)
     ti.init(

@@ -60,7 +60,7 @@ def serve_without_config(tmp_path: Path, port: int, robot: str) -> subprocess.Po
 
 @pytest.fixture(scope="module")
 def puma(tmp_path_factory):
-    # the README's grid, 64^3, where a 20,000-point cloud takes seconds to rasterize
+    # the README's grid, 64^3, where a world of hundreds of obstacles takes a while to apply
     proc = start_service(tmp_path_factory.mktemp("cli-puma"), PUMA_PORT, settings={"cells": 64})
     wait_alive(proc, PUMA)
     yield proc

@@ -18,8 +18,6 @@ from a frame's PUT to its answer, and a stream of ``--stream-points`` frames at 
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 
 import numpy as np
 
@@ -31,7 +29,7 @@ from neuroplan.service.robot.urdf import load_robot
 from neuroplan.service.view.bullet_world import BulletWorld
 
 from . import perception_service
-from .common import print_table, write_json
+from .common import median_time, print_table, write_json
 
 
 def cloud(shape: str, n: int, rng: np.random.Generator) -> dict:
@@ -45,15 +43,6 @@ def cloud(shape: str, n: int, rng: np.random.Generator) -> dict:
         a = rng.uniform(0, 2 * np.pi, n)
         pts = np.column_stack([0.7 + 0.2 * np.cos(a), 0.2 * np.sin(a), rng.uniform(0, 1.2, n)])
     return {"shape": "points", "points": pts.round(4).tolist(), "radius": 0.01}
-
-
-def seconds(fn, repeat: int) -> float:
-    out = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return statistics.median(out)
 
 
 def free_cell_contacts(
@@ -87,13 +76,15 @@ def measure(cspace: CSpace, shape: str, n: int, repeat: int, samples: int, rng) 
         "cloud": shape,
         "points": n,
         "field_voxels": 0 if obstacle.field is None else len(obstacle.field),
-        "parse_ms": seconds(lambda: parse_obstacle(msg), repeat) * 1e3,
-        "raster_field_ms": seconds(
+        "parse_ms": median_time(lambda: parse_obstacle(msg), repeat) * 1e3,
+        "raster_field_ms": median_time(
             lambda: cspace.raster.rasterize(obstacle.raster_primitives, field=obstacle.field),
             repeat,
         )
         * 1e3,
-        "raster_per_point_ms": seconds(lambda: cspace.raster.rasterize(obstacle.primitives), 1)
+        "raster_per_point_ms": median_time(
+            lambda: cspace.raster.rasterize(obstacle.primitives), 1, warmup=0
+        )
         * 1e3,
         "cells_exact": int(exact.size),
         "cells_field": int(binned.size),
@@ -101,8 +92,10 @@ def measure(cspace: CSpace, shape: str, n: int, repeat: int, samples: int, rng) 
         "exact_inside_field": bool(np.all(np.isin(exact, binned))),
         "free_checked": checked,
         "free_touching": touching,
-        "distance_tree_ms": seconds(lambda: tree(centres), repeat) * 1e3,
-        "distance_numpy_ms": seconds(lambda: primitive_sdf(obstacle.primitives, centres), repeat)
+        "distance_tree_ms": median_time(lambda: tree(centres), repeat) * 1e3,
+        "distance_numpy_ms": median_time(
+            lambda: primitive_sdf(obstacle.primitives, centres), repeat
+        )
         * 1e3,
     }
     row["raster_ratio"] = row["raster_field_ms"] / row["raster_per_point_ms"]

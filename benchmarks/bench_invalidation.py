@@ -21,6 +21,7 @@ import numpy as np
 from neuroplan.clients.scenarios import seed_scenario
 from neuroplan.service import FieldParams, Planner
 from neuroplan.service.cspace.obstacles import parse_obstacle
+from neuroplan.service.planning.warm_up import warm_up
 
 from .bench_warm import OFF_PATH, WALL
 from .common import print_table, write_json
@@ -54,7 +55,7 @@ def main() -> None:
     sc = seed_scenario(False)
     start = np.asarray(sc.start)
     planner = Planner("puma560", cells=args.cells, params=FieldParams(warm_start=True))
-    planner.warm_up()
+    warm_up(planner)
     planner.set_goal(np.asarray(sc.goal))
     path = planner.plan(start, until="converged").waypoints
     field = planner.field

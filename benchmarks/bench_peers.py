@@ -32,6 +32,7 @@ import pybullet as pb
 
 from neuroplan.clients.motion import advance, polyline_length
 from neuroplan.service import Planner, PlanningError
+from neuroplan.service.planning.warm_up import warm_up
 from neuroplan.service.view.bullet_world import BulletWorld
 from tests.support.oracles import dijkstra_length, random_world
 
@@ -325,7 +326,7 @@ def main() -> None:
     rng = np.random.default_rng(args.seed)
     rows = []
     with Planner("puma560", cells=args.cells) as p, BulletWorld(p.chain) as bullet:
-        p.warm_up()
+        warm_up(p)
         for w in range(args.worlds):
             world = random_world(rng, 6)
             _mirror(bullet, world)

@@ -24,6 +24,7 @@ import numpy as np
 
 from neuroplan.clients.scenarios import seed_scenario
 from neuroplan.service import Planner, PlanningError
+from neuroplan.service.planning.warm_up import warm_up
 from neuroplan.service.robot.chain import build_chain
 from neuroplan.service.robot.geometry import Mesh
 from neuroplan.service.robot.spheres import mesh_covering
@@ -70,7 +71,7 @@ def covering(path: str, joints, hold) -> dict:
 
 def arm_cell(chain, cells: int, in_cell: int, problems: int, rng) -> dict:
     with Planner(chain=chain, cells=cells) as p, BulletWorld(chain) as bullet:
-        p.warm_up()
+        warm_up(p)
         p.set_world(CELL)
         for k, o in CELL.items():
             bullet.put(k, o)

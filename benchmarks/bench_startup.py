@@ -10,6 +10,7 @@ import argparse
 import time
 
 from neuroplan.service import Planner
+from neuroplan.service.planning.warm_up import warm_up
 
 from .common import print_table, write_json
 
@@ -18,7 +19,7 @@ def timed(cells: int) -> tuple[Planner, dict]:
     t0 = time.perf_counter()
     p = Planner("puma560", cells=cells)
     t1 = time.perf_counter()
-    p.warm_up()
+    warm_up(p)
     return p, {"init_s": t1 - t0, "warm_up_s": time.perf_counter() - t1}
 
 

@@ -19,6 +19,7 @@ import numpy as np
 from neuroplan.clients.motion import ARM_SPEED, polyline_length
 from neuroplan.clients.scenarios import seed_scenario
 from neuroplan.service import Planner, PlanningError
+from neuroplan.service.planning.warm_up import warm_up
 from tests.support.oracles import random_world
 
 from .common import median_time, print_table, write_json
@@ -52,7 +53,7 @@ def main() -> None:
     sc = seed_scenario()
     rng = np.random.default_rng(5)
     with Planner("puma560", cells=args.cells) as p:
-        p.warm_up()
+        warm_up(p)
         p.set_world(sc.obstacles)
         p.set_goal(sc.goal)
         rows.append(measure(p, "seed", p.plan(sc.start, until="converged").waypoints))

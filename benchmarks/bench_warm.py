@@ -24,6 +24,7 @@ import numpy as np
 from neuroplan.clients.scenarios import crossing_sphere, seed_crossing, seed_scenario
 from neuroplan.service import FieldParams, Planner
 from neuroplan.service.cspace.obstacles import parse_obstacle
+from neuroplan.service.planning.warm_up import warm_up
 from tests.support.scenarios import SMALL_SPHERE as OFF_PATH
 from tests.support.scenarios import WALL
 
@@ -41,7 +42,7 @@ class Trio:
         self.cold = Planner("puma560", cells=cells, params=FieldParams(warm_start=False))
         self.control = Planner("puma560", cells=cells, params=FieldParams(warm_start=False))
         self.planners = {"warm": self.warm, "cold": self.cold, "control": self.control}
-        self.each(lambda p: p.warm_up())  # as the service does: no step times a compilation
+        self.each(warm_up)  # as the service does: no step times a compilation
         self.invalid = 0
 
     def each(self, fn):
@@ -433,7 +434,7 @@ def main() -> None:
     )
     args = ap.parse_args()
     trio = Trio(args.cells)
-    trio.each(lambda p: p.warm_up())
+    trio.each(warm_up)
     sc = seed_scenario(False)
     trio.each(lambda p: p.set_goal(sc.goal))
     for _ in range(2):  # compile every kernel for both buffer orders before measuring

@@ -22,6 +22,7 @@ import pybullet as pb
 import pybullet_data
 
 from neuroplan.service import Planner, PlanningError
+from neuroplan.service.planning.warm_up import warm_up
 from neuroplan.service.robot.chain import build_chain
 from neuroplan.service.robot.urdf import load_robot
 from neuroplan.service.view.bullet_world import BulletWorld
@@ -160,7 +161,7 @@ def run(
     grid = None if grid_joints is None else tuple(joints[j - 1] for j in grid_joints)
     planner = Planner(chain=chain, cells=cells, grid_joints=grid)
     with planner as p, BulletWorld(chain, own=p.own) as bullet:
-        p.warm_up()
+        warm_up(p)
         while len(rows) < problems:
             world = reach_world(rng)
             for k in list(bullet.bodies):

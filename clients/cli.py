@@ -172,6 +172,26 @@ def _add_writes(sub) -> None:
     )
     o.set_defaults(func=commands.cmd_obstacle)
 
+    at = add_common(
+        sub.add_parser(
+            "attach", help="the arm holds an object (an obstacle's JSON in a link's frame)"
+        )
+    )
+    at.add_argument("id", help="the object's id (an obstacle of this id is picked from the world)")
+    at.add_argument("json_obstacle", nargs="?", metavar="JSON", help="the object's geometry")
+    at.add_argument("--link", required=True, help="the link that holds it")
+    at.add_argument("--file", help="read the geometry's JSON from this file instead")
+    at.add_argument(
+        "--allow", nargs="+", default=[], metavar="LINK", help="links it may touch (the fingers)"
+    )
+    at.set_defaults(func=commands.cmd_attach)
+
+    de = add_common(
+        sub.add_parser("detach", help="let go of a held object: it goes back into the world")
+    )
+    de.add_argument("id", help="the object's id")
+    de.set_defaults(func=commands.cmd_detach)
+
 
 def _add_views(sub) -> None:
     """The commands that show what the service holds or publishes."""

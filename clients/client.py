@@ -272,6 +272,27 @@ class PlannerClient:
     def set_world(self, obstacles: dict[str, dict], *, wait: bool = True) -> dict | None:
         return self._send(self.keys.world, {"obstacles": obstacles}, wait)
 
+    def attach(
+        self,
+        object_id: str,
+        link: str,
+        shape: dict,
+        *,
+        allowed_contacts: list[str] | None = None,
+        wait: bool = True,
+    ) -> dict | None:
+        """The arm holds ``shape`` (an obstacle's fields in ``link``'s frame) from now on; an
+        obstacle ``object_id`` leaves the world while it is held."""
+        msg = {"link": link, **shape}
+        if allowed_contacts:
+            msg["allowed_contacts"] = list(allowed_contacts)
+        return self._send(self.keys.attachment(object_id), msg, wait)
+
+    def detach(self, object_id: str, *, wait: bool = True) -> dict | None:
+        """The arm lets go: the object becomes obstacle ``object_id`` where the arm's last
+        reported state holds it."""
+        return self._send(self.keys.attachment(object_id), None, wait)
+
     # ------------------------------------------------------------------ queries
     def _get(self, key: str, payload: dict | None = None, timeout: float | None = None) -> dict:
         timeout = self.timeout if timeout is None else timeout

@@ -115,7 +115,8 @@ def _report(outcome: dict | None, args) -> int:
     if args.json:
         print(json.dumps(outcome))
     elif outcome["outcome"] == "accepted":
-        print(f"accepted: {outcome['key']} (world v{outcome['world_version']})")
+        note = f": {outcome['detail']}" if outcome.get("detail") else ""
+        print(f"accepted: {outcome['key']} (world v{outcome['world_version']}){note}")
     if outcome["outcome"] != "accepted":
         print(
             f"neuroplan {args.command}: not applied: a later write to {outcome['key']} "
@@ -158,20 +159,38 @@ def _read(path: str) -> str:
         raise UsageError(f"--file: {exc.strerror}: {path}") from None
 
 
+def _geometry(args, what: str):
+    """The JSON given on the command line or with ``--file``."""
+    if args.file is None and args.json_obstacle is None:
+        raise UsageError(f"{what}: missing (give it as JSON, or --file)")
+    if args.file is not None and args.json_obstacle is not None:
+        raise UsageError(f"{what}: give it as JSON or with --file, not both")
+    text = args.json_obstacle if args.file is None else _read(args.file)
+    return _json_arg(text, what if args.file is None else args.file)
+
+
 def cmd_obstacle(args) -> int:
     if args.action == "put":
-        if args.file is None and args.json_obstacle is None:
-            raise UsageError("the obstacle: missing (give it as JSON, or --file)")
-        if args.file is not None and args.json_obstacle is not None:
-            raise UsageError("the obstacle: give it as JSON or with --file, not both")
-        text = args.json_obstacle if args.file is None else _read(args.file)
-        obstacle = _json_arg(text, "the obstacle" if args.file is None else args.file)
+        obstacle = _geometry(args, "the obstacle")
     elif args.json_obstacle is not None or args.file is not None:
         raise UsageError("obstacle rm takes no JSON")
     with _client(args) as c:
         if args.action == "put":
             return _report(c.put_obstacle(args.id, obstacle), args)
         return _report(c.remove_obstacle(args.id), args)
+
+
+def cmd_attach(args) -> int:
+    shape = _geometry(args, "the object")
+    if not isinstance(shape, dict):
+        raise UsageError("the object: expected a JSON object (an obstacle's fields)")
+    with _client(args) as c:
+        return _report(c.attach(args.id, args.link, shape, allowed_contacts=args.allow), args)
+
+
+def cmd_detach(args) -> int:
+    with _client(args) as c:
+        return _report(c.detach(args.id), args)
 
 
 def cmd_world(args) -> int:
@@ -195,6 +214,8 @@ def cmd_world(args) -> int:
             print(f"world v{w['world_version']}: {len(w['obstacles'])} obstacles")
             for k, o in w["obstacles"].items():
                 print(f"  {k}: {o['shape']}")
+            for k, o in w.get("attached", {}).items():
+                print(f"  {k}: {o['shape']} held by {o['link']}")
     return 0
 
 

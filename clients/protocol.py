@@ -65,6 +65,8 @@ class Keys:
         self.state = f"{p}/state"
         self.obstacles = f"{p}/obstacles"
         self.obstacle_any = f"{p}/obstacles/**"
+        self.attached = f"{p}/attached"
+        self.attached_any = f"{p}/attached/**"
         self.world = f"{p}/world"
         self.path = f"{p}/path"
         self.status = f"{p}/status"
@@ -78,6 +80,11 @@ class Keys:
     def obstacle(self, obstacle_id: str) -> str:
         validate_obstacle_id(obstacle_id)
         return f"{self.obstacles}/{obstacle_id}"
+
+    def attachment(self, object_id: str) -> str:
+        """The key of one held object (its id is an obstacle id: picked from the world)."""
+        validate_obstacle_id(object_id)
+        return f"{self.attached}/{object_id}"
 
 
 def valid_robot_id(robot_id: str) -> bool:

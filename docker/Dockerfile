@@ -33,7 +33,8 @@ USER neuroplan
 WORKDIR /home/neuroplan
 # Compile every kernel the service uses at the default 64^3 grid, once, into the user's cache.
 RUN python -c "from neuroplan.service import Planner; \
-print(f'kernels compiled in {Planner(\"puma560\", cells=64).warm_up():.0f} s')"
+from neuroplan.service.planning.warm_up import warm_up; \
+print(f'kernels compiled in {warm_up(Planner(\"puma560\", cells=64)):.0f} s')"
 
 # Standalone (docker run -p 7447:7447 neuroplan): a peer listening on every interface. The
 # compose file switches to client mode connected to the router instead.

@@ -112,7 +112,8 @@ def test_dockerfile_installs_as_the_readme_does_and_runs_unprivileged():
     users = [i for i, (w, _) in enumerate(steps) if w == "USER"]
     assert users and steps[users[-1]][1] not in ("root", "0")
     assert users[-1] > steps.index(("RUN", install))
-    assert any("warm_up()" in r for r in runs[runs.index(install) :])  # the cache, as the user
+    # the cache, as the user
+    assert any("warm_up(Planner(" in r for r in runs[runs.index(install) :])
     cmd = healthcheck()
     assert cmd[0] == "neuroplan"
     _parse_cli(cmd[1:], {})

@@ -165,7 +165,7 @@ def test_a_plan_query_for_the_live_goal_waits_while_the_field_is_lent(core):
 def test_queries_are_answered_from_the_core(core):
     t = Transport(core)
     core.answer(WorldQuery(), t.reply, KEYS.world)
-    assert t.replies[-1] == (True, {"world_version": 0, "obstacles": {}})
+    assert t.replies[-1] == (True, {"world_version": 0, "obstacles": {}, "attached": {}})
     t.get(KEYS.config)
     config = t.replies[-1][1]
     assert config["cells"] == list(CELLS) and config["robot"] == "puma560"

@@ -63,6 +63,7 @@ class CSpace:
         self.touching: dict[str, list[str]] = {}  # obstacle id -> fixed links it touches
         self.raw_grid = False  # loaded as cells (load_grid): no obstacle geometry behind it
         self.revision = 0  # counts every change; what caches of this world are keyed on
+        self._labels: tuple[int, np.ndarray] | None = None  # (revision, labels)
 
     def _use_chain(self, chain: PlanningChain) -> None:
         from neuroplan.kernels.occupancy import OccupancyRaster
@@ -101,18 +102,31 @@ class CSpace:
         """How many cells the arm's own links make occupied."""
         return int(self._own_cells.size)
 
-    def rechain(self, chain: PlanningChain) -> CSpaceChange:
-        """The same obstacles rasterized for another chain of the same grid joints (the
-        carried joints' interval moved); a raw grid has no obstacles to rasterize again."""
+    def rechain(
+        self, chain: PlanningChain, obstacles: dict[str, Obstacle] | None = None
+    ) -> CSpaceChange:
+        """The obstacles (these ``obstacles`` where given) rasterized for another chain of the
+        same grid joints: the carried joints' interval moved, or the arm holds other objects;
+        a raw grid has no obstacles to rasterize again."""
         self._use_chain(chain)
         if self.raw_grid:
             return CSpaceChange()
-        return self.replace_all(dict(self.obstacles))
+        return self.replace_all(dict(self.obstacles if obstacles is None else obstacles))
 
     @property
     def occupied(self) -> np.ndarray:
         """Boolean occupancy, shape grid.cells, C order."""
         return (self.count > 0).reshape(self.grid.cells)
+
+    def component_labels(self) -> np.ndarray:
+        """The free cells' connected components (0: occupied), as the field's wave spreads:
+        through faces, edges and corners."""
+        if self._labels is None or self._labels[0] != self.revision:
+            from scipy import ndimage
+
+            structure = np.ones((3,) * self.grid.dof, dtype=bool)
+            self._labels = (self.revision, ndimage.label(~self.occupied, structure=structure)[0])
+        return self._labels[1]
 
     def _apply(self, add: np.ndarray, remove: np.ndarray) -> CSpaceChange:
         self.revision += 1

@@ -115,6 +115,7 @@ class CarriedJoints:
             held=c.held,
             sphere_margin=c.sphere_margin,
             carried=carried,
+            attached=c.attached,
         )
 
     def lift(self, grid_waypoints: np.ndarray, c_from: np.ndarray, c_to: np.ndarray) -> np.ndarray:

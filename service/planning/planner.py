@@ -10,7 +10,6 @@ import math
 import time
 
 import numpy as np
-from scipy import ndimage
 
 from neuroplan.service.cspace.grid import DEFAULT_CELLS, Grid, check_fits
 from neuroplan.service.cspace.occupancy import CSpace, CSpaceChange
@@ -29,8 +28,14 @@ from neuroplan.service.planning.settings import FieldParams, PlannerSettings
 from neuroplan.service.planning.settling import SETTLE_EVERY, Settling
 from neuroplan.service.planning.trajectory import Trajectory, time_parametrize
 from neuroplan.service.planning.warm_start import WarmStart
-from neuroplan.service.robot.chain import DEFAULT_SPHERE_MARGIN, PlanningChain, build_chain
-from neuroplan.service.robot.self_collision import self_pairs
+from neuroplan.service.robot.attached import Attached
+from neuroplan.service.robot.chain import (
+    DEFAULT_SPHERE_MARGIN,
+    PlanningChain,
+    build_chain,
+    holding,
+)
+from neuroplan.service.robot.self_collision import self_pairs, with_held
 from neuroplan.service.robot.urdf import DEFAULT_ROBOT, load_robot
 
 log = logging.getLogger(__name__)
@@ -82,7 +87,8 @@ class Planner:
         # the arm's own link pairs that can meet (robot.self_collision), checked everywhere
         if self_collision is None:
             self_collision = self.chain.dof > SELF_COLLISION_FROM
-        self.own = self_pairs(self.chain) if self_collision else None
+        self._own_arm = self_pairs(self.chain) if self_collision else None
+        self.own = with_held(self._own_arm, self.chain)
         self.cspace = CSpace(field_chain, self.grid, allowed_contacts, self.own)
         self.bases = BasisChoice(
             self.carried, self.cspace, basis, lambda c: self._world_changed(c, bump=False)
@@ -98,14 +104,13 @@ class Planner:
         self.ends = EndAnchors(
             self.chain, self.grid, self.cspace, self.carried, lambda: self.basis, self.own
         )
-        self.goals = GoalEnds(self.ends, self.cspace, self.component_labels, self.params)
+        self.goals = GoalEnds(self.ends, self.cspace, self.cspace.component_labels, self.params)
         self.mu = p.mu1
         self.iterations = 0
         self.last_delta = math.inf
         self.changed_at = 0  # iteration of the last change (world or goal)
         self.settling = Settling(self.params.settle_iterations)
         self.warm = WarmStart()
-        self._labels: np.ndarray | None = None
         self.field.set_target(None)
         self.field.reset()
 
@@ -131,18 +136,6 @@ class Planner:
     def contains(self, q) -> bool:
         q = np.asarray(q, dtype=float)
         return bool(q.shape == (self.dof,) and np.all(q >= self.lower) and np.all(q <= self.upper))
-
-    def warm_up(self) -> float:
-        """Compile every kernel before the first real request: a fresh machine compiles for
-        tens of seconds, and the offline cache makes later starts fast. Leaves the planner as
-        it was (its goal kept, a zero field); returns the seconds it took."""
-        from neuroplan.service.planning.warm_up import exercise_kernels
-
-        t0 = time.perf_counter()
-        exercise_kernels(self.field, self.cspace, self.cspace.chain, self.grid, self.mu)
-        self.field.set_target(self.goal_cell)
-        self.restart()
-        return time.perf_counter() - t0
 
     def close(self) -> None:
         """Give the field back for reuse by a later planner of the same grid."""
@@ -220,7 +213,6 @@ class Planner:
         self.field.set_cells(change.occupied, 1)
         self.field.set_cells(change.freed, 0)
         self.world_version += int(bump)
-        self._labels = None
         if change.empty:
             return change
         if self.params.warm_start and self.warm.keep_after_change(
@@ -265,6 +257,20 @@ class Planner:
     def occupied(self) -> np.ndarray:
         return self.cspace.occupied
 
+    @property
+    def attached(self) -> dict[str, Attached]:
+        """What the arm holds, by id."""
+        return {a.id: a for a in self.chain.attached}
+
+    def hold(self, attached: tuple[Attached, ...], world: dict | None = None) -> CSpaceChange:
+        """The arm holds ``attached`` from now on (and the world is ``world`` where given: an
+        object picked from it or put back), in one change of cells. RobotModelError, and
+        nothing changed, when a link cannot hold what it is given."""
+        chain = holding(self.chain, tuple(attached))
+        self.chain = self.carried.chain = self.ends.chain = chain
+        self.own = self.cspace.own = self.ends.own = with_held(self._own_arm, chain)
+        return self._world_changed(self.cspace.rechain(self.carried.field_chain(self.basis), world))
+
     def fixed_contacts(self) -> dict[str, list[str]]:
         """Obstacle id -> the links no planned joint moves that it touches (ignored)."""
         return dict(self.cspace.touching)
@@ -292,14 +298,8 @@ class Planner:
             self.iterations += 1
         return self.last_delta
 
-    def component_labels(self) -> np.ndarray:
-        if self._labels is None:
-            structure = np.ones((3,) * self.grid.dof, dtype=bool)
-            self._labels, _ = ndimage.label(~self.cspace.occupied, structure=structure)
-        return self._labels
-
     def reachable(self, start_cell) -> bool:
-        labels = self.component_labels()
+        labels = self.cspace.component_labels()
         return bool(
             labels[tuple(start_cell)] == labels[self.goal_cell] and labels[self.goal_cell] != 0
         )
@@ -359,7 +359,7 @@ class Planner:
         start_cell = start_anchor.cell
         if not self.reachable(start_cell) and goal.via is not None:
             # A joined goal may have another free cell in the start's component.
-            goal = self._live_goal(start_label=int(self.component_labels()[start_cell]))
+            goal = self._live_goal(start_label=int(self.cspace.component_labels()[start_cell]))
         if not self.reachable(start_cell):
             raise Unreachable(
                 f"the goal cell {list(goal.cell)} is not connected to the "

@@ -1,8 +1,9 @@
 """Running every kernel a planner uses once, on a probe, so that they compile before the first
-real request (``Planner.warm_up``)."""
+real request (``warm_up``)."""
 
 from __future__ import annotations
 
+import time
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -14,6 +15,18 @@ from neuroplan.service.robot.chain import PlanningChain
 
 if TYPE_CHECKING:
     from neuroplan.kernels.field import ActivityField
+    from neuroplan.service.planning.planner import Planner
+
+
+def warm_up(planner: Planner) -> float:
+    """Compile every kernel of ``planner`` before its first real request: a fresh machine
+    compiles for tens of seconds, and the offline cache makes later starts fast. Leaves the
+    planner as it was (its goal kept, a zero field); returns the seconds it took."""
+    t0 = time.perf_counter()
+    exercise_kernels(planner.field, planner.cspace, planner.cspace.chain, planner.grid, planner.mu)
+    planner.field.set_target(planner.goal_cell)
+    planner.restart()
+    return time.perf_counter() - t0
 
 
 def exercise_kernels(

@@ -23,8 +23,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from neuroplan.service.robot.attached import Attached
 from neuroplan.service.robot.geometry import axis_rotation, joint_motion
-from neuroplan.service.robot.spheres import cover_collisions
+from neuroplan.service.robot.spheres import LinkSphere, cover_collisions
 from neuroplan.service.robot.urdf import Robot, RobotModelError
 
 DEFAULT_SPHERE_MARGIN = 0.01  # metres of clearance the planner keeps
@@ -53,6 +54,8 @@ class PlanningChain:
     # joints folded in at the middle of an interval they may sweep, with its ends (radians);
     # sphere_radius already holds what they add
     carried: dict[str, tuple[float, float]] = field(default_factory=dict)
+    # objects the arm holds: their spheres are among the moving ones, named ``Attached.name``
+    attached: tuple[Attached, ...] = ()
 
     def fixed_links_touched(self, distance) -> list[str]:
         """The fixed links an obstacle touches, given its signed distance function."""
@@ -60,6 +63,12 @@ class PlanningChain:
             return []
         hit = distance(self.fixed_center) <= self.fixed_radius
         return sorted({link for link, h in zip(self.fixed_link, hit, strict=True) if h})
+
+    @property
+    def robot_links(self) -> list[str]:
+        """The moving links with spheres (the held objects' are not links)."""
+        held = {a.name for a in self.attached}
+        return sorted({link for link in self.sphere_link if link not in held})
 
     @property
     def dof(self) -> int:
@@ -117,9 +126,11 @@ def build_chain(
     held: dict[str, float] | None = None,
     sphere_margin: float = DEFAULT_SPHERE_MARGIN,
     carried: dict[str, tuple[float, float]] | None = None,
+    attached: tuple[Attached, ...] = (),
 ) -> PlanningChain:
     """``carried``: joint -> (low, high), folded in at the middle, spheres grown for the rest
-    (their ``held`` values are ignored)."""
+    (their ``held`` values are ignored); ``attached``: objects held by links a path joint
+    moves."""
     planned = _planned_joints(robot, dof, planned)
     carried = {k: (float(min(v)), float(max(v))) for k, v in (carried or {}).items()}
     middles = {k: (lo + hi) / 2 for k, (lo, hi) in carried.items()}
@@ -128,7 +139,7 @@ def build_chain(
     lengths = _chain_lengths(robot, list(carried))
     seg_list, centres, radii, links = [], [], [], []
     fixed: list[tuple[str, np.ndarray, float]] = []
-    for sph in cover_collisions(robot.collisions, sphere_margin):
+    for sph, link in _spheres(robot, attached, frames.link_segment, sphere_margin):
         seg, T = frames.link_segment[sph.link]
         below = lengths.get(sph.link, {})
         grow = sum(
@@ -145,7 +156,7 @@ def build_chain(
             fixed.append((sph.link, T[:3, :3] @ sph.center + T[:3, 3], sph.radius))
             continue
         seg_list.append(seg)
-        links.append(sph.link)
+        links.append(link)
         centres.append(T[:3, :3] @ sph.center + T[:3, 3])
         radii.append(sph.radius + grow)
     order = np.argsort(seg_list, kind="stable")
@@ -167,7 +178,39 @@ def build_chain(
         np.array([r for _, _, r in fixed]),
         tuple(link for link, _, _ in fixed),
         carried,
+        tuple(attached),
     )
+
+
+def holding(chain: PlanningChain, attached: tuple[Attached, ...]) -> PlanningChain:
+    """The same chain holding ``attached`` instead of what it held."""
+    return build_chain(
+        chain.robot,
+        planned=list(chain.planned),
+        held=chain.held,
+        sphere_margin=chain.sphere_margin,
+        carried=chain.carried,
+        attached=attached,
+    )
+
+
+def _spheres(robot: Robot, attached: tuple[Attached, ...], link_segment, margin: float):
+    """(sphere on its link, the name it carries): the links' coverings, then the held
+    objects' spheres on the links holding them."""
+    out = [(sph, sph.link) for sph in cover_collisions(robot.collisions, margin)]
+    for a in attached:
+        if a.link not in link_segment:
+            raise RobotModelError(f"{robot.name} has no link {a.link!r} to hold {a.id!r}")
+        if link_segment[a.link][0] == 0:
+            raise RobotModelError(
+                f"link {a.link!r} is moved by none of the path's joints: what it holds cannot "
+                "move, put it in the world as an obstacle"
+            )
+        out += [
+            (LinkSphere(a.link, c, float(r) + margin), a.name)
+            for c, r in zip(a.centres, a.radii, strict=True)
+        ]
+    return out
 
 
 def _chain_lengths(robot: Robot, joints: list[str]) -> dict[str, dict[str, float]]:

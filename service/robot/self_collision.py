@@ -17,10 +17,11 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from neuroplan.service.robot.attached import holding_pairs
 from neuroplan.service.robot.chain import PlanningChain
 from neuroplan.service.robot.spheres import cache_dir
 
@@ -67,6 +68,19 @@ class SelfPairs:
             a for a, b in self.pairs if b == fixed_link
         }
         return np.array([link in checked for link in chain.sphere_link], dtype=bool)
+
+
+def with_held(own: SelfPairs | None, chain: PlanningChain) -> SelfPairs | None:
+    """The arm's own pairs (None: the arm is not checked against itself) and those the
+    objects ``chain`` holds add (``holding_pairs``): a held box must not hit the forearm even
+    where the arm's links are not checked against each other."""
+    if not chain.attached:
+        return own
+    segment = {a.link: chain.link_segment[a.link][0] for a in chain.attached}
+    segment.update({link: chain.link_segment[link][0] for link in chain.robot_links})
+    segment.update({link: 0 for link in chain.fixed_link})
+    base = own if own is not None else SelfPairs((), 0.0)
+    return replace(base, pairs=base.pairs + holding_pairs(chain.attached, segment))
 
 
 def fixed_link_spheres(chain: PlanningChain, link: str) -> np.ndarray:
@@ -120,7 +134,7 @@ def self_pairs(chain: PlanningChain, samples: int = SAMPLES) -> SelfPairs:
 
 def _segments(chain: PlanningChain) -> dict[str, int]:
     """Each link with spheres and the segment (path joints above it) that moves it."""
-    out = {link: chain.link_segment[link][0] for link in chain.sphere_link}
+    out = {link: chain.link_segment[link][0] for link in chain.robot_links}
     out.update({link: 0 for link in chain.fixed_link})
     return out
 

@@ -10,6 +10,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from neuroplan.service.cspace.obstacles import Obstacle
+from neuroplan.service.robot.attached import Attached
 from neuroplan.service.runtime.messages import Message
 
 
@@ -51,8 +52,30 @@ class SetWorld:
     obstacles: dict[str, Obstacle] = field(default_factory=dict)
 
 
+@dataclass(frozen=True)
+class Attach:
+    """The arm holds an object from now on (an obstacle of its id is picked from the world)."""
+
+    held: Attached
+
+
+@dataclass(frozen=True)
+class Detach:
+    """The arm lets go: the object goes back into the world where the arm's state holds it."""
+
+    object_id: str
+
+
 InputCommand = (
-    SetGoal | ClearGoal | ReportState | ClearState | PutObstacle | RemoveObstacle | SetWorld
+    SetGoal
+    | ClearGoal
+    | ReportState
+    | ClearState
+    | PutObstacle
+    | RemoveObstacle
+    | SetWorld
+    | Attach
+    | Detach
 )
 
 # reply(ok, payload): how the core answers a query, whatever carried it.

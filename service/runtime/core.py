@@ -20,12 +20,14 @@ from neuroplan.clients.protocol import ProtocolError
 from neuroplan.service.planning.errors import PlanningError
 from neuroplan.service.planning.planner import Planner
 from neuroplan.service.planning.result import PlanResult
-from neuroplan.service.runtime import messages, snapshot
+from neuroplan.service.runtime import holding, messages, snapshot
 from neuroplan.service.runtime.commands import (
+    Attach,
     ClearGoal,
     ClearState,
     ConfigQuery,
     CSpaceQuery,
+    Detach,
     InputCommand,
     PlanQuery,
     PutObstacle,
@@ -137,7 +139,7 @@ class ServiceCore:
         """Carry out one input command; its outcome names ``source`` and ``ref``."""
         arrived = time.perf_counter()
         try:
-            changed = self._apply(command)
+            changed, detail = self._apply(command)
         except (ProtocolError, PlanningError) as exc:
             err = wire_error(exc)
             return self.rejected(source, ref, err.code, err.detail)
@@ -146,7 +148,8 @@ class ServiceCore:
         else:
             self._last_input, self.blocked = source, None  # a new state: look again
         self._status_due = True  # one status at the end of the turn, however many inputs
-        return [self.outcome(source, ref, "accepted"), *self._fixed_contact_events(source)]
+        accepted = self.outcome(source, ref, "accepted", detail=detail)
+        return [accepted, *self._fixed_contact_events(source)]
 
     def _fixed_contact_events(self, source: str) -> list[Output]:
         """One ``touches_fixed_link`` event per obstacle and set of fixed links it touches:
@@ -171,8 +174,9 @@ class ServiceCore:
         self._fixed_contacts = now
         return out
 
-    def _apply(self, command: InputCommand) -> bool:
-        """True when the command changed the world or the goal."""
+    def _apply(self, command: InputCommand) -> tuple[bool, str | None]:
+        """Whether the command changed the world or the goal, and what its outcome should
+        say besides ``accepted``."""
         p = self.planner
         match command:
             case SetGoal(q, goal_id):
@@ -196,11 +200,15 @@ class ServiceCore:
                     )
                 self.state = state
                 self.state_velocity = None if qd is None else np.array(qd)
-                return False
+                return False, None
             case ClearState():
                 self.state = self.state_velocity = None
-                return False
+                return False, None
             case PutObstacle(oid, obstacle):
+                if oid in p.attached:
+                    raise ProtocolError(
+                        "held", f"the arm holds {oid!r}: DELETE attached/{oid} to place it first"
+                    )
                 held = p.cspace.obstacles
                 if oid not in held and len(held) >= self.limits.max_obstacles:
                     raise ProtocolError(
@@ -212,8 +220,16 @@ class ServiceCore:
                     raise ProtocolError("unknown_obstacle", f"no obstacle {oid!r}")
                 p.remove_obstacle(oid)
             case SetWorld(obstacles):
-                p.set_world(obstacles)
-        return True
+                world, left_out = holding.without_held(p, obstacles)
+                p.set_world(world)
+                if left_out:
+                    return True, f"left out {', '.join(left_out)}: the arm holds them"
+            case Attach(held):
+                holding.attach(p, held, self.limits.max_obstacles)
+            case Detach(oid):
+                lim = self.limits
+                return True, holding.detach(p, oid, self.state, lim.max_obstacles, lim.max_points)
+        return True, None
 
     # ------------------------------------------------------------------ queries
     def answer(self, query: QueryCommand, reply: Reply, source: str) -> list[Output]:

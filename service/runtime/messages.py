@@ -64,6 +64,8 @@ class Path(Message):
 class World(Message):
     world_version: int
     obstacles: dict[str, dict[str, Any]]
+    # what the arm holds: {id: {"link", obstacle fields in that link's frame}}
+    attached: dict[str, dict[str, Any]] = msgspec.field(default_factory=dict)
 
 
 class Config(Message):

@@ -16,6 +16,7 @@ from contextlib import ExitStack
 from functools import partial
 
 from neuroplan.clients import protocol as proto
+from neuroplan.service.planning.warm_up import warm_up
 from neuroplan.service.runtime import messages
 from neuroplan.service.runtime.inbox import Write
 from neuroplan.service.runtime.settings import ServeSettings
@@ -80,7 +81,7 @@ class Server:
             raise StartFailed(EXIT_CONFIG, f"bad configuration: {exc}") from None
         resources.callback(planner.close)
         log.info("compiling kernels (cached after the first start) ...")
-        log.info("kernels ready in %.1f s", planner.warm_up())
+        log.info("kernels ready in %.1f s", warm_up(planner))
         self.planner = planner
         self.robot_id = s.robot_id or planner.chain.robot.name
         if not proto.valid_robot_id(self.robot_id):

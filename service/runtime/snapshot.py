@@ -8,8 +8,10 @@ import time
 from typing import TYPE_CHECKING, Any
 
 from neuroplan.clients import protocol as proto
+from neuroplan.service.cspace.held import parse_attached
 from neuroplan.service.cspace.obstacles import parse_obstacle
 from neuroplan.service.planning.errors import PlanningError
+from neuroplan.service.robot.urdf import RobotModelError
 from neuroplan.service.runtime import messages
 
 if TYPE_CHECKING:
@@ -23,6 +25,7 @@ def world(p: Planner) -> messages.World:
     return messages.World(
         world_version=p.world_version,
         obstacles={k: o.to_message() for k, o in p.cspace.obstacles.items()},
+        attached={k: a.to_message() for k, a in p.attached.items()},
     )
 
 
@@ -70,6 +73,10 @@ def persistent_key(core: ServiceCore) -> tuple:
 def restore(core: ServiceCore, saved: dict[str, Any]) -> None:
     """Back to a saved state; versions continue from the saved one."""
     p = core.planner
+    try:  # first: holding rasterizes the world again, restoring it sets its version
+        p.hold(tuple(parse_attached(k, a) for k, a in saved.get("attached", {}).items()))
+    except (RobotModelError, PlanningError) as exc:  # another robot or joints this time
+        log.warning("saved attached objects not restored: %s", exc)
     obstacles = saved["obstacles"].items()
     p.restore_world(
         {k: parse_obstacle(o, core.limits.max_points) for k, o in obstacles},

@@ -13,6 +13,7 @@ import numpy as np
 
 from neuroplan.clients.scenarios import Scenario, seed_scenario
 from neuroplan.service.cspace.grid import DEFAULT_CELLS
+from neuroplan.service.planning.warm_up import warm_up
 from neuroplan.service.robot.urdf import DEFAULT_ROBOT
 
 if TYPE_CHECKING:
@@ -43,7 +44,7 @@ def run_demo(
     planner = Planner(DEFAULT_ROBOT, cells=cells, arch=arch)
     # Compiling is not planning: every kernel the runs use is compiled (or loaded from the
     # offline cache) before anything is timed.
-    compile_s = planner.warm_up()
+    compile_s = warm_up(planner)
     _progress(f"kernels ready in {compile_s:.1f} s")
     recording = out / "neuroplan-demo.rrd"
     view = RerunView(

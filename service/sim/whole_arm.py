@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from neuroplan.service.planning.warm_up import warm_up
+
 JOINTS = [f"lbr_iiwa_joint_{i}" for i in range(1, 8)]
 WORLD = {
     "floor": {"shape": "plane", "point": [0.0, 0.0, -0.01], "normal": [0.0, 0.0, 1.0]},
@@ -49,7 +51,7 @@ def run_whole_arm_demo(out_dir: str | Path, cells: int, arch: str) -> int:
     with Planner(chain=chain, cells=cells, arch=arch) as p, BulletWorld(chain, own=p.own) as bullet:
         _progress(
             f"grid joints {', '.join(p.carried.grid_joints)}; carried "
-            f"{', '.join(p.carried.carried_joints)}; kernels ready in {p.warm_up():.1f} s"
+            f"{', '.join(p.carried.carried_joints)}; kernels ready in {warm_up(p):.1f} s"
         )
         p.set_world(WORLD)
         for k, o in WORLD.items():

@@ -14,11 +14,13 @@ import numpy as np
 import pybullet as pb
 
 from neuroplan.service.cspace.obstacles import Obstacle, parse_obstacle
+from neuroplan.service.robot.attached import ATTACHED_PREFIX, Attached
 from neuroplan.service.robot.chain import PlanningChain
 from neuroplan.service.robot.self_collision import SelfPairs
 
 PLANE_EXTENT = 50.0  # metres: a half-space is a box this deep behind its plane
 OBSTACLE_RGBA = (0.85, 0.25, 0.25, 0.6)
+HELD_RGBA = (0.95, 0.7, 0.2, 1.0)
 
 
 class BulletWorld:
@@ -54,7 +56,9 @@ class BulletWorld:
         self.joint_index = {n: i for i, n in enumerate(names)}
         self.movable = [self.joint_index[j.name] for j in chain.robot.movable_joints]
         self.bodies: dict[str, list[int]] = {}
-        link_index = {chain.robot.root: -1}
+        # held objects: id -> (link, [(body, position and orientation in the link's frame)])
+        self.held: dict[str, tuple[str, list[tuple[int, tuple, tuple]]]] = {}
+        self.link_index = link_index = {chain.robot.root: -1}
         for j in chain.robot.joints:
             link_index[j.child] = self.joint_index[j.name]
         self.fixed_links = {link_index[name] for name in chain.fixed_link}
@@ -95,6 +99,9 @@ class BulletWorld:
         if not isinstance(obstacle, Obstacle):
             obstacle = parse_obstacle(obstacle)
         self.remove(obstacle_id)
+        self.bodies[obstacle_id] = self._bodies(obstacle)
+
+    def _bodies(self, obstacle: Obstacle) -> list[int]:
         m = obstacle.message
         bodies = []
         if m["shape"] == "box":
@@ -135,16 +142,46 @@ class BulletWorld:
                     halfExtents=[PLANE_EXTENT] * 3,
                 )
             )
-        self.bodies[obstacle_id] = bodies
+        return bodies
 
     def remove(self, obstacle_id: str) -> None:
         for b in self.bodies.pop(obstacle_id, []):
+            pb.removeBody(b, physicsClientId=self.client)
+
+    def attach(self, held: Attached) -> None:
+        """The arm holds ``held`` (its geometry in its link's frame): it follows the link,
+        and its contacts with the world and with the links that move relative to it count."""
+        self.detach(held.id)
+        bodies = []
+        for b in self._bodies(parse_obstacle(held.message, max_points=len(held.radii))):
+            pb.changeVisualShape(b, -1, rgbaColor=HELD_RGBA, physicsClientId=self.client)
+            pos, orn = pb.getBasePositionAndOrientation(b, physicsClientId=self.client)
+            bodies.append((b, pos, orn))
+        self.held[held.id] = (held.link, bodies)
+
+    def detach(self, object_id: str) -> None:
+        for b, _, _ in self.held.pop(object_id, ("", []))[1]:
             pb.removeBody(b, physicsClientId=self.client)
 
     def set_configuration(self, q: np.ndarray) -> None:
         full = self.chain.full_configuration(q)
         for idx, v in zip(self.movable, full, strict=True):
             pb.resetJointState(self.robot, idx, float(v), physicsClientId=self.client)
+        for link, bodies in self.held.values():
+            at = self.link_pose(link)
+            for b, pos, orn in bodies:
+                pose = pb.multiplyTransforms(*at, pos, orn)
+                pb.resetBasePositionAndOrientation(b, *pose, physicsClientId=self.client)
+
+    def link_pose(self, link: str) -> tuple:
+        """World position and quaternion (x, y, z, w) of one link's frame, as PyBullet has it."""
+        i = self.link_index[link]
+        if i < 0:
+            return pb.getBasePositionAndOrientation(self.robot, physicsClientId=self.client)
+        st = pb.getLinkState(
+            self.robot, i, computeForwardKinematics=True, physicsClientId=self.client
+        )
+        return st[4], st[5]
 
     def link_poses(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """World position and quaternion (x, y, z, w) of each link's frame."""
@@ -174,6 +211,29 @@ class BulletWorld:
         depth = self._own_depth()
         if depth is not None:
             hits.append(("self", depth))
+        return hits + self._held_contacts()
+
+    def _held_contacts(self) -> list[tuple[str, float]]:
+        """(``attached/<id>``, depth) for each held object touching an obstacle, or a link
+        that moves relative to it (on another segment of the chain) other than its own and
+        those it may touch."""
+        hits = []
+        for oid, (link, bodies) in self.held.items():
+            rigid = {
+                self.link_index[name]
+                for name, (seg, _) in self.chain.link_segment.items()
+                if seg == self.chain.link_segment[link][0] and name in self.link_index
+            }
+            allowed = rigid | self.allowed.get(oid, set())
+            depths = []
+            for b, _, _ in bodies:
+                pts = pb.getClosestPoints(b, self.robot, 0.0, physicsClientId=self.client)
+                depths += [p[8] for p in pts if p[8] < 0 and p[4] not in allowed]
+                for other in (x for k, xs in self.bodies.items() for x in xs):
+                    pts = pb.getClosestPoints(b, other, 0.0, physicsClientId=self.client)
+                    depths += [p[8] for p in pts if p[8] < 0]
+            if depths:
+                hits.append((ATTACHED_PREFIX + oid, float(min(depths))))
         return hits
 
     def in_self_contact(self) -> bool:

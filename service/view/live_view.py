@@ -104,6 +104,7 @@ class LiveView:
             self.world(
                 planner.world_version,
                 {k: o.to_message() for k, o in planner.cspace.obstacles.items()},
+                {k: a.to_message() for k, a in planner.attached.items()},
                 planner.occupied,
             )
         for name, message in outputs:
@@ -121,8 +122,12 @@ class LiveView:
             elif name == "status":
                 self.status(payload)
 
-    def world(self, version: int, obstacles: dict[str, dict], occupied: np.ndarray) -> None:
-        self._inbox.put(("world", version, obstacles, np.packbits(occupied), occupied.shape))
+    def world(
+        self, version: int, obstacles: dict[str, dict], attached: dict[str, dict], occupied
+    ) -> None:
+        """``attached``: what the arm holds, as the ``world`` query lists it."""
+        packed = np.packbits(occupied)
+        self._inbox.put(("world", version, obstacles, attached, packed, occupied.shape))
 
     def path(self, payload: dict) -> None:
         self._inbox.put(("path", payload))
@@ -216,7 +221,25 @@ class _ViewWorker:
                 self.view, self.bullet, settings.speed, settings.dt, self._contact
             )
         self._mirror: dict[str, dict] = {}
+        self._held: dict[str, dict] = {}
         self._clock0 = time.monotonic()
+
+    def _mirror_bullet(self, obstacles: dict[str, dict], attached: dict[str, dict]) -> None:
+        """PyBullet's world as the planner's: what changed is put, removed, held or let go."""
+        from neuroplan.service.cspace.held import parse_attached
+
+        assert self.bullet is not None
+        for oid in set(self._mirror) - set(obstacles):
+            self.bullet.remove(oid)
+        for oid, o in obstacles.items():
+            if self._mirror.get(oid) != o:
+                self.bullet.put(oid, o)
+        for oid in set(self._held) - set(attached):
+            self.bullet.detach(oid)
+        for oid, m in attached.items():
+            if self._held.get(oid) != m:
+                self.bullet.attach(parse_attached(oid, m))
+        self._mirror, self._held = dict(obstacles), dict(attached)
 
     def _now(self) -> float:
         """Playback seconds: the view's own clock, so the timeline runs in real time."""
@@ -265,17 +288,13 @@ class _ViewWorker:
         v = self.view
         v.cursor = max(v.cursor, self._now())
         if kind == "world":
-            _, version, obstacles, packed, shape = item
+            _, version, obstacles, attached, packed, shape = item
             occupied = np.unpackbits(packed, count=int(np.prod(shape))).reshape(shape) > 0
             v.obstacles(obstacles, version)
+            v.held(attached, version)
             v.cspace(occupied, version)
             if self.bullet is not None:
-                for oid in set(self._mirror) - set(obstacles):
-                    self.bullet.remove(oid)
-                for oid, o in obstacles.items():
-                    if self._mirror.get(oid) != o:
-                        self.bullet.put(oid, o)
-                self._mirror = dict(obstacles)
+                self._mirror_bullet(obstacles, attached)
         elif kind == "path":
             p = item[1]
             waypoints = np.asarray(p["waypoints"], dtype=float)

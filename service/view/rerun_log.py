@@ -37,6 +37,7 @@ WALL_TIME = "wall_time"
 PLAYBACK = "playback"  # seconds of arm motion along the paths, one after another
 
 OBSTACLE_COLOR = (220, 70, 60, 160)
+HELD_COLOR = (240, 175, 50, 255)
 
 
 class RerunView:
@@ -62,6 +63,7 @@ class RerunView:
             self.rec.save(save)
         self.cursor = 0.0  # playback seconds reached so far
         self._change: tuple | None = None  # (world version, goal) of the last path
+        self._held_paths: set[str] = set()  # entities of the objects the arm holds
         reach = float(np.linalg.norm(chain.sphere_centers(np.zeros(chain.dof)), axis=1).max())
         self.rec.send_blueprint(layout(reach))
         self._static_arm()
@@ -126,49 +128,58 @@ class RerunView:
         self.rec.log(OBSTACLES, rr.Clear(recursive=True))
         for oid, o in obstacles.items():
             m = o.to_message() if hasattr(o, "to_message") else o
-            path = f"{OBSTACLES}/{oid}"
-            if m["shape"] == "box":
-                self.rec.log(
-                    path,
-                    rr.Boxes3D(
-                        centers=[m["center"]],
-                        half_sizes=[m["half_extents"]],
-                        quaternions=[m["quat"]],
-                        colors=[OBSTACLE_COLOR],
-                    ),
-                )
-            elif m["shape"] == "sphere":
-                self.rec.log(
-                    path,
-                    rr.Ellipsoids3D(
-                        centers=[m["center"]],
-                        half_sizes=[[m["radius"]] * 3],
-                        colors=[OBSTACLE_COLOR],
-                    ),
-                )
-            elif m["shape"] == "capsule":
-                p0, p1 = np.array(m["p0"]), np.array(m["p1"])
-                self.rec.log(
-                    path, rr.LineStrips3D([[p0, p1]], radii=[m["radius"]], colors=[OBSTACLE_COLOR])
-                )
-            elif m["shape"] == "points":
-                self.rec.log(
-                    path, rr.Points3D(m["points"], radii=[m["radius"]], colors=[OBSTACLE_COLOR])
-                )
-            elif m["shape"] == "voxels":  # the occupied voxels as boxes
-                centres = parse_obstacle(m, max_points=1 << 62).primitives[:, 1:4]
-                half = [[m["resolution"] / 2] * 3]
-                self.rec.log(path, rr.Boxes3D(centers=centres, half_sizes=half * len(centres)))
-            elif m["shape"] == "plane":  # a 2 m square patch of the plane
-                n = np.array(m["normal"])
-                u = np.cross(n, [0, 0, 1] if abs(n[2]) < 0.9 else [1, 0, 0])
-                u /= np.linalg.norm(u)
-                v = np.cross(n, u)
-                c = np.array(m["point"])
-                corners = [
-                    c + a * u + b * v for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1), (-1, -1))
-                ]
-                self.rec.log(path, rr.LineStrips3D([corners], colors=[OBSTACLE_COLOR]))
+            self._shape(f"{OBSTACLES}/{oid}", m, OBSTACLE_COLOR)
+
+    def held(self, attached: dict[str, dict], version: int) -> None:
+        """What the arm holds, each under its link's entity: in the link's frame, it moves
+        with the arm wherever the link's pose is logged."""
+        self.at(world_version=version)
+        for path in self._held_paths - {f"{ARM}/{m['link']}/held/{k}" for k, m in attached.items()}:
+            self.rec.log(path, rr.Clear(recursive=True))
+        self._held_paths = set()
+        for oid, m in attached.items():
+            path = f"{ARM}/{m['link']}/held/{oid}"
+            self._shape(path, m, HELD_COLOR)
+            self._held_paths.add(path)
+
+    def _shape(self, path: str, m: dict, color) -> None:
+        """One obstacle message's geometry at ``path``."""
+        if m["shape"] == "box":
+            self.rec.log(
+                path,
+                rr.Boxes3D(
+                    centers=[m["center"]],
+                    half_sizes=[m["half_extents"]],
+                    quaternions=[m["quat"]],
+                    colors=[color],
+                ),
+            )
+        elif m["shape"] == "sphere":
+            self.rec.log(
+                path,
+                rr.Ellipsoids3D(
+                    centers=[m["center"]],
+                    half_sizes=[[m["radius"]] * 3],
+                    colors=[color],
+                ),
+            )
+        elif m["shape"] == "capsule":
+            p0, p1 = np.array(m["p0"]), np.array(m["p1"])
+            self.rec.log(path, rr.LineStrips3D([[p0, p1]], radii=[m["radius"]], colors=[color]))
+        elif m["shape"] == "points":
+            self.rec.log(path, rr.Points3D(m["points"], radii=[m["radius"]], colors=[color]))
+        elif m["shape"] == "voxels":  # the occupied voxels as boxes
+            centres = parse_obstacle(m, max_points=1 << 62).primitives[:, 1:4]
+            half = [[m["resolution"] / 2] * 3]
+            self.rec.log(path, rr.Boxes3D(centers=centres, half_sizes=half * len(centres)))
+        elif m["shape"] == "plane":  # a 2 m square patch of the plane
+            n = np.array(m["normal"])
+            u = np.cross(n, [0, 0, 1] if abs(n[2]) < 0.9 else [1, 0, 0])
+            u /= np.linalg.norm(u)
+            v = np.cross(n, u)
+            c = np.array(m["point"])
+            corners = [c + a * u + b * v for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1), (-1, -1))]
+            self.rec.log(path, rr.LineStrips3D([corners], colors=[color]))
 
     # ------------------------------------------------------------------ configuration space
     def cspace(self, occupied: np.ndarray, version: int) -> None:

@@ -13,13 +13,16 @@ from typing import Any
 
 from neuroplan.clients import protocol as proto
 from neuroplan.clients.protocol import ProtocolError
+from neuroplan.service.cspace.held import parse_attached
 from neuroplan.service.cspace.obstacles import Obstacle, parse_obstacle
 from neuroplan.service.planning.errors import InvalidObstacle
 from neuroplan.service.runtime.commands import (
+    Attach,
     ClearGoal,
     ClearState,
     ConfigQuery,
     CSpaceQuery,
+    Detach,
     InputCommand,
     PlanQuery,
     PutObstacle,
@@ -41,6 +44,7 @@ class WireDecoder:
         self.dof = dof
         self.limits = limits
         self._obstacle_prefix = keys.obstacles + "/"
+        self._attached_prefix = keys.attached + "/"
 
     def _json(self, payload: bytes | None, what: str) -> Any:
         return proto.decode(payload or b"", what, limit=None)
@@ -64,6 +68,14 @@ class WireDecoder:
             if deleted:
                 return RemoveObstacle(oid)
             return PutObstacle(oid, self._obstacle(self._json(payload, key)))
+        if key.startswith(self._attached_prefix):
+            oid = proto.validate_obstacle_id(key[len(self._attached_prefix) :])
+            if deleted:
+                return Detach(oid)
+            try:
+                return Attach(parse_attached(oid, self._json(payload, key)))
+            except InvalidObstacle as exc:
+                raise ProtocolError("invalid", exc.detail) from None
         if key == k.world:
             if deleted:
                 raise ProtocolError(

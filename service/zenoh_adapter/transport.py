@@ -54,7 +54,7 @@ class ZenohTransport:
         k = self.keys
         self._subs = [
             self.session.declare_subscriber(key, self._on_sample)
-            for key in (k.goal, k.state, k.obstacle_any, k.world)
+            for key in (k.goal, k.state, k.obstacle_any, k.attached_any, k.world)
         ]
         self._queryables = [
             self.session.declare_queryable(key, partial(self._on_query, key))

@@ -228,6 +228,11 @@ def _commands(parser: argparse.ArgumentParser) -> list[str]:
 def main(argv: list[str] | None = None, extensions: Sequence[Extension] = ()) -> int:
     parser = build_parser(extensions)
     args, unknown = parser.parse_known_args(argv)
+    json_after = len(unknown) == 1 and not unknown[0].startswith("-")
+    if json_after and getattr(args, "json_obstacle", "") is None:
+        # argparse takes a command's positionals together: JSON given after the options
+        # (``attach ID --link LINK JSON``) is the optional one left empty
+        (args.json_obstacle,), unknown = unknown, []
     if unknown:
         parser.error(f"unrecognized arguments: {' '.join(unknown)}")
     if args.command is None:

@@ -93,3 +93,61 @@ def crossing_sphere(
 def seed_crossing(steps: int = 20) -> Callable[[int], dict[str, dict]]:
     """The seed's dynamic case: an 8 cm sphere crossing the obstacle-free seed path."""
     return crossing_sphere([0.1, 0.9, 0.42], [0.08, 0.33, 0.42], 0.08, steps)
+
+
+@dataclass(frozen=True)
+class PickAndPlace:
+    """The arm picks ``object_id`` from one table, carries it past an obstacle only the held
+    object would hit, and places it on another table. ``held`` is the ``attached/<id>``
+    payload (the object in ``link``'s frame), ``at_pick`` the same object in the world, where
+    the arm at ``pick`` holds it."""
+
+    name: str
+    robot: str
+    pick: list[float]  # radians
+    place: list[float]
+    object_id: str
+    held: dict
+    at_pick: dict
+    obstacles: dict[str, dict] = field(default_factory=dict)
+
+
+def pick_and_place() -> PickAndPlace:
+    """The PUMA 560 carries a 10 x 10 x 40 cm box hanging from its flange (the wrist held at
+    zero points the flange's x axis down at both ends) a quarter turn around its base. A post
+    halfway stands 20 cm into the box's sweep and 20 cm below the flange: the bare arm's path
+    passes over it and drives the box through it; holding the box, the arm must lift it over.
+    The box is lifted 3 cm off its table once grasped."""
+    tables = {
+        "pick_table": [0.417, -0.767],
+        "place_table": [0.652, 0.58],
+    }
+    obstacles = {
+        name: {
+            "shape": "box",
+            "center": [x, y, 0.0675],
+            "half_extents": [0.12, 0.12, 0.0675],
+            "quat": [0.0, 0.0, 0.0, 1.0],
+        }
+        for name, (x, y) in tables.items()
+    }
+    obstacles["post"] = {
+        "shape": "capsule",
+        "p0": [0.86, -0.15, 0.0],
+        "p1": [0.86, -0.15, 0.365],
+        "radius": 0.04,
+    }
+    held = {
+        "link": "flange",
+        "shape": "box",
+        "center": [0.21, 0.0, 0.0],
+        "half_extents": [0.2, 0.05, 0.05],
+    }
+    at_pick = {
+        "shape": "box",
+        "center": [0.417, -0.767, 0.365],
+        "half_extents": [0.2, 0.05, 0.05],
+        "quat": [0.3044, 0.6301, -0.3107, 0.6433],
+    }
+    pick, place = [-0.9, -0.2, -1.35], [0.9, -0.2, -1.35]
+    return PickAndPlace("pick-and-place", "puma560", pick, place, "box", held, at_pick, obstacles)

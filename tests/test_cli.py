@@ -207,3 +207,22 @@ def test_errors_name_the_typo_and_the_closest_known_word(puma, tmp_path):
     )
     ok = neuroplan("goal", "--deg", "170", "-45", "80", *AT_PUMA)
     assert ok.returncode == 0, ok.stderr
+
+
+def test_attach_and_detach_from_the_command_line(puma):
+    held = '{"shape": "box", "center": [0.21, 0, 0], "half_extents": [0.2, 0.05, 0.05]}'
+    assert neuroplan("state", "0", "0", "0", *AT_PUMA).returncode == 0
+    out = neuroplan("attach", "box", "--link", "flange", held, "--allow", "link6", *AT_PUMA)
+    assert out.returncode == 0 and "accepted: neuroplan/puma560/attached/box" in out.stdout, out
+    world = json.loads(neuroplan("world", "--json", *AT_PUMA).stdout)
+    assert world["attached"]["box"]["link"] == "flange" and "box" not in world["obstacles"]
+    assert world["attached"]["box"]["allowed_contacts"] == ["link6"]
+    assert "box: box held by flange" in neuroplan("world", *AT_PUMA).stdout
+    wrong = neuroplan("attach", "box", "--link", "hand", held, *AT_PUMA)
+    assert wrong.returncode == EXIT_REJECTED and "unknown_link" in wrong.stderr, wrong.stderr
+    assert neuroplan("detach", "box", *AT_PUMA).returncode == 0
+    world = json.loads(neuroplan("world", "--json", *AT_PUMA).stdout)
+    assert not world["attached"] and world["obstacles"]["box"]["shape"] == "box"
+    again = neuroplan("detach", "box", *AT_PUMA)
+    assert again.returncode == EXIT_REJECTED and "unknown_attached" in again.stderr
+    assert neuroplan("obstacle", "rm", "box", *AT_PUMA).returncode == 0

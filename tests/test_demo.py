@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from neuroplan.clients.scenarios import seed_scenario
+from neuroplan.clients.scenarios import pick_and_place, seed_scenario
+from neuroplan.service.cspace.held import parse_attached
 from neuroplan.service.view.bullet_world import BulletWorld
 
 from .support.rrd import assert_laid_out, column, entities
@@ -33,7 +34,7 @@ def demo(tmp_path_factory):
 def test_demo_writes_figures_and_a_complete_summary(demo, puma):
     out, proc = demo
     assert "moving obstacle: reached the goal" in proc.stdout
-    for name in ("fig2_joint_trajectories.png", "fig3_arm_poses.png"):
+    for name in ("fig2_joint_trajectories.png", "fig3_arm_poses.png", "fig5_pick_and_place.png"):
         image = np.asarray(Image.open(out / name).convert("L"), dtype=float)
         assert image.shape[0] > 200 and image.std() > 10, f"{name} looks blank"
     summary = json.loads((out / "summary.json").read_text())
@@ -43,6 +44,9 @@ def test_demo_writes_figures_and_a_complete_summary(demo, puma):
         assert run["iterations_to_valid"] <= run["iterations_to_converge"]
     assert summary["moving_obstacle"]["reached"]
     assert summary["moving_obstacle"]["pybullet_contacts"] == 0
+    carried = summary["pick_and_place"]
+    assert carried["reached"] and carried["pybullet_contacts"] == 0
+    assert carried["bare_path_box_contacts"] > 0  # the bare arm's path would hit with the box
     # independent re-check of the written obstacle path
     sc = seed_scenario()
     with BulletWorld(puma) as bullet:
@@ -50,6 +54,15 @@ def test_demo_writes_figures_and_a_complete_summary(demo, puma):
             bullet.put(k, v)
         path = np.radians(np.array(summary["runs"][1]["waypoints_deg"]))
         assert bullet.path_contacts(path) == 0
+    # and of the held path, the box on the flange
+    pp = pick_and_place()
+    with BulletWorld(puma) as bullet:
+        for k, v in pp.obstacles.items():
+            bullet.put(k, v)
+        bullet.attach(parse_attached(pp.object_id, pp.held))
+        held_path = np.radians(np.array(carried["waypoints_deg"]))
+        assert bullet.path_contacts(held_path) == 0
+        np.testing.assert_allclose(held_path[[0, -1]], [pp.pick, pp.place], atol=1e-4)
 
 
 def test_demo_recording_reads_back(demo):
@@ -65,6 +78,7 @@ def test_demo_recording_reads_back(demo):
         "/metrics/first_valid_iterations",
         "/world/obstacles/plane",
         "/cspace/log_activity_slice",
+        "/world/arm/flange/held/box",
     ):
         assert name in ents, name
     assert_laid_out(out / summary["files"]["recording"])

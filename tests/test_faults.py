@@ -9,6 +9,10 @@ import numpy as np
 import pytest
 
 from neuroplan.clients import OutcomeTimeout, PlannerClient, PlannerUnavailable
+from neuroplan.service.robot.chain import build_chain
+from neuroplan.service.robot.geometry import quat_matrix
+from neuroplan.service.robot.urdf import load_robot
+from neuroplan.service.view.bullet_world import BulletWorld
 
 from .support.load import burst
 from .support.scenarios import SEED_GOAL as GOAL
@@ -154,3 +158,38 @@ def test_router_restart_and_clients_that_vanish(tmp_path):
     finally:
         assert stop(proc) == 0, service_output(proc)
         stop(zenohd)
+
+
+def test_what_the_arm_holds_survives_a_restart(tmp_path):
+    """Attached over Zenoh, kept by ``--state-dir`` across a stop, placed after the restart."""
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    state_dir = str(tmp_path / "state")
+    box = {"shape": "box", "center": [0.21, 0.0, 0.0], "half_extents": [0.2, 0.05, 0.05]}
+    proc = start_service(tmp_path, port, extra=["--state-dir", state_dir])
+    try:
+        wait_alive(proc, endpoint)
+        with PlannerClient(connect=[endpoint], timeout=10) as c:
+            c.put_obstacle("box", {**box, "center": [0.8, -0.15, 0.4]})
+            outcome = c.attach("box", "flange", box)
+            held = c.world()
+    finally:
+        assert stop(proc) == 0, service_output(proc)
+    assert "box" not in held["obstacles"] and held["attached"]["box"]["link"] == "flange"
+    again = start_service(tmp_path, port, extra=["--state-dir", state_dir])
+    try:
+        wait_alive(again, endpoint)
+        with PlannerClient(connect=[endpoint], timeout=10) as c:
+            back = c.world()
+            c.report_state([0.0, 0.0, 0.0])
+            c.detach("box")
+            placed = c.world()["obstacles"]["box"]
+    finally:
+        assert stop(again) == 0, service_output(again)
+    assert back["attached"] == held["attached"]
+    assert back["world_version"] == held["world_version"] == outcome["world_version"]
+    with BulletWorld(build_chain(load_robot("puma560"))) as bullet:  # PyBullet's flange at zero
+        bullet.set_configuration(np.zeros(3))
+        pos, orn = bullet.link_pose("flange")
+    want = np.array(pos) + quat_matrix(orn) @ np.array(box["center"])
+    assert np.linalg.norm(np.array(placed["center"]) - want) < 0.01

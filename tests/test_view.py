@@ -117,7 +117,7 @@ def test_playback_monitor_reports_contacts_and_no_playback_turns_it_off(tmp_path
     view = LiveView(
         puma, grid, ViewSettings(save=str(tmp_path / "a.rrd"), speed=2.0), on_contact=found.append
     )
-    view.world(1, {"ball": ball}, np.zeros(grid.cells, bool))
+    view.world(1, {"ball": ball}, {}, np.zeros(grid.cells, bool))
     view.path(
         {
             "seq": 7,
@@ -147,7 +147,7 @@ def test_playback_monitor_reports_contacts_and_no_playback_turns_it_off(tmp_path
     view = LiveView(
         puma, grid, ViewSettings(save=str(tmp_path / "b.rrd"), speed=2.0), on_contact=found.append
     )
-    view.world(1, {"ball": ball}, np.zeros(grid.cells, bool))
+    view.world(1, {"ball": ball}, {}, np.zeros(grid.cells, bool))
     view.path(
         {
             "seq": 9,
@@ -167,7 +167,7 @@ def test_playback_monitor_reports_contacts_and_no_playback_turns_it_off(tmp_path
         ViewSettings(save=str(tmp_path / "c.rrd"), playback=False),
         on_contact=found.append,
     )
-    view.world(1, {"ball": ball}, np.zeros(grid.cells, bool))
+    view.world(1, {"ball": ball}, {}, np.zeros(grid.cells, bool))
     view.path(
         {
             "seq": 10,
@@ -237,3 +237,31 @@ def _wait_for_line(proc, text: str, timeout: float = 60.0) -> None:
     while text not in service_output(proc):
         assert proc.poll() is None and time.time() < deadline, service_output(proc)
         time.sleep(0.1)
+
+
+def test_the_playback_monitor_and_the_recording_follow_a_held_object(tmp_path, puma):
+    """A ball where the held box's far end passes, clear of the bare arm: the monitor reports
+    the box touching it, and the recording holds the box under its link."""
+    grid = Grid.for_chain(puma, 16)
+    q_mid = np.array([0.3, 0.4, 0.2])
+    T = puma.link_frames(q_mid)["flange"]
+    ball = {
+        "shape": "sphere",
+        "center": (T[:3, :3] @ [0, 0, 0.35] + T[:3, 3]).tolist(),
+        "radius": 0.03,
+    }
+    held = {
+        "link": "flange",
+        "shape": "box",
+        "center": [0, 0, 0.2],
+        "half_extents": [0.05, 0.05, 0.2],
+    }
+    found = []
+    rrd = tmp_path / "held.rrd"
+    view = LiveView(puma, grid, ViewSettings(save=str(rrd), speed=2.0), on_contact=found.append)
+    view.world(1, {"ball": ball}, {"box": held}, np.zeros(grid.cells, bool))
+    path = {"seq": 3, "world_version": 1, "iterations": 3, "planned_ms": 1.0}
+    view.path({**path, "waypoints": _path_through(q_mid).tolist()})
+    view.close()
+    assert found and all(c.obstacles == ["attached/box"] for c in found)
+    assert "/world/arm/flange/held/box" in entities(rrd)

@@ -35,6 +35,8 @@ def exercise_kernels(
     """Each field and rasterizer kernel, for both buffer orders, on a probe sphere and the
     middle cell. The cells it marks it frees again; the field's activity and target are
     left for the caller to reset."""
+    from neuroplan.kernels.self_contact import self_contacts
+
     cell = tuple(g // 2 for g in grid.cells)
     probe = {
         "shape": "sphere",
@@ -42,6 +44,8 @@ def exercise_kernels(
         "radius": 0.05,
     }
     touched = cspace.raster.rasterize(parse_obstacle(probe).primitives)
+    # the arm against itself, which a held object checks even where the arm's links are not
+    self_contacts(cspace.raster, np.array([[0, len(chain.sphere_radius) - 1]]))
     free = touched[~cspace.occupied.reshape(-1)[touched]][:1]
     field.set_cells(free, 1)
     field.set_cells(free, 0)

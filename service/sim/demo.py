@@ -15,6 +15,7 @@ from neuroplan.clients.scenarios import Scenario, seed_scenario
 from neuroplan.service.cspace.grid import DEFAULT_CELLS
 from neuroplan.service.planning.warm_up import warm_up
 from neuroplan.service.robot.urdf import DEFAULT_ROBOT
+from neuroplan.service.sim.pick_place import run_pick_and_place
 
 if TYPE_CHECKING:
     from neuroplan.service.planning.result import PlanResult
@@ -32,6 +33,7 @@ def run_demo(
 ) -> int:
     from neuroplan.service import Planner
     from neuroplan.service.view.bullet_world import BulletWorld
+    from neuroplan.service.view.figures import pose_sequence
     from neuroplan.service.view.rerun_log import RerunView
 
     out = Path(out_dir)
@@ -62,8 +64,12 @@ def run_demo(
             runs.append(run)
         frames = _poses_along(bullet, runs[1].result.waypoints)
         moving = _moving_obstacle(planner, bullet, view, playback_t)
+        carried, carry_frames, _ = run_pick_and_place(
+            planner, bullet, view, view.cursor + 1.0, _progress
+        )
     view.close()
     files = {**_figures(out, planner, runs, frames), "recording": recording.name}
+    files["fig5"] = pose_sequence(carry_frames, out / "fig5_pick_and_place.png").name
     summary = {
         "robot": DEFAULT_ROBOT,
         "grid": list(planner.grid.cells),
@@ -71,12 +77,13 @@ def run_demo(
         "kernels_ready_s": compile_s,  # compiling or loading kernels, before any timing
         "runs": [r.summary for r in runs],
         "moving_obstacle": moving,
+        "pick_and_place": carried,
         "files": files,
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     planner.close()
     _print_table([r.summary for r in runs])
-    figures = ", ".join(str(out / files[f]) for f in ("fig2", "fig3", "fig4"))
+    figures = ", ".join(str(out / files[f]) for f in ("fig2", "fig3", "fig4", "fig5"))
     _progress(f"wrote {figures} and {out / 'summary.json'} in {summary['seconds']:.1f} s")
     _progress(f"open the recording with: rerun {recording}")
     _progress(
@@ -87,6 +94,8 @@ def run_demo(
         all(r.summary["reached"] and r.summary["pybullet_contacts"] == 0 for r in runs)
         and moving["reached"]
         and moving["pybullet_contacts"] == 0
+        and carried["reached"]
+        and carried["pybullet_contacts"] == 0
     )
     return 0 if ok else 1
 

@@ -57,7 +57,9 @@ class BulletWorld:
         self.movable = [self.joint_index[j.name] for j in chain.robot.movable_joints]
         self.bodies: dict[str, list[int]] = {}
         # held objects: id -> (link, [(body, position and orientation in the link's frame)])
-        self.held: dict[str, tuple[str, list[tuple[int, tuple, tuple]]]] = {}
+        self.held: dict[str, Attached] = {}
+        # per held object, its bodies with their position and orientation in its link's frame
+        self.held_bodies: dict[str, list[tuple[int, tuple, tuple]]] = {}
         self.link_index = link_index = {chain.robot.root: -1}
         for j in chain.robot.joints:
             link_index[j.child] = self.joint_index[j.name]
@@ -157,19 +159,20 @@ class BulletWorld:
             pb.changeVisualShape(b, -1, rgbaColor=HELD_RGBA, physicsClientId=self.client)
             pos, orn = pb.getBasePositionAndOrientation(b, physicsClientId=self.client)
             bodies.append((b, pos, orn))
-        self.held[held.id] = (held.link, bodies)
+        self.held[held.id], self.held_bodies[held.id] = held, bodies
 
     def detach(self, object_id: str) -> None:
-        for b, _, _ in self.held.pop(object_id, ("", []))[1]:
+        self.held.pop(object_id, None)
+        for b, _, _ in self.held_bodies.pop(object_id, []):
             pb.removeBody(b, physicsClientId=self.client)
 
     def set_configuration(self, q: np.ndarray) -> None:
         full = self.chain.full_configuration(q)
         for idx, v in zip(self.movable, full, strict=True):
             pb.resetJointState(self.robot, idx, float(v), physicsClientId=self.client)
-        for link, bodies in self.held.values():
-            at = self.link_pose(link)
-            for b, pos, orn in bodies:
+        for oid, held in self.held.items():
+            at = self.link_pose(held.link)
+            for b, pos, orn in self.held_bodies[oid]:
                 pose = pb.multiplyTransforms(*at, pos, orn)
                 pb.resetBasePositionAndOrientation(b, *pose, physicsClientId=self.client)
 
@@ -218,18 +221,19 @@ class BulletWorld:
         that moves relative to it (on another segment of the chain) other than its own and
         those it may touch."""
         hits = []
-        for oid, (link, bodies) in self.held.items():
+        for oid, held in self.held.items():
+            mine = self.chain.link_segment[held.link][0]
             rigid = {
                 self.link_index[name]
                 for name, (seg, _) in self.chain.link_segment.items()
-                if seg == self.chain.link_segment[link][0] and name in self.link_index
+                if seg == mine and name in self.link_index
             }
-            allowed = rigid | self.allowed.get(oid, set())
+            allowed = rigid | {self.link_index[name] for name in held.allowed}
             depths = []
-            for b, _, _ in bodies:
+            for b, _, _ in self.held_bodies[oid]:
                 pts = pb.getClosestPoints(b, self.robot, 0.0, physicsClientId=self.client)
                 depths += [p[8] for p in pts if p[8] < 0 and p[4] not in allowed]
-                for other in (x for k, xs in self.bodies.items() for x in xs):
+                for other in (x for xs in self.bodies.values() for x in xs):
                     pts = pb.getClosestPoints(b, other, 0.0, physicsClientId=self.client)
                     depths += [p[8] for p in pts if p[8] < 0]
             if depths:

@@ -23,6 +23,8 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from neuroplan.service.cspace.grid import Grid
+from neuroplan.service.cspace.held import parse_attached
+from neuroplan.service.robot.attached import Attached
 from neuroplan.service.robot.chain import PlanningChain
 from neuroplan.service.robot.self_collision import SelfPairs
 from neuroplan.service.runtime.messages import Message, as_dict
@@ -224,10 +226,8 @@ class _ViewWorker:
         self._held: dict[str, dict] = {}
         self._clock0 = time.monotonic()
 
-    def _mirror_bullet(self, obstacles: dict[str, dict], attached: dict[str, dict]) -> None:
+    def _mirror_bullet(self, obstacles: dict[str, dict], attached: dict[str, Attached]) -> None:
         """PyBullet's world as the planner's: what changed is put, removed, held or let go."""
-        from neuroplan.service.cspace.held import parse_attached
-
         assert self.bullet is not None
         for oid in set(self._mirror) - set(obstacles):
             self.bullet.remove(oid)
@@ -236,10 +236,11 @@ class _ViewWorker:
                 self.bullet.put(oid, o)
         for oid in set(self._held) - set(attached):
             self.bullet.detach(oid)
-        for oid, m in attached.items():
-            if self._held.get(oid) != m:
-                self.bullet.attach(parse_attached(oid, m))
-        self._mirror, self._held = dict(obstacles), dict(attached)
+        for oid, a in attached.items():
+            if self._held.get(oid) != a.to_message():
+                self.bullet.attach(a)
+        self._mirror = dict(obstacles)
+        self._held = {k: a.to_message() for k, a in attached.items()}
 
     def _now(self) -> float:
         """Playback seconds: the view's own clock, so the timeline runs in real time."""
@@ -290,11 +291,12 @@ class _ViewWorker:
         if kind == "world":
             _, version, obstacles, attached, packed, shape = item
             occupied = np.unpackbits(packed, count=int(np.prod(shape))).reshape(shape) > 0
+            held = {k: parse_attached(k, m) for k, m in attached.items()}
             v.obstacles(obstacles, version)
-            v.held(attached, version)
+            v.held({k: a.to_message() for k, a in held.items()}, version)
             v.cspace(occupied, version)
             if self.bullet is not None:
-                self._mirror_bullet(obstacles, attached)
+                self._mirror_bullet(obstacles, held)
         elif kind == "path":
             p = item[1]
             waypoints = np.asarray(p["waypoints"], dtype=float)

@@ -122,7 +122,7 @@ def pick_and_place() -> PickAndPlace:
         "pick_table": [0.417, -0.767],
         "place_table": [0.652, 0.58],
     }
-    obstacles = {
+    obstacles: dict[str, dict] = {
         name: {
             "shape": "box",
             "center": [x, y, 0.0675],

@@ -14,7 +14,7 @@ from neuroplan.clients.scenarios import pick_and_place
 from neuroplan.service.cspace.held import parse_attached, placed
 
 # looking at the post from outside the arm's reach, the tables to either side
-CAMERA = {"eye": (2.4, 0.0, 0.9), "target": (0.4, -0.1, 0.4)}
+EYE, TARGET = (2.4, 0.0, 0.9), (0.4, -0.1, 0.4)
 
 if TYPE_CHECKING:
     from neuroplan.service.planning.planner import Planner
@@ -61,7 +61,7 @@ def run_pick_and_place(
     timing = planner.trajectory(result.waypoints)
     end, _ = view.play_trajectory(timing.to_message(), t0, bullet)
     frames = [
-        (f"{np.degrees(q).round(0).astype(int).tolist()} deg", bullet.render(q, **CAMERA))
+        (f"{np.degrees(q).round(0).astype(int).tolist()} deg", bullet.render(q, eye=EYE, target=TARGET))
         for q in result.waypoints[np.linspace(0, len(result.waypoints) - 1, 5).round().astype(int)]
     ]
     put_back = placed(held, planner.chain.link_frames(np.array(sc.place))[held.link])

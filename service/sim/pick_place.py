@@ -60,9 +60,13 @@ def run_pick_and_place(
     )
     timing = planner.trajectory(result.waypoints)
     end, _ = view.play_trajectory(timing.to_message(), t0, bullet)
+    picks = np.linspace(0, len(result.waypoints) - 1, 5).round().astype(int)
     frames = [
-        (f"{np.degrees(q).round(0).astype(int).tolist()} deg", bullet.render(q, eye=EYE, target=TARGET))
-        for q in result.waypoints[np.linspace(0, len(result.waypoints) - 1, 5).round().astype(int)]
+        (
+            f"{np.degrees(q).round(0).astype(int).tolist()} deg",
+            bullet.render(q, eye=EYE, target=TARGET),
+        )
+        for q in result.waypoints[picks]
     ]
     put_back = placed(held, planner.chain.link_frames(np.array(sc.place))[held.link])
     planner.hold((), {**planner.cspace.obstacles, sc.object_id: put_back})  # let go

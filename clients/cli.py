@@ -151,10 +151,29 @@ def _add_writes(sub) -> None:
     p = add_common(sub.add_parser("plan", help="ask for a path (changes nothing in the service)"))
     p.add_argument("--start", type=float, nargs="+", required=True, help="start configuration")
     p.add_argument("--goal", type=float, nargs="+", help="goal (default: the live goal)")
+    p.add_argument(
+        "--goal-pose",
+        nargs="+",
+        metavar="LINK X Y Z [QX QY QZ QW]",
+        help="a pose goal instead: the link, its position (m), optionally its orientation",
+    )
     p.set_defaults(func=commands.cmd_plan)
 
     g = add_common(sub.add_parser("goal", help="set or clear the goal"))
     g.add_argument("q", type=float, nargs="*", help="the goal's joint values")
+    g.add_argument(
+        "--pose",
+        nargs="+",
+        metavar="LINK X Y Z [QX QY QZ QW]",
+        help="a pose of a link instead of joint values: position (m), optionally orientation",
+    )
+    g.add_argument(
+        "--tolerance",
+        type=float,
+        nargs=2,
+        metavar=("METRES", "RADIANS"),
+        help="how near the pose (default 0.005 m, 0.05 rad)",
+    )
     g.add_argument("--id", help="a goal id the paths for it carry")
     g.add_argument("--clear", action="store_true", help="clear the goal instead")
     g.set_defaults(func=commands.cmd_goal)

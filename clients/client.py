@@ -252,6 +252,26 @@ class PlannerClient:
             msg["id"] = goal_id
         return self._send(self.keys.goal, msg, wait)
 
+    def set_goal_pose(
+        self,
+        link: str,
+        position,
+        quat=None,
+        tolerance: dict[str, float] | None = None,
+        goal_id: str | None = None,
+        *,
+        wait: bool = True,
+    ) -> dict | None:
+        """A goal as a pose of ``link``: its origin at ``position`` (metres) and, with
+        ``quat`` (x, y, z, w), its orientation; ``tolerance`` {"position": m, "angle": rad}
+        (5 mm and 0.05 rad by default). Paths end at a configuration within it."""
+        msg: dict[str, Any] = {"pose": proto.pose_request(link, position, quat)}
+        if tolerance is not None:
+            msg["tolerance"] = dict(tolerance)
+        if goal_id is not None:
+            msg["id"] = goal_id
+        return self._send(self.keys.goal, msg, wait)
+
     def clear_goal(self, *, wait: bool = True) -> dict | None:
         return self._send(self.keys.goal, None, wait)
 
@@ -318,10 +338,17 @@ class PlannerClient:
                 raise PlannerError("invalid", text) from None
         raise PlannerUnavailable(f"no neuroplan service answered on {key}")
 
-    def plan(self, start, goal=None, timeout: float | None = None) -> dict:
-        req = {"start": [float(v) for v in start]}
+    def plan(
+        self, start, goal=None, timeout: float | None = None, goal_pose: dict | None = None
+    ) -> dict:
+        """A path from ``start`` to ``goal`` (joint values), to ``goal_pose`` (``{"link",
+        "position", "quat"?}``, with ``"tolerance"`` beside it if wanted: ``{"pose": ..,
+        "tolerance": ..}``), or to the live goal."""
+        req: dict[str, Any] = {"start": [float(v) for v in start]}
         if goal is not None:
             req["goal"] = [float(v) for v in goal]
+        elif goal_pose is not None:
+            req["goal"] = goal_pose if "pose" in goal_pose else {"pose": goal_pose}
         return self._get(self.keys.plan, req, timeout)
 
     def world(self) -> dict:

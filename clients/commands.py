@@ -102,10 +102,27 @@ def cmd_scenario(args) -> int:
     return EXIT_REJECTED if failed else 0
 
 
+def _pose(words: list[str], flag: str) -> dict:
+    """``LINK X Y Z [QX QY QZ QW]`` from the command line as a pose goal's ``pose``."""
+    if len(words) not in (4, 8):
+        raise UsageError(f"{flag}: give LINK X Y Z, or LINK X Y Z QX QY QZ QW")
+    try:
+        numbers = [float(w) for w in words[1:]]
+    except ValueError:
+        raise UsageError(f"{flag}: X Y Z [QX QY QZ QW] must be numbers, got {words[1:]}") from None
+    return proto.pose_request(words[0], numbers[:3], numbers[3:] or None)
+
+
 def cmd_plan(args) -> int:
+    if args.goal and args.goal_pose:
+        raise UsageError("give --goal or --goal-pose, not both")
     with _client(args) as c:
-        goal = _joints(args.goal, args.deg) if args.goal else None
-        _print_path(c.plan(_joints(args.start, args.deg), goal), args)
+        start = _joints(args.start, args.deg)
+        if args.goal_pose:
+            path = c.plan(start, goal_pose=_pose(args.goal_pose, "--goal-pose"))
+        else:
+            path = c.plan(start, _joints(args.goal, args.deg) if args.goal else None)
+        _print_path(path, args)
     return 0
 
 
@@ -128,11 +145,22 @@ def _report(outcome: dict | None, args) -> int:
 
 
 def cmd_goal(args) -> int:
-    if args.clear == bool(args.q):
-        raise UsageError("give the goal's joint values, or --clear")
+    if [args.clear, bool(args.q), bool(args.pose)].count(True) != 1:
+        raise UsageError("give the goal's joint values, --pose, or --clear")
+    if args.tolerance and not args.pose:
+        raise UsageError("--tolerance goes with --pose")
     with _client(args) as c:
         if args.clear:
             return _report(c.clear_goal(), args)
+        if args.pose:
+            pose = _pose(args.pose, "--pose")
+            tol = None
+            if args.tolerance:
+                tol = {"position": args.tolerance[0], "angle": args.tolerance[1]}
+            return _report(
+                c.set_goal_pose(pose["link"], pose["position"], pose.get("quat"), tol, args.id),
+                args,
+            )
         return _report(c.set_goal(_joints(args.q, args.deg), args.id), args)
 
 

@@ -29,7 +29,11 @@ ERROR_CODES = (
     "unreachable",
     "timeout",
     "no_goal",
+    "no_solution",
     "unknown_obstacle",
+    "unknown_attached",
+    "unknown_link",
+    "held",
     "too_large",
     "rate_limited",
     "busy",
@@ -185,14 +189,68 @@ def expect_object(msg: Any, what: str, allowed: set[str]) -> dict:
     return msg
 
 
-def parse_goal(msg: Any, dof: int) -> tuple[list[float], str | None]:
-    msg = expect_object(msg, "goal", {"q", "id"})
-    if "q" not in msg:
-        raise ProtocolError("invalid", "goal: missing field 'q'")
+DEFAULT_TOLERANCE = {"position": 0.005, "angle": 0.05}  # metres, radians
+
+
+def parse_goal(msg: Any, dof: int) -> tuple[list[float] | dict, str | None]:
+    """The goal's joint values, or its pose request (``parse_pose``), and its id."""
+    msg = expect_object(msg, "goal", {"q", "id", "pose", "tolerance"})
     goal_id = msg.get("id")
     if goal_id is not None and not isinstance(goal_id, str):
         raise ProtocolError("invalid", "goal: 'id' must be a string")
+    if "pose" in msg:
+        if "q" in msg:
+            raise ProtocolError("invalid", "goal: give 'q' or 'pose', not both")
+        return parse_pose(msg, "goal"), goal_id
+    if "q" not in msg:
+        raise ProtocolError("invalid", "goal: missing field 'q' (or 'pose')")
+    if "tolerance" in msg:
+        raise ProtocolError("invalid", "goal: 'tolerance' goes with 'pose'")
     return joint_vector(msg["q"], "goal.q", dof), goal_id
+
+
+def _numbers(value: Any, field: str, n: int) -> list[float]:
+    ok = isinstance(value, list) and len(value) == n
+    if not ok or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value):
+        raise ProtocolError("invalid", f"{field}: expected a list of {n} numbers")
+    if not all(math.isfinite(v) for v in value):
+        raise ProtocolError("invalid", f"{field}: values must be finite")
+    return [float(v) for v in value]
+
+
+def pose_request(link: str, position, quat=None) -> dict[str, Any]:
+    """A pose goal's ``pose`` field."""
+    pose: dict[str, Any] = {"link": link, "position": [float(v) for v in position]}
+    if quat is not None:
+        pose["quat"] = [float(v) for v in quat]
+    return pose
+
+
+def parse_pose(msg: dict, what: str) -> dict:
+    """``{"pose": {"link", "position", "quat"?}, "tolerance": {"position", "angle"}?}``
+    checked and completed: the quaternion normalized, the default tolerances filled in."""
+    pose = expect_object(msg["pose"], f"{what}.pose", {"link", "position", "quat"})
+    link = pose.get("link")
+    if not isinstance(link, str) or not link:
+        raise ProtocolError("invalid", f"{what}.pose.link: expected a link name")
+    if "position" not in pose:
+        raise ProtocolError("invalid", f"{what}.pose: missing field 'position'")
+    clean: dict[str, Any] = {
+        "link": link,
+        "position": _numbers(pose["position"], f"{what}.pose.position", 3),
+    }
+    if "quat" in pose:
+        quat = np.array(_numbers(pose["quat"], f"{what}.pose.quat", 4))
+        if np.linalg.norm(quat) < 1e-9:
+            raise ProtocolError("invalid", f"{what}.pose.quat: zero quaternion")
+        clean["quat"] = (quat / np.linalg.norm(quat)).tolist()
+    tol = expect_object(msg.get("tolerance", {}), f"{what}.tolerance", set(DEFAULT_TOLERANCE))
+    tolerance = {**DEFAULT_TOLERANCE}
+    for k, v in tol.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < math.inf:
+            raise ProtocolError("invalid", f"{what}.tolerance.{k}: expected a number > 0")
+        tolerance[k] = float(v)
+    return {"pose": clean, "tolerance": tolerance}
 
 
 def parse_state(msg: Any, dof: int) -> tuple[list[float], list[float] | None]:
@@ -204,11 +262,19 @@ def parse_state(msg: Any, dof: int) -> tuple[list[float], list[float] | None]:
     return joint_vector(msg["q"], "state.q", dof), qd
 
 
-def parse_plan_request(msg: Any, dof: int) -> tuple[list[float], list[float] | None]:
+def parse_plan_request(msg: Any, dof: int) -> tuple[list[float], list[float] | dict | None]:
+    """The start, and the goal: joint values, a pose request (``parse_pose``) or None."""
     msg = expect_object(msg, "plan", {"start", "goal"})
     if "start" not in msg:
         raise ProtocolError("invalid", "plan: missing field 'start'")
-    goal = joint_vector(msg["goal"], "plan.goal", dof) if "goal" in msg else None
+    goal: list[float] | dict | None = None
+    if isinstance(msg.get("goal"), dict):
+        goal_msg = expect_object(msg["goal"], "plan.goal", {"pose", "tolerance"})
+        if "pose" not in goal_msg:
+            raise ProtocolError("invalid", "plan.goal: missing field 'pose'")
+        goal = parse_pose(goal_msg, "plan.goal")
+    elif "goal" in msg:
+        goal = joint_vector(msg["goal"], "plan.goal", dof)
     return joint_vector(msg["start"], "plan.start", dof), goal
 
 

@@ -283,8 +283,9 @@ def _numpy_ascent(s: np.ndarray, occ: np.ndarray, start, target) -> list[tuple[i
     import itertools
 
     offsets = [o for o in itertools.product((-1, 0, 1), repeat=s.ndim) if any(o)]
+    targets = {tuple(target)} if np.ndim(target[0]) == 0 else {tuple(t) for t in target}
     path = [tuple(start)]
-    while path[-1] != tuple(target):
+    while path[-1] not in targets:
         cur, best, nxt = path[-1], s[path[-1]], None
         for o in offsets:
             J = tuple(c + d for c, d in zip(cur, o, strict=True))
@@ -328,3 +329,42 @@ def test_a_four_joint_field_equals_numpy_and_ascends_as_numpy_does():
     assert [tuple(c) for c in path] == _numpy_ascent(field.encoded(), occ, start, target)
     assert len(path) > 2 and tuple(path[-1]) == target
     field.destroy()
+
+
+def test_several_targets_equal_numpy_and_each_start_ascends_to_the_nearer():
+    """A pose goal's solutions are targets together: every one gets the input E, and the
+    ascent stops at the first it meets."""
+    from neuroplan.kernels import runtime
+    from neuroplan.kernels.field import ActivityField, log_floor
+
+    runtime.init()
+    cells, fp = (11, 9, 7), FieldParams()
+    widths = np.array([30.0, 20.0, 25.0])
+    rng = np.random.default_rng(8)
+    occ = _random_cells(rng, cells, 0.1)
+    targets = [(1, 1, 1), (9, 7, 5)]
+    starts = [(3, 2, 2), (8, 5, 5)]
+    for c in targets + starts:
+        occ[c] = False
+    for layout in ("dense", "sparse"):
+        field = ActivityField(cells, layout=layout)
+        floor = log_floor(cells, widths, fp.a, fp.b, fp.E, fp.d_mu)
+        field.configure(
+            widths, fp.a, fp.b, fp.c, fp.E, floor, quiet=-1.0 if layout == "dense" else fp.quiet_tol
+        )
+        field.set_occupancy(occ)
+        field.set_target((5, 4, 3))  # replaced: one target no more
+        field.set_target(targets)
+        field.reset()
+        x = np.zeros(cells)
+        for it in range(40):
+            mu = 0.01 + 0.002 * (it % 4)
+            field.step(mu)
+            x = numpy_step(x, occ, targets, widths, mu)
+        if layout == "dense":  # every cell follows the equation
+            np.testing.assert_allclose(decode(field.encoded(), floor), x, rtol=1e-10, atol=1e-14)
+        for start, target in zip(starts, targets, strict=True):
+            path = field.ascend(start)
+            assert [tuple(c) for c in path] == _numpy_ascent(field.encoded(), occ, start, targets)
+            assert tuple(path[-1]) == target
+        field.destroy()

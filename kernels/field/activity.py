@@ -53,6 +53,7 @@ class ActivityField:
         self.index.fill()
         self.cells = self.index.cells
         self.K = self.index.K
+        self._targets = np.empty(0, dtype=np.int64)  # flat indices of the target cells
 
     def destroy(self) -> None:
         """Free the field's memory and its SNode tree; the field is unusable afterwards."""
@@ -75,13 +76,22 @@ class ActivityField:
         self.sampling.reseed()
         self.reset()
 
-    def set_target(self, cell) -> None:
+    def set_target(self, cells) -> None:
+        """The field's targets: a cell, a list of cells (each gets the external input E, and
+        the ascent stops at the first it meets), or None."""
         s = self.state
-        if cell is None:
-            s.has_target[None] = 0
-        else:
-            s.target[None] = [int(v) + 1 for v in cell]
-            s.has_target[None] = 1
+        s.mark_target(self._targets, 0)  # every old one first: two may share a block
+        if cells is None:
+            cells = []
+        elif len(cells) and np.ndim(cells[0]) == 0:
+            cells = [cells]
+        self._targets = np.array(
+            [np.ravel_multi_index(tuple(int(v) for v in c), self.cells) for c in cells],
+            dtype=np.int64,
+        )
+        s.mark_target(self._targets, 1)
+        s.has_target[None] = int(self._targets.size > 0)
+        if self._targets.size:
             self.active_set.reach_target()
         self.active_set.touch_all()
 

@@ -134,9 +134,7 @@ class Invalidation:
                 m = 0.0
                 for L in ti.grouped(ti.ndrange(*([self.index.block] * self.index.K))):
                     m = ti.max(m, a[base + L], b[base + L])
-                target_block = self.state.target[None] // self.index.block
-                holds_target = self.state.has_target[None] == 1 and (target_block == B).all()
-                if m <= 0 and not holds_target:
+                if m <= 0 and self.state.goal_block[B] == 0:
                     if ti.static(self.state.layout == "sparse"):
                         ti.deactivate(a.parent().parent(), B)
                         ti.deactivate(b.parent().parent(), B)

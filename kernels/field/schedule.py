@@ -36,15 +36,16 @@ class ActiveSet:
 
     @ti.kernel
     def reach_target(self):
-        """The target's block is reached and computes at the next iteration, whatever the
+        """The targets' blocks are reached and compute at the next iteration, whatever the
         wave has reached so far: the cold start's seed, and a goal moved within a warm field
         into a block no activity had reached, which would otherwise never be computed."""
-        B = self.state.target[None] // self.index.block
-        if ti.static(self.state.layout == "sparse"):
-            for i in ti.static(range(2)):
-                ti.activate(self.state.buffers[i].parent().parent(), B)
-        self.state.live[B] = ti.u8(1)
-        self.state.pend[B] = ti.u8(1)
+        for B in ti.grouped(ti.ndrange(*self.index.nb)):
+            if self.state.goal_block[B] == 1:
+                if ti.static(self.state.layout == "sparse"):
+                    for i in ti.static(range(2)):
+                        ti.activate(self.state.buffers[i].parent().parent(), B)
+                self.state.live[B] = ti.u8(1)
+                self.state.pend[B] = ti.u8(1)
 
     def touch_cells(self, flat) -> None:
         """Make these cells' blocks pending: their neighbourhoods compute at the next iteration

@@ -18,7 +18,7 @@ MODEL_SLOTS = 7
 @ti.data_oriented
 class FieldState:
     """The activity in two buffers (the state before and after an iteration), their block
-    floating point, the occupancy, the target, the model's parameters and the block flags."""
+    floating point, the occupancy, the targets, the model's parameters and the block flags."""
 
     def __init__(self, index: GridIndex, layout: str) -> None:
         self.index = index
@@ -35,7 +35,10 @@ class FieldState:
         self.refs = [ti.field(ti.f64, shape=nb) for _ in range(2)]
         self.narrows = [ti.field(ti.u8, shape=nb) for _ in range(2)]
         self.occ = ti.field(ti.u8, shape=padded)  # 1: occupied cell
-        self.target = ti.Vector.field(index.K, ti.i32, shape=())
+        # the targets (several: every solution of a pose goal): 1 at a target cell, and at a
+        # block holding one; has_target: any
+        self.goal = ti.field(ti.u8, shape=padded)
+        self.goal_block = ti.field(ti.u8, shape=nb)
         self.has_target = ti.field(ti.i32, shape=())
         self.model = ti.field(ti.f64, shape=MODEL_SLOTS)  # PAR_* slots
         self.weights = ti.field(ti.f64, shape=index.n_offsets)  # 1/|d_ij| per offset
@@ -141,4 +144,16 @@ class FieldState:
 
     @ti.func
     def is_target(self, I):
-        return self.has_target[None] == 1 and (self.target[None] == I).all()
+        return self.goal[I] == 1
+
+    def mark_target(self, flat, value: int) -> None:
+        """Make the cells at flat indices targets (1) or not (0), with their blocks."""
+        if flat.size:
+            self._mark_target(flat_cells(flat), value)
+
+    @ti.kernel
+    def _mark_target(self, flat: ti.types.ndarray(), value: ti.u8):
+        for n in range(flat.shape[0]):
+            I = self.index.cell_index(flat[n])
+            self.goal[I] = value
+            self.goal_block[I // self.index.block] = value

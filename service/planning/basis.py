@@ -15,6 +15,7 @@ from neuroplan.service.cspace.occupancy import CSpace, CSpaceChange
 from neuroplan.service.planning.carried import CarriedJoints, CarryBasis
 from neuroplan.service.planning.ends import Anchor
 from neuroplan.service.planning.errors import PlanningError, Unreachable
+from neuroplan.service.planning.goal import GoalSet
 
 
 class BasisChoice:
@@ -34,7 +35,7 @@ class BasisChoice:
         self.current = basis
         self.rebase(self.cspace.rechain(self.carried.field_chain(basis)))
 
-    def for_goal(self, q: np.ndarray, anchor: Callable[[np.ndarray], Anchor]) -> Anchor:
+    def for_goal(self, q: np.ndarray, anchor: Callable[[np.ndarray], GoalSet]) -> GoalSet:
         """The goal's ``anchor`` with the cells holding the carried joints at its values; the
         interval is put back when the goal is unusable."""
         if not self.carried.any:
@@ -52,8 +53,8 @@ class BasisChoice:
         self,
         start: np.ndarray,
         goal: np.ndarray | None,
-        ends: Callable[[], tuple[Anchor, Anchor]],
-    ) -> tuple[Anchor, Anchor]:
+        ends: Callable[[], tuple[Anchor, GoalSet]],
+    ) -> tuple[Anchor, GoalSet]:
         """``ends()`` (the start's and goal's anchors, connected) in the current interval, else
         with the carried joints held at the start's values; Unreachable naming both tries."""
         try:

@@ -28,6 +28,10 @@ class NoGoal(PlanningError):
     pass
 
 
+class NoSolution(PlanningError):
+    """No configuration within the joint limits puts the link at the goal's pose."""
+
+
 class OutOfRange(PlanningError):
     pass
 

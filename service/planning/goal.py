@@ -1,6 +1,10 @@
 """The planner's ends: where the goal and each start meet the field, kept valid as the world
-changes. ``GoalEnds`` owns the goal's anchor and decides; the planner applies its decisions to
-the field (a new target, kept warm or restarted)."""
+changes. ``GoalEnds`` owns the goal's anchors and decides; the planner applies its decisions to
+the field (new targets, kept warm or restarted).
+
+A goal is a set of configurations: one for joint values, every inverse-kinematics solution for
+a pose. Each solution that meets the field is a target cell; the ascent from the start stops at
+the first target it reaches, so the path ends at the solution the wave found nearest."""
 
 from __future__ import annotations
 
@@ -11,26 +15,68 @@ import numpy as np
 
 from neuroplan.service.cspace.occupancy import CSpace
 from neuroplan.service.planning.ends import Anchor, EndAnchors
-from neuroplan.service.planning.errors import GoalInCollision, NoGoal, StartInCollision
+from neuroplan.service.planning.errors import (
+    GoalInCollision,
+    NoGoal,
+    PlanningError,
+    StartInCollision,
+    Unreachable,
+)
 from neuroplan.service.planning.settings import FieldParams
 
 
 @dataclass(frozen=True)
-class Retarget:
-    """The field's target moves to ``cell`` (None: no target); ``keep_warm`` when the old
-    target is near enough that the field keeps its activity (the old target then decays like
-    any free cell)."""
+class PoseSolutions:
+    """A pose goal as the planner takes it: the configurations that reach the pose (from
+    inverse kinematics) and the request, echoed on paths."""
 
-    cell: tuple[int, ...] | None
+    solutions: tuple[np.ndarray, ...]
+    pose: dict
+
+
+@dataclass(frozen=True)
+class GoalSet:
+    """The goal's configurations (``solutions``: one, or every solution of a pose) and the
+    anchors of those that meet the field in the world of ``revision``; ``pose``: the request
+    they solve, echoed on paths."""
+
+    solutions: tuple[np.ndarray, ...]
+    anchors: tuple[Anchor, ...]
+    revision: int
+    pose: dict | None = None
+
+    @property
+    def q(self) -> np.ndarray:
+        """The first solution that meets the field (for joint values: the goal)."""
+        return self.anchors[0].q
+
+    @property
+    def cells(self) -> list[tuple[int, ...]]:
+        return list(dict.fromkeys(a.cell for a in self.anchors))
+
+    def nearest(self, cell) -> Anchor:
+        """The anchor whose cell is nearest ``cell`` (Chebyshev; the first on a tie): the one
+        an ascent ending there reached."""
+        c = np.asarray(cell)
+        return min(self.anchors, key=lambda a: int(np.max(np.abs(np.array(a.cell) - c))))
+
+
+@dataclass(frozen=True)
+class Retarget:
+    """The field's targets move to ``cells`` (empty: no target); ``keep_warm`` when an old
+    target is near enough to a new one that the field keeps its activity (old targets then
+    decay like any free cell)."""
+
+    cells: list[tuple[int, ...]]
     keep_warm: bool
 
 
 @dataclass
 class GoalLoan:
     """The live goal, kept aside while the field plans to another (``Planner.lend_goal``);
-    whoever holds the loan may replace it with a newer live goal (an anchor, or None)."""
+    whoever holds the loan may replace it with a newer live goal (a goal set, or None)."""
 
-    live: Anchor | None
+    live: GoalSet | None
 
 
 class GoalEnds:
@@ -47,7 +93,7 @@ class GoalEnds:
         self.cspace = cspace
         self.component_labels = component_labels
         self.params = params
-        self.anchor: Anchor | None = None  # the goal's
+        self.anchor: GoalSet | None = None  # the goal's
 
     @property
     def goal(self) -> np.ndarray | None:
@@ -55,7 +101,7 @@ class GoalEnds:
 
     @property
     def goal_cell(self) -> tuple[int, ...] | None:
-        return None if self.anchor is None else self.anchor.cell
+        return None if self.anchor is None else self.anchor.anchors[0].cell
 
     def start(self, q) -> Anchor:
         """A start's anchor; a joined start only in the goal's component (when set).
@@ -76,14 +122,40 @@ class GoalEnds:
 
         return component
 
-    def goal_anchor(self, q) -> Anchor:
-        """A new goal's anchor (GoalInCollision, OutOfRange or Unreachable if unusable)."""
-        return self.ends.anchor(np.asarray(q, dtype=float), "goal", GoalInCollision)
+    def goal_anchor(self, goal) -> GoalSet:
+        """A new goal's anchors, of joint values or of a pose's solutions (``PoseSolutions``):
+        GoalInCollision, OutOfRange or Unreachable if unusable."""
+        if isinstance(goal, PoseSolutions):
+            return self.goal_set(goal.solutions, goal.pose)
+        q = np.asarray(goal, dtype=float)
+        anchor = self.ends.anchor(q, "goal", GoalInCollision)
+        return GoalSet((q,), (anchor,), self.cspace.revision)
 
-    def live(self, start_label: int | None = None) -> tuple[Anchor, Retarget | None]:
-        """The goal's anchor in the current world: re-anchored after a world change (its cell
-        may be occupied now, or its joining segment cut), or into the start's component; with
-        the retarget that asks for when its cell moved."""
+    def goal_set(self, solutions, pose: dict | None = None, component=None) -> GoalSet:
+        """Every solution that meets the field; when none does, the error says why for the
+        first (GoalInCollision naming the link and obstacle when every one collides)."""
+        solutions = tuple(np.asarray(q, dtype=float) for q in solutions)
+        anchors, errors = [], []
+        for q in solutions:
+            try:
+                anchors.append(self.ends.anchor(q, "goal", GoalInCollision, component))
+            except PlanningError as exc:
+                errors.append(exc)
+        if not anchors:
+            if not errors:
+                raise GoalInCollision("the goal has no configuration")
+            if len(errors) == 1:
+                raise errors[0]
+            kind = (
+                GoalInCollision if all(type(e) is GoalInCollision for e in errors) else Unreachable
+            )
+            raise kind(f"none of the {len(errors)} solutions meets the field: {errors[0].detail}")
+        return GoalSet(solutions, tuple(anchors), self.cspace.revision, pose)
+
+    def live(self, start_label: int | None = None) -> tuple[GoalSet, Retarget | None]:
+        """The goal's anchors in the current world: anchored again after a world change (a
+        cell may be occupied now, a joining segment cut, a blocked solution freed), or into
+        the start's component; with the retarget that asks for when the cells moved."""
         g = self.anchor
         if g is None:
             raise NoGoal("no goal is set")
@@ -93,21 +165,20 @@ class GoalEnds:
         if start_label is not None:
             label = start_label
             component = self._component(lambda _: label)
-        new = self.ends.anchor(g.q, "the goal", GoalInCollision, component)
-        if new.cell == g.cell:
-            self.anchor = new  # same target: the field is untouched
+        new = self.goal_set(g.solutions, g.pose, component)
+        if new.cells == g.cells:
+            self.anchor = new  # same targets: the field is untouched
             return new, None
         return new, self.retarget(new)
 
-    def retarget(self, anchor: Anchor | None) -> Retarget:
-        """Make ``anchor`` the goal's; how the field follows."""
-        previous = self.goal_cell
-        self.anchor = anchor
-        cell = None if anchor is None else anchor.cell
-        near = (
-            previous is not None
-            and cell is not None
-            and max(abs(a - b) for a, b in zip(previous, cell, strict=True))
-            <= self.params.warm_goal_cells
+    def retarget(self, goal: GoalSet | None) -> Retarget:
+        """Make ``goal`` the goal; how the field follows."""
+        previous = [] if self.anchor is None else self.anchor.cells
+        self.anchor = goal
+        cells = [] if goal is None else goal.cells
+        near = any(
+            max(abs(a - b) for a, b in zip(p, c, strict=True)) <= self.params.warm_goal_cells
+            for p in previous
+            for c in cells
         )
-        return Retarget(cell, self.params.warm_start and near)
+        return Retarget(cells, self.params.warm_start and near)

@@ -19,12 +19,12 @@ from neuroplan.service.planning.ends import Anchor, EndAnchors, join_ends
 from neuroplan.service.planning.errors import PlanningError, Unreachable
 from neuroplan.service.planning.field_model import configure as configure_field
 from neuroplan.service.planning.field_pool import give_back, take_field
-from neuroplan.service.planning.goal import GoalEnds, GoalLoan, Retarget
+from neuroplan.service.planning.goal import GoalEnds, GoalLoan, GoalSet, PoseSolutions, Retarget
 from neuroplan.service.planning.joint_limits import resolve as joint_limits_of
 from neuroplan.service.planning.paths import polyline_length, waypoints_along
 from neuroplan.service.planning.result import PlanResult
 from neuroplan.service.planning.seed_rules import adapt_mu, valid_head
-from neuroplan.service.planning.settings import FieldParams, PlannerSettings
+from neuroplan.service.planning.settings import FieldParams
 from neuroplan.service.planning.settling import SETTLE_EVERY, Settling
 from neuroplan.service.planning.trajectory import Trajectory, time_parametrize
 from neuroplan.service.planning.warm_start import WarmStart
@@ -114,20 +114,6 @@ class Planner:
         self.field.set_target(None)
         self.field.reset()
 
-    @classmethod
-    def from_settings(cls, settings: PlannerSettings) -> Planner:
-        return cls(
-            settings.robot,
-            cells=settings.cells,
-            params=settings.params,
-            arch=settings.arch,
-            chain=settings.chain(),
-            joint_limits=settings.joint_limits,
-            allowed_contacts=settings.allowed_contacts,
-            grid_joints=settings.grid_joints,
-            self_collision=settings.self_collision,
-        )
-
     @property
     def dof(self) -> int:
         """How many joints a path moves (every ``q`` has this many values)."""
@@ -158,15 +144,26 @@ class Planner:
     def goal_cell(self) -> tuple[int, ...] | None:
         return self.goals.goal_cell
 
+    @property
+    def goal_cells(self) -> list[tuple[int, ...]]:
+        """The field's targets: the goal's cell, or one per solution of a pose goal."""
+        return [] if self.goals.anchor is None else self.goals.anchor.cells
+
     def start_cell(self, q) -> tuple[int, ...]:
         """The cell a start configuration plans from: its own free cell or a joined one;
         OutOfRange, StartInCollision or Unreachable if unusable."""
         return self.goals.start(q).cell
 
-    def set_goal(self, q) -> None:
-        q = np.asarray(q, dtype=float)
-        self.ends.cell_of(q, "goal")  # in range before the cells move
-        self._retarget(self.goals.retarget(self.bases.for_goal(q, self.goals.goal_anchor)))
+    def set_goal(self, goal) -> None:
+        """``goal``: joint values, or a pose's solutions (``PoseSolutions``), every one that
+        meets the field a target."""
+        self._retarget(self.goals.retarget(self._anchored(goal)))
+
+    def _anchored(self, goal) -> GoalSet:
+        """The goal's anchors, the cells holding the carried joints at its (first) values."""
+        first = goal.solutions[0] if isinstance(goal, PoseSolutions) else np.asarray(goal, float)
+        self.ends.cell_of(first, "goal")  # in range before the cells move
+        return self.bases.for_goal(first, lambda _: self.goals.goal_anchor(goal))
 
     @property
     def basis(self) -> CarryBasis | None:
@@ -176,24 +173,24 @@ class Planner:
     def clear_goal(self) -> None:
         self._retarget(self.goals.retarget(None))
 
-    def anchor_goal(self, q) -> Anchor:
+    def anchor_goal(self, goal) -> GoalSet:
         """Where a goal would meet the field, changing nothing: GoalInCollision, OutOfRange or
         Unreachable if it is unusable."""
-        return self.goals.goal_anchor(q)
+        return self.goals.goal_anchor(goal)
 
-    def lend_goal(self, q) -> GoalLoan:
+    def lend_goal(self, goal) -> GoalLoan:
         """Target the field at another goal for a while (a plan query to its own goal); the
         loan keeps the live goal, which ``end_loan`` gives the field back (even one that a
-        world change has since put in an occupied cell). Nothing changes if ``q`` is
+        world change has since put in an occupied cell). Nothing changes if ``goal`` is
         unusable."""
         loan = GoalLoan(self.goals.anchor)
-        self.set_goal(q)
+        self.set_goal(goal)
         return loan
 
     def end_loan(self, loan: GoalLoan) -> None:
         self._retarget(self.goals.retarget(loan.live))
 
-    def _live_goal(self, start_label: int | None = None) -> Anchor:
+    def _live_goal(self, start_label: int | None = None) -> GoalSet:
         anchor, retarget = self.goals.live(start_label)
         if retarget is not None:
             self._retarget(retarget)
@@ -201,7 +198,7 @@ class Planner:
 
     def _retarget(self, r: Retarget) -> None:
         self.settling.changed()
-        self.field.set_target(r.cell)
+        self.field.set_target(r.cells)
         if r.keep_warm:
             self._keep_warm()
         else:
@@ -299,16 +296,16 @@ class Planner:
         return self.last_delta
 
     def reachable(self, start_cell) -> bool:
+        """Whether a target cell lies in the start cell's component of free cells."""
         labels = self.cspace.component_labels()
-        return bool(
-            labels[tuple(start_cell)] == labels[self.goal_cell] and labels[self.goal_cell] != 0
-        )
+        mine = labels[tuple(start_cell)]
+        return bool(mine != 0 and any(labels[c] == mine for c in self.goal_cells))
 
     def _error(self, head: np.ndarray) -> float:
         """The seed's e: mean squared joint error of the path head to the target (weight unit)."""
         scale = np.degrees(1.0) if self.params.unit == "deg" else 1.0
-        g = self.goals.anchor
-        assert g is not None
+        assert self.goals.anchor is not None
+        g = self.goals.anchor.nearest(head)
         target = self.carried.grid_part(g.q if g.via is None else g.via)
         return float(np.mean(((self.grid.centre(head) - target) * scale) ** 2))
 
@@ -323,12 +320,12 @@ class Planner:
         start_anchor, goal = self.bases.connect(
             start, self.goals.goal, lambda: self._ends_in_basis(start)
         )
-        start_cell, goal_cell = start_anchor.cell, goal.cell
+        start_cell = start_anchor.cell
         self.warm.last_start_cell = start_cell
         limit = max_iterations or 4 * self.grid.size + 100
         _, head = self.field.ascend_head(start_cell)
         e_prev = self._error(head)
-        valid = valid_head(head, goal_cell, e_prev, self.widths_unit)
+        valid = valid_head(head, goal.nearest(head).cell, e_prev, self.widths_unit)
         first_valid = self.iterations - self.changed_at if valid else None
         evolve = 0
         deadline = math.inf if max_seconds is None else t0 + max_seconds
@@ -341,7 +338,7 @@ class Planner:
             e = self._error(head)
             self.mu = adapt_mu(self.mu, e - e_prev, self.params.d_mu, self.mu_max)
             e_prev = e
-            valid = valid_head(head, goal_cell, e, self.widths_unit)
+            valid = valid_head(head, goal.nearest(head).cell, e, self.widths_unit)
             if valid and first_valid is None:
                 first_valid = self.iterations - self.changed_at
                 self.warm.found_valid(self.field)
@@ -353,17 +350,17 @@ class Planner:
         result.timings["evolve"] = t1 - t0
         return result
 
-    def _ends_in_basis(self, start: np.ndarray) -> tuple[Anchor, Anchor]:
+    def _ends_in_basis(self, start: np.ndarray) -> tuple[Anchor, GoalSet]:
         goal = self._live_goal()
         start_anchor = self.goals.start(start)
         start_cell = start_anchor.cell
-        if not self.reachable(start_cell) and goal.via is not None:
+        if not self.reachable(start_cell) and any(a.via is not None for a in goal.anchors):
             # A joined goal may have another free cell in the start's component.
             goal = self._live_goal(start_label=int(self.cspace.component_labels()[start_cell]))
         if not self.reachable(start_cell):
             raise Unreachable(
-                f"the goal cell {list(goal.cell)} is not connected to the "
-                f"start cell {list(start_cell)} through free cells"
+                f"the goal cell {', '.join(map(str, map(list, goal.cells)))} is not connected "
+                f"to the start cell {list(start_cell)} through free cells"
             )
         return start_anchor, goal
 
@@ -377,13 +374,14 @@ class Planner:
     def path_from(self, start, start_anchor: Anchor | None = None) -> PlanResult:
         """The current field's ascent from ``start``, without evolving."""
         t0 = time.perf_counter()
-        goal = self._live_goal()
+        goals = self._live_goal()
         s = start_anchor or self.goals.start(start)
+        cells = self.field.ascend(s.cell)
+        head = cells[-1]
+        goal = goals.nearest(head)  # the solution the ascent reached
         start_full = s.q if s.via is None else s.via
         goal_full = goal.q if goal.via is None else goal.via
         start_point, goal_point = (self.carried.grid_part(x) for x in (start_full, goal_full))
-        cells = self.field.ascend(s.cell)
-        head = cells[-1]
         if tuple(s.cell) == goal.cell:  # one convex cell: the straight segment
             waypoints, reached = np.vstack([start_point, goal_point]), True
         else:
@@ -414,4 +412,5 @@ class Planner:
             goal.q.copy(),
             {"extract": time.perf_counter() - t0},
             self.iterations - self.changed_at,
+            goals.pose,
         )

@@ -21,3 +21,4 @@ class PlanResult:
     goal: np.ndarray
     timings: dict[str, float] = field(default_factory=dict)  # seconds
     iterations_since_change: int = 0  # field iterations since the last world or goal change
+    goal_pose: dict | None = None  # the pose request ``goal`` solves, for a pose goal

@@ -8,11 +8,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from neuroplan.service.cspace.grid import DEFAULT_CELLS
 from neuroplan.service.robot.chain import DEFAULT_SPHERE_MARGIN, PlanningChain, build_chain
 from neuroplan.service.robot.urdf import DEFAULT_ROBOT, load_robot
+
+if TYPE_CHECKING:
+    from neuroplan.service.planning.planner import Planner
 
 # Both layouts compute the same blocks and hold the same field; dense reads a cell without a
 # pointer lookup, and benchmarks/bench_field.py finds it the faster one on CPUs
@@ -101,6 +104,22 @@ class PlannerSettings:
             planned=None if self.joints is None else list(self.joints),
             held=self.hold,
             sphere_margin=self.sphere_margin,
+        )
+
+    def build(self) -> Planner:
+        """The planner these settings describe."""
+        from neuroplan.service.planning.planner import Planner
+
+        return Planner(
+            self.robot,
+            cells=self.cells,
+            params=self.params,
+            arch=self.arch,
+            chain=self.chain(),
+            joint_limits=self.joint_limits,
+            allowed_contacts=self.allowed_contacts,
+            grid_joints=self.grid_joints,
+            self_collision=self.self_collision,
         )
 
     @classmethod

@@ -24,7 +24,7 @@ def warm_up(planner: Planner) -> float:
     planner as it was (its goal kept, a zero field); returns the seconds it took."""
     t0 = time.perf_counter()
     exercise_kernels(planner.field, planner.cspace, planner.cspace.chain, planner.grid, planner.mu)
-    planner.field.set_target(planner.goal_cell)
+    planner.field.set_target(planner.goal_cells)
     planner.restart()
     return time.perf_counter() - t0
 

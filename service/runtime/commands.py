@@ -21,6 +21,15 @@ class SetGoal:
 
 
 @dataclass(frozen=True)
+class SetGoalPose:
+    """A goal as a pose of a link: ``request`` is ``protocol.parse_pose``'s (pose and
+    tolerance); every inverse-kinematics solution becomes a target."""
+
+    request: dict
+    goal_id: str | None = None
+
+
+@dataclass(frozen=True)
 class ClearGoal:
     pass
 
@@ -68,6 +77,7 @@ class Detach:
 
 InputCommand = (
     SetGoal
+    | SetGoalPose
     | ClearGoal
     | ReportState
     | ClearState
@@ -86,6 +96,7 @@ Reply = Callable[[bool, Message], None]
 class PlanQuery:
     start: tuple[float, ...]
     goal: tuple[float, ...] | None = None
+    goal_pose: dict | None = None  # a pose request instead of ``goal`` (``SetGoalPose``)
 
 
 @dataclass(frozen=True)

@@ -36,11 +36,13 @@ from neuroplan.service.runtime.commands import (
     Reply,
     ReportState,
     SetGoal,
+    SetGoalPose,
     SetWorld,
     WorldQuery,
 )
 from neuroplan.service.runtime.limits import Limits
 from neuroplan.service.runtime.plan_queries import PlanQueries
+from neuroplan.service.runtime.pose_goals import PoseGoals
 from neuroplan.service.runtime.settings import ServeSettings
 from neuroplan.service.runtime.wire_errors import error_reply, wire_error
 
@@ -75,6 +77,7 @@ class ServiceCore:
     _last_status_t: float = 0.0
     _status_due: bool = False
     plans: PlanQueries = field(init=False)
+    poses: PoseGoals = field(init=False)
     # obstacle id -> the fixed links it was last reported touching (each contact once)
     _fixed_contacts: dict[str, list[str]] = field(default_factory=dict)
 
@@ -86,6 +89,7 @@ class ServiceCore:
             self.plan_timeout_s,
             self.tick_s,
         )
+        self.poses = PoseGoals(self.planner)
 
     @classmethod
     def from_settings(cls, planner: Planner, settings: ServeSettings, robot_id: str) -> ServiceCore:
@@ -180,11 +184,9 @@ class ServiceCore:
         p = self.planner
         match command:
             case SetGoal(q, goal_id):
-                if (loan := self.plans.loan) is not None:
-                    loan.live = p.anchor_goal(q)  # the field's once the loan ends
-                else:
-                    p.set_goal(q)
-                self.goal_id = goal_id
+                self._set_live_goal(q, goal_id)
+            case SetGoalPose(request, goal_id):
+                self._set_live_goal(self.poses.solutions(request), goal_id)
             case ClearGoal():
                 if (loan := self.plans.loan) is not None:
                     loan.live = None
@@ -231,6 +233,15 @@ class ServiceCore:
                 return True, holding.detach(p, oid, self.state, lim.max_obstacles, lim.max_points)
         return True, None
 
+    def _set_live_goal(self, goal, goal_id: str | None) -> None:
+        """Joint values or a pose's solutions as the goal (kept aside while a plan query
+        borrows the field: the field's once the loan ends)."""
+        if (loan := self.plans.loan) is not None:
+            loan.live = self.planner.anchor_goal(goal)
+        else:
+            self.planner.set_goal(goal)
+        self.goal_id = goal_id
+
     # ------------------------------------------------------------------ queries
     def answer(self, query: QueryCommand, reply: Reply, source: str) -> list[Output]:
         """Answer a query: at once, or (``plan``) when a valid path exists or time runs out."""
@@ -247,7 +258,8 @@ class ServiceCore:
 
     def _query_plan(self, query: PlanQuery, reply: Reply, source: str) -> list[Output]:
         try:
-            self.plans.take(query, reply, self.goal_id)
+            pose = None if query.goal_pose is None else self.poses.solutions(query.goal_pose)
+            self.plans.take(query, reply, self.goal_id, pose)
         except (ProtocolError, PlanningError) as exc:
             error = error_reply(exc)
             reply(False, error)
@@ -282,6 +294,7 @@ class ServiceCore:
             trajectory=trajectory.to_message(),
             duration=trajectory.duration,
             planned_ms=(time.perf_counter() - since) * 1e3,
+            goal_pose=r.goal_pose,
         )
 
     def state_name(self) -> str:

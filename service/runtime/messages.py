@@ -59,6 +59,7 @@ class Path(Message):
     trajectory: dict[str, list]
     duration: float
     planned_ms: float
+    goal_pose: dict[str, Any] | None = None  # the pose request ``goal`` solves (a pose goal)
 
 
 class World(Message):

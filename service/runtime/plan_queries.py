@@ -17,7 +17,7 @@ from neuroplan.service.planning.errors import (
     StartInCollision,
     Unreachable,
 )
-from neuroplan.service.planning.goal import GoalLoan
+from neuroplan.service.planning.goal import GoalLoan, PoseSolutions
 from neuroplan.service.planning.planner import Planner
 from neuroplan.service.planning.result import PlanResult
 from neuroplan.service.runtime import messages
@@ -44,7 +44,7 @@ class LoanedPlan:
 
     reply: Reply
     start: np.ndarray
-    goal: np.ndarray
+    goal: np.ndarray | PoseSolutions
     arrived: float
     deadline: float
     loan: GoalLoan | None = None  # while it plans
@@ -76,24 +76,38 @@ class PlanQueries:
             return None if self.loan.live is None else self.loan.live.q
         return self.planner.goal
 
-    def take(self, query: PlanQuery, reply: Reply, goal_id: str | None) -> None:
-        """Queue a query, and answer what can be answered now; a start or goal that cannot
-        be used raises its planning error before anything is queued."""
+    def take(
+        self,
+        query: PlanQuery,
+        reply: Reply,
+        goal_id: str | None,
+        pose: PoseSolutions | None = None,
+    ) -> None:
+        """Queue a query (``pose``: the solutions of its pose goal), and answer what can be
+        answered now; a start or goal that cannot be used raises its planning error before
+        anything is queued."""
         arrived = time.perf_counter()
         p = self.planner
         deadline = arrived + self.timeout_s
         live = self.live_goal
         start = np.array(query.start)
-        own_goal = query.goal is not None and (live is None or not np.allclose(query.goal, live))
+        goal: np.ndarray | PoseSolutions | None = pose
+        if goal is None and query.goal is not None:
+            goal = np.array(query.goal)
+        own_goal = pose is not None or (
+            query.goal is not None and (live is None or not np.allclose(query.goal, live))
+        )
         if own_goal and p.carried.any:  # its cells will hold the carried joints at its goal
+            assert goal is not None
             p.ends.check(start, "start", StartInCollision)
-            p.ends.check(np.array(query.goal), "goal", GoalInCollision)
-            self.loaned.append(LoanedPlan(reply, start, np.array(query.goal), arrived, deadline))
+            if not isinstance(goal, PoseSolutions):  # a pose's are anchored when it plans
+                p.ends.check(goal, "goal", GoalInCollision)
+            self.loaned.append(LoanedPlan(reply, start, goal, arrived, deadline))
             self.advance(goal_id)
             return
         start_cell = p.start_cell(start)  # in range, usable, or a typed error
         if own_goal:
-            goal = np.array(query.goal)
+            assert goal is not None
             p.anchor_goal(goal)  # usable, or a typed error at once
             self.loaned.append(LoanedPlan(reply, start, goal, arrived, deadline))
         elif self.loaned:  # the live field is lent: its path waits until it is back

@@ -68,7 +68,6 @@ class Server:
             resources.callback(signal.signal, sig, previous)
 
     def _start(self, resources: ExitStack) -> None:
-        from neuroplan.service.planning.planner import Planner
         from neuroplan.service.runtime.core import ServiceCore
         from neuroplan.service.runtime.inbox import Inbox
         from neuroplan.service.zenoh_adapter.decode import WireDecoder
@@ -76,7 +75,7 @@ class Server:
         s = self.settings
         t0 = time.perf_counter()
         try:
-            planner = Planner.from_settings(s.planner)
+            planner = s.planner.build()
         except (ValueError, TypeError) as exc:
             raise StartFailed(EXIT_CONFIG, f"bad configuration: {exc}") from None
         resources.callback(planner.close)

@@ -8,6 +8,7 @@ from neuroplan.service.planning.errors import (
     GoalInCollision,
     InvalidObstacle,
     NoGoal,
+    NoSolution,
     OutOfRange,
     PlanningError,
     StartInCollision,
@@ -20,6 +21,7 @@ WIRE_CODES: dict[type[PlanningError], str] = {
     GoalInCollision: "goal_in_collision",
     Unreachable: "unreachable",
     NoGoal: "no_goal",
+    NoSolution: "no_solution",
     OutOfRange: "out_of_range",
     InvalidObstacle: "invalid",
 }

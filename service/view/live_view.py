@@ -302,6 +302,8 @@ class _ViewWorker:
             waypoints = np.asarray(p["waypoints"], dtype=float)
             since_change = p.get("iterations_since_change", p["iterations"])
             v.path(waypoints, p["world_version"], since_change, p["planned_ms"])
+            if p.get("goal_pose"):
+                v.goal_pose(p["goal_pose"], np.asarray(p["goal"]), p["world_version"])
             if play and self.arm is not None:
                 self.arm.follow(p, self._now())
         elif kind == "activity":

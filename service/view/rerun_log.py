@@ -21,6 +21,7 @@ from neuroplan.service.robot.geometry import Box, Capsule, Cylinder, Sphere
 OBSTACLES = "world/obstacles"
 ARM = "world/arm"
 EE_PATH = "world/end_effector_path"
+GOAL_POSE = "world/goal_pose"  # a pose goal: the target and where the chosen solution puts it
 OCCUPIED = "cspace/occupied"
 JOINT_PATH = "cspace/path"
 ACTIVITY = "cspace/log_activity_slice"
@@ -237,6 +238,31 @@ class RerunView:
             self.at(cursor=False, waypoint=k)
             for name, v in zip(JOINTS, np.degrees(q), strict=False):
                 self.rec.log(name, rr.Scalars([float(v)]))
+
+    def goal_pose(self, request: dict, solution: np.ndarray, world_version: int) -> None:
+        """A pose goal: its target (a point, with its frame's axes when it has an
+        orientation) and the link where the path's end, the solution chosen, puts it."""
+        from neuroplan.service.robot.geometry import quat_matrix
+
+        self.at(world_version=world_version)
+        pose = request["pose"]
+        target = np.asarray(pose["position"], dtype=float)
+        reached = self.chain.link_frames(np.asarray(solution))[pose["link"]]
+        self.rec.log(
+            f"{GOAL_POSE}/target", rr.Points3D([target], radii=[0.015], colors=[(250, 60, 200)])
+        )
+        if "quat" in pose:
+            axes = quat_matrix(pose["quat"]).T * 0.1
+            rgb = [(230, 40, 40), (40, 200, 40), (40, 80, 230)]
+            self.rec.log(
+                f"{GOAL_POSE}/target_axes",
+                rr.Arrows3D(origins=[target] * 3, vectors=axes, colors=rgb),
+            )
+        label = f"solution {np.degrees(solution).round(1).tolist()} deg"
+        self.rec.log(
+            f"{GOAL_POSE}/reached",
+            rr.Points3D([reached[:3, 3]], radii=[0.01], colors=[(40, 160, 255)], labels=[label]),
+        )
 
     def status(self, status: dict) -> None:
         """The planner's field iteration count and mu, on wall-clock time only."""

@@ -30,6 +30,7 @@ from neuroplan.service.runtime.commands import (
     RemoveObstacle,
     ReportState,
     SetGoal,
+    SetGoalPose,
     SetWorld,
     WorldQuery,
 )
@@ -56,8 +57,10 @@ class WireDecoder:
         if key == k.goal:
             if deleted:
                 return ClearGoal()
-            q, goal_id = proto.parse_goal(self._json(payload, key), self.dof)
-            return SetGoal(tuple(q), goal_id)
+            goal, goal_id = proto.parse_goal(self._json(payload, key), self.dof)
+            if isinstance(goal, dict):
+                return SetGoalPose(goal, goal_id)
+            return SetGoal(tuple(goal), goal_id)
         if key == k.state:
             if deleted:
                 return ClearState()
@@ -116,6 +119,8 @@ class WireDecoder:
                     "invalid", 'plan: the query needs a payload {"start": [..], "goal": [..]?}'
                 )
             start, goal = proto.parse_plan_request(self._json(payload, key), self.dof)
+            if isinstance(goal, dict):
+                return PlanQuery(tuple(start), goal_pose=goal)
             return PlanQuery(tuple(start), None if goal is None else tuple(goal))
         if key == k.world:
             return WorldQuery()

@@ -7,10 +7,12 @@ import numpy as np
 
 
 def numpy_step(x, occupied, target, widths_unit, mu, a=10.0, b=1.0, c=1.0, E=100.0):
+    """``target``: one cell, or a list of cells (each gets the input E)."""
     K = x.ndim
     I = np.zeros_like(x)
     I[occupied] = -E
-    I[tuple(target)] = E
+    for t in [target] if np.ndim(target[0]) == 0 else target:
+        I[tuple(t)] = E
     pad = np.pad(np.maximum(x, 0), 1)
     total = np.zeros_like(x)
     for off in itertools.product((-1, 0, 1), repeat=K):

@@ -192,7 +192,8 @@ def _moved_towards(o: dict, point: np.ndarray, by: float) -> dict:
     return out
 
 
-def _mirror(bullet: BulletWorld, obstacles: dict) -> None:
+def mirror(bullet: BulletWorld, obstacles: dict) -> None:
+    """PyBullet's obstacles replaced by ``obstacles``."""
     for k in list(bullet.bodies):
         bullet.remove(k)
     for k, o in obstacles.items():
@@ -236,12 +237,12 @@ def run_problem(p: Planner, bullet: BulletWorld, world: dict, start, goal) -> di
         row[f"{change}_cold_s"] = ours.get(f"{change}_cold_s")
         if path is None:
             continue
-        _mirror(bullet, {k: o.to_message() for k, o in ours[f"{change}_world"].items()})
+        mirror(bullet, {k: o.to_message() for k, o in ours[f"{change}_world"].items()})
         row[f"{change}_contacts"] = contacts_along(bullet, path)
         # the peer from scratch in the changed world: what a user without warm starts pays
         again, again_s = ompl(bullet, lower, upper, start, goal, "rrt_connect", TIME_LIMIT)
         row[f"{change}_rrt_s"] = again_s if again is not None else None
-    _mirror(bullet, world)
+    mirror(bullet, world)
     return row
 
 
@@ -329,7 +330,7 @@ def main() -> None:
         warm_up(p)
         for w in range(args.worlds):
             world = random_world(rng, 6)
-            _mirror(bullet, world)
+            mirror(bullet, world)
             drawn = 0
             while drawn < args.problems:
                 start, goal = (rng.uniform(p.grid.lower, p.grid.upper) for _ in range(2))

@@ -128,7 +128,7 @@ def test_watch_ends_after_its_timeout_without_messages(puma):
     t0 = time.monotonic()
     out = neuroplan(
         "watch", "--streams", "events", "outcomes", "--count", "1", "--timeout", "3", *AT_PUMA
-    )  # fmt: skip
+    )
     assert out.returncode == EXIT_TIMEOUT, out.stderr
     assert "no message on events, outcomes for 3 s (0 received)" in out.stderr
     assert time.monotonic() - t0 < 60
@@ -226,3 +226,32 @@ def test_attach_and_detach_from_the_command_line(puma):
     again = neuroplan("detach", "box", *AT_PUMA)
     assert again.returncode == EXIT_REJECTED and "unknown_attached" in again.stderr
     assert neuroplan("obstacle", "rm", "box", *AT_PUMA).returncode == 0
+
+
+def test_pose_goals_from_the_command_line(puma):
+    out = neuroplan("goal", "--pose", "flange", "0.3", "-0.4", "0.9", "--id", "p", *AT_PUMA)
+    assert out.returncode == 0 and "accepted: neuroplan/puma560/goal" in out.stdout, out
+    far = neuroplan("goal", "--pose", "flange", "3", "0", "0.5", *AT_PUMA)
+    assert far.returncode == EXIT_REJECTED and "no_solution" in far.stderr, far.stderr
+    bad = neuroplan("goal", "--pose", "flange", "0.3", "0.4", *AT_PUMA)
+    assert bad.returncode == EXIT_USAGE and "LINK X Y Z" in bad.stderr
+    path = neuroplan(
+        "plan",
+        "--start",
+        "0",
+        "0",
+        "0",
+        "--goal-pose",
+        "flange",
+        "0.3",
+        "-0.4",
+        "0.9",
+        "--json",
+        "--timeout",
+        "60",
+        *AT_PUMA,
+    )
+    assert path.returncode == 0, path.stderr
+    msg = json.loads(path.stdout)
+    assert msg["goal_pose"]["pose"]["position"] == [0.3, -0.4, 0.9]
+    assert neuroplan("goal", "--clear", *AT_PUMA).returncode == 0

@@ -89,6 +89,26 @@ def test_goal_state_path_and_status_streams(client):
     status.wait(lambda m: m["state"] == "no_goal", timeout=10)
 
 
+def test_a_live_pose_goal_is_followed(client, puma):
+    """A pose goal PUT while the arm plans to joint values: the paths end where the flange
+    is at the pose (PyBullet's forward kinematics), then follow a second pose."""
+    from neuroplan.service.view.bullet_world import BulletWorld
+
+    paths = client.subscribe("path")
+    client.set_goal(GOAL, goal_id="joints")
+    targets = [
+        puma.link_frames(np.array(q))["flange"][:3, 3] for q in ([1.0, -0.4, 0.6], [-0.8, 0.3, 0.2])
+    ]
+    for k, target in enumerate(targets):
+        client.set_goal_pose("flange", target, goal_id=f"pose{k}")
+        p = paths.wait(lambda m, k=k: m["goal_id"] == f"pose{k}" and m["converged"], timeout=60)
+        assert p["goal_pose"]["pose"]["link"] == "flange"
+        with BulletWorld(puma) as bullet:
+            bullet.set_configuration(np.array(p["waypoints"][-1]))
+            reached = np.array(bullet.link_pose("flange")[0])
+        assert np.linalg.norm(reached - target) <= 0.005
+
+
 def test_goal_change_while_planning_ends_on_the_new_goal(client):
     paths = client.subscribe("path")
     other = [math.radians(-60), math.radians(60), math.radians(30)]

@@ -265,3 +265,32 @@ def test_the_playback_monitor_and_the_recording_follow_a_held_object(tmp_path, p
     view.close()
     assert found and all(c.obstacles == ["attached/box"] for c in found)
     assert "/world/arm/flange/held/box" in entities(rrd)
+
+
+def test_a_pose_goal_shows_its_target_and_the_solution_reached(tmp_path, puma):
+    grid = Grid.for_chain(puma, 16)
+    q = np.array([0.3, 0.4, 0.2])
+    target = puma.link_frames(q)["flange"][:3, 3]
+    request = {
+        "pose": {"link": "flange", "position": target.tolist(), "quat": [0, 0, 0, 1]},
+        "tolerance": {"position": 0.005, "angle": 0.05},
+    }
+    rrd = tmp_path / "pose.rrd"
+    view = LiveView(puma, grid, ViewSettings(save=str(rrd), playback=False))
+    view.world(1, {}, {}, np.zeros(grid.cells, bool))
+    path = {"seq": 1, "world_version": 1, "iterations": 3, "planned_ms": 1.0}
+    view.path(
+        {
+            **path,
+            "waypoints": [[0.0, 0.0, 0.0], q.tolist()],
+            "goal": q.tolist(),
+            "goal_pose": request,
+        }
+    )
+    view.close()
+    ents = entities(rrd)
+    points = column(ents["/world/goal_pose/target"], "Points3D:positions")
+    np.testing.assert_allclose(np.array(points[-1]).reshape(-1, 3)[0], target, atol=1e-5)
+    reached = column(ents["/world/goal_pose/reached"], "Points3D:positions")
+    np.testing.assert_allclose(np.array(reached[-1]).reshape(-1, 3)[0], target, atol=1e-5)
+    assert "/world/goal_pose/target_axes" in ents

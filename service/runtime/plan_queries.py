@@ -76,6 +76,12 @@ class PlanQueries:
             return None if self.loan.live is None else self.loan.live.q
         return self.planner.goal
 
+    @property
+    def live_goal_pose(self) -> dict | None:
+        """The live goal's pose request, when it is a pose goal."""
+        goal = self.loan.live if self.loan is not None else self.planner.goals.anchor
+        return None if goal is None else goal.pose
+
     def take(
         self,
         query: PlanQuery,

@@ -60,6 +60,7 @@ def persistent_state(core: ServiceCore) -> dict[str, Any]:
     return {
         **messages.as_dict(world(core.planner)),
         "goal": None if goal is None else [float(v) for v in goal],
+        "goal_pose": core.plans.live_goal_pose,  # a pose goal's request, solved again
         "goal_id": core.goal_id,
     }
 
@@ -84,7 +85,8 @@ def restore(core: ServiceCore, saved: dict[str, Any]) -> None:
     )
     if saved.get("goal") is not None:
         try:
-            p.set_goal(saved["goal"])
+            pose = saved.get("goal_pose")
+            p.set_goal(saved["goal"] if pose is None else core.poses.solutions(pose))
             core.goal_id = saved.get("goal_id")
         except PlanningError as exc:  # e.g. another grid in the config this time
             log.warning("saved goal not restored: %s", exc)

@@ -170,6 +170,10 @@ def panda_problem(p, bullet, ik, rng) -> dict | None:
     return {**row, **ours(p, bullet, world, start, solutions, target)}
 
 
+def _median(values: list[float]) -> float | None:
+    return statistics.median(values) if values else None
+
+
 def main() -> None:
     from ompl import util as ou
 
@@ -215,11 +219,14 @@ def main() -> None:
         "first_blocked_another_free": len(contested),
         "of_those_ours_reached": sum(bool(r.get("ours_at_pose")) for r in contested),
         "of_those_ompl_reached": sum(r["ompl_ok"] for r in contested),
-        "puma_median_ours_ms": statistics.median(r["ours_ms"] for r in puma_rows if "ours_ms" in r),
+        "puma_median_ours_ms": _median([r["ours_ms"] for r in puma_rows if "ours_ms" in r]),
+        "puma_median_ompl_ms": _median([r["ompl_ms"] for r in puma_rows if r["ompl_ok"]]),
         "panda_problems": len(panda_rows),
         "panda_ours_reached_pose": sum(bool(r.get("ours_at_pose")) for r in panda_rows),
         "panda_ours_contacts": sum(r.get("ours_contacts", 0) for r in panda_rows),
         "panda_ompl_one_solution_reached": sum(r["ompl_ok"] for r in panda_rows),
+        "panda_median_ours_ms": _median([r["ours_ms"] for r in panda_rows if "ours_ms" in r]),
+        "panda_median_ompl_ms": _median([r["ompl_ms"] for r in panda_rows if r["ompl_ok"]]),
     }
     print_table("PUMA 560 position goals", puma_rows)
     print_table("Franka Panda full poses", panda_rows)

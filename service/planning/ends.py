@@ -160,9 +160,11 @@ class SphereModel:
         return False
 
 
-def join_candidates(occupied: np.ndarray, grid, q: np.ndarray, labels=None, label=None):
-    """Free cells within ``JOIN_RADIUS`` of q's cell, nearest centre first (joint space); only
-    those of component ``label`` when one is given."""
+def join_candidates(
+    occupied: np.ndarray, grid, q: np.ndarray, labels=None, label=None, tries: int = JOIN_TRIES
+):
+    """The ``tries`` free cells within ``JOIN_RADIUS`` of q's cell nearest it, nearest centre
+    first (joint space); only those of component ``label`` when one is given."""
     home = np.array(grid.cell_of(q))
     lo = np.maximum(home - JOIN_RADIUS, 0)
     hi = np.minimum(home + JOIN_RADIUS + 1, np.array(grid.cells))
@@ -174,7 +176,7 @@ def join_candidates(occupied: np.ndarray, grid, q: np.ndarray, labels=None, labe
     if cells.size == 0:
         return []
     dist = np.linalg.norm(grid.centre(cells) - q, axis=1)
-    order = np.argsort(dist, kind="stable")[:JOIN_TRIES]
+    order = np.argsort(dist, kind="stable")[:tries]
     return [tuple(int(v) for v in cells[i]) for i in order]
 
 
@@ -309,6 +311,7 @@ class EndAnchors:
         what: str,
         error: type[PlanningError],
         component: Callable[[], tuple[np.ndarray, int]] | None = None,
+        tries: int = JOIN_TRIES,
     ) -> Anchor:
         """q's own free cell, or a free cell (of the component ``component()`` names: labels
         and label, asked only when a join is needed) joined to q by a certified segment.
@@ -336,7 +339,7 @@ class EndAnchors:
         labels, label = component() if component is not None else (None, None)
         vias += [
             (c, self.grid.centre(c))
-            for c in join_candidates(occupied, self.grid, grid_q, labels, label)
+            for c in join_candidates(occupied, self.grid, grid_q, labels, label, tries)
         ]
         for c, point in vias:
             via = self.carried.compose(point, inside)

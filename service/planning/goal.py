@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from neuroplan.service.cspace.occupancy import CSpace
-from neuroplan.service.planning.ends import Anchor, EndAnchors
+from neuroplan.service.planning.ends import JOIN_TRIES, Anchor, EndAnchors
 from neuroplan.service.planning.errors import (
     GoalInCollision,
     NoGoal,
@@ -23,6 +23,12 @@ from neuroplan.service.planning.errors import (
     Unreachable,
 )
 from neuroplan.service.planning.settings import FieldParams
+
+# A pose goal's solutions past the first that meets the field: at most this many more become
+# targets, each tried against this many join candidates. A 7-joint arm's solutions differ in
+# their carried joints, so each joins through a certified turn, the costly part of an anchor.
+MORE_TARGETS = 7
+MORE_TRIES = 6
 
 
 @dataclass(frozen=True)
@@ -132,23 +138,34 @@ class GoalEnds:
         return GoalSet((q,), (anchor,), self.cspace.revision)
 
     def goal_set(self, solutions, pose: dict | None = None, component=None) -> GoalSet:
-        """Every solution that meets the field; when none does, the error says why for the
-        first (GoalInCollision naming the link and obstacle when every one collides)."""
+        """The solutions that meet the field (the first fully, then up to ``MORE_TARGETS``
+        more, those whose carried joints lie nearest the first's first); when none does, the
+        error says why for the first (GoalInCollision naming the link and obstacle when every
+        one collides)."""
         solutions = tuple(np.asarray(q, dtype=float) for q in solutions)
-        anchors, errors = [], []
-        for q in solutions:
+        anchors: list[Anchor] = []
+        errors: list[PlanningError] = []
+        pending = list(solutions)
+        while pending and len(anchors) <= MORE_TARGETS:
+            q = pending.pop(0)
+            tries = JOIN_TRIES if not anchors else MORE_TRIES
             try:
-                anchors.append(self.ends.anchor(q, "goal", GoalInCollision, component))
+                anchors.append(self.ends.anchor(q, "goal", GoalInCollision, component, tries))
             except PlanningError as exc:
                 errors.append(exc)
+                continue
+            if len(anchors) == 1:  # the others by how far their carried joints must turn
+                carried = self.ends.carried.carried_part
+                pending.sort(
+                    key=lambda s: float(np.max(np.abs(carried(s) - carried(q)), initial=0))
+                )
         if not anchors:
             if not errors:
                 raise GoalInCollision("the goal has no configuration")
             if len(errors) == 1:
                 raise errors[0]
-            kind = (
-                GoalInCollision if all(type(e) is GoalInCollision for e in errors) else Unreachable
-            )
+            same = all(type(e) is GoalInCollision for e in errors)
+            kind = GoalInCollision if same else Unreachable
             raise kind(f"none of the {len(errors)} solutions meets the field: {errors[0].detail}")
         return GoalSet(solutions, tuple(anchors), self.cspace.revision, pose)
 

@@ -262,14 +262,9 @@ class PlannerClient:
         *,
         wait: bool = True,
     ) -> dict | None:
-        """A goal as a pose of ``link``: its origin at ``position`` (metres) and, with
-        ``quat`` (x, y, z, w), its orientation; ``tolerance`` {"position": m, "angle": rad}
-        (5 mm and 0.05 rad by default). Paths end at a configuration within it."""
-        msg: dict[str, Any] = {"pose": proto.pose_request(link, position, quat)}
-        if tolerance is not None:
-            msg["tolerance"] = dict(tolerance)
-        if goal_id is not None:
-            msg["id"] = goal_id
+        """A goal as a pose of ``link``: origin at ``position`` (m), orientation ``quat`` (x, y,
+        z, w) if given, within ``tolerance`` {"position": m, "angle": rad} (5 mm, 0.05 rad)."""
+        msg = proto.pose_goal(link, position, quat, tolerance, goal_id)
         return self._send(self.keys.goal, msg, wait)
 
     def clear_goal(self, *, wait: bool = True) -> dict | None:
@@ -342,8 +337,7 @@ class PlannerClient:
         self, start, goal=None, timeout: float | None = None, goal_pose: dict | None = None
     ) -> dict:
         """A path from ``start`` to ``goal`` (joint values), to ``goal_pose`` (``{"link",
-        "position", "quat"?}``, with ``"tolerance"`` beside it if wanted: ``{"pose": ..,
-        "tolerance": ..}``), or to the live goal."""
+        "position", "quat"?}``, or ``{"pose": .., "tolerance": ..}``), or to the live goal."""
         req: dict[str, Any] = {"start": [float(v) for v in start]}
         if goal is not None:
             req["goal"] = [float(v) for v in goal]

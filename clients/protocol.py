@@ -226,6 +226,16 @@ def pose_request(link: str, position, quat=None) -> dict[str, Any]:
     return pose
 
 
+def pose_goal(link: str, position, quat=None, tolerance=None, goal_id=None) -> dict[str, Any]:
+    """A ``goal`` PUT's payload for a pose of ``link``."""
+    msg: dict[str, Any] = {"pose": pose_request(link, position, quat)}
+    if tolerance is not None:
+        msg["tolerance"] = dict(tolerance)
+    if goal_id is not None:
+        msg["id"] = goal_id
+    return msg
+
+
 def parse_pose(msg: dict, what: str) -> dict:
     """``{"pose": {"link", "position", "quat"?}, "tolerance": {"position", "angle"}?}``
     checked and completed: the quaternion normalized, the default tolerances filled in."""

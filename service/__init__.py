@@ -20,6 +20,7 @@ if TYPE_CHECKING:
         GoalInCollision,
         InvalidObstacle,
         NoGoal,
+        NoSolution,
         OutOfRange,
         PlanningError,
         StartInCollision,
@@ -39,6 +40,7 @@ _EXPORTS = {
     "GoalInCollision": "planning.errors",
     "Unreachable": "planning.errors",
     "NoGoal": "planning.errors",
+    "NoSolution": "planning.errors",
     "InvalidObstacle": "planning.errors",
     "OutOfRange": "planning.errors",
 }
@@ -48,6 +50,7 @@ __all__ = [
     "GoalInCollision",
     "InvalidObstacle",
     "NoGoal",
+    "NoSolution",
     "OutOfRange",
     "PlanResult",
     "Planner",

@@ -265,7 +265,7 @@ def main(argv: list[str] | None = None, extensions: Sequence[Extension] = ()) ->
         stream=sys.stderr,
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",
     )
-    from .client import OutcomeTimeout, PlannerError, PlannerUnavailable, SeveralServices
+    from .errors import OutcomeTimeout, PlannerError, PlannerUnavailable, SeveralServices
 
     name = f"neuroplan {args.command}"
     try:

@@ -1,56 +1,32 @@
-"""``PlannerClient``: talk to a running neuroplan service over Zenoh (no Taichi, no PyBullet)."""
+"""``PlannerClient``: talk to a running neuroplan service over Zenoh (no Taichi, no PyBullet).
+
+Its errors are in ``errors``, the queue ``subscribe`` returns in ``stream``."""
 
 from __future__ import annotations
 
 import json
-import queue
 import threading
 import time
 from collections import OrderedDict
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 import zenoh
 
 from . import protocol as proto
+from .errors import OutcomeTimeout, PlannerError, PlannerUnavailable, SeveralServices
 from .session import session_config
+from .stream import Stream
 
-
-class PlannerError(Exception):
-    """The service answered with an error; ``code`` is a protocol error code."""
-
-    def __init__(self, code: str, detail: str):
-        super().__init__(f"{code}: {detail}")
-        self.code = code
-        self.detail = detail
-
-
-class PlannerUnavailable(PlannerError):
-    """No neuroplan service answered (not running, or not reachable with these endpoints)."""
-
-    def __init__(self, detail: str):
-        super().__init__("unavailable", detail)
-
-
-class OutcomeTimeout(PlannerError):
-    """A write reached the service, which has not said what became of it within the timeout:
-    it may still apply it (a large change takes its time), so this is no failure of the
-    write, only of the wait."""
-
-    def __init__(self, detail: str):
-        super().__init__("timeout", detail)
-
-
-class SeveralServices(PlannerError):
-    """No robot id was given and more than one service answers: which one is meant?"""
-
-    def __init__(self, robots: list[str]):
-        super().__init__(
-            "ambiguous",
-            f"several neuroplan services answer ({', '.join(robots)}): choose one with --robot",
-        )
-        self.robots = robots
+__all__ = [
+    "OutcomeTimeout",
+    "PlannerClient",
+    "PlannerError",
+    "PlannerUnavailable",
+    "SeveralServices",
+    "Stream",
+]
 
 
 ALIVE_ANY = "neuroplan/*/alive"
@@ -382,39 +358,3 @@ class PlannerClient:
         s = Stream(self, stream)
         self.alive(timeout=1.0)
         return s
-
-
-class Stream:
-    """Messages of one output stream, in arrival order."""
-
-    def __init__(self, client: PlannerClient, name: str):
-        self._client = client
-        self._queue: queue.Queue = queue.Queue()
-        self._sub = client.on(name, self._queue.put)
-        self.name = name
-
-    def next(self, timeout: float = 10.0) -> dict:
-        try:
-            return self._queue.get(timeout=timeout)
-        except queue.Empty:
-            raise PlannerError("timeout", f"no {self.name} message in {timeout} s") from None
-
-    def wait(self, predicate: Callable[[dict], bool], timeout: float = 10.0) -> dict:
-        """The first message satisfying ``predicate`` within ``timeout`` seconds."""
-        deadline = time.monotonic() + timeout
-        while True:
-            left = deadline - time.monotonic()
-            if left <= 0:
-                raise PlannerError("timeout", f"no matching {self.name} message in {timeout} s")
-            msg = self.next(left)
-            if predicate(msg):
-                return msg
-
-    def __iter__(self) -> Iterator[dict]:
-        while True:
-            yield self._queue.get()
-
-    def close(self) -> None:
-        if self._sub in self._client._subs:
-            self._sub.undeclare()
-            self._client._subs.remove(self._sub)

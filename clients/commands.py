@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 from . import protocol as proto
-from .client import PlannerError, PlannerUnavailable
+from .errors import PlannerError, PlannerUnavailable
 
 EXIT_REJECTED, EXIT_USAGE, EXIT_UNAVAILABLE, EXIT_TIMEOUT = 1, 2, 4, 5
 DEFAULT_TIMEOUT = 5.0  # seconds

@@ -16,7 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .client import PlannerClient, PlannerError
+from .client import PlannerClient
+from .errors import PlannerError
 from .motion import sample_trajectory
 from .scenarios import seed_crossing, seed_scenario
 

@@ -187,8 +187,7 @@ def test_the_service_serves_all_seven_joints_of_the_iiwa(tmp_path):
     """The 7-joint config that used to crash the service: ``config`` reports every joint
     and the grid's, and a plan query over all seven answers with a path that starts and ends
     exactly; a state with six values is refused by name."""
-    from neuroplan.clients import PlannerClient
-    from neuroplan.clients.client import PlannerError
+    from neuroplan.clients import PlannerClient, PlannerError
 
     from .support.service_proc import free_port, start_service, stop, wait_alive
 

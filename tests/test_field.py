@@ -298,31 +298,43 @@ def _numpy_ascent(s: np.ndarray, occ: np.ndarray, start, target) -> list[tuple[i
     return path
 
 
+def _stepped_with_numpy(cells, widths, occ, target, layout: str, iterations: int, before=None):
+    """A field (every block computed where dense) and NumPy's, stepped alike to ``target``
+    (one cell or several; ``before``: a target set first and replaced); (field, floor, x)."""
+    from neuroplan.kernels.field import ActivityField, log_floor
+
+    fp = FieldParams()
+    field = ActivityField(cells, layout=layout)
+    floor = log_floor(cells, widths, fp.a, fp.b, fp.E, fp.d_mu)
+    quiet = -1.0 if layout == "dense" else fp.quiet_tol
+    field.configure(widths, fp.a, fp.b, fp.c, fp.E, floor, quiet=quiet)
+    field.set_occupancy(occ)
+    if before is not None:
+        field.set_target(before)
+    field.set_target(target)
+    field.reset()
+    x = np.zeros(cells)
+    for it in range(iterations):
+        mu = 0.01 + 0.002 * (it % 4)
+        field.step(mu)
+        x = numpy_step(x, occ, target, widths, mu)
+    return field, floor, x
+
+
 def test_a_four_joint_field_equals_numpy_and_ascends_as_numpy_does():
     """The kernels are K-dimensional: four joints on the grid, where the ascent loops over the
     offset table instead of unrolling 80 offsets."""
     from neuroplan.kernels import runtime
-    from neuroplan.kernels.field import ActivityField, log_floor
 
     runtime.init()
-    cells, fp = (6, 5, 5, 4), FieldParams()
+    cells = (6, 5, 5, 4)
     widths = np.array([14.0, 11.0, 9.0, 16.0])  # degrees
     rng = np.random.default_rng(4)
     occ = _random_cells(rng, cells, 0.15)
     target, start = (4, 3, 1, 2), (0, 0, 4, 0)
     occ[target] = occ[start] = False
-    field = ActivityField(cells, layout="dense")
+    field, floor, x = _stepped_with_numpy(cells, widths, occ, target, "dense", 16)
     assert not field.index.unroll_offsets
-    floor = log_floor(cells, widths, fp.a, fp.b, fp.E, fp.d_mu)
-    field.configure(widths, fp.a, fp.b, fp.c, fp.E, floor, quiet=-1.0)
-    field.set_occupancy(occ)
-    field.set_target(target)
-    field.reset()
-    x = np.zeros(cells)
-    for it in range(16):
-        mu = 0.01 + 0.002 * (it % 4)
-        field.step(mu)
-        x = numpy_step(x, occ, target, widths, mu)
     got = decode(field.encoded(), floor)
     np.testing.assert_allclose(got, x, rtol=1e-10, atol=1e-14)
     path = field.ascend(start)
@@ -335,10 +347,9 @@ def test_several_targets_equal_numpy_and_each_start_ascends_to_the_nearer():
     """A pose goal's solutions are targets together: every one gets the input E, and the
     ascent stops at the first it meets."""
     from neuroplan.kernels import runtime
-    from neuroplan.kernels.field import ActivityField, log_floor
 
     runtime.init()
-    cells, fp = (11, 9, 7), FieldParams()
+    cells = (11, 9, 7)
     widths = np.array([30.0, 20.0, 25.0])
     rng = np.random.default_rng(8)
     occ = _random_cells(rng, cells, 0.1)
@@ -347,20 +358,8 @@ def test_several_targets_equal_numpy_and_each_start_ascends_to_the_nearer():
     for c in targets + starts:
         occ[c] = False
     for layout in ("dense", "sparse"):
-        field = ActivityField(cells, layout=layout)
-        floor = log_floor(cells, widths, fp.a, fp.b, fp.E, fp.d_mu)
-        field.configure(
-            widths, fp.a, fp.b, fp.c, fp.E, floor, quiet=-1.0 if layout == "dense" else fp.quiet_tol
-        )
-        field.set_occupancy(occ)
-        field.set_target((5, 4, 3))  # replaced: one target no more
-        field.set_target(targets)
-        field.reset()
-        x = np.zeros(cells)
-        for it in range(40):
-            mu = 0.01 + 0.002 * (it % 4)
-            field.step(mu)
-            x = numpy_step(x, occ, targets, widths, mu)
+        # a single target set before is replaced: the dense field equals NumPy without it
+        field, floor, x = _stepped_with_numpy(cells, widths, occ, targets, layout, 40, (5, 4, 3))
         if layout == "dense":  # every cell follows the equation
             np.testing.assert_allclose(decode(field.encoded(), floor), x, rtol=1e-10, atol=1e-14)
         for start, target in zip(starts, targets, strict=True):

@@ -90,44 +90,33 @@ class InverseKinematics:
         """PyBullet's answers from one seed, over the path's joints: its plain solver (exact
         where it converges), and its null-space solver (which keeps the joints near the seed
         and inside their limits, less exactly) polished by the plain one."""
-        import pybullet as pb
-
         c = self.chain
-        kw = {} if target.quat is None else {"targetOrientation": list(target.quat)}
         limits = {
             "lowerLimits": c.lower.tolist(),
             "upperLimits": c.upper.tolist(),
             "jointRanges": (c.upper - c.lower).tolist(),
             "restPoses": list(seed),
         }
-        out = []
-        for start, extra in ((seed, {}), (seed, limits)):
-            self._set(start)
-            answer = pb.calculateInverseKinematics(
-                self.body,
-                link,
-                list(target.position),
-                **kw,
-                **extra,
-                maxNumIterations=ITERATIONS,
-                residualThreshold=1e-8,
-                physicsClientId=self.client,
-            )
-            q = np.asarray(answer, dtype=float)[self._from_answer]
-            if extra:  # polish
-                self._set(q)
-                answer = pb.calculateInverseKinematics(
-                    self.body,
-                    link,
-                    list(target.position),
-                    **kw,
-                    maxNumIterations=ITERATIONS,
-                    residualThreshold=1e-8,
-                    physicsClientId=self.client,
-                )
-                q = np.asarray(answer, dtype=float)[self._from_answer]
-            out.append(q)
-        return out
+        plain = self._solve(link, target, seed)
+        near_seed = self._solve(link, target, self._solve(link, target, seed, limits))
+        return [plain, near_seed]
+
+    def _solve(self, link: int, target: PoseTarget, start: np.ndarray, limits=None) -> np.ndarray:
+        """One run of PyBullet's solver from ``start`` (null-space with ``limits``)."""
+        import pybullet as pb
+
+        self._set(start)
+        answer = pb.calculateInverseKinematics(
+            self.body,
+            link,
+            list(target.position),
+            **({} if target.quat is None else {"targetOrientation": list(target.quat)}),
+            **(limits or {}),
+            maxNumIterations=ITERATIONS,
+            residualThreshold=1e-8,
+            physicsClientId=self.client,
+        )
+        return np.asarray(answer, dtype=float)[self._from_answer]
 
     def _set(self, q: np.ndarray) -> None:
         import pybullet as pb

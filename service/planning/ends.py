@@ -218,19 +218,22 @@ class EndAnchors:
     outside it turns along the certified join."""
 
     def __init__(
-        self,
-        chain: PlanningChain,
-        grid,
-        cspace,
-        carried: CarriedJoints,
-        basis: Callable[[], CarryBasis | None],
-        own: SelfPairs | None = None,
+        self, grid, cspace, carried: CarriedJoints, basis: Callable[[], CarryBasis | None]
     ):
-        self.chain, self.grid, self.cspace = chain, grid, cspace
-        self.own = own
+        self.grid, self.cspace = grid, cspace
         self.carried, self.basis = carried, basis
         self._model: SphereModel | None = None
         self._revision = -1
+
+    @property
+    def chain(self) -> PlanningChain:
+        """Every joint the path moves, and what the arm holds (``CarriedJoints.chain``)."""
+        return self.carried.chain
+
+    @property
+    def own(self) -> SelfPairs | None:
+        """The pairs the arm is checked against itself with (``CSpace.own``)."""
+        return self.cspace.own
 
     def model(self) -> SphereModel:
         if self._model is None or self._revision != self.cspace.revision:

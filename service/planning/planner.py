@@ -29,13 +29,8 @@ from neuroplan.service.planning.settling import SETTLE_EVERY, Settling
 from neuroplan.service.planning.trajectory import Trajectory, time_parametrize
 from neuroplan.service.planning.warm_start import WarmStart
 from neuroplan.service.robot.attached import Attached
-from neuroplan.service.robot.chain import (
-    DEFAULT_SPHERE_MARGIN,
-    PlanningChain,
-    build_chain,
-    holding,
-)
-from neuroplan.service.robot.self_collision import self_pairs, with_held
+from neuroplan.service.robot.chain import DEFAULT_SPHERE_MARGIN, PlanningChain, build_chain
+from neuroplan.service.robot.self_collision import SelfPairs, self_pairs, with_held
 from neuroplan.service.robot.urdf import DEFAULT_ROBOT, load_robot
 
 log = logging.getLogger(__name__)
@@ -69,12 +64,11 @@ class Planner:
 
         runtime.init(arch)  # None: the arch Taichi already runs on in this process, else cpu
         self.params = params or FieldParams()
-        self.chain = chain or build_chain(load_robot(robot), sphere_margin=sphere_margin)
-        self.carried = CarriedJoints(self.chain, grid_joints)
-        c = self.chain
+        c = chain or build_chain(load_robot(robot), sphere_margin=sphere_margin)
+        self.carried = CarriedJoints(c, grid_joints)
         # the carried joints held at the middle of their ranges until a goal is set
         basis = (
-            CarryBasis.at(self.carried.carried_part((self.chain.lower + self.chain.upper) / 2))
+            CarryBasis.at(self.carried.carried_part((c.lower + c.upper) / 2))
             if self.carried.any
             else None
         )
@@ -86,14 +80,14 @@ class Planner:
         self.upper = self.carried.compose(self.grid.upper, self.carried.carried_part(c.upper))
         # the arm's own link pairs that can meet (robot.self_collision), checked everywhere
         if self_collision is None:
-            self_collision = self.chain.dof > SELF_COLLISION_FROM
-        self._own_arm = self_pairs(self.chain) if self_collision else None
-        self.own = with_held(self._own_arm, self.chain)
-        self.cspace = CSpace(field_chain, self.grid, allowed_contacts, self.own)
+            self_collision = c.dof > SELF_COLLISION_FROM
+        self._own_arm = self_pairs(c) if self_collision else None
+        own = with_held(self._own_arm, c)
+        self.cspace = CSpace(field_chain, self.grid, allowed_contacts, own)
         self.bases = BasisChoice(
             self.carried, self.cspace, basis, lambda c: self._world_changed(c, bump=False)
         )
-        self.joint_limits = joint_limits_of(self.chain, joint_limits)
+        self.joint_limits = joint_limits_of(c, joint_limits)
         p = self.params
         self.layout = layout = p.resolved_layout
         self.field = take_field(self.grid.cells, layout, p.block)
@@ -101,9 +95,7 @@ class Planner:
         self.widths_unit, self.mu_max, self.floor = model.widths_unit, model.mu_max, model.floor
         self.field.set_occupancy(self.cspace.occupied)
         self.world_version = 0
-        self.ends = EndAnchors(
-            self.chain, self.grid, self.cspace, self.carried, lambda: self.basis, self.own
-        )
+        self.ends = EndAnchors(self.grid, self.cspace, self.carried, lambda: self.basis)
         self.goals = GoalEnds(self.ends, self.cspace, self.cspace.component_labels, self.params)
         self.mu = p.mu1
         self.iterations = 0
@@ -113,6 +105,16 @@ class Planner:
         self.warm = WarmStart()
         self.field.set_target(None)
         self.field.reset()
+
+    @property
+    def chain(self) -> PlanningChain:
+        """Every joint a path moves, and what the arm holds (kept by ``CarriedJoints``)."""
+        return self.carried.chain
+
+    @property
+    def own(self) -> SelfPairs | None:
+        """The link pairs checked against each other (kept by the configuration space)."""
+        return self.cspace.own
 
     @property
     def dof(self) -> int:
@@ -263,9 +265,8 @@ class Planner:
         """The arm holds ``attached`` from now on (and the world is ``world`` where given: an
         object picked from it or put back), in one change of cells. RobotModelError, and
         nothing changed, when a link cannot hold what it is given."""
-        chain = holding(self.chain, tuple(attached))
-        self.chain = self.carried.chain = self.ends.chain = chain
-        self.own = self.cspace.own = self.ends.own = with_held(self._own_arm, chain)
+        self.carried.chain = self.chain.holding(tuple(attached))
+        self.cspace.own = with_held(self._own_arm, self.chain)
         return self._world_changed(self.cspace.rechain(self.carried.field_chain(self.basis), world))
 
     def fixed_contacts(self) -> dict[str, list[str]]:

@@ -64,6 +64,17 @@ class PlanningChain:
         hit = distance(self.fixed_center) <= self.fixed_radius
         return sorted({link for link, h in zip(self.fixed_link, hit, strict=True) if h})
 
+    def holding(self, attached: tuple[Attached, ...]) -> PlanningChain:
+        """The same chain holding ``attached`` instead of what it held."""
+        return build_chain(
+            self.robot,
+            planned=list(self.planned),
+            held=self.held,
+            sphere_margin=self.sphere_margin,
+            carried=self.carried,
+            attached=attached,
+        )
+
     @property
     def robot_links(self) -> list[str]:
         """The moving links with spheres (the held objects' are not links)."""
@@ -179,18 +190,6 @@ def build_chain(
         tuple(link for link, _, _ in fixed),
         carried,
         tuple(attached),
-    )
-
-
-def holding(chain: PlanningChain, attached: tuple[Attached, ...]) -> PlanningChain:
-    """The same chain holding ``attached`` instead of what it held."""
-    return build_chain(
-        chain.robot,
-        planned=list(chain.planned),
-        held=chain.held,
-        sphere_margin=chain.sphere_margin,
-        carried=chain.carried,
-        attached=attached,
     )
 
 

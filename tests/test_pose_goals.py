@@ -61,9 +61,11 @@ def core():
     from neuroplan.service.runtime.limits import Limits
 
     planner = Planner("puma560", cells=CELLS)
+    core = ServiceCore(planner, "puma560", 1, 60.0, 3600.0, Limits())
     try:
-        yield ServiceCore(planner, "puma560", 1, 60.0, 3600.0, Limits())
+        yield core
     finally:
+        core.poses.close()
         planner.close()
 
 

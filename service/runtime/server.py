@@ -90,6 +90,7 @@ class Server:
                 "'-' or '.' (--robot-id)",
             )
         self.core = ServiceCore.from_settings(planner, s, self.robot_id)
+        resources.callback(self.core.poses.close)  # its inverse kinematics' PyBullet client
         self.store = self._restore_state()
         keys = proto.Keys(self.robot_id)
         self.decoder = WireDecoder(keys, planner.dof, s.limits)

@@ -17,6 +17,7 @@ import numpy as np
 from neuroplan.service.cspace.grid import Grid
 from neuroplan.service.cspace.obstacles import Obstacle, parse_obstacle
 from neuroplan.service.robot.chain import PlanningChain
+from neuroplan.service.robot.link_distance import LinkDistances
 from neuroplan.service.robot.self_collision import SelfPairs, fixed_link_spheres
 
 log = logging.getLogger(__name__)
@@ -40,7 +41,9 @@ class CSpaceChange:
 class CSpace:
     """``allowed_contacts``: obstacle id -> links that obstacle may touch (ignored for it);
     ``own``: the link pairs of the arm checked against each other (their cells are occupied
-    like an obstacle's, whatever the world holds)."""
+    like an obstacle's, whatever the world holds); ``meshes``: where those of the robot's
+    links are measured exactly (planning/self_gaps.py), as every cell is for a pair whose
+    relative pose no grid joint changes."""
 
     def __init__(
         self,
@@ -48,12 +51,14 @@ class CSpace:
         grid: Grid,
         allowed_contacts: dict[str, list[str]] | None = None,
         own: SelfPairs | None = None,
+        meshes: LinkDistances | None = None,
     ):
         from neuroplan.kernels import runtime
 
         runtime.init()
         self.grid = grid
         self.own = own
+        self.meshes = meshes
         self.count = np.zeros(grid.size, dtype=np.int32)
         self._use_chain(chain)
         self.count[self._own_cells] += 1
@@ -90,12 +95,40 @@ class CSpace:
         from neuroplan.kernels.self_contact import self_contacts
 
         pairs = self.own.sphere_pairs(chain)
+        rigid = self._rigid_pairs(pairs)
+        if rigid:
+            assert self.meshes is not None
+            middle = (self.grid.lower + self.grid.upper) / 2  # any cell: the pose is the same
+            apart = self.meshes.between(chain.full_configuration(middle), rigid, cap=0.01)
+            if np.any(apart <= 0):
+                touching = [p for p, d in zip(rigid, apart, strict=True) if d <= 0]
+                log.warning("the arm touches itself wherever the grid joints are: %s", touching)
+                return np.arange(self.grid.size, dtype=np.int64)
+            links = chain.sphere_link
+            keep = [(links[a], links[b]) not in set(rigid) for a, b in pairs]
+            pairs = pairs[np.array(keep, dtype=bool)]
         parts = [self_contacts(self.raster, pairs, chain.sphere_margin)]
         for link in sorted(set(chain.fixed_link)):
             checked = self.own.against_fixed(chain, link)
             if checked.any():
                 parts.append(self.raster.rasterize(fixed_link_spheres(chain, link), ~checked))
         return np.unique(np.concatenate(parts))
+
+    def _rigid_pairs(self, pairs: np.ndarray) -> list[tuple[str, str]]:
+        """The robot link pairs among the sphere ``pairs`` that no grid joint moves apart
+        (on one segment of a chain whose carried joints are held at one value): one exact
+        measurement decides them for every cell."""
+        chain, meshes = self.chain, self.meshes
+        if meshes is None or any(hi > lo for lo, hi in chain.carried.values()):
+            return []
+        links, seg = chain.sphere_link, chain.sphere_segment
+        return sorted(
+            {
+                (links[a], links[b])
+                for a, b in pairs
+                if seg[a] == seg[b] and meshes.has(links[a]) and meshes.has(links[b])
+            }
+        )
 
     @property
     def own_cells(self) -> int:

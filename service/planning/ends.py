@@ -20,7 +20,9 @@ from neuroplan.service.cspace.grid import OutOfRangeError
 from neuroplan.service.cspace.obstacles import Obstacle, distance_function
 from neuroplan.service.planning.carried import CarriedJoints, CarryBasis
 from neuroplan.service.planning.errors import OutOfRange, PlanningError, Unreachable
+from neuroplan.service.planning.self_gaps import SelfGaps
 from neuroplan.service.robot.chain import PlanningChain
+from neuroplan.service.robot.link_distance import LinkDistances
 from neuroplan.service.robot.self_collision import SelfPairs, fixed_link_spheres
 
 JOIN_RADIUS = 6  # cells (Chebyshev) searched around an end for a free cell to join
@@ -64,9 +66,11 @@ class SphereModel:
         shrink: float = 0.0,
         allowed_contacts: dict[str, set[str]] | None = None,
         own: SelfPairs | None = None,
+        meshes: LinkDistances | None = None,
     ):
-        """``own``: the arm's link pairs checked against each other; the links no joint
-        moves count as obstacles (``own`` set) for the spheres checked against them."""
+        """``own``: the arm's link pairs checked against each other (its robot links on
+        ``meshes`` where given); the links no joint moves count as obstacles (``own`` set)
+        for the spheres checked against them."""
         self.chain = chain
         self.ids = list(obstacles)
         self.prims = [obstacles[k].primitives for k in self.ids]
@@ -75,9 +79,9 @@ class SphereModel:
         links = np.array(chain.sphere_link)
         allowed = {k: np.isin(links, list(v)) for k, v in (allowed_contacts or {}).items()}
         ignored = [allowed.get(k, np.zeros(len(links), dtype=bool)) for k in self.ids]
-        self.pairs = np.empty((0, 2), dtype=int)
+        pairs = np.empty((0, 2), dtype=np.int32)
         if own is not None:
-            self.pairs = own.sphere_pairs(chain)
+            pairs = own.sphere_pairs(chain)
             for link in sorted(set(chain.fixed_link)):
                 checked = own.against_fixed(chain, link)
                 if checked.any():
@@ -86,13 +90,14 @@ class SphereModel:
                     self.distance.append(distance_function(self.prims[-1]))
                     self.own.append(True)
                     ignored.append(~checked)
+        self.own_gaps = SelfGaps(chain, pairs, meshes)
         self.radius = chain.sphere_radius - shrink
         # (S, obstacles): the pairs whose contact is allowed never count
         self.ignored = np.array(ignored).T.reshape(len(links), len(self.ids))
 
     @property
     def empty(self) -> bool:
-        return not self.prims and not len(self.pairs)
+        return not self.prims and self.own_gaps.empty
 
     def distances(self, q: np.ndarray) -> np.ndarray:
         """(S, obstacles) signed distances from the sphere centres, less their radii."""
@@ -104,13 +109,6 @@ class SphereModel:
             out[:, k] = distance(centres) - self.radius
         out[self.ignored] = np.inf
         return out
-
-    def own_gaps(self, centres: np.ndarray) -> np.ndarray:
-        """(P,) the gaps between the arm's own sphere pairs (as they cover the links: without
-        the margin kept from obstacles)."""
-        a, b = self.pairs[:, 0], self.pairs[:, 1]
-        gap = np.linalg.norm(centres[a] - centres[b], axis=1)
-        return gap - self.radius[a] - self.radius[b] + 2 * self.chain.sphere_margin
 
     def contact(self, q: np.ndarray) -> Contact | None:
         """The deepest contact at q, or None when q is collision-free in this model."""
@@ -124,12 +122,12 @@ class SphereModel:
             s, k = np.unravel_index(int(np.argmin(d)), d.shape)
             if d[s, k] <= 0:
                 found = Contact(links[s], self.ids[k], float(-d[s, k]), self.own[k])
-        if len(self.pairs):
-            gaps = self.own_gaps(centres)
+        if not self.own_gaps.empty:
+            gaps = self.own_gaps.gaps(q, centres)
             p = int(np.argmin(gaps))
             if gaps[p] <= 0 and (found is None or -gaps[p] > found.depth):
-                a, b = self.pairs[p]
-                found = Contact(links[b], links[a], float(-gaps[p]), True)
+                inner, outer = self.own_gaps.names()[p]
+                found = Contact(outer, inner, float(-gaps[p]), True)
         return found
 
     def segment_free(self, a: np.ndarray, b: np.ndarray) -> bool:
@@ -144,11 +142,12 @@ class SphereModel:
             x = a + t * u
             centres = self.chain.sphere_centers(x)
             clearance = self._distances(centres).min(axis=1, initial=np.inf)
-            speed = self.chain.axis_distances(x) @ np.abs(u)  # metres per unit t, per sphere
-            gaps = self.own_gaps(centres)
+            levers = self.chain.axis_distances(x)
+            speed = levers @ np.abs(u)  # metres per unit t, per sphere
+            gaps = self.own_gaps.gaps(x, centres)
             if min(clearance.min(), gaps.min(initial=np.inf)) <= MIN_CLEARANCE:
                 return False
-            closing = speed[self.pairs[:, 0]] + speed[self.pairs[:, 1]]
+            closing = self.own_gaps.closing(levers, u)
             with np.errstate(divide="ignore"):
                 step = min(
                     np.where(speed > 0, clearance / speed, np.inf).min(),
@@ -242,6 +241,7 @@ class EndAnchors:
                 self.cspace.obstacles,
                 allowed_contacts=self.cspace.allowed_contacts,
                 own=self.own,
+                meshes=self.cspace.meshes,
             )
             self._revision = self.cspace.revision
         return self._model
@@ -298,7 +298,12 @@ class EndAnchors:
         margin = self.chain.sphere_margin
         if contact is not None and contact.depth < margin - MIN_CLEARANCE:
             model = SphereModel(
-                self.chain, self.cspace.obstacles, margin, self.cspace.allowed_contacts, self.own
+                self.chain,
+                self.cspace.obstacles,
+                margin,
+                self.cspace.allowed_contacts,
+                self.own,
+                self.cspace.meshes,
             )
             contact = None
         if contact is not None:

@@ -30,6 +30,7 @@ from neuroplan.service.planning.trajectory import Trajectory, time_parametrize
 from neuroplan.service.planning.warm_start import WarmStart
 from neuroplan.service.robot.attached import Attached
 from neuroplan.service.robot.chain import DEFAULT_SPHERE_MARGIN, PlanningChain, build_chain
+from neuroplan.service.robot.link_distance import LinkDistances
 from neuroplan.service.robot.self_collision import SelfPairs, self_pairs, with_held
 from neuroplan.service.robot.urdf import DEFAULT_ROBOT, load_robot
 
@@ -78,12 +79,12 @@ class Planner:
         # each path joint's range: the grid's for grid joints, the URDF's for carried ones
         self.lower = self.carried.compose(self.grid.lower, self.carried.carried_part(c.lower))
         self.upper = self.carried.compose(self.grid.upper, self.carried.carried_part(c.upper))
-        # the arm's own link pairs that can meet (robot.self_collision), checked everywhere
-        if self_collision is None:
-            self_collision = c.dof > SELF_COLLISION_FROM
+        # the arm's own pairs that can meet, checked everywhere (on meshes where one pose decides)
+        self_collision = c.dof > SELF_COLLISION_FROM if self_collision is None else self_collision
         self._own_arm = self_pairs(c) if self_collision else None
+        meshes = LinkDistances(c.robot) if self_collision else None
         own = with_held(self._own_arm, c)
-        self.cspace = CSpace(field_chain, self.grid, allowed_contacts, own)
+        self.cspace = CSpace(field_chain, self.grid, allowed_contacts, own, meshes)
         self.bases = BasisChoice(
             self.carried, self.cspace, basis, lambda c: self._world_changed(c, bump=False)
         )
@@ -130,6 +131,8 @@ class Planner:
         if self.field is not None:
             give_back(self.field, self.grid.cells, self.layout, self.params.block)
             self.field = None
+        if self.cspace.meshes is not None:
+            self.cspace.meshes.close()
 
     def __enter__(self):
         return self

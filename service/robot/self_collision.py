@@ -23,6 +23,7 @@ import numpy as np
 
 from neuroplan.service.robot.attached import holding_pairs
 from neuroplan.service.robot.chain import PlanningChain
+from neuroplan.service.robot.link_distance import TOLERANCE, LinkDistances
 from neuroplan.service.robot.spheres import cache_dir
 
 log = logging.getLogger(__name__)
@@ -197,40 +198,10 @@ def _sphere_touching(chain: PlanningChain, pairs: list[tuple[str, str]], qs) -> 
 def _touching(chain: PlanningChain, pairs: list[tuple[str, str]], qs) -> np.ndarray:
     """(samples, pairs): which link pairs touch in random configurations, on the URDF's own
     geometry (PyBullet), as the setup assistant decides on the robot's meshes."""
-    import os
-    import tempfile
-
-    import pybullet as pb
-
-    client = pb.connect(pb.DIRECT)
+    meshes = LinkDistances(chain.robot)
     try:
-        if chain.robot.path is not None:
-            body = pb.loadURDF(chain.robot.path, useFixedBase=True, physicsClientId=client)
-        else:
-            fd, path = tempfile.mkstemp(suffix=".urdf")
-            with os.fdopen(fd, "w") as f:
-                f.write(chain.robot.urdf)
-            try:
-                body = pb.loadURDF(path, useFixedBase=True, physicsClientId=client)
-            finally:
-                os.unlink(path)
-        index = {chain.robot.root: -1}
-        joint_of = {}
-        for i in range(pb.getNumJoints(body, physicsClientId=client)):
-            info = pb.getJointInfo(body, i, physicsClientId=client)
-            index[info[12].decode()] = i
-            joint_of[info[1].decode()] = i
-        movable = [joint_of[j.name] for j in chain.robot.movable_joints]
-        out = np.zeros((len(qs), len(pairs)), dtype=bool)
-        for n, q in enumerate(qs):
-            full = chain.full_configuration(q)
-            for j, v in zip(movable, full, strict=True):
-                pb.resetJointState(body, j, float(v), physicsClientId=client)
-            for k, (a, b) in enumerate(pairs):
-                pts = pb.getClosestPoints(
-                    body, body, 0.0, index[a], index[b], physicsClientId=client
-                )
-                out[n, k] = any(p[8] < 0 for p in pts)
-        return out
+        return np.array(
+            [meshes.between(chain.full_configuration(q), pairs, 0.0) + TOLERANCE < 0 for q in qs]
+        ).reshape(len(qs), len(pairs))
     finally:
-        pb.disconnect(client)
+        meshes.close()

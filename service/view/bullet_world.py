@@ -7,8 +7,6 @@ and playback uses it as a safety monitor.
 from __future__ import annotations
 
 import itertools
-import os
-import tempfile
 
 import numpy as np
 import pybullet as pb
@@ -16,6 +14,7 @@ import pybullet as pb
 from neuroplan.service.cspace.obstacles import Obstacle, parse_obstacle
 from neuroplan.service.robot.attached import ATTACHED_PREFIX, Attached
 from neuroplan.service.robot.chain import PlanningChain
+from neuroplan.service.robot.link_distance import load_body
 from neuroplan.service.robot.self_collision import SelfPairs
 
 PLANE_EXTENT = 50.0  # metres: a half-space is a box this deep behind its plane
@@ -37,18 +36,7 @@ class BulletWorld:
         itself then count as the obstacle ``self``)."""
         self.chain = chain
         self.client = pb.connect(pb.DIRECT)
-        if chain.robot.path is not None:  # from its file: meshes resolve beside it
-            self.robot = pb.loadURDF(
-                chain.robot.path, useFixedBase=True, physicsClientId=self.client
-            )
-        else:
-            fd, path = tempfile.mkstemp(suffix=".urdf")
-            with os.fdopen(fd, "w") as f:
-                f.write(chain.robot.urdf)
-            try:
-                self.robot = pb.loadURDF(path, useFixedBase=True, physicsClientId=self.client)
-            finally:
-                os.unlink(path)
+        self.robot = load_body(pb, self.client, chain.robot)
         names = [
             pb.getJointInfo(self.robot, i, physicsClientId=self.client)[1].decode()
             for i in range(pb.getNumJoints(self.robot, physicsClientId=self.client))

@@ -21,6 +21,7 @@ import numpy as np
 import pybullet as pb
 import pybullet_data
 
+from neuroplan.clients.motion import polyline_length
 from neuroplan.service import Planner, PlanningError
 from neuroplan.service.planning.warm_up import warm_up
 from neuroplan.service.robot.chain import build_chain
@@ -177,6 +178,7 @@ def run(
             row["rrt_ok"] = path is not None
             if path is not None:
                 row["rrt_contacts"] = contacts_along(bullet, path)
+                row["rrt_length"] = polyline_length(path)
             t0 = time.perf_counter()
             try:
                 p.set_world(world)
@@ -188,13 +190,19 @@ def run(
                     np.array_equal(w[0], start) and np.array_equal(w[-1], goal)
                 )
                 row["ours_contacts"] = contacts_along(bullet, w)
+                row["ours_within_limits"] = bool(
+                    np.all(w >= chain.lower) and np.all(w <= chain.upper)
+                )
+                row["ours_length"] = polyline_length(w)
             except PlanningError as exc:
                 row["ours_ok"], row["ours_refused"] = False, type(exc).__name__
+                row["ours_detail"] = str(exc)
             row["ours_s"] = time.perf_counter() - t0
             if arm == "panda" and (v := vamp_plan(world, start, goal)) is not None:
                 row["vamp_ok"], row["vamp_s"] = v["ok"], v["s"]
                 if v["ok"]:
                     row["vamp_contacts"] = contacts_along(bullet, v["path"])
+                    row["vamp_length"] = polyline_length(np.asarray(v["path"]))
             rows.append(row)
             print(
                 f"{arm} problem {row['problem']}: RRTConnect "
@@ -227,13 +235,22 @@ def summarize(rows: list[dict]) -> dict:
         "ours_solved": sum(bool(r.get("ours_ok")) for r in rows),
         "ours_solved_of_ompls": sum(bool(r.get("ours_ok")) for r in both),
         "ours_exact_ends": sum(bool(r.get("ours_exact")) for r in rows),
+        "ours_within_limits": sum(bool(r.get("ours_within_limits")) for r in rows),
         "ours_paths_with_contacts": sum(r.get("ours_contacts", 0) > 0 for r in rows),
         "ompl_paths_with_contacts": sum(r.get("rrt_contacts", 0) > 0 for r in rows),
         "ompl_rrtconnect_ms_median": median_ms("rrt_s", "rrt_ok"),
         "ours_ms_median": median_ms("ours_s", "ours_ok"),
+        # joint-space length (radians) over OMPL's on the problems both solved
+        "ours_length_over_ompl_median": _length_ratio(rows, "ours_length"),
     }
     if any("vamp_s" in r for r in rows):
         out["vamp_solved"] = sum(bool(r.get("vamp_ok")) for r in rows)
         out["vamp_paths_with_contacts"] = sum(r.get("vamp_contacts", 0) > 0 for r in rows)
         out["vamp_ms_median"] = median_ms("vamp_s", "vamp_ok")
+        out["vamp_length_over_ompl_median"] = _length_ratio(rows, "vamp_length")
     return out
+
+
+def _length_ratio(rows: list[dict], key: str) -> float | None:
+    ratios = [r[key] / r["rrt_length"] for r in rows if key in r and "rrt_length" in r]
+    return round(statistics.median(ratios), 3) if ratios else None

@@ -3,6 +3,7 @@ certified motion, a pair the grid joints do not move apart), the planner measure
 pairs on the URDF's geometry; PyBullet's contact check on the same URDF is the oracle."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pybullet_data
@@ -53,6 +54,29 @@ def test_the_planner_sees_the_arm_touch_itself_where_pybullet_does(panda, tmp_pa
     assert not np.any(oracle & ~ours)  # nothing PyBullet finds is missed
     assert ours.sum() <= oracle.sum() + 0.03 * len(qs)
     assert coarse.sum() > ours.sum() + 0.1 * len(qs)
+
+
+def test_a_pair_the_spheres_cannot_tell_apart_is_measured_on_its_meshes(panda):
+    """A pair left unresolved (its spheres overlapping nearly always, so the cells cannot
+    hold it) is still measured at every configuration: the model misses none of its
+    contacts, and alone it refuses just those PyBullet finds touching (these 200 lie none
+    within the 1 mm tolerance)."""
+    chain, meshes = panda
+    own = self_pairs(chain)
+    pair = ("panda_link5", "panda_link7")
+    unresolved = replace(own, pairs=tuple(p for p in own.pairs if p != pair), unresolved=(pair,))
+    model = SphereModel(chain, {}, own=unresolved, meshes=meshes)
+    alone = SphereModel(chain, {}, own=replace(own, pairs=(), unresolved=(pair,)), meshes=meshes)
+    rng = np.random.default_rng(9)
+    qs = rng.uniform(chain.lower, chain.upper, (200, chain.dof))
+    oracle = np.array(
+        [meshes.between(chain.full_configuration(q), [pair], 0.0)[0] < -1e-3 for q in qs]
+    )
+    with BulletWorld(chain, own=own) as bullet:
+        whole = np.array([bullet.in_collision(q) for q in qs])
+    assert oracle.any() and not np.all(oracle)
+    assert not np.any(whole & ~np.array([model.contact(q) is not None for q in qs]))
+    np.testing.assert_array_equal([alone.contact(q) is not None for q in qs], oracle)
 
 
 def test_a_certified_turn_of_the_wrist_never_touches_the_arm(panda):

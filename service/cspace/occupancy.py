@@ -115,20 +115,20 @@ class CSpace:
         return np.unique(np.concatenate(parts))
 
     def _rigid_pairs(self, pairs: np.ndarray) -> list[tuple[str, str]]:
-        """The robot link pairs among the sphere ``pairs`` that no grid joint moves apart
-        (on one segment of a chain whose carried joints are held at one value): one exact
-        measurement decides them for every cell."""
+        """The robot link pairs among the sphere ``pairs`` and the unresolved ones that no
+        grid joint moves apart (on one segment of a chain whose carried joints are held at one
+        value): one exact measurement decides them for every cell."""
         chain, meshes = self.chain, self.meshes
         if meshes is None or any(hi > lo for lo, hi in chain.carried.values()):
             return []
         links, seg = chain.sphere_link, chain.sphere_segment
-        return sorted(
-            {
-                (links[a], links[b])
-                for a, b in pairs
-                if seg[a] == seg[b] and meshes.has(links[a]) and meshes.has(links[b])
-            }
-        )
+        rigid = {(links[a], links[b]) for a, b in pairs if seg[a] == seg[b]}
+        segment = {name: s for name, (s, _) in chain.link_segment.items()}
+        assert self.own is not None
+        rigid |= {  # those the spheres cannot tell apart too
+            (a, b) for a, b in self.own.unresolved if a in segment and segment[a] == segment.get(b)
+        }
+        return sorted(p for p in rigid if meshes.has(p[0]) and meshes.has(p[1]))
 
     @property
     def own_cells(self) -> int:

@@ -80,8 +80,9 @@ class SphereModel:
         allowed = {k: np.isin(links, list(v)) for k, v in (allowed_contacts or {}).items()}
         ignored = [allowed.get(k, np.zeros(len(links), dtype=bool)) for k in self.ids]
         pairs = np.empty((0, 2), dtype=np.int32)
+        unresolved: tuple[tuple[str, str], ...] = ()
         if own is not None:
-            pairs = own.sphere_pairs(chain)
+            pairs, unresolved = own.sphere_pairs(chain), own.unresolved
             for link in sorted(set(chain.fixed_link)):
                 checked = own.against_fixed(chain, link)
                 if checked.any():
@@ -90,7 +91,7 @@ class SphereModel:
                     self.distance.append(distance_function(self.prims[-1]))
                     self.own.append(True)
                     ignored.append(~checked)
-        self.own_gaps = SelfGaps(chain, pairs, meshes)
+        self.own_gaps = SelfGaps(chain, pairs, meshes, unresolved)
         self.radius = chain.sphere_radius - shrink
         # (S, obstacles): the pairs whose contact is allowed never count
         self.ignored = np.array(ignored).T.reshape(len(links), len(self.ids))

@@ -22,9 +22,16 @@ NEAR = 0.03  # metres: link pairs whose spheres come closer than this are measur
 
 class SelfGaps:
     """``pairs``: (P, 2) the chain's sphere indices checked against each other, lower segment
-    first (SelfPairs.sphere_pairs); ``meshes``: where robot link pairs are measured."""
+    first (SelfPairs.sphere_pairs); ``meshes``: where robot link pairs are measured, those in
+    ``unresolved`` (whose spheres nearly always overlap) always."""
 
-    def __init__(self, chain: PlanningChain, pairs: np.ndarray, meshes: LinkDistances | None):
+    def __init__(
+        self,
+        chain: PlanningChain,
+        pairs: np.ndarray,
+        meshes: LinkDistances | None,
+        unresolved: tuple[tuple[str, str], ...] = (),
+    ):
         self.chain, self.meshes = chain, meshes
         links = chain.sphere_link
         names = [(links[a], links[b]) for a, b in pairs]
@@ -33,7 +40,13 @@ class SelfGaps:
             dtype=bool,
         ).reshape(-1)
         self.spheres = pairs[~measured]
-        self.link_pairs = sorted({n for n, m in zip(names, measured, strict=True) if m})
+        seg = {name: chain.link_segment[name][0] for name in chain.link_segment}
+        always = {
+            (a, b) if seg[a] <= seg[b] else (b, a)
+            for a, b in unresolved
+            if meshes is not None and all(meshes.has(n) and n in seg for n in (a, b))
+        }
+        self.link_pairs = sorted({n for n, m in zip(names, measured, strict=True) if m} | always)
         # each measured sphere pair's link pair, for the spheres' lower bound
         self._members = pairs[measured]
         self._member_of = np.array(
@@ -43,7 +56,6 @@ class SelfGaps:
         self.radius = chain.sphere_radius - chain.sphere_margin  # as they cover the links
         sphere_link = np.array(links)
         self._outer = [np.flatnonzero(sphere_link == b) for _, b in self.link_pairs]
-        seg = {name: chain.link_segment[name][0] for pair in self.link_pairs for name in pair}
         # the joints between each link pair: they move the outer link but not the inner
         self._between = [
             np.arange(chain.dof)[(np.arange(chain.dof) >= seg[a]) & (np.arange(chain.dof) < seg[b])]
@@ -69,7 +81,9 @@ class SelfGaps:
         out = self._sphere_gaps(centres, self.spheres)
         if not self.link_pairs:
             return out
-        bound = np.full(len(self.link_pairs), np.inf)
+        # the spheres' lower bound where they have one (an unresolved pair's is not)
+        bound = np.full(len(self.link_pairs), -np.inf)
+        bound[np.unique(self._member_of)] = np.inf
         np.minimum.at(bound, self._member_of, self._sphere_gaps(centres, self._members))
         near = np.flatnonzero(bound < NEAR)
         if near.size:

@@ -99,8 +99,10 @@ def _self_contact_shares(p: Planner, rng: np.random.Generator) -> dict:
     from neuroplan.service.view.bullet_world import BulletWorld
 
     model = SphereModel(p.chain, {}, own=p.own)
+    measured = SphereModel(p.chain, {}, own=p.own, meshes=p.cspace.meshes)  # what ends use
     qs = rng.uniform(p.lower, p.upper, (600, p.dof))
     spheres = [model.contact(q) is not None for q in qs]
+    planner = [measured.contact(q) is not None for q in qs]
     with BulletWorld(p.chain, own=p.own) as bullet:
         meshes = []
         for q in qs:
@@ -108,8 +110,10 @@ def _self_contact_shares(p: Planner, rng: np.random.Generator) -> dict:
             meshes.append(bullet.in_self_contact())
     return {
         "self_contact_share_spheres": float(np.mean(spheres)),
+        "self_contact_share_planner": float(np.mean(planner)),
         "self_contact_share_meshes": float(np.mean(meshes)),
         "self_contact_missed_by_spheres": int(np.sum(np.array(meshes) & ~np.array(spheres))),
+        "self_contact_missed_by_planner": int(np.sum(np.array(meshes) & ~np.array(planner))),
     }
 
 

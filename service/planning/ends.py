@@ -148,11 +148,10 @@ class SphereModel:
             gaps = self.own_gaps.gaps(x, centres)
             if min(clearance.min(), gaps.min(initial=np.inf)) <= MIN_CLEARANCE:
                 return False
-            closing = self.own_gaps.closing(levers, u)
             with np.errstate(divide="ignore"):
                 step = min(
                     np.where(speed > 0, clearance / speed, np.inf).min(),
-                    np.where(closing > 0, gaps / closing, np.inf).min(initial=np.inf),
+                    self.own_gaps.steps(gaps, centres, levers, u).min(initial=np.inf),
                 )
             t += step
             if t >= 1.0:

@@ -7,7 +7,8 @@ lower bound elsewhere. Conservative advancement (planning/ends.py) needs, for ea
 how fast a straight joint motion closes it: the sum of the two spheres' speeds for a sphere
 pair; for a link pair, the speed of the outer link's points relative to the inner one, through
 the joints between them only (those above both turn the pair rigidly), each point within its
-sphere's radius of a centre the chain's axis distances bound (service/robot/chain.py).
+sphere's radius of a centre the chain's axis distances bound (service/robot/chain.py). A link
+pair steps by the longer of what its measured gap and what its sphere pairs certify.
 """
 
 from __future__ import annotations
@@ -94,11 +95,18 @@ class SelfGaps:
             bound[near] = np.maximum(bound[near], measured)
         return np.concatenate([out, bound])
 
-    def closing(self, axis_distances: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """(G,) metres per unit of the motion ``u`` (radians per joint) each gap can close at
-        most, ``axis_distances`` the chain's (S, K) at the motion's current point."""
+    def steps(
+        self, gaps: np.ndarray, centres: np.ndarray, axis_distances: np.ndarray, u: np.ndarray
+    ) -> np.ndarray:
+        """(G,) how far along the motion ``u`` (radians per joint, in units of it) each of the
+        ``gaps`` at its current point (``centres``, the chain's (S, K) ``axis_distances``)
+        certainly stays open: a gap over the speed it can close at; for a link pair the longer
+        of its measured gap's step and the shortest of its sphere pairs'."""
         speed = axis_distances @ np.abs(u)
-        out = speed[self.spheres[:, 0]] + speed[self.spheres[:, 1]]
+        n = len(self.spheres)
+        out = _step(gaps[:n], speed[self.spheres[:, 0]] + speed[self.spheres[:, 1]])
+        if not self.link_pairs:
+            return out
         relative = [
             float(
                 np.max(
@@ -110,4 +118,15 @@ class SelfGaps:
             else 0.0
             for outer, between in zip(self._outer, self._between, strict=True)
         ]
-        return np.concatenate([out, relative])
+        a, b = self._members[:, 0], self._members[:, 1]
+        member = _step(self._sphere_gaps(centres, self._members), speed[a] + speed[b])
+        spheres = np.zeros(len(self.link_pairs))
+        spheres[np.unique(self._member_of)] = np.inf
+        np.minimum.at(spheres, self._member_of, member)
+        return np.concatenate([out, np.maximum(_step(gaps[n:], np.array(relative)), spheres)])
+
+
+def _step(gap: np.ndarray, closing: np.ndarray) -> np.ndarray:
+    """How far a gap closing at most at ``closing`` stays open (none when it is not)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(gap <= 0, 0.0, np.where(closing > 0, gap / closing, np.inf))

@@ -4,8 +4,9 @@ against one sphere a point, in the same run.
     python -m benchmarks.bench_perception [--cells 64] [--sizes 1000 5000 20000] [--service]
 
 Per shape (a wall, a person) and size, 1 cm points in front of the PUMA: parsing; rasterizing
-through the cloud's distance field (what the service does) and, as the baseline, one sphere
-per point; the cells the field adds (false occupancy against the points' own spheres); one
+as the service does (the cloud's distance field, its band of cells then decided on the points),
+through the field alone, and, as the baseline, one sphere per point; the cells each adds (false
+occupancy against the points' own spheres, which the service's cells must equal); one
 distance query of the arm's spheres through the k-d tree against the NumPy loop over the
 points (what the exact ends' and joins' checks call); configurations inside free cells
 touching a point in PyBullet. Medians of ``--repeat`` runs.
@@ -21,6 +22,7 @@ import argparse
 
 import numpy as np
 
+from neuroplan.service.cspace.cloud_cells import exact_cells
 from neuroplan.service.cspace.grid import Grid
 from neuroplan.service.cspace.obstacles import distance_function, parse_obstacle, primitive_sdf
 from neuroplan.service.cspace.occupancy import CSpace
@@ -65,31 +67,39 @@ def free_cell_contacts(
 def measure(cspace: CSpace, shape: str, n: int, repeat: int, samples: int, rng) -> dict:
     msg = cloud(shape, n, rng)
     obstacle = parse_obstacle(msg)
-    binned = cspace.raster.rasterize(obstacle.raster_primitives, field=obstacle.field)
-    exact = cspace.raster.rasterize(obstacle.primitives)
+    raster = cspace.raster
+
+    def field_cells() -> np.ndarray:
+        return raster.rasterize(obstacle.raster_primitives, field=obstacle.field)
+
+    def planner_cells() -> np.ndarray:  # what CSpace.put rasterizes: the field, then its band
+        return exact_cells(raster, field_cells(), obstacle)
+
+    field_only = field_cells()
+    cells = planner_cells()
+    exact = raster.rasterize(obstacle.primitives)
     tree = distance_function(obstacle.primitives)
     centres = cspace.chain.sphere_centers(np.zeros(cspace.chain.dof))
     occupied = np.zeros(cspace.grid.size, dtype=bool)
-    occupied[binned] = True
+    occupied[cells] = True
     checked, touching = free_cell_contacts(cspace.chain, cspace.grid, occupied, msg, samples, rng)
     row = {
         "cloud": shape,
         "points": n,
         "field_voxels": 0 if obstacle.field is None else len(obstacle.field),
         "parse_ms": median_time(lambda: parse_obstacle(msg), repeat) * 1e3,
-        "raster_field_ms": median_time(
-            lambda: cspace.raster.rasterize(obstacle.raster_primitives, field=obstacle.field),
-            repeat,
-        )
-        * 1e3,
+        "raster_ms": median_time(planner_cells, repeat) * 1e3,
+        "raster_field_only_ms": median_time(field_cells, repeat) * 1e3,
         "raster_per_point_ms": median_time(
-            lambda: cspace.raster.rasterize(obstacle.primitives), 1, warmup=0
+            lambda: raster.rasterize(obstacle.primitives), 1, warmup=0
         )
         * 1e3,
         "cells_exact": int(exact.size),
-        "cells_field": int(binned.size),
-        "false_occupancy": binned.size / max(exact.size, 1) - 1,
-        "exact_inside_field": bool(np.all(np.isin(exact, binned))),
+        "cells": int(cells.size),
+        "cells_field_only": int(field_only.size),
+        "false_occupancy": cells.size / max(exact.size, 1) - 1,
+        "false_occupancy_field_only": field_only.size / max(exact.size, 1) - 1,
+        "equals_points_spheres": bool(np.array_equal(cells, exact)),
         "free_checked": checked,
         "free_touching": touching,
         "distance_tree_ms": median_time(lambda: tree(centres), repeat) * 1e3,
@@ -98,7 +108,7 @@ def measure(cspace: CSpace, shape: str, n: int, repeat: int, samples: int, rng) 
         )
         * 1e3,
     }
-    row["raster_ratio"] = row["raster_field_ms"] / row["raster_per_point_ms"]
+    row["raster_ratio"] = row["raster_ms"] / row["raster_per_point_ms"]
     print(row, flush=True)
     return row
 

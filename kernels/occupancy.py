@@ -33,6 +33,26 @@ def rotation4(axis, angle):
 
 
 @ti.func
+def field_voxel(p, prims: ti.types.ndarray(), k):
+    """Where p meets distance-field primitive k: its squared distance from the field's box,
+    the flat index of the voxel holding c (p's nearest point of the box), and c's squared
+    distance from that voxel's centre."""
+    edge = prims[k, 4]
+    flat = 0
+    gap = 0.0
+    outside = 0.0
+    for j in ti.static(range(3)):
+        n = ti.cast(prims[k, 5 + j], ti.i32)
+        c = ti.math.clamp(p[j], prims[k, 1 + j], prims[k, 1 + j] + n * edge)
+        outside += (p[j] - c) * (p[j] - c)
+        i = ti.math.clamp(ti.cast(ti.floor((c - prims[k, 1 + j]) / edge), ti.i32), 0, n - 1)
+        flat = flat * n + i
+        off = c - (prims[k, 1 + j] + (i + 0.5) * edge)
+        gap += off * off
+    return outside, flat, gap
+
+
+@ti.func
 def primitive_sdf(p, prims: ti.types.ndarray(), k, field: ti.types.ndarray()):
     """Signed distance from p to primitive k (layout: service/obstacles.py); a distance
     field's is a lower bound. With c the point of the field's box nearest p and v the voxel
@@ -42,18 +62,7 @@ def primitive_sdf(p, prims: ti.types.ndarray(), k, field: ti.types.ndarray()):
     code = ti.cast(prims[k, 0], ti.i32)
     d = 1e30
     if code == PRIM_FIELD:
-        edge = prims[k, 4]
-        flat = 0
-        gap = 0.0
-        outside = 0.0
-        for j in ti.static(range(3)):
-            n = ti.cast(prims[k, 5 + j], ti.i32)
-            c = ti.math.clamp(p[j], prims[k, 1 + j], prims[k, 1 + j] + n * edge)
-            outside += (p[j] - c) * (p[j] - c)
-            i = ti.math.clamp(ti.cast(ti.floor((c - prims[k, 1 + j]) / edge), ti.i32), 0, n - 1)
-            flat = flat * n + i
-            off = c - (prims[k, 1 + j] + (i + 0.5) * edge)
-            gap += off * off
+        outside, flat, gap = field_voxel(p, prims, k)
         start = ti.cast(prims[k, 9], ti.i32)
         radius = prims[k, 10]
         inner = ti.max(field[start + flat] - (prims[k, 8] - radius) - ti.sqrt(gap), 0.0)

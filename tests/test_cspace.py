@@ -167,25 +167,61 @@ def test_a_grid_is_checked_against_the_memory_there_is():
     assert "about 2 GiB) does not fit in the 1 GiB" in str(err.value)
 
 
-def test_a_large_cloud_is_rasterized_through_its_distance_field_and_stays_conservative(puma):
-    """2,000 points on a patch become one distance-field primitive; its cells contain every
-    cell the points' own spheres occupy, few more, and the k-d tree's distances equal the NumPy
-    reference."""
+def _cloud(shape: str, n: int, rng) -> np.ndarray:
+    """A patch of a wall, or a hollow cylinder a person's size (its box's corners empty)."""
+    if shape == "wall":
+        return np.column_stack([np.full(n, 0.6), rng.uniform(-0.2, 0.2, n), rng.uniform(0.6, 1, n)])
+    a = rng.uniform(0, 2 * np.pi, n)
+    return np.column_stack([0.6 + 0.2 * np.cos(a), 0.2 * np.sin(a), rng.uniform(0.2, 1.2, n)])
+
+
+@pytest.mark.parametrize("shape", ["wall", "hollow cylinder"])
+def test_a_large_cloud_occupies_exactly_the_cells_of_its_points_spheres(puma, shape):
+    """2,000 points become one distance-field primitive, whose band of cells is then decided
+    on the points: the cells equal those the points' own spheres occupy (with an allowed
+    contact too), though the field alone occupies more; the k-d tree's distances equal the
+    NumPy reference."""
     rng = np.random.default_rng(5)
-    pts = np.column_stack(
-        [np.full(2000, 0.6), rng.uniform(-0.2, 0.2, 2000), rng.uniform(0.6, 1.0, 2000)]
-    )
+    pts = _cloud(shape, 2000, rng)
     cloud = parse_obstacle({"shape": "points", "points": pts.tolist(), "radius": 0.02})
     assert cloud.coarse is not None and len(cloud.coarse) == 1
     grid = Grid.for_chain(puma, (10, 9, 7))
-    cs = CSpace(puma, grid)
-    exact = cs.raster.rasterize(cloud.primitives)
-    cs.put("cloud", cloud)
-    binned = np.flatnonzero(cs.occupied.reshape(-1))
-    assert exact.size > 0 and np.all(np.isin(exact, binned)) and binned.size < 1.5 * exact.size
+    for allowed in ({}, {"cloud": ["link3"]}):
+        cs = CSpace(puma, grid, allowed_contacts=allowed)
+        exact = cs.raster.rasterize(cloud.primitives, cs.excluded("cloud"))
+        field = cs.raster.rasterize(cloud.coarse, cs.excluded("cloud"), cloud.field)
+        cs.put("cloud", cloud)
+        np.testing.assert_array_equal(np.flatnonzero(cs.occupied.reshape(-1)), exact)
+        assert exact.size > 0 and field.size > exact.size
     probe = rng.uniform(-1, 1, (500, 3))
     np.testing.assert_allclose(
         distance_function(cloud.primitives)(probe), primitive_sdf(cloud.primitives, probe)
+    )
+
+
+def test_the_band_tests_sort_each_sphere_by_its_exact_distance(puma):
+    """Each field cell's spheres, against the NumPy distance of their centres to the balls:
+    HIT only within the test's limit, CLEAR only beyond it, UNDECIDED either way."""
+    from neuroplan.kernels.cloud_band import CLEAR, HIT, UNDECIDED, band_tests
+
+    rng = np.random.default_rng(6)
+    cloud = parse_obstacle(
+        {"shape": "points", "points": _cloud("hollow cylinder", 800, rng).tolist(), "radius": 0.02}
+    )
+    cs = CSpace(puma, Grid.for_chain(puma, (10, 9, 7)))
+    cells = cs.raster.rasterize(cloud.coarse, None, cloud.field)
+    coords = np.array(np.unravel_index(cells, cs.grid.cells)).T
+    status, centres, limit = band_tests(cs.raster, coords, cloud.coarse, cloud.field)
+    exact = primitive_sdf(cloud.primitives, centres.reshape(-1, 3)).reshape(limit.shape)
+    hit = status == HIT
+    assert hit.any() and (status == UNDECIDED).any()
+    assert np.all(exact[hit] <= limit[hit])
+    # CLEAR: beyond the limit, or not tested once the cell already had a hit
+    clear = (status == CLEAR) & ~hit.any(axis=1)[:, None]
+    assert np.all(exact[clear] > limit[clear])
+    whole = ~hit.any(axis=1)  # cells whose every sphere was tested
+    np.testing.assert_allclose(
+        centres[whole], cs.raster.sphere_centres(cs.grid.centre(coords[whole]))
     )
 
 

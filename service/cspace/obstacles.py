@@ -98,6 +98,13 @@ class Obstacle:
         built once: every check of every plan in this world asks it."""
         return distance_function(self.primitives)
 
+    def within(self, points: np.ndarray, limits: np.ndarray) -> np.ndarray:
+        """Whether each of the points (n, 3) lies within its limit (n,) of the obstacle
+        (its signed distance at most that)."""
+        if isinstance(self.distance, CloudDistance):
+            return self.distance.within(points, limits)
+        return self.distance(points) <= limits
+
     @property
     def raster_primitives(self) -> np.ndarray:
         return self.primitives if self.coarse is None else self.coarse
@@ -345,21 +352,33 @@ def _spheres_sdf(centres: np.ndarray, radii: np.ndarray, p: np.ndarray) -> np.nd
 
 def distance_function(prims: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
     """The union's signed distance as a function of points (..., 3); for a point cloud (many
-    spheres of one radius) through a k-d tree built once, so a query costs a logarithm of the
-    points, not their number."""
+    spheres of one radius) through a k-d tree built once (``CloudDistance``), so a query costs
+    a logarithm of the points, not their number."""
     prims = np.asarray(prims, dtype=float).reshape(-1, PRIMITIVE_WIDTH)
     cloud = (
         len(prims) >= TREE_FROM and np.all(prims[:, 0] == PRIM_SPHERE) and np.ptp(prims[:, 4]) == 0
     )
     if not cloud:
         return lambda p: primitive_sdf(prims, p)
-    from scipy.spatial import cKDTree
+    return CloudDistance(prims[:, 1:4], float(prims[0, 4]))
 
-    tree, radius = cKDTree(prims[:, 1:4]), float(prims[0, 4])
 
-    def distance(p: np.ndarray) -> np.ndarray:
+class CloudDistance:
+    """Distances to balls of one radius about many centres, through a k-d tree."""
+
+    def __init__(self, centres: np.ndarray, radius: float):
+        from scipy.spatial import cKDTree
+
+        self.tree, self.radius = cKDTree(centres), radius
+
+    def __call__(self, p: np.ndarray) -> np.ndarray:
         p = np.asarray(p, dtype=float)
-        nearest, _ = tree.query(p.reshape(-1, 3))
-        return (nearest - radius).reshape(p.shape[:-1])
+        nearest, _ = self.tree.query(p.reshape(-1, 3))
+        return (nearest - self.radius).reshape(p.shape[:-1])
 
-    return distance
+    def within(self, p: np.ndarray, limits: np.ndarray) -> np.ndarray:
+        """Whether each of the points (n, 3) lies within its limit (n,) of the balls: a search
+        that stops at the largest limit, on every core."""
+        bound = float(np.max(limits, initial=0.0)) + self.radius
+        nearest, _ = self.tree.query(p, distance_upper_bound=bound * (1 + 1e-12), workers=-1)
+        return nearest - self.radius <= limits

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from neuroplan.service.cspace.cloud_cells import exact_cells
 from neuroplan.service.cspace.grid import Grid
 from neuroplan.service.cspace.obstacles import Obstacle, parse_obstacle
 from neuroplan.service.robot.chain import PlanningChain
@@ -179,9 +180,11 @@ class CSpace:
         return np.array([link in links for link in self.chain.sphere_link], dtype=bool)
 
     def _rasterize(self, obstacle_id: str, obstacle: Obstacle) -> np.ndarray:
-        return self.raster.rasterize(
-            obstacle.raster_primitives, self.excluded(obstacle_id), obstacle.field
-        )
+        """The obstacle's cells: through its distance field where it has one, the field's
+        band then decided on its points (cspace/cloud_cells.py)."""
+        exclude = self.excluded(obstacle_id)
+        cells = self.raster.rasterize(obstacle.raster_primitives, exclude, obstacle.field)
+        return exact_cells(self.raster, cells, obstacle, exclude)
 
     def fixed_contacts(self, obstacle_id: str, obstacle: Obstacle) -> list[str]:
         allowed = self.allowed_contacts.get(obstacle_id, set())

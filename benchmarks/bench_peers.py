@@ -1,16 +1,19 @@
 """neuroplan against the planners a user would pick instead, on the same worlds, interleaved.
 
-    python -m benchmarks.bench_peers [--worlds 10] [--problems 3] [--cells 64] [--seed 1912]
+    python -m benchmarks.bench_peers [--families ...] [--worlds 3] [--problems 2] [--cells 64]
 
-Per problem (random worlds of six obstacles; start and goal drawn collision-free in PyBullet with
-at least 2 cm clearance), in one process:
+Per world family (benchmarks/peers_worlds.py: today's worlds, clutter of 4, 8 and 12 within
+reach, large obstacles, a narrow passage), each reported on its own; per problem (start and
+goal drawn in the grid's ranges, 2 cm clear in PyBullet), in one process:
 
 * OMPL's RRTConnect plus its path simplifier, and BIT* (asymptotically optimal, path length
-  objective) given neuroplan's converged time; validity from PyBullet on the URDF, motions
-  checked every 0.5 degrees, 5 s limit;
-* neuroplan cold (world and goal from scratch to the first valid path, then converged) and two
-  warm replans from the converged field: a 4 cm sphere dropped on the path (at the flange,
-  halfway along it), and the obstacle nearest that point moved 5 cm towards it.
+  objective) given neuroplan's converged time; validity from PyBullet on the URDF as its users
+  would write it (one collision pass, an early exit), motions checked every 0.5 degrees, 5 s
+  limit;
+* neuroplan cold (world and goal from scratch to the first valid path, then converged) and, from
+  the converged field, each kind of change (a small sphere dropped on the path, the nearest
+  obstacle moved, a cluster of three moved together, a large sphere sweeping across in steps):
+  the warm replan against RRTConnect from scratch and our own cold plan of the changed world.
 
 Every path of every planner is checked the same way, every 0.25 degrees per joint in PyBullet.
 Lengths are joint-space polylines in radians, also against the grid optimum (Dijkstra over the
@@ -34,11 +37,12 @@ from neuroplan.clients.motion import advance, polyline_length
 from neuroplan.service import Planner, PlanningError
 from neuroplan.service.planning.warm_up import warm_up
 from neuroplan.service.view.bullet_world import BulletWorld
-from tests.support.oracles import dijkstra_length, random_world
+from tests.support.oracles import dijkstra_length
 
 from .common import print_table, write_json
-from .peers_arms import ARMS
+from .peers_arms import ARMS, fast_valid
 from .peers_arms import run as run_arm
+from .peers_worlds import CHANGES, FAMILIES, change_steps, family_world
 
 CHECK_STEP = math.radians(0.25)
 MOTION_STEP = math.radians(0.5)
@@ -77,9 +81,7 @@ def ompl(bullet: BulletWorld, lower, upper, start, goal, planner: str, limit: fl
         bounds.setHigh(k, float(upper[k]))
     space.setBounds(bounds)
     ss = og.SimpleSetup(space)
-    ss.setStateValidityChecker(
-        lambda s: not bullet.in_collision(np.array([s[k] for k in range(dof)]))
-    )
+    ss.setStateValidityChecker(lambda s: fast_valid(bullet, np.array([s[k] for k in range(dof)])))
     si = ss.getSpaceInformation()
     si.setStateValidityCheckingResolution(MOTION_STEP / space.getMaximumExtent())
     a, b = space.allocState(), space.allocState()
@@ -120,13 +122,12 @@ def timed_plan(p: Planner, start, change) -> tuple[np.ndarray | None, float, str
         change()
         r = p.plan(start)
     except PlanningError as exc:
-        return None, time.perf_counter() - t0, exc.code
+        return None, time.perf_counter() - t0, type(exc).__name__
     return (r.waypoints if r.reached else None), time.perf_counter() - t0, None
 
 
 def neuroplan(p: Planner, start, goal, world: dict) -> dict:
-    """Cold to the first valid path, then converged; two warm replans from the converged
-    field of the same world."""
+    """Cold to the first valid path, then converged, in the problem's world."""
     out: dict = {"ok": False}
     first, first_s, refused = timed_plan(p, start, lambda: (p.set_world(world), p.set_goal(goal)))
     if first is None:
@@ -139,23 +140,36 @@ def neuroplan(p: Planner, start, goal, world: dict) -> dict:
         converged_s=first_s + time.perf_counter() - t0, grid_optimum=grid_optimum(p, start, goal),
     )  # fmt: skip
     out["cold_again_s"] = cold_plan(p, start, goal, world)  # the control: cold against cold
-    mid = advance(r.waypoints, polyline_length(r.waypoints) / 2)  # halfway along, not an end
-    hand = p.chain.link_frames(mid)["flange"][:3, 3]
-    dropped = {"shape": "sphere", "center": hand.tolist(), "radius": 0.04}
-    p.plan(start, until="converged")
-    path, seconds, code = timed_plan(p, start, lambda: p.put_obstacle("dropped", dropped))
-    out.update(drop=path, drop_s=seconds, drop_refused=code, drop_world=p.cspace.obstacles.copy())
-    if path is not None:
-        out["drop_cold_s"] = cold_plan(p, start, goal, {**world, "dropped": dropped})
-    # back to the converged field of the original world, then move its nearest obstacle
-    p.set_world(world)
-    p.plan(start, until="converged")
-    nearest = min(world, key=lambda k: _distance(world[k], hand))
-    moved = _moved_towards(world[nearest], hand, 0.05)
-    path, seconds, code = timed_plan(p, start, lambda: p.put_obstacle(nearest, moved))
-    out.update(move=path, move_s=seconds, move_refused=code, move_world=p.cspace.obstacles.copy())
-    if path is not None:
-        out["move_cold_s"] = cold_plan(p, start, goal, {**world, nearest: moved})
+    return out
+
+
+def warm_changes(p: Planner, bullet: BulletWorld, start, goal, world, hand, rng) -> dict:
+    """Each kind of change from the converged field of ``world``, step by step: the warm
+    replan's time and path, its contacts, and in the changed world a cold plan of ours and
+    RRTConnect from scratch (what a user without warm starts pays)."""
+    out = {}
+    for kind in CHANGES:
+        p.set_world(world)
+        p.plan(start, until="converged")
+        current, steps = dict(world), []
+        for puts in change_steps(kind, world, hand, rng):
+            path, seconds, code = timed_plan(
+                p, start, lambda puts=puts: [p.put_obstacle(k, o) for k, o in puts.items()]
+            )
+            current.update(puts)
+            mirror(bullet, current)
+            again, again_s = ompl(
+                bullet, p.grid.lower, p.grid.upper, start, goal, "rrt_connect", TIME_LIMIT
+            )
+            step: dict = {"s": seconds, "ok": path is not None, "refused": code}
+            step.update(rrt_ok=again is not None, rrt_s=again_s if again is not None else None)
+            if path is not None:
+                step["contacts"] = contacts_along(bullet, path)
+                step["length"] = polyline_length(path)
+                step["cold_s"] = cold_plan(p, start, goal, current)  # the next step goes on warm
+            steps.append(step)
+        out[kind] = steps
+    mirror(bullet, world)
     return out
 
 
@@ -170,28 +184,6 @@ def cold_plan(p: Planner, start, goal, world: dict) -> float:
     return time.perf_counter() - t0
 
 
-def _centre(o: dict) -> np.ndarray:
-    if o["shape"] == "capsule":
-        return (np.array(o["p0"]) + np.array(o["p1"])) / 2
-    return np.array(o["center"])
-
-
-def _distance(o: dict, point: np.ndarray) -> float:
-    return float(np.linalg.norm(_centre(o) - point))
-
-
-def _moved_towards(o: dict, point: np.ndarray, by: float) -> dict:
-    step = point - _centre(o)
-    step = step / max(np.linalg.norm(step), 1e-9) * by
-    out = dict(o)
-    if o["shape"] == "capsule":
-        out["p0"] = (np.array(o["p0"]) + step).tolist()
-        out["p1"] = (np.array(o["p1"]) + step).tolist()
-    else:
-        out["center"] = (np.array(o["center"]) + step).tolist()
-    return out
-
-
 def mirror(bullet: BulletWorld, obstacles: dict) -> None:
     """PyBullet's obstacles replaced by ``obstacles``."""
     for k in list(bullet.bodies):
@@ -200,7 +192,7 @@ def mirror(bullet: BulletWorld, obstacles: dict) -> None:
         bullet.put(k, o)
 
 
-def run_problem(p: Planner, bullet: BulletWorld, world: dict, start, goal) -> dict:
+def run_problem(p: Planner, bullet: BulletWorld, world: dict, start, goal, rng) -> dict:
     lower, upper = p.grid.lower, p.grid.upper
     ours = neuroplan(p, start, goal, world)
     rrt, rrt_s = ompl(bullet, lower, upper, start, goal, "rrt_connect", TIME_LIMIT)
@@ -229,20 +221,9 @@ def run_problem(p: Planner, bullet: BulletWorld, world: dict, start, goal) -> di
         ours_contacts=contacts_along(bullet, ours["first"])
         + contacts_along(bullet, ours["converged"]),
     )
-    for change in ("drop", "move"):
-        path = ours[change]
-        row[f"{change}_ok"] = path is not None
-        row[f"{change}_s"] = ours[f"{change}_s"]
-        row[f"{change}_refused"] = ours[f"{change}_refused"]
-        row[f"{change}_cold_s"] = ours.get(f"{change}_cold_s")
-        if path is None:
-            continue
-        mirror(bullet, {k: o.to_message() for k, o in ours[f"{change}_world"].items()})
-        row[f"{change}_contacts"] = contacts_along(bullet, path)
-        # the peer from scratch in the changed world: what a user without warm starts pays
-        again, again_s = ompl(bullet, lower, upper, start, goal, "rrt_connect", TIME_LIMIT)
-        row[f"{change}_rrt_s"] = again_s if again is not None else None
-    mirror(bullet, world)
+    mid = advance(ours["converged"], polyline_length(ours["converged"]) / 2)
+    hand = p.chain.link_frames(mid)["flange"][:3, 3]  # halfway along the path, not an end
+    row["changes"] = warm_changes(p, bullet, start, goal, world, hand, rng)
     return row
 
 
@@ -252,8 +233,9 @@ def summarize(rows: list[dict]) -> dict:
 
     def ratio(rs, a, b):
         pairs = [r[a] / r[b] for r in rs if r.get(a) and r.get(b)]
-        return med(pairs) if pairs else None
+        return round(med(pairs), 3) if pairs else None
 
+    steps = {c: [s for r in rows for s in r.get("changes", {}).get(c, [])] for c in CHANGES}
     out = {
         "problems": len(rows),
         "rrt_solved": sum(r["rrt_ok"] for r in rows),
@@ -262,55 +244,36 @@ def summarize(rows: list[dict]) -> dict:
         "bit_solved": sum(bool(r.get("bit_ok")) for r in rows),
         "invalid_paths_rrt": sum(bool(r["rrt_contacts"]) for r in rows if r["rrt_ok"]),
         "invalid_paths_bit": sum(bool(r.get("bit_contacts")) for r in rows if r.get("bit_ok")),
-        "invalid_paths_ours": sum(
-            bool(r.get(f"{k}_contacts")) for r in rows for k in ("ours", "drop", "move")
-        ),
-        "warm_solved": sum(bool(r.get(f"{c}_ok")) for r in rows for c in ("drop", "move")),
-        "warm_tried": sum(r["ours_ok"] for r in rows) * 2,
+        "invalid_paths_ours": sum(bool(r.get("ours_contacts")) for r in rows)
+        + sum(bool(s.get("contacts")) for ss in steps.values() for s in ss),
     }
-    if not both:
-        return out
-    warm = [
-        r[f"{c}_s"] / r[f"{c}_rrt_s"] for r in both for c in ("drop", "move") if r.get(f"{c}_rrt_s")
-    ]
-    warm_cold = [
-        r[f"{c}_s"] / r[f"{c}_cold_s"]
-        for r in both
-        for c in ("drop", "move")
-        if r.get(f"{c}_cold_s")
-    ]
-    control = [r["cold_again_s"] / r["first_s"] for r in both]
-    out.update(
-        rrt_median_ms=med(r["rrt_s"] for r in both) * 1e3,
-        rrt_max_ms=max(r["rrt_s"] for r in both) * 1e3,
-        first_median_ms=med(r["first_s"] for r in both) * 1e3,
-        first_max_ms=max(r["first_s"] for r in both) * 1e3,
-        converged_median_ms=med(r["converged_s"] for r in both) * 1e3,
-        warm_median_ms=med(r[f"{c}_s"] for r in both for c in ("drop", "move") if r[f"{c}_ok"])
-        * 1e3,
-        first_over_rrt=ratio(both, "first_s", "rrt_s"),
-        warm_over_rrt_scratch=med(warm) if warm else None,
-        converged_over_first=ratio(both, "converged_s", "first_s"),
-        warm_over_cold_median=med(warm_cold) if warm_cold else None,
-        warm_over_cold_max=max(warm_cold) if warm_cold else None,
-        control_cold_over_cold_median=med(control),
-        control_cold_over_cold_max=max(control),
-        first_length_over_rrt=ratio(both, "first_length", "rrt_length"),
-        converged_length_over_rrt=ratio(both, "converged_length", "rrt_length"),
-        converged_length_over_bit=ratio(both, "converged_length", "bit_length"),
-        converged_length_over_grid_optimum=ratio(both, "converged_length", "grid_optimum"),
-        rrt_length_over_grid_optimum=ratio(both, "rrt_length", "grid_optimum"),
-        converged_longer_than_first=sum(
-            r["converged_length"] > r["first_length"] + 1e-9 for r in both
-        ),
-    )
+    if both:
+        out.update(
+            rrt_median_ms=round(med(r["rrt_s"] for r in both) * 1e3, 1),
+            first_median_ms=round(med(r["first_s"] for r in both) * 1e3, 1),
+            converged_median_ms=round(med(r["converged_s"] for r in both) * 1e3, 1),
+            first_over_rrt=ratio(both, "first_s", "rrt_s"),
+            converged_over_first=ratio(both, "converged_s", "first_s"),
+            control_cold_over_cold=ratio(both, "cold_again_s", "first_s"),
+            first_length_over_rrt=ratio(both, "first_length", "rrt_length"),
+            converged_length_over_rrt=ratio(both, "converged_length", "rrt_length"),
+            converged_length_over_bit=ratio(both, "converged_length", "bit_length"),
+            converged_length_over_grid_optimum=ratio(both, "converged_length", "grid_optimum"),
+        )
+    for c, ss in steps.items():
+        out[f"{c}_solved"] = f"{sum(s['ok'] for s in ss)}/{len(ss)}"
+        out[f"{c}_rrt_solved"] = f"{sum(s['rrt_ok'] for s in ss)}/{len(ss)}"
+        out[f"{c}_median_ms"] = round(med(s["s"] for s in ss) * 1e3, 1) if ss else None
+        out[f"{c}_over_rrt"] = ratio(ss, "s", "rrt_s")
+        out[f"{c}_over_cold"] = ratio(ss, "s", "cold_s")
     return out
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--worlds", type=int, default=10)
-    ap.add_argument("--problems", type=int, default=3)
+    ap.add_argument("--worlds", type=int, default=3, help="worlds per family")
+    ap.add_argument("--problems", type=int, default=2, help="problems per world")
+    ap.add_argument("--families", nargs="+", choices=FAMILIES, default=list(FAMILIES))
     ap.add_argument("--cells", type=int, default=64)
     ap.add_argument("--seed", type=int, default=1912)
     ap.add_argument("--arm", choices=sorted(ARMS), help="the 7-joint comparison instead")
@@ -328,30 +291,38 @@ def main() -> None:
     rows = []
     with Planner("puma560", cells=args.cells) as p, BulletWorld(p.chain) as bullet:
         warm_up(p)
-        for w in range(args.worlds):
-            world = random_world(rng, 6)
-            mirror(bullet, world)
-            drawn = 0
-            while drawn < args.problems:
-                start, goal = (rng.uniform(p.grid.lower, p.grid.upper) for _ in range(2))
-                if not (clearance_ok(bullet, start) and clearance_ok(bullet, goal)):
-                    continue
-                drawn += 1
-                row = {"world": w, **run_problem(p, bullet, world, start, goal)}
-                rows.append(row)
-                print(
-                    f"world {w} problem {drawn}: RRTConnect "
-                    f"{'ok' if row['rrt_ok'] else 'FAILED'} {row['rrt_s'] * 1e3:.0f} ms; neuroplan "
-                    f"{'ok' if row['ours_ok'] else row['ours_refused']}"
-                    + (f" {row['first_s'] * 1e3:.0f} ms" if row["ours_ok"] else ""),
-                    flush=True,
-                )
-    summary = summarize(rows)
-    print_table(
-        "neuroplan against OMPL on the same problems",
-        [{"metric": k, "value": v} for k, v in summary.items()],
-    )
-    write_json("bench_peers", {"args": vars(args), "rows": rows, "summary": summary})
+        forearm = 2 * float(p.chain.sphere_radius[p.chain.sphere_segment == p.dof].max())
+        for family in args.families:
+            for w in range(args.worlds):
+                world = family_world(family, rng, forearm)
+                mirror(bullet, world)
+                for k in range(args.problems):
+                    start, goal = draw_ends(p, bullet, rng)
+                    problem = run_problem(p, bullet, world, start, goal, rng)
+                    row = {"family": family, "world": w, **problem}
+                    rows.append(row)
+                    print(
+                        f"{family} world {w} problem {k}: RRTConnect "
+                        f"{'ok' if row['rrt_ok'] else 'FAILED'} {row['rrt_s'] * 1e3:.0f} ms; "
+                        f"neuroplan {'ok' if row['ours_ok'] else row['ours_refused']}"
+                        + (f" {row['first_s'] * 1e3:.0f} ms" if row["ours_ok"] else ""),
+                        flush=True,
+                    )
+    summaries = {f: summarize([r for r in rows if r["family"] == f]) for f in args.families}
+    metrics = dict.fromkeys(k for s in summaries.values() for k in s)
+    table = [{"metric": k, **{f: s.get(k) for f, s in summaries.items()}} for k in metrics]
+    print_table("neuroplan against OMPL RRTConnect + simplifier, per world family", table)
+    write_json("bench_peers", {"args": vars(args), "rows": rows, "summary": summaries})
+
+
+def draw_ends(p: Planner, bullet: BulletWorld, rng) -> tuple[np.ndarray, np.ndarray]:
+    """A start and a goal uniform in the grid's ranges, each 2 cm clear of every obstacle."""
+    ends = []
+    while len(ends) < 2:
+        q = rng.uniform(p.grid.lower, p.grid.upper)
+        if clearance_ok(bullet, q):
+            ends.append(q)
+    return ends[0], ends[1]
 
 
 if __name__ == "__main__":

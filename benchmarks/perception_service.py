@@ -8,11 +8,13 @@ or a status saying that version is ``unreachable``: what a client waiting on tha
 from __future__ import annotations
 
 import base64
+import contextlib
 import itertools
 import statistics
 import tempfile
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -80,23 +82,30 @@ class Answers:
         return at
 
 
-def run(cells: int, sizes: list[int], repeat: int, stream_points: int, hz: float, seconds: float):
-    """Start the service headless, measure each size's PUT-to-answer, then the stream."""
+@contextlib.contextmanager
+def headless_service(cells: int) -> Iterator[str]:
+    """The real service in its own process, headless, on a free loopback port: its endpoint,
+    once it answers (its kernels compiled)."""
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     with tempfile.TemporaryDirectory() as tmp:
         proc = start_service(Path(tmp), port, settings={"cells": cells, "plan_timeout_s": 10.0})
         try:
             wait_alive(proc, endpoint, timeout=300)
-            with PlannerClient(connect=[endpoint], timeout=30) as c:
-                answers = Answers(c)
-                c.set_world({})
-                c.report_state([0.0, 0.0, 0.0])
-                c.set_goal(SEED_GOAL)
-                rows = [_answer_row(c, answers, n, repeat) for n in sizes]
-                stream = _stream(c, answers, stream_points, hz, seconds)
+            yield endpoint
         finally:
             stop(proc, timeout=60)
+
+
+def run(cells: int, sizes: list[int], repeat: int, stream_points: int, hz: float, seconds: float):
+    """Start the service headless, measure each size's PUT-to-answer, then the stream."""
+    with headless_service(cells) as endpoint, PlannerClient(connect=[endpoint], timeout=30) as c:
+        answers = Answers(c)
+        c.set_world({})
+        c.report_state([0.0, 0.0, 0.0])
+        c.set_goal(SEED_GOAL)
+        rows = [_answer_row(c, answers, n, repeat) for n in sizes]
+        stream = _stream(c, answers, stream_points, hz, seconds)
     return rows, stream
 
 

@@ -31,7 +31,6 @@ import statistics
 import time
 
 import numpy as np
-import pybullet as pb
 
 from neuroplan.clients.motion import advance, polyline_length
 from neuroplan.service import Planner, PlanningError
@@ -40,23 +39,13 @@ from neuroplan.service.view.bullet_world import BulletWorld
 from tests.support.oracles import dijkstra_length
 
 from .common import print_table, write_json
-from .peers_arms import ARMS, fast_valid
+from .peers_arms import ARMS, clear, fast_valid
 from .peers_arms import run as run_arm
 from .peers_worlds import CHANGES, FAMILIES, change_steps, family_world
 
 CHECK_STEP = math.radians(0.25)
 MOTION_STEP = math.radians(0.5)
-CLEARANCE = 0.02
 TIME_LIMIT = 5.0
-
-
-def clearance_ok(bullet: BulletWorld, q: np.ndarray) -> bool:
-    bullet.set_configuration(q)
-    for bodies in bullet.bodies.values():
-        for b in bodies:
-            if pb.getClosestPoints(bullet.robot, b, CLEARANCE, physicsClientId=bullet.client):
-                return False
-    return True
 
 
 def contacts_along(bullet: BulletWorld, waypoints: np.ndarray) -> int:
@@ -293,11 +282,16 @@ def main() -> None:
         warm_up(p)
         forearm = 2 * float(p.chain.sphere_radius[p.chain.sphere_segment == p.dof].max())
         for family in args.families:
-            for w in range(args.worlds):
+            w = 0
+            while w < args.worlds:
                 world = family_world(family, rng, forearm)
                 mirror(bullet, world)
+                if draw_ends(p, bullet, rng) is None:  # no room for the arm: another world
+                    continue
                 for k in range(args.problems):
-                    start, goal = draw_ends(p, bullet, rng)
+                    ends = draw_ends(p, bullet, rng)
+                    assert ends is not None
+                    start, goal = ends
                     problem = run_problem(p, bullet, world, start, goal, rng)
                     row = {"family": family, "world": w, **problem}
                     rows.append(row)
@@ -308,6 +302,7 @@ def main() -> None:
                         + (f" {row['first_s'] * 1e3:.0f} ms" if row["ours_ok"] else ""),
                         flush=True,
                     )
+                w += 1
     summaries = {f: summarize([r for r in rows if r["family"] == f]) for f in args.families}
     metrics = dict.fromkeys(k for s in summaries.values() for k in s)
     table = [{"metric": k, **{f: s.get(k) for f, s in summaries.items()}} for k in metrics]
@@ -315,14 +310,11 @@ def main() -> None:
     write_json("bench_peers", {"args": vars(args), "rows": rows, "summary": summaries})
 
 
-def draw_ends(p: Planner, bullet: BulletWorld, rng) -> tuple[np.ndarray, np.ndarray]:
-    """A start and a goal uniform in the grid's ranges, each 2 cm clear of every obstacle."""
-    ends = []
-    while len(ends) < 2:
-        q = rng.uniform(p.grid.lower, p.grid.upper)
-        if clearance_ok(bullet, q):
-            ends.append(q)
-    return ends[0], ends[1]
+def draw_ends(p: Planner, bullet: BulletWorld, rng) -> tuple[np.ndarray, np.ndarray] | None:
+    """A start and a goal uniform in the grid's ranges, each 2 cm clear of every obstacle (the
+    base, which no joint moves, may touch one), or None when 2,000 draws find no two."""
+    drawn = [q for q in rng.uniform(p.grid.lower, p.grid.upper, (2000, p.dof)) if clear(bullet, q)]
+    return (drawn[0], drawn[1]) if len(drawn) >= 2 else None
 
 
 if __name__ == "__main__":

@@ -94,7 +94,7 @@ def run(cells: int, hz: float, seconds: float, radius: float) -> dict:
         "queries_answered": len(answered),
         "query_median_ms": round(statistics.median(answered), 1) if answered else None,
         "query_p90_ms": round(float(np.percentile(answered, 90)), 1) if answered else None,
-        "longest_status_gap_s": round(max(np.diff(statuses), initial=0.0), 3),
+        "longest_status_gap_s": round(float(np.max(np.diff(statuses), initial=0.0)), 3),
     }
 
 

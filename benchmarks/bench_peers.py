@@ -286,10 +286,10 @@ def main() -> None:
             while w < args.worlds:
                 world = family_world(family, rng, forearm)
                 mirror(bullet, world)
-                if draw_ends(p, bullet, rng) is None:  # no room for the arm: another world
+                drawn = [draw_ends(p, bullet, rng) for _ in range(args.problems)]
+                if any(ends is None for ends in drawn):  # no room for the arm: another world
                     continue
-                for k in range(args.problems):
-                    ends = draw_ends(p, bullet, rng)
+                for k, ends in enumerate(drawn):
                     assert ends is not None
                     start, goal = ends
                     problem = run_problem(p, bullet, world, start, goal, rng)

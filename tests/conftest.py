@@ -20,3 +20,10 @@ def puma():
 @pytest.fixture(scope="session")
 def planar():
     return build_chain(load_robot("planar2"))
+
+
+@pytest.fixture
+def covering_cache(tmp_path_factory, monkeypatch):
+    """Coverings and self-collision pairs cached in the session's temporary directory, not the
+    user's: computed once for the whole suite, never from an earlier run."""
+    monkeypatch.setenv("NEUROPLAN_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "coverings"))

@@ -32,9 +32,7 @@ FLOOR = {"shape": "plane", "point": [0, 0, 0], "normal": [0, 0, 1]}
 TABLE = {"shape": "box", "center": [0, 0, -0.2], "half_extents": [0.5, 0.5, 0.2]}
 
 
-@pytest.fixture(autouse=True)
-def covering_cache(tmp_path_factory, monkeypatch):
-    monkeypatch.setenv("NEUROPLAN_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "coverings"))
+pytestmark = pytest.mark.usefixtures("covering_cache")
 
 
 def in_cell_violations(p: Planner, bullet: BulletWorld, n: int, seed: int) -> int:

@@ -36,9 +36,7 @@ WORLD = {
 CHECK_STEP = math.radians(0.25)
 
 
-@pytest.fixture(autouse=True)
-def covering_cache(tmp_path_factory, monkeypatch):
-    monkeypatch.setenv("NEUROPLAN_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "coverings"))
+pytestmark = pytest.mark.usefixtures("covering_cache")
 
 
 @pytest.fixture(scope="module")

@@ -1,7 +1,11 @@
-"""Where a plan's time goes, per world family: cold (a new world and goal) and warm (a sphere
-dropped on the converged path), phase by phase.
+"""Where a plan's time goes, per world family: cold (a new world and goal) and warm (after a
+change to the converged field: by default a sphere dropped on the path), phase by phase.
 
-    python -m benchmarks.bench_phases [--families ...] [--problems 6] [--cells 64]
+    python -m benchmarks.bench_phases [--families ...] [--changes drop ...] [--problems 6]
+        [--cells 64] [--warm-max-stale 0.6] [--no-focus]
+
+``--warm-max-stale`` and ``--no-focus`` set the warm start's rules (FieldParams), to measure
+them: the stale share above which a change restarts cold, and the focused refill.
 
 Phases: rasterizing the world or the change (``CSpace`` and the warm start's invalidation),
 anchoring the ends (the goal's cells and joins, the start's), field iterations, the ascents that
@@ -21,13 +25,13 @@ from collections import defaultdict
 import numpy as np
 
 from neuroplan.clients.motion import advance, polyline_length
-from neuroplan.service import Planner, PlanningError
+from neuroplan.service import FieldParams, Planner, PlanningError
 from neuroplan.service.planning.warm_up import warm_up
 from neuroplan.service.view.bullet_world import BulletWorld
 
 from .bench_peers import draw_ends, mirror
 from .common import print_table, write_json
-from .peers_worlds import FAMILIES, change_steps, family_world
+from .peers_worlds import CHANGES, FAMILIES, change_steps, family_world
 
 PHASES = ("raster", "anchor", "iterations", "ascent", "extract", "trajectory", "encode")
 
@@ -89,9 +93,10 @@ def one_plan(p: Planner, clock: PhaseClock, start, changes) -> dict | None:
     return {**phases, "total": total, "other": total - sum(phases.values())}
 
 
-def problem(p: Planner, clock: PhaseClock, bullet: BulletWorld, world: dict, rng):
-    """(cold, warm) phase rows of one problem in ``world`` (warm absent when refused), or None
-    when no ends fit or the cold plan is refused."""
+def problem(p: Planner, clock: PhaseClock, bullet: BulletWorld, world: dict, changes, rng):
+    """The cold phase row of one problem in ``world``, then (kind, row) for each step of each
+    kind of change from the converged field (refused steps left out); None when no ends fit
+    or the cold plan is refused."""
     mirror(bullet, world)
     ends = draw_ends(p, bullet, rng)
     if ends is None:
@@ -107,13 +112,18 @@ def problem(p: Planner, clock: PhaseClock, bullet: BulletWorld, world: dict, rng
     if cold is None:
         return None
     r = p.plan(start, until="converged")
-    clock.take()  # the convergence is not the change's
     hand = p.chain.link_frames(advance(r.waypoints, polyline_length(r.waypoints) / 2))["flange"]
-    (puts,) = change_steps("drop", world, hand[:3, 3], rng)
-    warm = one_plan(
-        p, clock, start, [("raster", lambda: [p.put_obstacle(*kv) for kv in puts.items()])]
-    )
-    return (cold,) if warm is None else (cold, warm)
+    rows = []
+    for kind in changes:
+        p.set_world(world)
+        p.plan(start, until="converged")
+        clock.take()  # the convergence is not the change's
+        for puts in change_steps(kind, world, hand[:3, 3], rng):
+            put = [("raster", lambda puts=puts: [p.put_obstacle(*kv) for kv in puts.items()])]
+            warm = one_plan(p, clock, start, put)
+            if warm is not None:
+                rows.append((kind, warm))
+    return cold, rows
 
 
 def main() -> None:
@@ -122,28 +132,44 @@ def main() -> None:
     ap.add_argument("--problems", type=int, default=6)
     ap.add_argument("--cells", type=int, default=64)
     ap.add_argument("--seed", type=int, default=1912)
+    ap.add_argument("--changes", nargs="+", choices=CHANGES, default=["drop"])
+    defaults = FieldParams()
+    ap.add_argument("--warm-max-stale", type=float, default=defaults.warm_max_stale)
+    ap.add_argument("--no-focus", action="store_true", help="refill without the focus")
     args = ap.parse_args()
     rng = np.random.default_rng(args.seed)
     rows = []
-    with Planner("puma560", cells=args.cells) as p, BulletWorld(p.chain) as bullet:
+    params = FieldParams(warm_max_stale=args.warm_max_stale, warm_focus=not args.no_focus)
+    with (
+        Planner("puma560", cells=args.cells, params=params) as p,
+        BulletWorld(p.chain) as bullet,
+    ):
         warm_up(p)
         clock = PhaseClock(p)
         forearm = 2 * float(p.chain.sphere_radius[p.chain.sphere_segment == p.dof].max())
         for family in args.families:
             cold, warm = [], []
             while len(cold) < args.problems:
-                got = problem(p, clock, bullet, family_world(family, rng, forearm), rng)
+                world = family_world(family, rng, forearm)
+                got = problem(p, clock, bullet, world, args.changes, rng)
                 if got is not None:
                     cold.append(got[0])
-                    warm += got[1:]
-            for kind, runs in (("cold", cold), ("warm (drop)", warm)):
+                    warm += got[1]
+            plans = [("cold", cold)] + [
+                (f"warm ({c})", [row for kind, row in warm if kind == c]) for c in args.changes
+            ]
+            for kind, runs in plans:
+                if not runs:
+                    continue
                 medians = {
                     k: round(statistics.median(r[k] for r in runs), 1)
                     for k in (*PHASES, "other", "total")
                 }
                 rows.append({"family": family, "plan": kind, "n": len(runs), **medians})
     print_table("where a plan's time goes (ms, medians)", rows)
-    write_json("bench_phases", {"args": vars(args), "rows": rows})
+    rules = f"_stale{args.warm_max_stale:g}" * (args.warm_max_stale != defaults.warm_max_stale)
+    rules += "_nofocus" * args.no_focus
+    write_json(f"bench_phases{rules}", {"args": vars(args), "rows": rows})
 
 
 if __name__ == "__main__":

@@ -119,7 +119,7 @@ class Trio:
         row["restarted"] = int(w.warm.last_restarted_cold) if world_changed else None
         row["decide_ms"] = w.warm.last_decide_s * 1e3 if world_changed else None
         row["stale"] = (
-            w.warm.last_invalidated / max(1.0, w.last_reached_share * w.grid.size)
+            w.warm.last_invalidated / max(1.0, w.field.last_reached_share * w.grid.size)
             if world_changed
             else None
         )  # of the reached cells, as pred_stale

@@ -146,7 +146,7 @@ def test_predicted_stale_share_matches_the_invalidation(seed_pair):
 def test_big_change_restarts_cold_without_invalidating(seed_pair):
     warm, _ = seed_pair
     rule = warm.params
-    warm.params = replace(rule, warm_max_stale=FieldParams().warm_max_stale)  # the default
+    warm.params = replace(rule, warm_max_stale=0.35)  # a share the wall passes
     try:
         sc = seed_scenario(False)
         warm.set_world({})
@@ -164,11 +164,21 @@ def test_big_change_restarts_cold_without_invalidating(seed_pair):
         warm.params = rule
 
 
+def around(blocks: np.ndarray) -> np.ndarray:
+    """The blocks within one block of a flagged one."""
+    padded = np.pad(blocks, 1)
+    out = np.zeros_like(blocks)
+    for o in np.ndindex(*(3,) * blocks.ndim):
+        out |= padded[tuple(slice(d, d + n) for d, n in zip(o, blocks.shape, strict=True))]
+    return out
+
+
 def test_refill_cost_inputs_match_numpy_and_decide_the_restart(seed_pair):
     """The refill estimate's two inputs against NumPy on the field right after an
-    invalidation (the blocks next to a pending one; the Chebyshev distance from the start to
-    the nearest cell with activity), and the rule itself: restart cold exactly when the
-    estimate exceeds the last cold start's blocks, which the planner recorded."""
+    invalidation (the blocks next to a pending one, both within the change's focus; the
+    Chebyshev distance from the start to the nearest cell with activity), and the rule
+    itself: restart cold exactly when the estimate exceeds the last cold start's blocks,
+    which the planner recorded."""
     warm, _ = seed_pair
     sc = seed_scenario(False)
     start = warm.grid.cell_of(sc.start)
@@ -182,16 +192,13 @@ def test_refill_cost_inputs_match_numpy_and_decide_the_restart(seed_pair):
             warm.warm.cold_blocks_to_valid = cold_blocks
             warm.put_obstacle("wall", WALL)
             assert warm.warm.last_invalidated > 0 and warm.warm.last_restarted_cold == restarts
-            if not restarts:  # the field as the estimate saw it
+            if not restarts:  # the field as the estimate saw it: focused on the change
+                assert warm.field.focusing
                 pend = warm.field.state.pend.to_numpy().astype(bool)
-                padded = np.pad(pend, 1)
-                near = np.zeros_like(pend)
-                for o in np.ndindex(3, 3, 3):
-                    near |= padded[
-                        tuple(slice(d, d + n) for d, n in zip(o, pend.shape, strict=True))
-                    ]
+                in_focus = around(warm.field.state.focus.to_numpy().astype(bool))
+                near = around(pend & in_focus) & in_focus
                 blocks = warm.field.scheduled_blocks()
-                assert blocks == near.sum() > 0
+                assert blocks == near.sum() > 0 and not in_focus.all()
                 assert (warm.field.state.pend.to_numpy().astype(bool) == pend).all()  # left so
                 reached = np.argwhere(warm.field.encoded() > 0)
                 distance = np.abs(reached - np.array(start)).max(axis=1).min()
@@ -397,3 +404,43 @@ def test_a_goal_moved_where_no_activity_reached_still_plans(planar, layout):
             assert tuple(r.cells[-1]) == second
             cold.set_goal(cold.grid.centre(second))
             assert r.iterations_to_valid <= cold.plan(start).iterations_to_valid + 2
+
+
+def test_a_focused_refill_computes_only_around_the_change_and_converges_to_the_same_field(puma):
+    """After a wall across the converged seed path, the focused refill (warm_focus) computes
+    only blocks within one block of those the change zeroed or touched or the refill reached,
+    and fewer blocks to the valid path than the unfocused one; the blocks it left waiting
+    compute once the path is valid, and both fields converge to the same activity and path."""
+    sc = seed_scenario(False)
+    fields, paths, blocks = {}, {}, {}
+    for focus in (True, False):
+        params = FieldParams(warm_max_stale=1.0, warm_refill_check=False, warm_focus=focus)
+        with Planner(chain=puma, cells=32, params=params) as p:
+            p.set_goal(sc.goal)
+            p.plan(sc.start, until="converged")
+            assert p.field.scheduled_blocks() > 0, "the field must still be converging"
+            b0 = int(p.field.blocks_computed[None])
+            p.put_obstacle("wall", WALL)
+            assert p.field.focusing == focus and p.warm.last_invalidated > 0
+            while not p.path_from(sc.start).reached:
+                waiting = p.field.state.pend.to_numpy().astype(bool)
+                in_focus = around(p.field.state.focus.to_numpy().astype(bool))
+                p.step()
+                if focus:
+                    assert p.field.last_step_blocks <= in_focus.sum() < in_focus.size
+                    # a waiting block outside the focus keeps waiting
+                    still = p.field.state.pend.to_numpy().astype(bool)
+                    assert still[waiting & ~in_focus].all()
+            blocks[focus] = int(p.field.blocks_computed[None]) - b0
+            first = p.plan(sc.start)
+            assert first.reached and not p.field.focusing  # released at the valid path
+            p.params = replace(params, settle_iterations=0)  # to converge_tol
+            last = p.plan(sc.start, until="converged", max_iterations=20000)
+            assert last.converged and last.reached
+            fields[focus], paths[focus] = p.field.encoded(), last.cells
+    assert blocks[True] < blocks[False]
+    positive = fields[False] > 0
+    assert ((fields[True] > 0) == positive).all()
+    # equal to what the active set's quiet tolerance leaves (blocks stop computing under it)
+    assert np.abs(fields[True] - fields[False])[positive].max() < 1e-2
+    assert np.array_equal(paths[True], paths[False])

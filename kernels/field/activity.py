@@ -93,12 +93,14 @@ class ActivityField:
         s.has_target[None] = int(self._targets.size > 0)
         if self._targets.size:
             self.active_set.reach_target()
+        self.active_set.focus(False)  # a new target: every block computes what it must
         self.active_set.touch_all()
 
     def set_occupancy(self, occupied: np.ndarray) -> None:
         padded = np.zeros(self.index.padded, dtype=np.uint8)
         padded[tuple(slice(1, c + 1) for c in self.cells)] = occupied.astype(np.uint8)
         self.state.occ.from_numpy(padded)
+        self.active_set.focus(False)
         self.active_set.touch_all()
 
     def set_cells(self, flat: np.ndarray, value: int) -> None:
@@ -126,6 +128,19 @@ class ActivityField:
         if self.state.every_block:
             self.active_set.touch_all()
         return self.stencil.step(mu)
+
+    def focus(self, on: bool) -> None:
+        """``ActiveSet.focus``: refill only around what the coming change touches, or stop."""
+        self.active_set.focus(on)
+
+    @property
+    def focusing(self) -> bool:
+        return self.active_set.focusing
+
+    @property
+    def last_step_blocks(self) -> int:
+        """The blocks the last step computed."""
+        return int(self.active_set.n_todo[None])
 
     @property
     def blocks_computed(self):

@@ -114,13 +114,15 @@ class Invalidation:
 
     @ti.func
     def _zero_cell(self, a: ti.template(), b: ti.template(), I):
-        """x = 0 in both buffers, its block pending. The blocks' refs may now be higher than
-        their largest cell: lin and ref stay consistent, only less tightly scaled."""
+        """x = 0 in both buffers, its block pending and in the refill's focus. The blocks' refs
+        may now be higher than their largest cell: lin and ref stay consistent, only less
+        tightly scaled."""
         a[I] = 0.0
         b[I] = 0.0
         self.state.lins[0][I] = 0.0
         self.state.lins[1][I] = 0.0
         self.state.pend[I // self.index.block] = ti.u8(1)
+        self.state.focus[I // self.index.block] = ti.u8(1)
         self.stale[I] = ti.u8(0)
 
     @ti.kernel

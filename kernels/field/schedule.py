@@ -56,7 +56,43 @@ class ActiveSet:
     @ti.kernel
     def _touch_cells(self, flat: ti.types.ndarray()):
         for n in range(flat.shape[0]):
-            self.state.pend[self.index.cell_index(flat[n]) // self.index.block] = ti.u8(1)
+            B = self.index.cell_index(flat[n]) // self.index.block
+            self.state.pend[B] = ti.u8(1)
+            self.state.focus[B] = ti.u8(1)
+
+    def focus(self, on: bool) -> None:
+        """Start focusing the refill on what the coming change touches (blocks marked before
+        are forgotten unless a focus is already on), or stop: every pending block computes
+        again. While a field that already had its path refills after a change, most of it is
+        still converging: without a focus every iteration would compute all of it, though
+        only the blocks around the change can make the start's path valid sooner."""
+        if not (on and self.state.focusing[None]):
+            self._set_focus(int(on))
+
+    @ti.kernel
+    def _set_focus(self, on: ti.i32):
+        """No block in the focus, focusing or not: one serial pass (a field's fill costs a
+        few times as much to launch)."""
+        ti.loop_config(serialize=ti.static(self.serial_schedule))
+        for B in ti.grouped(ti.ndrange(*self.index.nb)):
+            self.state.focus[B] = ti.u8(0)
+        self.state.focusing[None] = on
+
+    @property
+    def focusing(self) -> bool:
+        return bool(self.state.focusing[None])
+
+    @ti.func
+    def _outside_focus(self, B) -> bool:
+        """While focusing: no block within one block of B is in the focus."""
+        outside = False
+        if self.state.focusing[None] != 0:
+            outside = True
+            for c in range(self.index.n_blocks_around):
+                J = self.index.block_around(B, c)
+                if self.index.block_in_range(J) and self.state.focus[J] != 0:
+                    outside = False
+        return outside
 
     @ti.kernel
     def schedule(self, src: ti.template()):
@@ -69,6 +105,9 @@ class ActiveSet:
         ti.loop_config(serialize=ti.static(self.serial_schedule))
         for B in ti.grouped(ti.ndrange(*self.index.nb)):
             if self.state.wanted[B] != 0:
+                # the refill's wave reaching a new block spreads the focus
+                if self.state.focusing[None] != 0 and not self.state.block_active(src, B):
+                    self.state.focus[B] = ti.u8(1)
                 if ti.static(self.state.layout == "sparse"):
                     ti.activate(src.parent().parent(), B)
                 else:
@@ -80,14 +119,20 @@ class ActiveSet:
         for B in ti.grouped(ti.ndrange(*self.index.nb)):
             if self.dirty[B] != 0:
                 self.dirty[B] = ti.u8(0)
-                self.todo[ti.atomic_add(self.n_todo[None], 1)] = self.index.ravel(B, self.index.nb)
+                if self._outside_focus(B):  # later: pending makes it and its neighbours compute
+                    self.state.pend[B] = ti.u8(1)
+                else:
+                    self.todo[ti.atomic_add(self.n_todo[None], 1)] = self.index.ravel(
+                        B, self.index.nb
+                    )
 
     @ti.func
     def _dirty_around_pending(self, clear: ti.template()):
-        """dirty = the blocks next to a pending one; ``clear`` consumes pend."""
+        """dirty = the blocks next to a pending one; ``clear`` consumes pend. A pending block
+        outside the focus waits, pending, until the focus ends."""
         ti.loop_config(serialize=ti.static(self.serial_schedule))
         for B in ti.grouped(ti.ndrange(*self.index.nb)):
-            if self.state.pend[B] != 0:
+            if self.state.pend[B] != 0 and not self._outside_focus(B):
                 if ti.static(clear):
                     self.state.pend[B] = ti.u8(0)
                 for c in range(self.index.n_blocks_around):
@@ -112,7 +157,8 @@ class ActiveSet:
         for B in ti.grouped(ti.ndrange(*self.index.nb)):
             if self.dirty[B] != 0:
                 self.dirty[B] = ti.u8(0)
-                n += 1
+                if not self._outside_focus(B):
+                    n += 1
         return n
 
     def active_blocks(self) -> int:

@@ -23,7 +23,7 @@ from neuroplan.service.planning.goal import GoalEnds, GoalLoan, GoalSet, PoseSol
 from neuroplan.service.planning.joint_limits import resolve as joint_limits_of
 from neuroplan.service.planning.paths import polyline_length, waypoints_along
 from neuroplan.service.planning.result import PlanResult
-from neuroplan.service.planning.seed_rules import adapt_mu, valid_head
+from neuroplan.service.planning.seed_rules import adapt_mu, head_error, valid_head
 from neuroplan.service.planning.settings import FieldParams
 from neuroplan.service.planning.settling import SETTLE_EVERY, Settling
 from neuroplan.service.planning.trajectory import Trajectory, time_parametrize
@@ -212,6 +212,7 @@ class Planner:
     # ------------------------------------------------------------------ world
     def _world_changed(self, change: CSpaceChange, bump: bool = True) -> CSpaceChange:
         self.settling.changed()
+        self.warm.changing(self.params, self.field)
         self.field.set_cells(change.occupied, 1)
         self.field.set_cells(change.freed, 0)
         self.world_version += int(bump)
@@ -230,11 +231,6 @@ class Planner:
         self.warm.kept()
         self.last_delta = math.inf
         self.changed_at = self.iterations
-
-    @property
-    def last_reached_share(self) -> float:
-        """The share of the grid the field had reached, sampled at the last world change."""
-        return self.field.last_reached_share
 
     def put_obstacle(self, obstacle_id: str, obstacle) -> CSpaceChange:
         return self._world_changed(self.cspace.put(obstacle_id, obstacle))
@@ -300,18 +296,20 @@ class Planner:
         return self.last_delta
 
     def reachable(self, start_cell) -> bool:
-        """Whether a target cell lies in the start cell's component of free cells."""
+        """Whether a target cell lies in the start cell's component of free cells: at once
+        where the field's ascent (through free cells) meets one, else by labelling them."""
+        if tuple(self.field.ascend_head(start_cell)[1]) in self.goal_cells:
+            return True
         labels = self.cspace.component_labels()
         mine = labels[tuple(start_cell)]
         return bool(mine != 0 and any(labels[c] == mine for c in self.goal_cells))
 
     def _error(self, head: np.ndarray) -> float:
-        """The seed's e: mean squared joint error of the path head to the target (weight unit)."""
-        scale = np.degrees(1.0) if self.params.unit == "deg" else 1.0
+        """The seed's e of the path head to its nearest target (``seed_rules.head_error``)."""
         assert self.goals.anchor is not None
         g = self.goals.anchor.nearest(head)
         target = self.carried.grid_part(g.q if g.via is None else g.via)
-        return float(np.mean(((self.grid.centre(head) - target) * scale) ** 2))
+        return head_error(self.grid.centre(head), target, self.params.unit)
 
     def plan(self, start, until="valid", max_iterations=None, max_seconds=None) -> PlanResult:
         """Evolve the field until the ascent from ``start`` is a valid path (``until="valid"``)
@@ -325,12 +323,13 @@ class Planner:
             start, self.goals.goal, lambda: self._ends_in_basis(start)
         )
         start_cell = start_anchor.cell
-        self.warm.last_start_cell = start_cell
+        self.warm.planning_from(self.field, start_cell)
         limit = max_iterations or 4 * self.grid.size + 100
         _, head = self.field.ascend_head(start_cell)
         e_prev = self._error(head)
         valid = valid_head(head, goal.nearest(head).cell, e_prev, self.widths_unit)
         first_valid = self.iterations - self.changed_at if valid else None
+        self.warm.iterated(self.field, valid, stepped=False)
         evolve = 0
         deadline = math.inf if max_seconds is None else t0 + max_seconds
         while evolve < limit and (evolve == 0 or time.perf_counter() < deadline):
@@ -343,6 +342,7 @@ class Planner:
             self.mu = adapt_mu(self.mu, e - e_prev, self.params.d_mu, self.mu_max)
             e_prev = e
             valid = valid_head(head, goal.nearest(head).cell, e, self.widths_unit)
+            self.warm.iterated(self.field, valid)
             if valid and first_valid is None:
                 first_valid = self.iterations - self.changed_at
                 self.warm.found_valid(self.field)

@@ -16,6 +16,13 @@ def adapt_mu(mu: float, de: float, d_mu: float, mu_max: float) -> float:
     return float(np.clip(mu + sign * d_mu / (abs(de) + 1.0), d_mu, mu_max))
 
 
+def head_error(head_centre: np.ndarray, target: np.ndarray, unit: str) -> float:
+    """The seed's e: the mean squared joint error of the path head's centre to the target, in
+    the weights' unit ("deg" or "rad")."""
+    scale = np.degrees(1.0) if unit == "deg" else 1.0
+    return float(np.mean(((head_centre - target) * scale) ** 2))
+
+
 def valid_head(head: np.ndarray, goal_cell: tuple[int, ...], e: float, widths) -> bool:
     """Seed stopping rule: head on the target, or e < max(d_i) with the head touching it."""
     if tuple(head) == goal_cell:

@@ -46,11 +46,15 @@ class FieldParams:
     # from the path.
     settle_iterations: int = 30
     # Restart cold when a change would invalidate more than this share of the cells the field
-    # has reached: refilling most of a field warm costs more than a cold wave.
-    warm_max_stale: float = 0.35
+    # has reached: refilling most of a field warm costs more than a cold wave (with the focused
+    # refill the break-even moved up: docs/performance.md, bench_phases).
+    warm_max_stale: float = 0.6
     # Also restart cold when the refill is predicted to compute more blocks than the last
     # cold start did (warm_start.WarmStart.refill_costs_more).
     warm_refill_check: bool = True
+    # After a change to a field that had its path, compute only around the change until the
+    # path is valid again (warm_start.WarmStart.changing); the rest of the field waits.
+    warm_focus: bool = True
     # Goal moves up to this many cells (Chebyshev) keep the field; farther ones restart cold.
     warm_goal_cells: int = 2
 

@@ -187,20 +187,20 @@ def time_parametrize(
         sd_start = max(0.0, float(np.dot(start_velocity, tangent)))  # its part along the path
         sd_start = min(sd_start, float(np.min(limits.velocity / np.maximum(abs(tangent), 1e-12))))
     # toppra holds the limits at its gridpoints; between them a blend's tangent turns, and a
-    # sample can pass a limit by a little: then the whole timing is planned again with
-    # tighter limits (a uniform time scale would change the start velocity).
+    # sample can pass a limit by a little. From rest, a uniform time scale brings every sample
+    # under at once; from a moving start it would change the start velocity, so the whole
+    # timing is planned again with tighter limits.
     margin = LIMIT_MARGIN
-    for _ in range(4):
+    for _ in range(4 if sd_start > 0 else 1):
         t, q, qd, qdd = _timed(path, grid, limits, margin, sd_start)
-        over = max(
-            float(np.max(np.abs(qd) / limits.velocity)),
-            float(np.max(np.abs(qdd) / limits.acceleration)),
-        )
+        over_velocity = float(np.max(np.abs(qd) / limits.velocity))
+        over_acceleration = float(np.max(np.abs(qdd) / limits.acceleration))
+        over = max(over_velocity, over_acceleration)
         if over <= 1.0:
             break
         margin /= over * 1.01
     else:  # still over: a uniform time scale brings every sample under (qd / c, qdd / c^2)
-        c = max(1.0, float(np.sqrt(over)))
+        c = max(1.0, over_velocity, float(np.sqrt(over_acceleration)))
         t, qd, qdd = t * c, qd / c, qdd / c**2
     q[0], q[-1] = w[0], w[-1]  # exactly at the path's ends
     return Trajectory(t, q, qd, qdd)

@@ -24,6 +24,10 @@ if TYPE_CHECKING:
 # reached cells, so only shares that close to warm_max_stale take that many.
 DECISION_SAMPLES = 512
 
+# Iterations a focused refill may run without a valid path before every pending block computes
+# again (a start whose detour needs cells the focus keeps still): a safety bound, not measured.
+FOCUS_ITERATIONS = 48
+
 # How far (cells) the refill estimate looks for the start's nearest reached cell: the scan is
 # (2r + 1)^K cells on one thread; a start farther than this counts as this far.
 REFILL_SEARCH_RADIUS = 24
@@ -42,10 +46,39 @@ class WarmStart:
     last_start_cell: tuple[int, ...] | None = None  # of the last plan
     cold_unrecorded: bool = True  # a cold start whose cost to a valid path is not known yet
     blocks_at_restart: int = 0
+    had_path: bool = False  # a valid path since the last restart: a change's refill focuses
+    focused_iterations: int = 0  # of the refill under way
 
     def restarted(self, field: ActivityField) -> None:
         self.cold_unrecorded = True
+        self.had_path = False
         self.blocks_at_restart = int(field.blocks_computed[None])
+
+    def changing(self, params: FieldParams, field: ActivityField) -> None:
+        """Before a world change's cells are set: a field that had its path refills focused
+        on the change (``ActiveSet.focus``) until the start's path is valid again."""
+        if self.had_path and params.warm_focus:
+            field.focus(True)
+            self.focused_iterations = 0
+
+    def planning_from(self, field: ActivityField, start_cell: tuple[int, ...]) -> None:
+        """A plan from ``start_cell``: a refill focused for another start ends (its cells may
+        lie where the focus keeps the field still)."""
+        if field.focusing and start_cell != self.last_start_cell:
+            field.focus(False)
+        self.last_start_cell = start_cell
+
+    def iterated(self, field: ActivityField, valid: bool, stepped: bool = True) -> None:
+        """After an iteration (``stepped``) or before the first: once the path is valid,
+        nothing in the focus changed, or the safety bound passed, every pending block
+        computes again."""
+        self.had_path |= valid
+        if not field.focusing:
+            return
+        self.focused_iterations += int(stepped)
+        settled = stepped and field.last_step_blocks == 0
+        if valid or settled or self.focused_iterations > FOCUS_ITERATIONS:
+            field.focus(False)
 
     def kept(self) -> None:
         """The field was kept across a change: its next valid path is no cold start's."""

@@ -195,7 +195,7 @@ def test_refill_cost_inputs_match_numpy_and_decide_the_restart(seed_pair):
             if not restarts:  # the field as the estimate saw it: focused on the change
                 assert warm.field.focusing
                 pend = warm.field.state.pend.to_numpy().astype(bool)
-                in_focus = around(warm.field.state.focus.to_numpy().astype(bool))
+                in_focus = warm.field.state.focus.to_numpy().astype(bool)
                 near = around(pend & in_focus) & in_focus
                 blocks = warm.field.scheduled_blocks()
                 assert blocks == near.sum() > 0 and not in_focus.all()
@@ -406,11 +406,11 @@ def test_a_goal_moved_where_no_activity_reached_still_plans(planar, layout):
             assert r.iterations_to_valid <= cold.plan(start).iterations_to_valid + 2
 
 
-def test_a_focused_refill_computes_only_around_the_change_and_converges_to_the_same_field(puma):
+def test_a_focused_refill_computes_only_the_change_and_converges_to_the_same_field(puma):
     """After a wall across the converged seed path, the focused refill (warm_focus) computes
-    only blocks within one block of those the change zeroed or touched or the refill reached,
-    and fewer blocks to the valid path than the unfocused one; the blocks it left waiting
-    compute once the path is valid, and both fields converge to the same activity and path."""
+    only the blocks the change zeroed or touched or the refill reached, and fewer blocks to
+    the valid path than the unfocused one; the blocks it left waiting compute once the path
+    is valid, and both fields converge to the same activity and path."""
     sc = seed_scenario(False)
     fields, paths, blocks = {}, {}, {}
     for focus in (True, False):
@@ -424,7 +424,7 @@ def test_a_focused_refill_computes_only_around_the_change_and_converges_to_the_s
             assert p.field.focusing == focus and p.warm.last_invalidated > 0
             while not p.path_from(sc.start).reached:
                 waiting = p.field.state.pend.to_numpy().astype(bool)
-                in_focus = around(p.field.state.focus.to_numpy().astype(bool))
+                in_focus = p.field.state.focus.to_numpy().astype(bool)
                 p.step()
                 if focus:
                     assert p.field.last_step_blocks <= in_focus.sum() < in_focus.size
@@ -434,13 +434,15 @@ def test_a_focused_refill_computes_only_around_the_change_and_converges_to_the_s
             blocks[focus] = int(p.field.blocks_computed[None]) - b0
             first = p.plan(sc.start)
             assert first.reached and not p.field.focusing  # released at the valid path
-            p.params = replace(params, settle_iterations=0)  # to converge_tol
-            last = p.plan(sc.start, until="converged", max_iterations=20000)
-            assert last.converged and last.reached
+            for _ in range(5000):  # to converge_tol: nothing left to compute
+                if p.step() < p.params.converge_tol:
+                    break
+            last = p.path_from(sc.start)
+            assert p.last_delta < p.params.converge_tol and last.reached
             fields[focus], paths[focus] = p.field.encoded(), last.cells
     assert blocks[True] < blocks[False]
     positive = fields[False] > 0
     assert ((fields[True] > 0) == positive).all()
     # equal to what the active set's quiet tolerance leaves (blocks stop computing under it)
-    assert np.abs(fields[True] - fields[False])[positive].max() < 1e-2
+    assert np.abs(fields[True] - fields[False])[positive].max() < 1e-3
     assert np.array_equal(paths[True], paths[False])

@@ -84,15 +84,9 @@ class ActiveSet:
 
     @ti.func
     def _outside_focus(self, B) -> bool:
-        """While focusing: no block within one block of B is in the focus."""
-        outside = False
-        if self.state.focusing[None] != 0:
-            outside = True
-            for c in range(self.index.n_blocks_around):
-                J = self.index.block_around(B, c)
-                if self.index.block_in_range(J) and self.state.focus[J] != 0:
-                    outside = False
-        return outside
+        """While focusing: B is not in the focus. The blocks around the focus need not
+        compute: they keep the activity the refill grows from, and read it as they are."""
+        return self.state.focusing[None] != 0 and self.state.focus[B] == 0
 
     @ti.kernel
     def schedule(self, src: ti.template()):

@@ -50,9 +50,9 @@ class FieldState:
         # dense: the block may hold activity (sparse: its pointer is active). A block that is
         # not live holds 0 in both buffers and in lin, as an inactive sparse block reads.
         self.live = ti.field(ti.u8, shape=nb)
-        # The refill's focus (``schedule``): while ``focusing``, only blocks within one block of
-        # a focus block compute; the others keep their pending flag for later. Focus: blocks a
-        # change zeroed or touched, and blocks the wave reaches meanwhile.
+        # The refill's focus (``schedule``): while ``focusing``, only blocks in the focus
+        # compute; the others keep their pending flag for later. Focus: blocks a change zeroed
+        # or touched, and blocks the wave reaches meanwhile.
         self.focus = ti.field(ti.u8, shape=nb)
         self.focusing = ti.field(ti.i32, shape=())
         self.current = 0  # which buffer holds the state

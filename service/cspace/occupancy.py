@@ -70,6 +70,7 @@ class CSpace:
         self.raw_grid = False  # loaded as cells (load_grid): no obstacle geometry behind it
         self.revision = 0  # counts every change; what caches of this world are keyed on
         self._labels: tuple[int, np.ndarray] | None = None  # (revision, labels)
+        self._occupied: tuple[int, np.ndarray] | None = None  # (revision, occupancy)
 
     def _use_chain(self, chain: PlanningChain) -> None:
         from neuroplan.kernels.occupancy import OccupancyRaster
@@ -149,8 +150,13 @@ class CSpace:
 
     @property
     def occupied(self) -> np.ndarray:
-        """Boolean occupancy, shape grid.cells, C order."""
-        return (self.count > 0).reshape(self.grid.cells)
+        """Boolean occupancy, shape grid.cells, C order; computed once a revision (every
+        plan reads it several times), read-only."""
+        if self._occupied is None or self._occupied[0] != self.revision:
+            occupied = (self.count > 0).reshape(self.grid.cells)
+            occupied.flags.writeable = False  # shared by every reader of this revision
+            self._occupied = (self.revision, occupied)
+        return self._occupied[1]
 
     def component_labels(self) -> np.ndarray:
         """The free cells' connected components (0: occupied), as the field's wave spreads:

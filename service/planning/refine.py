@@ -12,6 +12,7 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
@@ -29,11 +30,9 @@ def shortest_in_tube(
     lo = np.maximum(cells.min(axis=0) - radius, 0)
     hi = np.minimum(cells.max(axis=0) + radius + 1, shape)
     box = tuple(hi - lo)
-    tube = np.zeros(box, dtype=bool)
-    for off in itertools.product(range(-radius, radius + 1), repeat=K):
-        c = cells - lo + np.array(off)
-        ok = np.all((c >= 0) & (c < np.array(box)), axis=1)
-        tube[tuple(c[ok].T)] = True
+    on_path = np.zeros(box, dtype=bool)
+    on_path[tuple((cells - lo).T)] = True
+    tube = ndimage.binary_dilation(on_path, structure=np.ones((2 * radius + 1,) * K, dtype=bool))
     sub = occupied[tuple(slice(a, b) for a, b in zip(lo, hi, strict=True))]
     tube &= ~sub
     tube[tuple((cells - lo).T)] = True  # the ascent's own cells are free by construction

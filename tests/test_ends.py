@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from neuroplan.service import Planner
-from neuroplan.service.planning.ends import SphereModel
+from neuroplan.service.planning.ends import END_CLEARANCE, SphereModel
 from neuroplan.service.planning.errors import GoalInCollision, StartInCollision
 from neuroplan.service.view.bullet_world import BulletWorld
 
@@ -133,7 +133,7 @@ def test_a_goal_joined_after_a_world_change(world):
 
 def test_a_state_inside_the_margin_may_leave(world, puma):
     """An obstacle closer than the margin (but clear of the margin-free spheres) does not
-    freeze the arm: the start is joined by a segment certified without the margin."""
+    freeze the arm: the start is joined by a segment certified with what is left of it."""
     p, bullet, model, _ = world
     p.set_goal(SEED_GOAL)
     rng = np.random.default_rng(8)
@@ -152,3 +152,34 @@ def test_a_state_inside_the_margin_may_leave(world, puma):
         if found == 2:
             break
     assert found == 2
+
+
+def test_an_end_within_the_kept_clearance_is_refused(world, puma):
+    """Closer than the margin, an end still keeps END_CLEARANCE: where the bare spheres clear
+    every obstacle by less (PyBullet's hulls and the covering differ by about a millimetre),
+    the start is refused, naming the obstacle; just outside it, it is planned from."""
+    p, _, _, _ = world
+    p.set_goal(SEED_GOAL)
+    rng = np.random.default_rng(21)
+    bare = SphereModel(puma, p.cspace.obstacles, shrink=puma.sphere_margin)
+    kept = SphereModel(puma, p.cspace.obstacles, shrink=puma.sphere_margin - END_CLEARANCE)
+    seen = {"refused": 0, "planned": 0}
+    for q in rng.uniform(p.grid.lower, p.grid.upper, (20000, puma.dof)):
+        if bare.contact(q) is not None:
+            continue
+        if kept.contact(q) is not None and seen["refused"] < 2:
+            with pytest.raises(StartInCollision, match="into obstacle"):
+                p.start_cell(q)
+            seen["refused"] += 1
+        elif kept.contact(q) is None and model_depth(p, q) > 0 and seen["planned"] < 1:
+            assert p.plan(q).reached
+            seen["planned"] += 1
+        if seen == {"refused": 2, "planned": 1}:
+            break
+    assert seen == {"refused": 2, "planned": 1}
+
+
+def model_depth(p, q) -> float:
+    """How far the margin-grown spheres reach into an obstacle at q (0: clear)."""
+    c = p.ends.model().contact(q)
+    return 0.0 if c is None else c.depth

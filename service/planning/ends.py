@@ -2,11 +2,11 @@
 
 Cells are conservative, so a configuration the arm can really hold may lie in an occupied cell.
 Such a configuration is checked in the planner's own geometric model (the spheres covering the
-URDF, without the margin when it lies that close) and, when free, joined to a nearby free cell
-by a straight joint-space motion (or, turning carried joints, one joint at a time) certified
-collision-free by conservative advancement: from x, every sphere's centre
-moves by at most sum_j r_j(x) |dq_j| (service/robot/chain.py), so a step that keeps that below
-the sphere's clearance cannot touch anything. The field then plans from and to the joined cell.
+URDF, with only END_CLEARANCE of the margin when it lies that close) and, when free, joined to
+a nearby free cell by a straight joint-space motion (or, turning carried joints, one joint at a
+time) certified collision-free by conservative advancement: from x, every sphere's centre moves
+by at most sum_j r_j(x) |dq_j| (service/robot/chain.py), so a step that keeps that below the
+sphere's clearance cannot touch anything. The field then plans from and to the joined cell.
 """
 
 from __future__ import annotations
@@ -28,6 +28,10 @@ from neuroplan.service.robot.self_collision import SelfPairs, fixed_link_spheres
 JOIN_RADIUS = 6  # cells (Chebyshev) searched around an end for a free cell to join
 JOIN_TRIES = 48  # the nearest free candidates whose segment is tried
 MIN_CLEARANCE = 1e-4  # metres: closer than this counts as touching (advancement would crawl)
+# Metres of the margin an end closer than the margin still keeps, its joins too: PyBullet's
+# geometry and the covering's differ by about a millimetre (docs/performance.md), so touching
+# is not decided at the spheres' own surface.
+END_CLEARANCE = 2e-3
 MAX_STEPS = 4000
 
 
@@ -292,15 +296,16 @@ class EndAnchors:
 
     def clear(self, q: np.ndarray, what: str, error: type[PlanningError]) -> SphereModel:
         """``error`` unless q itself is clear of the world and the arm; the sphere model its
-        joins are certified in (without the margin when q lies that close)."""
+        joins are certified in (with only END_CLEARANCE of the margin when q lies that close)."""
         model = self.model()
         contact = model.contact(q)
         margin = self.chain.sphere_margin
-        if contact is not None and contact.depth < margin - MIN_CLEARANCE:
+        shrink = max(margin - END_CLEARANCE, 0.0)
+        if contact is not None and contact.depth < shrink - MIN_CLEARANCE:
             model = SphereModel(
                 self.chain,
                 self.cspace.obstacles,
-                margin,
+                shrink,
                 self.cspace.allowed_contacts,
                 self.own,
                 self.cspace.meshes,

@@ -15,13 +15,14 @@ from neuroplan.service.cspace.grid import DEFAULT_CELLS, Grid, check_fits
 from neuroplan.service.cspace.occupancy import CSpace, CSpaceChange
 from neuroplan.service.planning.basis import BasisChoice
 from neuroplan.service.planning.carried import CarriedJoints, CarryBasis
-from neuroplan.service.planning.ends import Anchor, EndAnchors, join_ends
+from neuroplan.service.planning.ends import Anchor, EndAnchors
 from neuroplan.service.planning.errors import PlanningError, Unreachable
+from neuroplan.service.planning.extraction import Extraction
 from neuroplan.service.planning.field_model import configure as configure_field
 from neuroplan.service.planning.field_pool import give_back, take_field
 from neuroplan.service.planning.goal import GoalEnds, GoalLoan, GoalSet, PoseSolutions, Retarget
 from neuroplan.service.planning.joint_limits import resolve as joint_limits_of
-from neuroplan.service.planning.paths import polyline_length, waypoints_along
+from neuroplan.service.planning.paths import polyline_length
 from neuroplan.service.planning.result import PlanResult
 from neuroplan.service.planning.seed_rules import adapt_mu, head_error, valid_head
 from neuroplan.service.planning.settings import FieldParams
@@ -98,6 +99,14 @@ class Planner:
         self.world_version = 0
         self.ends = EndAnchors(self.grid, self.cspace, self.carried, lambda: self.basis)
         self.goals = GoalEnds(self.ends, self.cspace, self.cspace.component_labels, self.params)
+        self.extraction = Extraction(
+            self.grid,
+            self.cspace,
+            self.carried,
+            self.ends,
+            self.widths_unit,
+            p.refine_radius,
+        )
         self.mu = p.mu1
         self.iterations = 0
         self.last_delta = math.inf
@@ -380,40 +389,18 @@ class Planner:
         t0 = time.perf_counter()
         goals = self._live_goal()
         s = start_anchor or self.goals.start(start)
-        cells = self.field.ascend(s.cell)
-        head = cells[-1]
-        goal = goals.nearest(head)  # the solution the ascent reached
-        start_full = s.q if s.via is None else s.via
-        goal_full = goal.q if goal.via is None else goal.via
-        start_point, goal_point = (self.carried.grid_part(x) for x in (start_full, goal_full))
-        if tuple(s.cell) == goal.cell:  # one convex cell: the straight segment
-            waypoints, reached = np.vstack([start_point, goal_point]), True
-        else:
-            reached = valid_head(head, goal.cell, self._error(head), self.widths_unit)
-            waypoints, cells = waypoints_along(
-                self.cspace.occupied,
-                self.grid,
-                cells,
-                start_point,
-                goal_point,
-                goal.cell,
-                reached,
-                self.params.refine_radius,
-            )
-        c_goal = self.carried.carried_part(goal_full if reached else start_full)
-        waypoints = self.carried.lift(waypoints, self.carried.carried_part(start_full), c_goal)
-        waypoints = join_ends(self.ends.model(), waypoints, s, goal if reached else None)
+        x = self.extraction.path(self.field, s, goals, self._error)
         return PlanResult(
-            waypoints,
-            cells,
-            reached,
-            polyline_length(waypoints),
+            x.waypoints,
+            x.cells,
+            x.reached,
+            polyline_length(x.waypoints),
             self.iterations,
             None,
             self.converged,
             self.mu,
             self.world_version,
-            goal.q.copy(),
+            x.goal.q.copy(),
             {"extract": time.perf_counter() - t0},
             self.iterations - self.changed_at,
             goals.pose,

@@ -12,16 +12,8 @@ those of one ball a point.
 import numpy as np
 import taichi as ti
 
-from neuroplan.kernels.occupancy import (
-    EPS,
-    ND,
-    PRIM_FIELD,
-    OccupancyRaster,
-    axis_lever,
-    field_voxel,
-    primitive_sdf,
-    segment_step,
-)
+from neuroplan.kernels.occupancy import EPS, OccupancyRaster, axis_lever, segment_step
+from neuroplan.kernels.primitives import ND, PRIM_FIELD, field_voxel, primitive_sdf
 
 CLEAR, HIT, UNDECIDED = 0, 1, 2
 

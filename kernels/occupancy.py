@@ -1,4 +1,4 @@
-"""Conservative configuration-space rasterization of one obstacle at a time.
+"""Conservative configuration-space rasterization of obstacles, each on its own.
 
 A cell is marked occupied when any configuration in the closed cell may collide: each robot
 sphere is inflated by sum_j r_j * d_j / 2, with r_j its centre's distance from joint j's axis at
@@ -6,13 +6,16 @@ the cell's centre configuration (why that bounds the motion over the whole cell:
 service/robot/chain.py). A first pass does the same test for blocks of B^K cells (the half
 block width, the distances at the block's centre), and records
 per block which spheres may touch the obstacle; the cell pass then tests only those spheres in
-only those blocks. That is what makes re-rasterizing a small obstacle cheap.
+only those blocks. That is what makes re-rasterizing a small obstacle cheap. Several obstacles
+go through the levels together (a block row remembers its obstacle), so a whole world costs one
+launch a level, not one an obstacle.
 """
 
 import numpy as np
 import taichi as ti
 
-PRIM_SPHERE, PRIM_CAPSULE, PRIM_BOX, PRIM_PLANE, PRIM_FIELD = 1, 2, 3, 4, 5
+from neuroplan.kernels.primitives import ND, PRIM_FIELD, primitives_distance
+
 EPS = 1e-9  # metres; absorbs rounding, keeps the test conservative
 
 
@@ -33,85 +36,12 @@ def rotation4(axis, angle):
 
 
 @ti.func
-def field_voxel(p, prims: ti.types.ndarray(), k):
-    """Where p meets distance-field primitive k: its squared distance from the field's box,
-    the flat index of the voxel holding c (p's nearest point of the box), and c's squared
-    distance from that voxel's centre."""
-    edge = prims[k, 4]
-    flat = 0
-    gap = 0.0
-    outside = 0.0
-    for j in ti.static(range(3)):
-        n = ti.cast(prims[k, 5 + j], ti.i32)
-        c = ti.math.clamp(p[j], prims[k, 1 + j], prims[k, 1 + j] + n * edge)
-        outside += (p[j] - c) * (p[j] - c)
-        i = ti.math.clamp(ti.cast(ti.floor((c - prims[k, 1 + j]) / edge), ti.i32), 0, n - 1)
-        flat = flat * n + i
-        off = c - (prims[k, 1 + j] + (i + 0.5) * edge)
-        gap += off * off
-    return outside, flat, gap
-
-
-@ti.func
-def primitive_sdf(p, prims: ti.types.ndarray(), k, field: ti.types.ndarray()):
-    """Signed distance from p to primitive k (layout: service/obstacles.py); a distance
-    field's is a lower bound. With c the point of the field's box nearest p and v the voxel
-    centre nearest c, every ball centre x lies in the box, so |p - x|^2 >= |p - c|^2 +
-    |c - x|^2 (c is p's projection on a convex set), and |c - x| >= field(v) - |c - v| - the
-    farthest a centre lies from its voxel's centre (the triangle inequality twice)."""
-    code = ti.cast(prims[k, 0], ti.i32)
-    d = 1e30
-    if code == PRIM_FIELD:
-        outside, flat, gap = field_voxel(p, prims, k)
-        start = ti.cast(prims[k, 9], ti.i32)
-        radius = prims[k, 10]
-        inner = ti.max(field[start + flat] - (prims[k, 8] - radius) - ti.sqrt(gap), 0.0)
-        d = ti.sqrt(outside + inner * inner) - radius
-    elif code == PRIM_SPHERE:
-        c = ti.Vector([prims[k, 1], prims[k, 2], prims[k, 3]])
-        d = (p - c).norm() - prims[k, 4]
-    elif code == PRIM_CAPSULE:
-        a = ti.Vector([prims[k, 1], prims[k, 2], prims[k, 3]])
-        b = ti.Vector([prims[k, 4], prims[k, 5], prims[k, 6]])
-        ba = b - a
-        pa = p - a
-        denom = ba.dot(ba)
-        h = 0.0
-        if denom > 0:
-            h = ti.math.clamp(pa.dot(ba) / denom, 0.0, 1.0)
-        d = (pa - h * ba).norm() - prims[k, 7]
-    elif code == PRIM_BOX:
-        v = p - ti.Vector([prims[k, 1], prims[k, 2], prims[k, 3]])
-        q = ti.Vector([0.0, 0.0, 0.0])
-        for j in ti.static(range(3)):
-            q[j] = prims[k, 4 + j] * v[0] + prims[k, 7 + j] * v[1] + prims[k, 10 + j] * v[2]
-        e = ti.abs(q) - ti.Vector([prims[k, 13], prims[k, 14], prims[k, 15]])
-        d = ti.max(e, 0.0).norm() + ti.min(ti.max(e[0], e[1], e[2]), 0.0)
-    elif code == PRIM_PLANE:
-        v = p - ti.Vector([prims[k, 1], prims[k, 2], prims[k, 3]])
-        d = v[0] * prims[k, 4] + v[1] * prims[k, 5] + v[2] * prims[k, 6]
-    return d
-
-
-ND = ti.types.ndarray
-
-
-@ti.func
 def segment_step(F, origins: ND(), axes: ND(), j, angle):
     """F @ origin_j @ Rot(axis_j, angle): the frame of segment j+1 from that of segment j."""
     origin = ti.Matrix.identity(ti.f64, 4)
     for r, c in ti.static(ti.ndrange(4, 4)):
         origin[r, c] = origins[j, r, c]
     return F @ origin @ rotation4(ti.Vector([axes[j, 0], axes[j, 1], axes[j, 2]]), angle)
-
-
-@ti.func
-def primitives_distance(c, prims: ND(), n_prims, field: ND()):
-    """Smallest signed distance from point c to the primitives."""
-    d = 1e30
-    for k in range(n_prims):
-        d = ti.min(d, primitive_sdf(c, prims, k, field))
-    return d
 
 
 @ti.func
@@ -133,12 +63,14 @@ def refine(
     seg_start: ND(),
     sph: ND(),
     prims: ND(),
-    n_prims: ti.i32,
+    prim_start: ND(),
     field: ND(),
+    parent_obstacle: ND(),
     parent_coords: ND(),
     parent_mask: ND(),
     parent_full: ND(),
     candidates: ND(),
+    out_obstacle: ND(),
     out_coords: ND(),
     out_mask: ND(),
     out_full: ND(),
@@ -157,6 +89,8 @@ def refine(
         per_parent *= ratio[k]
     for slot in range(candidates.shape[0] * per_parent):
         p = candidates[slot // per_parent]
+        o = parent_obstacle[p]
+        out_obstacle[slot] = o
         rest = slot % per_parent
         local = ti.Vector([0] * K)
         for k in ti.static(range(K)):
@@ -208,7 +142,7 @@ def refine(
                     if (parent_mask[p, s // 32] >> ti.u32(s % 32)) & ti.u32(1) == 0:
                         continue
                     centre = R @ ti.Vector([sph[s, 0], sph[s, 1], sph[s, 2]]) + t
-                    d = primitives_distance(centre, prims, n_prims, field)
+                    d = primitives_distance(centre, prims, prim_start[o], prim_start[o + 1], field)
                     # Joint i turns segment i about its axis: through that frame's origin.
                     lever = ti.Vector([0.0] * K)
                     grow = 0.0  # how far the centre can move within the child
@@ -231,28 +165,12 @@ def refine(
                             reach += later * cell_half[i]
                     if d <= sph[s, 3] + EPS + reach:
                         out_mask[slot, s // 32] |= ti.u32(1) << ti.u32(s % 32)
-                        # Every configuration of the child collides: each of its cells too.
-                        if d + grow <= sph[s, 3]:
+                        # Every configuration of the child collides: each of its cells too; a
+                        # single cell is occupied by its first hit (no finer level reads the
+                        # bits).
+                        if d + grow <= sph[s, 3] or child == 1:
                             full = 1
         out_full[slot] = ti.u8(full)
-
-
-@ti.kernel
-def distances_kernel(points: ND(), prims: ND(), n_prims: ti.i32, field: ND(), out: ND()):
-    for n in range(points.shape[0]):
-        c = ti.Vector([points[n, 0], points[n, 1], points[n, 2]])
-        out[n] = primitives_distance(c, prims, n_prims, field)
-
-
-def distances(points: np.ndarray, primitives: np.ndarray, field: np.ndarray | None = None):
-    """The distances the rasterizer uses, at points (N, 3): exact for shapes, a lower bound for
-    a distance field; what tests hold against the exact distances."""
-    out = np.zeros(len(points))
-    prims = np.ascontiguousarray(primitives, dtype=np.float64)
-    values = np.ascontiguousarray(np.zeros(1) if field is None else field, dtype=np.float64)
-    pts = np.ascontiguousarray(points, dtype=np.float64)
-    distances_kernel(pts, prims, prims.shape[0], values, out)
-    return out
 
 
 @ti.kernel
@@ -340,18 +258,22 @@ class OccupancyRaster:
         """Sorted flat C-order indices of the cells this obstacle makes occupied; spheres
         flagged in ``exclude`` (S,) are not tested against it (contacts allowed); ``field``:
         the values distance-field primitives index into."""
-        prims = np.ascontiguousarray(primitives, dtype=np.float64)
-        field = np.ascontiguousarray(np.zeros(1) if field is None else field, dtype=np.float64)
-        if prims.ndim != 2 or prims.shape[0] == 0:
-            return np.empty(0, dtype=np.int64)
-        K = self.K
-        coords = np.zeros((1, K), dtype=np.int32)
-        mask = np.full((1, self.words), 0xFFFFFFFF, dtype=np.uint32)
-        if exclude is not None:
-            for sphere in np.flatnonzero(exclude):
-                mask[0, sphere // 32] &= ~np.uint32(1 << (sphere % 32))
-        full = np.zeros(1, dtype=np.uint8)
-        candidates = np.zeros(1, dtype=np.int32)
+        return self.rasterize_many([(primitives, exclude, field)])[0]
+
+    def rasterize_many(
+        self, obstacles: list[tuple[np.ndarray, np.ndarray | None, np.ndarray | None]]
+    ) -> list[np.ndarray]:
+        """``rasterize`` of each (primitives, exclude, field), all in one launch a level."""
+        prims, prim_start, field = _stacked(obstacles)
+        K, n_obstacles = self.K, len(obstacles)
+        coords = np.zeros((n_obstacles, K), dtype=np.int32)
+        mask = np.full((n_obstacles, self.words), 0xFFFFFFFF, dtype=np.uint32)
+        for o, (_, exclude, _) in enumerate(obstacles):
+            for sphere in np.flatnonzero(exclude) if exclude is not None else ():
+                mask[o, sphere // 32] &= ~np.uint32(1 << (sphere % 32))
+        full = np.zeros(n_obstacles, dtype=np.uint8)
+        owner = np.arange(n_obstacles, dtype=np.int32)
+        candidates = np.flatnonzero(np.diff(prim_start) > 0).astype(np.int32)
         parent_size = None
         for size in self.LEVELS:
             if parent_size is None:
@@ -360,6 +282,7 @@ class OccupancyRaster:
                 ratio = np.full(K, parent_size // size, dtype=np.int32)
             ratio = ratio.astype(np.int32)
             n = candidates.size * int(np.prod(ratio))
+            out_owner = np.zeros(n, dtype=np.int32)
             out_coords = np.zeros((n, K), dtype=np.int32)
             out_mask = np.zeros((n, self.words), dtype=np.uint32)
             out_full = np.zeros(n, dtype=np.uint8)
@@ -375,22 +298,25 @@ class OccupancyRaster:
                     self.seg_start,
                     self.sph,
                     prims,
-                    prims.shape[0],
+                    prim_start,
                     field,
+                    owner,
                     coords,
                     mask,
                     full,
                     candidates,
+                    out_owner,
                     out_coords,
                     out_mask,
                     out_full,
                 )
-            coords, mask, full = out_coords, out_mask, out_full
+            owner, coords, mask, full = out_owner, out_coords, out_mask, out_full
             candidates = np.flatnonzero(full | mask.any(axis=1)).astype(np.int32)
             parent_size = size
-        if candidates.size == 0:
-            return np.empty(0, dtype=np.int64)
-        return np.sort(np.ravel_multi_index(tuple(coords[candidates].T), tuple(self.cells)))
+        # Children follow their parents in order, so each obstacle's cells are one run.
+        flat = np.ravel_multi_index(tuple(coords[candidates].T), tuple(self.cells))
+        bounds = np.searchsorted(owner[candidates], np.arange(n_obstacles + 1))
+        return [np.sort(flat[bounds[o] : bounds[o + 1]]) for o in range(n_obstacles)]
 
     def sphere_centres(self, q: np.ndarray) -> np.ndarray:
         """Forward kinematics in Taichi: (N, S, 3) sphere centres for N configurations."""
@@ -398,3 +324,24 @@ class OccupancyRaster:
         out = np.zeros((q.shape[0], self.S, 3))
         sphere_centres_kernel(self.K, self.origins, self.axes, self.seg_start, self.sph, q, out)
         return out
+
+
+def _stacked(obstacles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The obstacles' primitives in one array, where obstacle o's are rows prim_start[o] to
+    prim_start[o + 1] - 1, and their distance fields' values in one, indices shifted to match."""
+    rows, values, starts, offset = [], [np.zeros(1)], [0], 1
+    for primitives, _, field in obstacles:
+        p = np.array(primitives, dtype=np.float64, ndmin=2)
+        if p.ndim != 2 or p.size == 0:
+            p = np.zeros((0, 1))
+        if field is not None and p.shape[0]:
+            p[p[:, 0] == PRIM_FIELD, 9] += offset
+            values.append(np.asarray(field, dtype=np.float64).ravel())
+            offset += values[-1].size
+        rows.append(p)
+        starts.append(starts[-1] + p.shape[0])
+    width = max((p.shape[1] for p in rows), default=1)
+    prims = np.zeros((max(starts[-1], 1), width))
+    for o, p in enumerate(rows):
+        prims[starts[o] : starts[o + 1], : p.shape[1]] = p
+    return prims, np.array(starts, dtype=np.int32), np.concatenate(values)

@@ -8,7 +8,8 @@ cells of flagged blocks are tested one by one, so the result is the cell test ev
 import numpy as np
 import taichi as ti
 
-from neuroplan.kernels.occupancy import EPS, ND, OccupancyRaster, axis_lever, segment_step
+from neuroplan.kernels.occupancy import EPS, OccupancyRaster, axis_lever, segment_step
+from neuroplan.kernels.primitives import ND
 
 SELF_BLOCK = 4  # cells a side of the blocks culled first
 

@@ -3,7 +3,7 @@ import base64
 import numpy as np
 import pytest
 
-from neuroplan.kernels import occupancy
+from neuroplan.kernels import primitives
 from neuroplan.service.cspace.grid import Grid, OutOfRangeError
 from neuroplan.service.cspace.obstacles import distance_function, parse_obstacle, primitive_sdf
 from neuroplan.service.cspace.occupancy import CSpace
@@ -49,6 +49,29 @@ def test_rasterizer_equals_brute_force_planar(planar):
         prims = parse_obstacle(obstacle).primitives
         want = np.flatnonzero(brute_force_occupancy(planar, grid, prims))
         np.testing.assert_array_equal(cs.raster.rasterize(prims), want)
+
+
+def test_obstacles_rasterized_together_equal_each_alone(puma):
+    """One launch a level for a whole world: the same cells per obstacle as one at a time, with
+    two distance fields (their values stacked), an allowed contact and an obstacle out of
+    reach among them."""
+    rng = np.random.default_rng(8)
+    cs = CSpace(puma, Grid.for_chain(puma, (10, 9, 7)))
+    shapes = [parse_obstacle(o) for o in random_world(rng, 5).values()]
+    for shape in ("wall", "hollow cylinder"):
+        points = _cloud(shape, 600, rng).tolist()
+        shapes.append(parse_obstacle({"shape": "points", "points": points, "radius": 0.02}))
+    shapes.append(parse_obstacle({"shape": "sphere", "center": [9, 9, 9], "radius": 0.1}))
+    exclude = puma.sphere_segment == puma.dof  # the last link may touch obstacle 2
+    batch = [
+        (o.raster_primitives, exclude if i == 2 else None, o.field) for i, o in enumerate(shapes)
+    ]
+    together = cs.raster.rasterize_many(batch)
+    alone = [cs.raster.rasterize(*b) for b in batch]
+    assert all(c.size for i, c in enumerate(alone[:-1]) if i != 2) and alone[-1].size == 0
+    assert alone[2].size < cs.raster.rasterize(shapes[2].raster_primitives).size
+    for got, want in zip(together, alone, strict=True):
+        np.testing.assert_array_equal(got, want)
 
 
 def test_incremental_equals_from_scratch(puma):
@@ -244,7 +267,7 @@ def test_a_distance_fields_bound_never_exceeds_the_distance_and_loses_little(sha
     probes = np.vstack(
         [rng.uniform(lower, upper, (10000, 3)), rng.uniform(lower - 0.3, upper + 0.3, (10000, 3))]
     )
-    bound = occupancy.distances(probes, cloud.coarse, cloud.field)
+    bound = primitives.distances(probes, cloud.coarse, cloud.field)
     exact = distance_function(cloud.primitives)(probes)
     assert np.all(bound <= exact + 1e-9)
     inside = np.all((probes >= lower) & (probes <= upper), axis=1)

@@ -186,11 +186,19 @@ class CSpace:
         return np.array([link in links for link in self.chain.sphere_link], dtype=bool)
 
     def _rasterize(self, obstacle_id: str, obstacle: Obstacle) -> np.ndarray:
-        """The obstacle's cells: through its distance field where it has one, the field's
-        band then decided on its points (cspace/cloud_cells.py)."""
-        exclude = self.excluded(obstacle_id)
-        cells = self.raster.rasterize(obstacle.raster_primitives, exclude, obstacle.field)
-        return exact_cells(self.raster, cells, obstacle, exclude)
+        return self._rasterize_all({obstacle_id: obstacle})[obstacle_id]
+
+    def _rasterize_all(self, obstacles: dict[str, Obstacle]) -> dict[str, np.ndarray]:
+        """Each obstacle's cells, all rasterized together: through its distance field where it
+        has one, the field's band then decided on its points (cspace/cloud_cells.py)."""
+        exclude = {k: self.excluded(k) for k in obstacles}
+        cells = self.raster.rasterize_many(
+            [(o.raster_primitives, exclude[k], o.field) for k, o in obstacles.items()]
+        )
+        return {
+            k: exact_cells(self.raster, c, o, exclude[k])
+            for (k, o), c in zip(obstacles.items(), cells, strict=True)
+        }
 
     def fixed_contacts(self, obstacle_id: str, obstacle: Obstacle) -> list[str]:
         allowed = self.allowed_contacts.get(obstacle_id, set())
@@ -248,8 +256,7 @@ class CSpace:
         self.raw_grid = False
         self.revision += 1
         contacts = {}
-        for k, o in parsed.items():
-            cells = self._rasterize(k, o)
+        for (k, o), cells in zip(parsed.items(), self._rasterize_all(parsed).values(), strict=True):
             touched = self.fixed_contacts(k, o)
             if touched:
                 contacts[k] = touched

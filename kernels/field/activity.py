@@ -18,6 +18,7 @@ from .sampling import StaleSampling
 from .schedule import ActiveSet
 from .state import FieldState
 from .stencil import Stencil
+from .wave_bound import focal_bounds
 
 
 @ti.data_oriented
@@ -54,6 +55,10 @@ class ActivityField:
         self.cells = self.index.cells
         self.K = self.index.K
         self._targets = np.empty(0, dtype=np.int64)  # flat indices of the target cells
+        # the wave started from these targets at the last reset (so ``aim`` may bound it), and
+        # the start cell it is bounded for
+        self._cold = False
+        self._aimed: tuple[int, ...] | None = None
 
     def destroy(self) -> None:
         """Free the field's memory and its SNode tree; the field is unusable afterwards."""
@@ -90,6 +95,7 @@ class ActivityField:
             dtype=np.int64,
         )
         s.mark_target(self._targets, 1)
+        self._unaim(cold=False)
         s.has_target[None] = int(self._targets.size > 0)
         if self._targets.size:
             self.active_set.reach_target()
@@ -115,8 +121,26 @@ class ActivityField:
         without positive activity next to them stay at 0 (obstacle cells keep 0 instead of
         going negative in blocks the wave has not reached; [x]+ and paths are the same)."""
         self.state.clear_activity()
+        self._unaim(cold=True)
         if self.state.has_target[None]:
             self.active_set.reach_target()
+
+    def _unaim(self, cold: bool) -> None:
+        self._cold, self._aimed = cold, None
+        self.active_set.set_bound(None)
+
+    def aim(self, start_cell, slack: int) -> None:
+        """Bound a cold wave to the blocks that can pass it on to ``start_cell`` by now
+        (``wave_bound``); nothing once the targets moved within a warm field (the wave's age
+        no longer says where it can be)."""
+        key = tuple(int(v) for v in start_cell)
+        if not self._cold or key == self._aimed or self._targets.size == 0:
+            return
+        self._aimed = key
+        targets = np.array(np.unravel_index(self._targets, self.cells)).T + 1
+        start = np.array(key) + 1
+        ix = self.index
+        self.active_set.set_bound(focal_bounds(targets, start, ix.nb, ix.block, slack))
 
     @property
     def src(self):

@@ -7,6 +7,7 @@ block's pointer; the dense one sets a flag per block (``live``), so both compute
 blocks and hold the same field.
 """
 
+import numpy as np
 import taichi as ti
 
 from .indexing import flat_cells
@@ -29,6 +30,13 @@ class ActiveSet:
         self.n_todo = ti.field(ti.i32, shape=())
         self.serial_schedule = on_host and ix.n_blocks <= SERIAL_BLOCKS
         self.dirty = ti.field(ti.u8, shape=ix.nb)  # next to a pending block: listed in todo
+
+    def set_bound(self, bound: np.ndarray | None) -> None:
+        """The wave's per-block bound (``wave_bound.focal_bounds``), or None: none."""
+        if bound is None:
+            self.state.bound.fill(0)
+        else:
+            self.state.bound.from_numpy(bound)
 
     def touch_all(self) -> None:
         """Make every block compute at the next iteration (after any change)."""
@@ -96,9 +104,15 @@ class ActiveSet:
         one thread below SERIAL_BLOCKS blocks: a parallel loop costs ~60 us to dispatch here,
         a serial pass over 17^3 flags ~10 us (measured; the passes are ndrange loops because
         struct-fors over the flag fields took 3x as long)."""
+        self.state.wave_age[None] += 1
         ti.loop_config(serialize=ti.static(self.serial_schedule))
         for B in ti.grouped(ti.ndrange(*self.index.nb)):
-            if self.state.wanted[B] != 0:
+            if self.state.wanted[B] != 0 and self.state.bound[B] > self.state.wave_age[None]:
+                self.state.held[B] = ti.u8(1)  # wanted still: let in once the wave is older
+            elif self.state.wanted[B] != 0:
+                if self.state.held[B] != 0:  # its neighbours may be quiet by now
+                    self.state.held[B] = ti.u8(0)
+                    self.state.pend[B] = ti.u8(1)
                 # the refill's wave reaching a new block spreads the focus
                 if self.state.focusing[None] != 0 and not self.state.block_active(src, B):
                     self.state.focus[B] = ti.u8(1)

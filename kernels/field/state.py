@@ -55,6 +55,12 @@ class FieldState:
         # or touched, and blocks the wave reaches meanwhile.
         self.focus = ti.field(ti.u8, shape=nb)
         self.focusing = ti.field(ti.i32, shape=())
+        # The cold wave's bound (``wave_bound``): a block the wave reaches is activated once
+        # wave_age (iterations since the cold start) reaches its bound; until then it is held
+        # (still wanted), and pending once let in.
+        self.bound = ti.field(ti.i32, shape=nb)
+        self.held = ti.field(ti.u8, shape=nb)
+        self.wave_age = ti.field(ti.i32, shape=())
         self.current = 0  # which buffer holds the state
         self.every_block = False  # quiet < 0: the active set is off, every block computes
 
@@ -98,6 +104,8 @@ class FieldState:
         self.wanted.fill(0)
         self.focus.fill(0)
         self.focusing[None] = 0
+        self.held.fill(0)
+        self.wave_age[None] = 0
 
     def mark_cells(self, target, flat, value: int) -> None:
         """Set ``target`` (a padded u8 field) at flat cell indices."""

@@ -333,6 +333,8 @@ class Planner:
         )
         start_cell = start_anchor.cell
         self.warm.planning_from(self.field, start_cell)
+        if self.params.cold_wave_slack is not None:
+            self.field.aim(start_cell, self.params.cold_wave_slack)
         limit = max_iterations or 4 * self.grid.size + 100
         _, head = self.field.ascend_head(start_cell)
         e_prev = self._error(head)

@@ -57,12 +57,19 @@ class FieldParams:
     warm_focus: bool = True
     # Goal moves up to this many cells (Chebyshev) keep the field; farther ones restart cold.
     warm_goal_cells: int = 2
+    # A cold wave computes only the blocks that could pass it on to the start by its age,
+    # those within this many cells of the ends' own distance at once (kernels/field/
+    # wave_bound.py); None: every block the wave reaches.
+    cold_wave_slack: int | None = 4
 
     def __post_init__(self) -> None:
         for name in ("a", "b", "c", "E", "mu1", "d_mu"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+        slack = self.cold_wave_slack
+        if slack is not None and not (isinstance(slack, int) and slack >= 0):
+            raise ValueError(f"cold_wave_slack must be None or an int >= 0, not {slack!r}")
         if self.unit not in ("deg", "rad"):
             raise ValueError("unit must be 'deg' or 'rad'")
         if self.layout not in ("auto", "sparse", "dense"):

@@ -129,6 +129,12 @@ class ActivityField:
         self._cold, self._aimed = cold, None
         self.active_set.set_bound(None)
 
+    def release(self) -> None:
+        """Let every held block in: the start has its path, the rest of the field converges as
+        it would without the bound (and holds what a warm replan after a change refills from)."""
+        if self._cold:
+            self._unaim(cold=False)
+
     def aim(self, start_cell, slack: int) -> None:
         """Bound a cold wave to the blocks that can pass it on to ``start_cell`` by now
         (``wave_bound``); nothing once the targets moved within a warm field (the wave's age

@@ -340,6 +340,8 @@ class Planner:
         e_prev = self._error(head)
         valid = valid_head(head, goal.nearest(head).cell, e_prev, self.widths_unit)
         first_valid = self.iterations - self.changed_at if valid else None
+        if valid:
+            self.field.release()
         self.warm.iterated(self.field, valid, stepped=False)
         evolve = 0
         deadline = math.inf if max_seconds is None else t0 + max_seconds
@@ -357,6 +359,7 @@ class Planner:
             if valid and first_valid is None:
                 first_valid = self.iterations - self.changed_at
                 self.warm.found_valid(self.field)
+                self.field.release()
             if valid and until == "converged" and evolve % SETTLE_EVERY == 0:
                 self.settling.note(self.iterations, start_cell, self.field.ascend(start_cell))
         t1 = time.perf_counter()

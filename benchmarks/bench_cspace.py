@@ -1,11 +1,15 @@
-"""Rasterizing the seed preset (64^3 = 262,144 cells) against the seed obstacles, vs PyBullet.
+"""Rasterizing the seed preset (64^3 = 262,144 cells) against the seed obstacles, vs PyBullet;
+and whole worlds of each ``bench_peers`` family (``replace_all``, the median of three per
+world, medians over the family's worlds, with the cells they occupy: equal cells, whatever the
+rasterizer's schedule).
 
-python -m benchmarks.bench_cspace [--samples 3000]
+python -m benchmarks.bench_cspace [--samples 3000] [--worlds 6]
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import time
 
 import numpy as np
@@ -18,12 +22,14 @@ from neuroplan.service.robot.urdf import load_robot
 from neuroplan.service.view.bullet_world import BulletWorld
 
 from .common import median_time, print_table, write_json
+from .peers_worlds import FAMILIES, family_world
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--cells", type=int, default=64)
     ap.add_argument("--samples", type=int, default=3000)
+    ap.add_argument("--worlds", type=int, default=6, help="worlds per bench_peers family")
     args = ap.parse_args()
     chain = build_chain(load_robot("puma560"))
     grid = Grid.for_chain(chain, args.cells)
@@ -89,7 +95,26 @@ def main() -> None:
     }
     for k, v in summary.items():
         print(f"{k}: {v:.4g}" if isinstance(v, float) else f"{k}: {v}")
-    write_json("cspace", {"rows": rows, **summary, "samples": args.samples})
+    families = family_worlds(cs, chain, args.worlds)
+    print_table("whole worlds per family (replace_all)", families)
+    write_json("cspace", {"rows": rows, **summary, "samples": args.samples, "families": families})
+
+
+def family_worlds(cs: CSpace, chain, n: int) -> list[dict]:
+    forearm = 2 * float(chain.sphere_radius[chain.sphere_segment == chain.dof].max())
+    rng = np.random.default_rng(11)
+    rows = []
+    for family in FAMILIES:
+        times, cells = [], 0
+        for _ in range(n):
+            world = family_world(family, rng, forearm)
+            cs.replace_all({})
+            times.append(median_time(lambda w=world: cs.replace_all(w), repeats=3, warmup=0))
+            cells += int(cs.occupied.sum())
+        rows.append(
+            {"family": family, "worlds": n, "ms": 1e3 * statistics.median(times), "cells": cells}
+        )
+    return rows
 
 
 if __name__ == "__main__":

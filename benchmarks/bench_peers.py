@@ -29,6 +29,7 @@ import itertools
 import math
 import statistics
 import time
+from functools import partial
 
 import numpy as np
 
@@ -41,7 +42,7 @@ from tests.support.oracles import dijkstra_length
 from .common import print_table, write_json
 from .peers_arms import ARMS, clear, fast_valid
 from .peers_arms import run as run_arm
-from .peers_worlds import CHANGES, FAMILIES, change_steps, family_world
+from .peers_worlds import CHANGES, FAMILIES, apply_change, change_steps, family_world
 
 CHECK_STEP = math.radians(0.25)
 MOTION_STEP = math.radians(0.5)
@@ -143,7 +144,7 @@ def warm_changes(p: Planner, bullet: BulletWorld, start, goal, world, hand, rng)
         current, steps = dict(world), []
         for puts in change_steps(kind, world, hand, rng):
             path, seconds, code = timed_plan(
-                p, start, lambda puts=puts: [p.put_obstacle(k, o) for k, o in puts.items()]
+                p, start, partial(apply_change, p, kind, dict(current), puts)
             )
             current.update(puts)
             mirror(bullet, current)

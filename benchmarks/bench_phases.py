@@ -21,6 +21,7 @@ import json
 import statistics
 import time
 from collections import defaultdict
+from functools import partial
 
 import numpy as np
 
@@ -31,7 +32,7 @@ from neuroplan.service.view.bullet_world import BulletWorld
 
 from .bench_peers import draw_ends, mirror
 from .common import print_table, write_json
-from .peers_worlds import CHANGES, FAMILIES, change_steps, family_world
+from .peers_worlds import CHANGES, FAMILIES, apply_change, change_steps, family_world
 
 PHASES = ("raster", "anchor", "iterations", "ascent", "extract", "trajectory", "encode")
 
@@ -118,9 +119,11 @@ def problem(p: Planner, clock: PhaseClock, bullet: BulletWorld, world: dict, cha
         p.set_world(world)
         p.plan(start, until="converged")
         clock.take()  # the convergence is not the change's
+        current = dict(world)
         for puts in change_steps(kind, world, hand[:3, 3], rng):
-            put = [("raster", lambda puts=puts: [p.put_obstacle(*kv) for kv in puts.items()])]
+            put = [("raster", partial(apply_change, p, kind, dict(current), puts))]
             warm = one_plan(p, clock, start, put)
+            current.update(puts)
             if warm is not None:
                 rows.append((kind, warm))
     return cold, rows

@@ -13,6 +13,9 @@ Changes, each applied to the converged field of the problem's world: a 4 cm sphe
 the path (``drop``), the obstacle nearest the path's middle moved 5 cm towards it (``move``),
 the three nearest moved 5 cm together (``cluster``), and a 12 cm sphere sweeping across the
 path's middle in five 15 cm steps, each step replanned warm from the one before (``sweep``).
+Each is put obstacle by obstacle, as a client publishing one message per obstacle does;
+``cluster_world`` is the cluster published as one world message (the whole world, three of its
+obstacles moved), as a perception system publishing its world each frame does.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from tests.support.oracles import random_world
 
 SHOULDER = np.array([0.0, 0.0, 0.672])
 FAMILIES = ("today", "clutter4", "clutter8", "clutter12", "large", "narrow")
-CHANGES = ("drop", "move", "cluster", "sweep")
+CHANGES = ("drop", "move", "cluster", "sweep", "cluster_world")
 SWEEP_STEPS, SWEEP_STEP, SWEEP_RADIUS = 5, 0.15, 0.12
 
 
@@ -131,7 +134,7 @@ def change_steps(kind: str, world: dict, hand: np.ndarray, rng: np.random.Genera
     if kind == "move":
         k = by_distance[0]
         return [{k: moved(world[k], towards([centre_of(world[k])], 0.05))}]
-    if kind == "cluster":
+    if kind in ("cluster", "cluster_world"):
         ks = by_distance[:3]
         step = towards([centre_of(world[k]) for k in ks], 0.05)
         return [{k: moved(world[k], step) for k in ks}]
@@ -143,3 +146,12 @@ def change_steps(kind: str, world: dict, hand: np.ndarray, rng: np.random.Genera
             for c in centres
         ]
     raise ValueError(f"unknown change {kind!r}")
+
+
+def apply_change(p, kind: str, world: dict, puts: dict) -> None:
+    """One step of a change to planner ``p``, whose world is ``world`` before it."""
+    if kind == "cluster_world":
+        p.set_world({**world, **puts})
+    else:
+        for k, o in puts.items():
+            p.put_obstacle(k, o)

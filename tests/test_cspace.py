@@ -74,6 +74,32 @@ def test_obstacles_rasterized_together_equal_each_alone(puma):
         np.testing.assert_array_equal(got, want)
 
 
+def test_a_world_message_rasterizes_only_what_changed(puma):
+    """A world replaced by one where two obstacles moved and one is new rasterizes those
+    three, in one batch, and holds the cells a fresh rasterization of that world holds."""
+    grid = Grid.for_chain(puma, 24)
+    world = random_world(np.random.default_rng(9), 6)
+    live = CSpace(puma, grid)
+    live.replace_all(world)
+    batches = []
+    inner = live.raster.rasterize_many
+    live.raster.rasterize_many = lambda batch: batches.append(len(batch)) or inner(batch)
+    moved = dict(world)
+    first, second, gone = list(world)[:3]
+    for k in (first, second):
+        o = world[k]
+        points = {p: (np.array(o[p]) + 0.07).tolist() for p in ("center", "p0", "p1") if p in o}
+        moved[k] = {**o, **points}
+    del moved[gone]
+    moved["new"] = {"shape": "sphere", "center": [0.4, 0.3, 0.6], "radius": 0.08}
+    live.replace_all(moved)
+    fresh = CSpace(puma, grid)
+    fresh.replace_all(moved)
+    assert batches == [3]
+    np.testing.assert_array_equal(live.occupied, fresh.occupied)
+    np.testing.assert_array_equal(live.count, fresh.count)
+
+
 def test_incremental_equals_from_scratch(puma):
     grid = Grid.for_chain(puma, 24)
     rng = np.random.default_rng(4)

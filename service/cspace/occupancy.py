@@ -146,7 +146,8 @@ class CSpace:
         self._use_chain(chain)
         if self.raw_grid:
             return CSpaceChange()
-        return self.replace_all(dict(self.obstacles if obstacles is None else obstacles))
+        world = dict(self.obstacles if obstacles is None else obstacles)
+        return self.replace_all(world, reuse=False)
 
     @property
     def occupied(self) -> np.ndarray:
@@ -243,21 +244,29 @@ class CSpace:
         change.seconds = time.perf_counter() - t0
         return change
 
-    def replace_all(self, obstacles: dict[str, Obstacle | dict]) -> CSpaceChange:
-        """Replace the whole world: parse everything first, so a bad entry changes nothing."""
+    def replace_all(
+        self, obstacles: dict[str, Obstacle | dict], reuse: bool = True
+    ) -> CSpaceChange:
+        """Replace the whole world: parse everything first, so a bad entry changes nothing.
+        An obstacle held under the same id with the same geometry keeps its cells (``reuse``;
+        off when the chain changed): a world message where a few obstacles moved rasterizes
+        only those, all together."""
         parsed = {
             k: o if isinstance(o, Obstacle) else parse_obstacle(o) for k, o in obstacles.items()
         }
         t0 = time.perf_counter()
+        kept = {k: self._cells[k] for k, o in parsed.items() if reuse and self._holds(k, o)}
+        fresh = self._rasterize_all({k: o for k, o in parsed.items() if k not in kept})
         before = self.count > 0
         self.count[:] = 0
         self.count[self._own_cells] += 1
-        self.obstacles, self._cells = {}, {}
+        touching, self.obstacles, self._cells = self.touching, {}, {}
         self.raw_grid = False
         self.revision += 1
         contacts = {}
-        for (k, o), cells in zip(parsed.items(), self._rasterize_all(parsed).values(), strict=True):
-            touched = self.fixed_contacts(k, o)
+        for k, o in parsed.items():
+            cells = kept[k] if k in kept else fresh[k]
+            touched = touching.get(k, []) if k in kept else self.fixed_contacts(k, o)
             if touched:
                 contacts[k] = touched
             self.count[cells] += 1
@@ -270,6 +279,18 @@ class CSpace:
             np.flatnonzero(before & ~after),
             time.perf_counter() - t0,
             dict(contacts),
+        )
+
+    def _holds(self, obstacle_id: str, obstacle: Obstacle) -> bool:
+        """Whether ``obstacle_id`` is held with this very geometry (so the same cells)."""
+        held = self.obstacles.get(obstacle_id)
+        return (
+            held is not None
+            and held.shape == obstacle.shape
+            and all(
+                _same(getattr(held, name), getattr(obstacle, name))
+                for name in ("primitives", "coarse", "field")
+            )
         )
 
     def load_grid(self, occupied: np.ndarray) -> CSpaceChange:
@@ -286,3 +307,9 @@ class CSpace:
         self.raw_grid = True
         self.revision += 1
         return CSpaceChange(np.flatnonzero(after & ~before), np.flatnonzero(before & ~after))
+
+
+def _same(a: np.ndarray | None, b: np.ndarray | None) -> bool:
+    if a is None or b is None:
+        return a is b
+    return a.shape == b.shape and bool(np.array_equal(a, b))

@@ -146,7 +146,7 @@ class CSpace:
         self._use_chain(chain)
         if self.raw_grid:
             return CSpaceChange()
-        world = dict(self.obstacles if obstacles is None else obstacles)
+        world: dict[str, Obstacle | dict] = dict(self.obstacles if obstacles is None else obstacles)
         return self.replace_all(world, reuse=False)
 
     @property

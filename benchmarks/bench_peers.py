@@ -119,6 +119,7 @@ def timed_plan(p: Planner, start, change) -> tuple[np.ndarray | None, float, str
 def neuroplan(p: Planner, start, goal, world: dict) -> dict:
     """Cold to the first valid path, then converged, in the problem's world."""
     out: dict = {"ok": False}
+    p.set_world({})  # every obstacle rasterized within the time (a held one keeps its cells)
     first, first_s, refused = timed_plan(p, start, lambda: (p.set_world(world), p.set_goal(goal)))
     if first is None:
         out["refused"] = refused or "not_reached"
@@ -167,6 +168,7 @@ def cold_plan(p: Planner, start, goal, world: dict) -> float:
     """Seconds to the first valid path from a restarted field: the world and the goal from
     scratch, as the cold figure is measured."""
     p.clear_goal()
+    p.set_world({})
     t0 = time.perf_counter()
     p.set_world(world)
     p.set_goal(goal)

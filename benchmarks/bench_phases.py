@@ -104,6 +104,7 @@ def problem(p: Planner, clock: PhaseClock, bullet: BulletWorld, world: dict, cha
         return None
     start, goal = ends
     p.clear_goal()
+    p.set_world({})  # every obstacle rasterized within the time (a held one keeps its cells)
     cold = one_plan(
         p,
         clock,

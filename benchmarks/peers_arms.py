@@ -179,6 +179,7 @@ def run(
             if path is not None:
                 row["rrt_contacts"] = contacts_along(bullet, path)
                 row["rrt_length"] = polyline_length(path)
+            p.set_world({})  # every obstacle rasterized within the time
             t0 = time.perf_counter()
             try:
                 p.set_world(world)

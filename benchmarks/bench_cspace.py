@@ -36,7 +36,8 @@ def main() -> None:
     world = seed_scenario().obstacles
     cs = CSpace(chain, grid)
 
-    full = median_time(lambda: cs.replace_all(world), repeats=5)
+    cs.replace_all(world)  # compiles the kernels
+    full = statistics.median(_from_empty(cs, world) for _ in range(5))
     wall = "open_box_yhi"
     moved = dict(world[wall])
     shifts = iter(np.linspace(-0.05, 0.05, 100))
@@ -108,13 +109,20 @@ def family_worlds(cs: CSpace, chain, n: int) -> list[dict]:
         times, cells = [], 0
         for _ in range(n):
             world = family_world(family, rng, forearm)
-            cs.replace_all({})
-            times.append(median_time(lambda w=world: cs.replace_all(w), repeats=3, warmup=0))
+            times.append(statistics.median(_from_empty(cs, world) for _ in range(3)))
             cells += int(cs.occupied.sum())
         rows.append(
             {"family": family, "worlds": n, "ms": 1e3 * statistics.median(times), "cells": cells}
         )
     return rows
+
+
+def _from_empty(cs: CSpace, world: dict) -> float:
+    """Seconds to replace an empty world by ``world`` (a held obstacle would keep its cells)."""
+    cs.replace_all({})
+    t0 = time.perf_counter()
+    cs.replace_all(world)
+    return time.perf_counter() - t0
 
 
 if __name__ == "__main__":

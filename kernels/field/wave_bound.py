@@ -5,7 +5,7 @@ the start no sooner than cheb(goal, y) + cheb(y, start) iterations after a cold 
 the wave's age reaches that sum for a block, the block can only matter through a detour; a
 cold plan whose path runs near the straight line then computes a thin region around it, not
 the whole ball the wave would fill. Blocks whose sum is within ``slack`` of the ends' own
-distance are admitted at once (the straight path's neighbourhood, exact as without a bound).
+distance are admitted at once (the straight path's neighbourhood computes as without a bound).
 """
 
 import numpy as np

@@ -336,32 +336,29 @@ class Planner:
         if self.params.cold_wave_slack is not None:
             self.field.aim(start_cell, self.params.cold_wave_slack)
         limit = max_iterations or 4 * self.grid.size + 100
-        _, head = self.field.ascend_head(start_cell)
-        e_prev = self._error(head)
-        valid = valid_head(head, goal.nearest(head).cell, e_prev, self.widths_unit)
-        first_valid = self.iterations - self.changed_at if valid else None
-        if valid:
-            self.field.release()
-        self.warm.iterated(self.field, valid, stepped=False)
-        evolve = 0
         deadline = math.inf if max_seconds is None else t0 + max_seconds
-        while evolve < limit and (evolve == 0 or time.perf_counter() < deadline):
+        first_valid, e_prev, evolve = None, None, 0
+        while True:  # the path from the field as it is, then after each iteration
+            _, head = self.field.ascend_head(start_cell)
+            e = self._error(head)
+            if e_prev is not None:
+                self.mu = adapt_mu(self.mu, e - e_prev, self.params.d_mu, self.mu_max)
+            e_prev = e
+            valid = valid_head(head, goal.nearest(head).cell, e, self.widths_unit)
+            self.warm.iterated(self.field, valid, stepped=evolve > 0)
+            if valid and first_valid is None:
+                first_valid = self.iterations - self.changed_at
+                if evolve:
+                    self.warm.found_valid(self.field)
+                self.field.release()  # the cold wave's bound ends with the path
+            if valid and until == "converged" and evolve and evolve % SETTLE_EVERY == 0:
+                self.settling.note(self.iterations, start_cell, self.field.ascend(start_cell))
             if valid and (until == "valid" or self.converged):
+                break
+            if evolve >= limit or (evolve > 0 and time.perf_counter() >= deadline):
                 break
             self.step()
             evolve += 1
-            _, head = self.field.ascend_head(start_cell)
-            e = self._error(head)
-            self.mu = adapt_mu(self.mu, e - e_prev, self.params.d_mu, self.mu_max)
-            e_prev = e
-            valid = valid_head(head, goal.nearest(head).cell, e, self.widths_unit)
-            self.warm.iterated(self.field, valid)
-            if valid and first_valid is None:
-                first_valid = self.iterations - self.changed_at
-                self.warm.found_valid(self.field)
-                self.field.release()
-            if valid and until == "converged" and evolve % SETTLE_EVERY == 0:
-                self.settling.note(self.iterations, start_cell, self.field.ascend(start_cell))
         t1 = time.perf_counter()
         result = self.path_from(start, start_anchor)
         result.iterations_to_valid = first_valid

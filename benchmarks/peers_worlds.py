@@ -13,9 +13,11 @@ Changes, each applied to the converged field of the problem's world: a 4 cm sphe
 the path (``drop``), the obstacle nearest the path's middle moved 5 cm towards it (``move``),
 the three nearest moved 5 cm together (``cluster``), and a 12 cm sphere sweeping across the
 path's middle in five 15 cm steps, each step replanned warm from the one before (``sweep``).
-Each is put obstacle by obstacle, as a client publishing one message per obstacle does;
-``cluster_world`` is the cluster published as one world message (the whole world, three of its
-obstacles moved), as a perception system publishing its world each frame does.
+Each is put obstacle by obstacle, as a client publishing one message per obstacle does: the
+cluster's three PUTs as one burst, which the service's loop takes together and applies as one
+change (``Planner.put_obstacles``); ``cluster_world`` is the cluster published as one world
+message (the whole world, three of its obstacles moved), as a perception system publishing its
+world each frame does.
 """
 
 from __future__ import annotations
@@ -153,5 +155,4 @@ def apply_change(p, kind: str, world: dict, puts: dict) -> None:
     if kind == "cluster_world":
         p.set_world({**world, **puts})
     else:
-        for k, o in puts.items():
-            p.put_obstacle(k, o)
+        p.put_obstacles(puts)

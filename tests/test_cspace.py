@@ -100,6 +100,48 @@ def test_a_world_message_rasterizes_only_what_changed(puma):
     np.testing.assert_array_equal(live.count, fresh.count)
 
 
+def test_obstacles_put_together_equal_each_put_alone(puma):
+    """``put_many``: overlapping obstacles (cells counted once each), one moved, one held
+    unchanged (not rasterized again) and new ones, in one batch, give the cells, counts and
+    flipped cells that putting them one at a time gives; a bad one changes nothing."""
+    grid = Grid.for_chain(puma, 24)
+    world = random_world(np.random.default_rng(12), 5)
+    world["gone"] = {"shape": "sphere", "center": [0.5, -0.3, 0.5], "radius": 0.1}
+    one, many = CSpace(puma, grid), CSpace(puma, grid)
+    one.replace_all(world)
+    many.replace_all(world)
+    first, second = list(world)[:2]
+    o = world[first]
+    puts = {
+        first: {
+            **o,
+            **{p: (np.array(o[p]) + 0.06).tolist() for p in ("center", "p0", "p1") if p in o},
+        },
+        second: world[second],
+        "gone": {"shape": "sphere", "center": [3.0, 3.0, 3.0], "radius": 0.1},  # out of reach
+        "a": {"shape": "sphere", "center": [0.4, 0.3, 0.6], "radius": 0.1},
+        "b": {"shape": "sphere", "center": [0.45, 0.3, 0.6], "radius": 0.1},  # overlaps a
+    }
+    before = many.occupied.reshape(-1).copy()
+    for k, o in puts.items():
+        one.put(k, o)
+    batches = []
+    inner = many.raster.rasterize_many
+    many.raster.rasterize_many = lambda batch: batches.append(len(batch)) or inner(batch)
+    change = many.put_many(puts)
+    assert batches == [4]  # the unchanged one keeps its cells
+    np.testing.assert_array_equal(many.count, one.count)
+    after = many.occupied.reshape(-1)
+    np.testing.assert_array_equal(change.occupied, np.flatnonzero(after & ~before))
+    np.testing.assert_array_equal(change.freed, np.flatnonzero(before & ~after))
+    assert change.occupied.size and change.freed.size
+    revision = many.revision
+    with pytest.raises(InvalidObstacle):
+        many.put_many({"c": puts["a"], "d": {"shape": "sphere", "center": [0, 0, 0]}})
+    assert "c" not in many.obstacles and many.revision == revision
+    np.testing.assert_array_equal(many.count, one.count)
+
+
 def test_incremental_equals_from_scratch(puma):
     grid = Grid.for_chain(puma, 24)
     rng = np.random.default_rng(4)

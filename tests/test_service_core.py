@@ -11,10 +11,18 @@ import numpy as np
 import pytest
 
 from neuroplan.clients import protocol as proto
+from neuroplan.service.cspace.occupancy import CSpace
 from neuroplan.service.planning import errors
 from neuroplan.service.planning.planner import Planner
 from neuroplan.service.runtime import messages
-from neuroplan.service.runtime.commands import ClearGoal, PlanQuery, WorldQuery
+from neuroplan.service.runtime.commands import (
+    ClearGoal,
+    ClearState,
+    PlanQuery,
+    PutObstacle,
+    WorldQuery,
+    put_runs,
+)
 from neuroplan.service.runtime.core import ServiceCore
 from neuroplan.service.runtime.limits import Limits
 from neuroplan.service.runtime.wire_errors import WIRE_CODES, wire_error
@@ -160,6 +168,53 @@ def test_a_plan_query_for_the_live_goal_waits_while_the_field_is_lent(core):
     tick_until(t, lambda: len(t.replies) == 2)
     ends = [r["waypoints"][-1] for ok, r in t.replies if ok]
     np.testing.assert_allclose(ends, [OTHER_GOAL, GOAL])
+
+
+def test_obstacle_puts_taken_together_are_one_change_with_an_outcome_each(core):
+    """Obstacle PUTs the loop takes together are rasterized in one batch and change the
+    field once; each is checked on its own (the one past the obstacle limit is refused and
+    changes nothing) and its outcome names the version it makes."""
+    t = Transport(core)
+    t.put(KEYS.goal, {"q": GOAL})
+    t.put(KEYS.obstacle("x"), {"shape": "sphere", "center": [3, 3, 3], "radius": 0.1})
+    core.limits = Limits(max_obstacles=3)
+    balls = {
+        k: {"shape": "sphere", "center": c, "radius": 0.1}
+        for k, c in (("x", [0.5, 0, 0.5]), ("a", [0.3, 0.3, 0.6]), ("b", [0, 0.5, 0.4]))
+    }
+    balls["c"] = {"shape": "sphere", "center": [0.3, -0.4, 0.6], "radius": 0.1}
+    puts = [
+        (t.decoder.input(KEYS.obstacle(k), json.dumps(o).encode()), KEYS.obstacle(k), f"c/{n}")
+        for n, (k, o) in enumerate(balls.items())
+    ]
+    batches = []
+    raster = core.planner.cspace.raster
+    inner = raster.rasterize_many
+    raster.rasterize_many = lambda batch: batches.append(len(batch)) or inner(batch)
+    out = t.send(core.apply_puts(puts))
+    outcomes = {m["ref"]: m for s, m in out if s == "outcomes"}
+    assert [
+        (outcomes[f"c/{n}"]["outcome"], outcomes[f"c/{n}"]["world_version"]) for n in range(3)
+    ] == [
+        ("accepted", 2),
+        ("accepted", 3),
+        ("accepted", 4),
+    ]
+    assert (outcomes["c/3"]["outcome"], outcomes["c/3"]["code"]) == ("rejected", "too_large")
+    assert batches == [3] and core.planner.world_version == 4
+    assert set(core.planner.cspace.obstacles) == {"x", "a", "b"}
+    fresh = CSpace(core.planner.cspace.chain, core.planner.grid)
+    fresh.replace_all({k: balls[k] for k in ("x", "a", "b")})
+    np.testing.assert_array_equal(core.planner.occupied, fresh.occupied)
+
+
+def test_consecutive_obstacle_puts_of_distinct_ids_run_together():
+    ball = {"shape": "sphere", "center": [0.5, 0, 0.5], "radius": 0.1}
+    decoder = WireDecoder(KEYS, 3, Limits())
+    put = {k: decoder.input(KEYS.obstacle(k), json.dumps(ball).encode()) for k in "abc"}
+    assert isinstance(put["a"], PutObstacle)
+    inputs = [(put["a"], 0), (put["b"], 1), (put["a"], 2), (ClearState(), 3), (put["c"], 4)]
+    assert [[n for _, n in run] for run in put_runs(inputs)] == [[0, 1], [2], [3], [4]]
 
 
 def test_queries_are_answered_from_the_core(core):

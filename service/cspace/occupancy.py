@@ -170,14 +170,15 @@ class CSpace:
         return self._labels[1]
 
     def _apply(self, add: np.ndarray, remove: np.ndarray) -> CSpaceChange:
+        """One cell count added for each entry of ``add`` and taken for each of ``remove``
+        (several obstacles' cells: an index may repeat); the cells whose occupancy flipped."""
         self.revision += 1
-        before_add = self.count[add] == 0
-        self.count[add] += 1
-        self.count[remove] -= 1
-        became_occupied = add[before_add]
-        became_free = remove[self.count[remove] == 0]
-        both = np.intersect1d(became_occupied, became_free)
-        return CSpaceChange(np.setdiff1d(became_occupied, both), np.setdiff1d(became_free, both))
+        touched = np.union1d(add, remove)
+        before = self.count[touched] > 0
+        np.add.at(self.count, add, 1)
+        np.subtract.at(self.count, remove, 1)
+        after = self.count[touched] > 0
+        return CSpaceChange(touched[after & ~before], touched[before & ~after])
 
     def excluded(self, obstacle_id: str) -> np.ndarray | None:
         """Which spheres ``obstacle_id`` may touch (its allowed links), or None."""
@@ -208,25 +209,36 @@ class CSpace:
 
     def put(self, obstacle_id: str, obstacle: Obstacle | dict) -> CSpaceChange:
         """Add or replace one obstacle; only its old and new cells are touched."""
-        if not isinstance(obstacle, Obstacle):
-            obstacle = parse_obstacle(obstacle)
+        return self.put_many({obstacle_id: obstacle})
+
+    def put_many(self, obstacles: dict[str, Obstacle | dict]) -> CSpaceChange:
+        """Add or replace these obstacles in one change, rasterized together: parsed first,
+        so a bad one changes nothing; only their old and new cells are touched, and one held
+        with the same geometry keeps its cells (a sensor publishing every obstacle each
+        frame)."""
+        parsed = {
+            k: o if isinstance(o, Obstacle) else parse_obstacle(o) for k, o in obstacles.items()
+        }
         t0 = time.perf_counter()
-        new = self._rasterize(obstacle_id, obstacle)
-        old = self._cells.get(obstacle_id, np.empty(0, dtype=np.int64))
+        new = self._rasterize_all({k: o for k, o in parsed.items() if not self._holds(k, o)})
+        empty = np.empty(0, dtype=np.int64)
+        olds = {k: self._cells.get(k, empty) for k in new}
         change = self._apply(
-            np.setdiff1d(new, old, assume_unique=True), np.setdiff1d(old, new, assume_unique=True)
+            np.concatenate([empty, *(np.setdiff1d(new[k], olds[k], True) for k in new)]),
+            np.concatenate([empty, *(np.setdiff1d(olds[k], new[k], True) for k in new)]),
         )
-        self.obstacles[obstacle_id] = obstacle
-        self._cells[obstacle_id] = new
+        for k, cells in new.items():
+            self.obstacles[k] = parsed[k]
+            self._cells[k] = cells
+            touched = self.fixed_contacts(k, parsed[k])
+            self.touching.pop(k, None)
+            if touched:
+                change.fixed_contacts[k] = self.touching[k] = touched
         change.seconds = time.perf_counter() - t0
-        touched = self.fixed_contacts(obstacle_id, obstacle)
-        self.touching.pop(obstacle_id, None)
-        if touched:
-            change.fixed_contacts[obstacle_id] = self.touching[obstacle_id] = touched
         log.debug(
-            "obstacle %s: %d cells, +%d -%d in %.1f ms",
-            obstacle_id,
-            new.size,
+            "obstacles %s: %d cells, +%d -%d in %.1f ms",
+            ", ".join(new) or "(unchanged)",
+            sum(c.size for c in new.values()),
             change.occupied.size,
             change.freed.size,
             change.seconds * 1e3,

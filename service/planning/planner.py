@@ -43,8 +43,7 @@ __all__ = ["PlanResult", "Planner", "PlanningError", "Unreachable"]
 
 
 class Planner:
-    """One robot's configuration space and live activity field; not thread-safe (one loop
-    owns it)."""
+    """One robot's configuration space and live activity field; one loop owns it."""
 
     def __init__(
         self,
@@ -87,7 +86,7 @@ class Planner:
         own = with_held(self._own_arm, c)
         self.cspace = CSpace(field_chain, self.grid, allowed_contacts, own, meshes)
         self.bases = BasisChoice(
-            self.carried, self.cspace, basis, lambda c: self._world_changed(c, bump=False)
+            self.carried, self.cspace, basis, lambda c: self._world_changed(c, bump=0)
         )
         self.joint_limits = joint_limits_of(c, joint_limits)
         p = self.params
@@ -219,12 +218,13 @@ class Planner:
             self.restart()
 
     # ------------------------------------------------------------------ world
-    def _world_changed(self, change: CSpaceChange, bump: bool = True) -> CSpaceChange:
+    def _world_changed(self, change: CSpaceChange, bump: int = 1) -> CSpaceChange:
+        """``bump``: how many world changes ``change`` counts as (its ``world_version`` steps)."""
         self.settling.changed()
         self.warm.changing(self.params, self.field)
         self.field.set_cells(change.occupied, 1)
         self.field.set_cells(change.freed, 0)
-        self.world_version += int(bump)
+        self.world_version += bump
         if change.empty:
             return change
         if self.params.warm_start and self.warm.keep_after_change(
@@ -242,7 +242,12 @@ class Planner:
         self.changed_at = self.iterations
 
     def put_obstacle(self, obstacle_id: str, obstacle) -> CSpaceChange:
-        return self._world_changed(self.cspace.put(obstacle_id, obstacle))
+        return self.put_obstacles({obstacle_id: obstacle})
+
+    def put_obstacles(self, obstacles: dict) -> CSpaceChange:
+        """Several obstacle PUTs as one change of cells and of the field (one rasterization,
+        one invalidation), each counted in ``world_version``; nothing changes if one is bad."""
+        return self._world_changed(self.cspace.put_many(obstacles), bump=len(obstacles))
 
     def remove_obstacle(self, obstacle_id: str) -> CSpaceChange:
         return self._world_changed(self.cspace.remove(obstacle_id))

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 from neuroplan.service.cspace.obstacles import Obstacle
 from neuroplan.service.robot.attached import Attached
@@ -87,6 +88,28 @@ InputCommand = (
     | Attach
     | Detach
 )
+
+T = TypeVar("T")
+
+
+def put_runs(inputs: list[tuple[InputCommand, T]]) -> list[list[tuple[InputCommand, T]]]:
+    """``inputs`` in order, in runs: consecutive obstacle PUTs of distinct ids together (the
+    core applies such a run as one change, ``ServiceCore.apply_puts``), every other command
+    alone."""
+    runs: list[list[tuple[InputCommand, T]]] = []
+    for item in inputs:
+        command, run = item[0], runs[-1] if runs else None
+        if (
+            isinstance(command, PutObstacle)
+            and run is not None
+            and isinstance(run[-1][0], PutObstacle)
+            and all(command.obstacle_id != getattr(c, "obstacle_id", None) for c, _ in run)
+        ):
+            run.append(item)
+        else:
+            runs.append([item])
+    return runs
+
 
 # reply(ok, payload): how the core answers a query, whatever carried it.
 Reply = Callable[[bool, Message], None]

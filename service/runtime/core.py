@@ -40,6 +40,7 @@ from neuroplan.service.runtime.commands import (
     SetWorld,
     WorldQuery,
 )
+from neuroplan.service.runtime.fixed_contacts import FixedContactReports
 from neuroplan.service.runtime.limits import Limits
 from neuroplan.service.runtime.plan_queries import PlanQueries
 from neuroplan.service.runtime.pose_goals import PoseGoals
@@ -78,8 +79,7 @@ class ServiceCore:
     _status_due: bool = False
     plans: PlanQueries = field(init=False)
     poses: PoseGoals = field(init=False)
-    # obstacle id -> the fixed links it was last reported touching (each contact once)
-    _fixed_contacts: dict[str, list[str]] = field(default_factory=dict)
+    contacts: FixedContactReports = field(default_factory=FixedContactReports)
 
     def __post_init__(self) -> None:
         self.plans = PlanQueries(
@@ -115,14 +115,17 @@ class ServiceCore:
         outcome: str,
         code: str | None = None,
         detail: str | None = None,
+        world_version: int | None = None,
     ) -> Output:
+        """``world_version``: the version after this input (default: the planner's now)."""
+        version = self.planner.world_version if world_version is None else world_version
         return (
             "outcomes",
             messages.Outcome(
                 key=key,
                 ref=ref,
                 outcome=outcome,
-                world_version=self.planner.world_version,
+                world_version=version,
                 code=code,
                 detail=detail,
             ),
@@ -155,28 +158,55 @@ class ServiceCore:
         accepted = self.outcome(source, ref, "accepted", detail=detail)
         return [accepted, *self._fixed_contact_events(source)]
 
-    def _fixed_contact_events(self, source: str) -> list[Output]:
-        """One ``touches_fixed_link`` event per obstacle and set of fixed links it touches:
-        such contacts hold for every configuration, so they are ignored, as MoveIt's allowed
-        collisions are, and reported once instead of blocking everything."""
-        now = {
-            oid: links
-            for oid, links in self.planner.fixed_contacts().items()
-            if oid in self.planner.cspace.obstacles
-        }
-        out = []
-        for oid, links in now.items():
-            if self._fixed_contacts.get(oid) != links:
-                out.append(
-                    self.event(
-                        source,
-                        "touches_fixed_link",
-                        f"obstacle {oid!r} touches {', '.join(links)}, which no planned joint "
-                        "moves: that contact is ignored (allowed_contacts names others)",
-                    )
-                )
-        self._fixed_contacts = now
-        return out
+    def apply_puts(self, puts: list[tuple[PutObstacle, str, str | None]]) -> list[Output]:
+        """Obstacle PUTs of distinct ids as one change (``Planner.put_obstacles``: one
+        rasterization, one change of the field, where one at a time pays each per PUT). Each
+        is checked as ``apply`` checks it and gets its own outcome, with the version it makes;
+        a refused one changes nothing."""
+        arrived, p = time.perf_counter(), self.planner
+        out: list[Output] = []
+        batch: dict[str, object] = {}
+        taken: list[tuple[str, str | None]] = []
+        for command, source, ref in puts:
+            try:
+                self._check_put(command.obstacle_id, len(set(batch) - set(p.cspace.obstacles)))
+            except ProtocolError as exc:
+                out += self.rejected(source, ref, exc.code, exc.detail)
+                continue
+            batch[command.obstacle_id] = command.obstacle
+            taken.append((source, ref))
+        if not batch:
+            return out
+        base = p.world_version
+        p.put_obstacles(batch)
+        self.world_changed(taken[-1][0], arrived)
+        self._status_due = True
+        for n, (source, ref) in enumerate(taken, 1):
+            out.append(self.outcome(source, ref, "accepted", world_version=base + n))
+        sources = {oid: source for oid, (source, _) in zip(batch, taken, strict=True)}
+        return out + self._fixed_contact_events(taken[-1][0], sources)
+
+    def _check_put(self, oid: str, adding: int = 0) -> None:
+        """ProtocolError if obstacle ``oid`` may not be put: the arm holds it, or the world
+        (with ``adding`` new ids still to be put with it) is full."""
+        p = self.planner
+        if oid in p.attached:
+            raise ProtocolError(
+                "held", f"the arm holds {oid!r}: DELETE attached/{oid} to place it first"
+            )
+        held = len(p.cspace.obstacles) + adding
+        if oid not in p.cspace.obstacles and held >= self.limits.max_obstacles:
+            raise ProtocolError("too_large", f"the world already holds {held} obstacles, the limit")
+
+    def _fixed_contact_events(
+        self, source: str, sources: dict[str, str] | None = None
+    ) -> list[Output]:
+        """A ``touches_fixed_link`` event for each new contact (``FixedContactReports``), on
+        the key that put the obstacle (``sources``: obstacle id -> key, where not ``source``)."""
+        return [
+            self.event((sources or {}).get(oid, source), "touches_fixed_link", detail)
+            for oid, detail in self.contacts.news(self.planner)
+        ]
 
     def _apply(self, command: InputCommand) -> tuple[bool, str | None]:
         """Whether the command changed the world or the goal, and what its outcome should
@@ -207,15 +237,7 @@ class ServiceCore:
                 self.state = self.state_velocity = None
                 return False, None
             case PutObstacle(oid, obstacle):
-                if oid in p.attached:
-                    raise ProtocolError(
-                        "held", f"the arm holds {oid!r}: DELETE attached/{oid} to place it first"
-                    )
-                held = p.cspace.obstacles
-                if oid not in held and len(held) >= self.limits.max_obstacles:
-                    raise ProtocolError(
-                        "too_large", f"the world already holds {len(held)} obstacles, the limit"
-                    )
+                self._check_put(oid)
                 p.put_obstacle(oid, obstacle)
             case RemoveObstacle(oid):
                 if oid not in p.cspace.obstacles:

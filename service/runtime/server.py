@@ -18,6 +18,7 @@ from functools import partial
 from neuroplan.clients import protocol as proto
 from neuroplan.service.planning.warm_up import warm_up
 from neuroplan.service.runtime import messages
+from neuroplan.service.runtime.commands import PutObstacle, put_runs
 from neuroplan.service.runtime.inbox import Write
 from neuroplan.service.runtime.settings import ServeSettings
 from neuroplan.service.runtime.wire_errors import error_reply
@@ -212,8 +213,7 @@ class Server:
                 # from plain publishers they would flood the outcomes key for no reader
                 if s.ref is not None or s.outcome != "coalesced"
             ]
-            for w in samples:
-                outputs += self._guarded(w.key, partial(self._input, w), write=w)
+            outputs += self._inputs(samples)
             persist()  # before anything, an accepted outcome first, names the version
             for q in queries:
                 outputs += self._guarded(q.key, partial(self._query, q))
@@ -222,11 +222,32 @@ class Server:
             else:
                 outputs += core.status_outputs()
 
-    def _input(self, write: Write) -> list:
-        try:
-            command = self.decoder.input(write.key, write.payload)
-        except proto.ProtocolError as exc:
-            return self.core.rejected(write.key, write.ref, exc.code, exc.detail)
+    def _inputs(self, samples: list[Write]) -> list:
+        """The writes taken together, in order: consecutive obstacle PUTs as one change
+        (``ServiceCore.apply_puts``), one at a time again if that fails unforeseen."""
+        decoded: list = []
+        for w in samples:
+            try:
+                decoded.append((self.decoder.input(w.key, w.payload), w))
+            except proto.ProtocolError as exc:
+                decoded.append((exc, w))
+        out = []
+        for run in put_runs(decoded):
+            if len(run) > 1:
+                try:
+                    puts = [(c, w.key, w.ref) for c, w in run if isinstance(c, PutObstacle)]
+                    out += self.core.apply_puts(puts)
+                    continue
+                except Exception:
+                    log.exception("obstacle PUTs together failed; applying them one at a time")
+            for command, w in run:
+                out += self._guarded(w.key, partial(self._input, command, w), write=w)
+        return out
+
+    def _input(self, command, write: Write) -> list:
+        """One decoded write (or the ProtocolError its decoding raised) carried out."""
+        if isinstance(command, proto.ProtocolError):
+            return self.core.rejected(write.key, write.ref, command.code, command.detail)
         return self.core.apply(command, write.key, write.ref)
 
     def _query(self, msg) -> list:

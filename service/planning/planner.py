@@ -13,6 +13,7 @@ import numpy as np
 
 from neuroplan.service.cspace.grid import DEFAULT_CELLS, Grid, check_fits
 from neuroplan.service.cspace.occupancy import CSpace, CSpaceChange
+from neuroplan.service.planning import connectivity
 from neuroplan.service.planning.basis import BasisChoice
 from neuroplan.service.planning.carried import CarriedJoints, CarryBasis
 from neuroplan.service.planning.ends import Anchor, EndAnchors
@@ -309,14 +310,8 @@ class Planner:
             self.iterations += 1
         return self.last_delta
 
-    def reachable(self, start_cell) -> bool:
-        """Whether a target cell lies in the start cell's component of free cells: at once
-        where the field's ascent (through free cells) meets one, else by labelling them."""
-        if tuple(self.field.ascend_head(start_cell)[1]) in self.goal_cells:
-            return True
-        labels = self.cspace.component_labels()
-        mine = labels[tuple(start_cell)]
-        return bool(mine != 0 and any(labels[c] == mine for c in self.goal_cells))
+    def reachable(self, start_cell) -> bool:  # ``connectivity.reachable`` to the targets
+        return connectivity.reachable(self.field, self.cspace, start_cell, self.goal_cells)
 
     def _error(self, head: np.ndarray) -> float:
         """The seed's e of the path head to its nearest target (``seed_rules.head_error``)."""
@@ -336,7 +331,7 @@ class Planner:
         start_anchor, goal = self.bases.connect(
             start, self.goals.goal, lambda: self._ends_in_basis(start)
         )
-        start_cell = start_anchor.cell
+        start_cell, deferred = start_anchor.cell, connectivity.deferred(self.carried, goal)
         self.warm.planning_from(self.field, start_cell)
         if self.params.cold_wave_slack is not None:
             self.field.aim(start_cell, self.params.cold_wave_slack)
@@ -350,6 +345,8 @@ class Planner:
                 self.mu = adapt_mu(self.mu, e - e_prev, self.params.d_mu, self.mu_max)
             e_prev = e
             valid = valid_head(head, goal.nearest(head).cell, e, self.widths_unit)
+            if not valid and deferred:
+                deferred = not self._check_connected(goal, start_cell)
             self.warm.iterated(self.field, valid, stepped=evolve > 0)
             if valid and first_valid is None:
                 first_valid = self.iterations - self.changed_at
@@ -374,15 +371,24 @@ class Planner:
         goal = self._live_goal()
         start_anchor = self.goals.start(start)
         start_cell = start_anchor.cell
+        if connectivity.deferred(self.carried, goal):  # asked by ``_check_connected``
+            return start_anchor, goal
         if not self.reachable(start_cell) and any(a.via is not None for a in goal.anchors):
             # A joined goal may have another free cell in the start's component.
             goal = self._live_goal(start_label=int(self.cspace.component_labels()[start_cell]))
         if not self.reachable(start_cell):
-            raise Unreachable(
-                f"the goal cell {', '.join(map(str, map(list, goal.cells)))} is not connected "
-                f"to the start cell {list(start_cell)} through free cells"
-            )
+            raise connectivity.unreachable(goal, start_cell)
         return start_anchor, goal
+
+    def _check_connected(self, goal: GoalSet, start_cell: tuple[int, ...]) -> bool:
+        """Asked once ``LABEL_AFTER`` iterations since the change gave no valid path: whether
+        it was asked (Unreachable if the ends are not connected)."""
+        if self.iterations - self.changed_at < connectivity.LABEL_AFTER:
+            return False
+        if not self.reachable(start_cell):
+            self.field.release()
+            raise connectivity.unreachable(goal, start_cell)
+        return True
 
     def trajectory(self, waypoints: np.ndarray, start_velocity=None) -> Trajectory:
         """A path's timing within the joint limits, never leaving its free cells (nor the

@@ -12,7 +12,6 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
-from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
@@ -21,47 +20,49 @@ def shortest_in_tube(
     occupied: np.ndarray, cells: np.ndarray, widths: np.ndarray, radius: int = 2
 ) -> np.ndarray:
     """The shortest free cell path from ``cells[0]`` to ``cells[-1]`` within ``radius``
-    (Chebyshev) of ``cells``; ``cells`` itself when it is already the shortest."""
+    (Chebyshev) of ``cells``; ``cells`` itself when it is already the shortest. The tube's
+    cells are gathered around the path itself, not over its bounding box, which for a path
+    across the grid is most of the grid."""
     cells = np.asarray(cells, dtype=np.int64)
     if len(cells) < 3 or radius < 1:
         return cells
     shape = np.array(occupied.shape)
     K = len(shape)
-    lo = np.maximum(cells.min(axis=0) - radius, 0)
-    hi = np.minimum(cells.max(axis=0) + radius + 1, shape)
-    box = tuple(hi - lo)
-    on_path = np.zeros(box, dtype=bool)
-    on_path[tuple((cells - lo).T)] = True
-    tube = ndimage.binary_dilation(on_path, structure=np.ones((2 * radius + 1,) * K, dtype=bool))
-    sub = occupied[tuple(slice(a, b) for a, b in zip(lo, hi, strict=True))]
-    tube &= ~sub
-    tube[tuple((cells - lo).T)] = True  # the ascent's own cells are free by construction
-    index = np.full(box, -1, dtype=np.int64)
-    nodes = np.argwhere(tube)
-    index[tuple(nodes.T)] = np.arange(len(nodes))
+    ball = np.array(list(itertools.product(range(-radius, radius + 1), repeat=K)))
+    around = (cells[:, None, :] + ball[None]).reshape(-1, K)
+    around = around[np.all((around >= 0) & (around < shape), axis=1)]
+    flat = np.unique(np.ravel_multi_index(tuple(around.T), occupied.shape))
+    on_path = np.ravel_multi_index(tuple(cells.T), occupied.shape)
+    # the ascent's own cells are free by construction
+    flat = flat[~occupied.reshape(-1)[flat] | np.isin(flat, on_path)]
+    nodes = np.column_stack(np.unravel_index(flat, occupied.shape))
+    # each node's index at its cell of the grid padded by one cell a side: neighbours are
+    # then fixed flat offsets, and the padding (-1) ends the tube at the grid's edge
+    padded = tuple(shape + 2)
+    at = np.ravel_multi_index(tuple((nodes + 1).T), padded)
+    index = np.full(int(np.prod(padded)), -1, dtype=np.int64)
+    index[at] = np.arange(len(nodes))
+    centre = int(np.ravel_multi_index((1,) * K, padded))
     rows, cols, data = [], [], []
     for off in itertools.product((-1, 0, 1), repeat=K):
         if not any(off):
             continue
-        nb = nodes + np.array(off)
-        ok = np.all((nb >= 0) & (nb < np.array(box)), axis=1)
-        j = np.full(len(nodes), -1)
-        j[ok] = index[tuple(nb[ok].T)]
-        ok = j >= 0
-        rows.append(np.flatnonzero(ok))
-        cols.append(j[ok])
-        data.append(np.full(ok.sum(), float(np.linalg.norm(np.array(off) * widths))))
+        j = index[at + int(np.ravel_multi_index(np.array(off) + 1, padded)) - centre]
+        hit = np.flatnonzero(j >= 0)
+        rows.append(hit)
+        cols.append(j[hit])
+        data.append(np.full(hit.size, float(np.linalg.norm(np.array(off) * widths))))
     graph = coo_matrix(
         (np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))),
         shape=(len(nodes), len(nodes)),
     ).tocsr()
-    s, g = index[tuple(cells[0] - lo)], index[tuple(cells[-1] - lo)]
+    s, g = np.searchsorted(flat, on_path[[0, -1]])
     dist, pred = dijkstra(graph, indices=s, return_predecessors=True)
     if not np.isfinite(dist[g]):
         return cells
     out = [g]
     while out[-1] != s:
         out.append(pred[out[-1]])
-    refined = nodes[out[::-1]] + lo
+    refined = nodes[out[::-1]]
     old = float(np.linalg.norm(np.diff(cells, axis=0) * widths, axis=1).sum())
     return refined if dist[g] < old - 1e-12 else cells

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -31,8 +32,6 @@ class CSpaceChange:
     occupied: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
     freed: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
     seconds: float = 0.0
-    # obstacle id -> the fixed links it touches (ignored for the occupancy, reported instead)
-    fixed_contacts: dict[str, list[str]] = field(default_factory=dict)
 
     @property
     def empty(self) -> bool:
@@ -211,11 +210,13 @@ class CSpace:
         """Add or replace one obstacle; only its old and new cells are touched."""
         return self.put_many({obstacle_id: obstacle})
 
-    def put_many(self, obstacles: dict[str, Obstacle | dict]) -> CSpaceChange:
-        """Add or replace these obstacles in one change, rasterized together: parsed first,
-        so a bad one changes nothing; only their old and new cells are touched, and one held
-        with the same geometry keeps its cells (a sensor publishing every obstacle each
-        frame)."""
+    def put_many(
+        self, obstacles: Mapping[str, Obstacle | dict], drop: tuple[str, ...] = ()
+    ) -> CSpaceChange:
+        """Add or replace these obstacles (and remove those of ``drop``) in one change,
+        rasterized together: parsed first, so a bad one changes nothing; only their old and
+        new cells are touched, and one held with the same geometry keeps its cells (a sensor
+        publishing every obstacle each frame)."""
         parsed = {
             k: o if isinstance(o, Obstacle) else parse_obstacle(o) for k, o in obstacles.items()
         }
@@ -223,17 +224,21 @@ class CSpace:
         new = self._rasterize_all({k: o for k, o in parsed.items() if not self._holds(k, o)})
         empty = np.empty(0, dtype=np.int64)
         olds = {k: self._cells.get(k, empty) for k in new}
+        gone = [self._cells[k] for k in drop]
         change = self._apply(
             np.concatenate([empty, *(np.setdiff1d(new[k], olds[k], True) for k in new)]),
-            np.concatenate([empty, *(np.setdiff1d(olds[k], new[k], True) for k in new)]),
+            np.concatenate([empty, *gone, *(np.setdiff1d(olds[k], new[k], True) for k in new)]),
         )
+        for k in drop:
+            del self.obstacles[k], self._cells[k]
+            self.touching.pop(k, None)
         for k, cells in new.items():
             self.obstacles[k] = parsed[k]
             self._cells[k] = cells
             touched = self.fixed_contacts(k, parsed[k])
             self.touching.pop(k, None)
             if touched:
-                change.fixed_contacts[k] = self.touching[k] = touched
+                self.touching[k] = touched
         change.seconds = time.perf_counter() - t0
         log.debug(
             "obstacles %s: %d cells, +%d -%d in %.1f ms",
@@ -260,37 +265,37 @@ class CSpace:
         self, obstacles: dict[str, Obstacle | dict], reuse: bool = True
     ) -> CSpaceChange:
         """Replace the whole world: parse everything first, so a bad entry changes nothing.
-        An obstacle held under the same id with the same geometry keeps its cells (``reuse``;
-        off when the chain changed): a world message where a few obstacles moved rasterizes
-        only those, all together."""
+        With ``reuse`` (off when the chain changed) it is one ``put_many``: an obstacle held
+        under the same id with the same geometry keeps its cells, so a world message where a
+        few obstacles moved rasterizes only those, all together, and touches only their
+        cells."""
         parsed = {
             k: o if isinstance(o, Obstacle) else parse_obstacle(o) for k, o in obstacles.items()
         }
+        if reuse and not self.raw_grid:
+            return self.put_many(parsed, drop=tuple(k for k in self.obstacles if k not in parsed))
         t0 = time.perf_counter()
-        kept = {k: self._cells[k] for k, o in parsed.items() if reuse and self._holds(k, o)}
-        fresh = self._rasterize_all({k: o for k, o in parsed.items() if k not in kept})
+        fresh = self._rasterize_all(parsed)
         before = self.count > 0
         self.count[:] = 0
         self.count[self._own_cells] += 1
-        touching, self.obstacles, self._cells = self.touching, {}, {}
+        self.obstacles, self._cells = {}, {}
         self.raw_grid = False
         self.revision += 1
         contacts = {}
         for k, o in parsed.items():
-            cells = kept[k] if k in kept else fresh[k]
-            touched = touching.get(k, []) if k in kept else self.fixed_contacts(k, o)
+            touched = self.fixed_contacts(k, o)
             if touched:
                 contacts[k] = touched
-            self.count[cells] += 1
+            self.count[fresh[k]] += 1
             self.obstacles[k] = o
-            self._cells[k] = cells
+            self._cells[k] = fresh[k]
         after = self.count > 0
         self.touching = contacts
         return CSpaceChange(
             np.flatnonzero(after & ~before),
             np.flatnonzero(before & ~after),
             time.perf_counter() - t0,
-            dict(contacts),
         )
 
     def _holds(self, obstacle_id: str, obstacle: Obstacle) -> bool:

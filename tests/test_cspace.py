@@ -142,51 +142,6 @@ def test_obstacles_put_together_equal_each_put_alone(puma):
     np.testing.assert_array_equal(many.count, one.count)
 
 
-def test_half_cells_free_only_cells_whose_every_half_is_free(planar):
-    """``refine``: a cell stays occupied by an obstacle only where whole cells and one of its
-    half cells say so (the brute force on the grid split twice is the oracle); it frees some
-    cells, occupies none, decides each obstacle once until it is put again, and the cells it
-    frees are collision-free in PyBullet."""
-    grid = Grid.for_chain(planar, (24, 20))
-    world = random_world(np.random.default_rng(2), 5, planar=True)
-    cs = CSpace(planar, grid)
-    cs.replace_all(world)
-    before = cs.occupied.reshape(-1).copy()
-    change = cs.refine()
-    after = cs.occupied.reshape(-1)
-    split = Grid(grid.lower, grid.upper, tuple(2 * n for n in grid.cells))
-    want = np.zeros(grid.size, dtype=bool)
-    for o in world.values():
-        half = brute_force_occupancy(planar, split, parse_obstacle(o).primitives)
-        halves = half.reshape(grid.cells[0], 2, grid.cells[1], 2).any(axis=(1, 3))
-        want |= halves.reshape(-1) & brute_force_occupancy(
-            planar, grid, parse_obstacle(o).primitives
-        )
-    np.testing.assert_array_equal(after, want)
-    np.testing.assert_array_equal(change.freed, np.flatnonzero(before & ~after))
-    assert change.freed.size > 0 and change.occupied.size == 0
-    assert cs.refine().empty  # each obstacle once
-    batches = []
-    for raster in (cs.raster, cs._half_raster):
-        inner = raster.rasterize_many
-        raster.rasterize_many = lambda b, inner=inner: batches.append(len(b)) or inner(b)
-    moved = {**world, "o1": {**world["o1"], "center": [c + 0.05 for c in world["o1"]["center"]]}}
-    cs.put("o1", moved["o1"])  # its whole cells again; the others keep their half cells' cells
-    cs.refine()
-    assert batches == [1, 1]
-    fresh = CSpace(planar, grid)
-    fresh.replace_all(moved)
-    fresh.refine()
-    np.testing.assert_array_equal(cs.count, fresh.count)
-    rng = np.random.default_rng(3)
-    freed = np.array(np.unravel_index(rng.choice(change.freed, 2000), grid.cells)).T
-    qs = grid.lower + (freed + rng.uniform(0, 1, freed.shape)) * grid.widths
-    with BulletWorld(planar) as bullet:
-        for k, v in world.items():
-            bullet.put(k, v)
-        assert [q for q in qs if bullet.in_collision(q)] == []
-
-
 def test_incremental_equals_from_scratch(puma):
     grid = Grid.for_chain(puma, 24)
     rng = np.random.default_rng(4)

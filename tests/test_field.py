@@ -204,27 +204,6 @@ def test_a_valid_path_proves_the_ends_connected_without_labelling_the_grid(plana
         assert r.reached and r.iterations_since_change >= LABEL_AFTER and len(labelled) == 1
 
 
-def test_a_gap_whole_cells_close_is_planned_through_on_half_cells(planar):
-    """Two obstacles whose whole cells leave the start and the goal unconnected at 16^2: the
-    planner decides their cells again on half cells before it refuses, and the path it then
-    finds is free in PyBullet; the world's version stays."""
-    world = {
-        "a": {"shape": "sphere", "center": [-0.754, -0.914, 0.0], "radius": 0.0587},
-        "b": {"shape": "sphere", "center": [0.0137, 0.4819, 0.0], "radius": 0.2384},
-    }
-    with Planner(chain=planar, cells=(16, 16)) as p, BulletWorld(planar) as bullet:
-        p.set_world(world)
-        labels = p.cspace.component_labels()
-        assert labels[9, 6] != labels[0, 4]  # apart on whole cells
-        p.set_goal(p.grid.centre((0, 4)))
-        r = p.plan(p.grid.centre((9, 6)))
-        assert r.reached and p.world_version == 1
-        assert not any(p.occupied[tuple(c)] for c in r.cells)
-        for k, v in world.items():
-            bullet.put(k, v)
-        assert bullet.path_contacts(r.waypoints) == 0
-
-
 def test_serpentine_maze_of_over_1000_cells(planar):
     """Activity falls ~0.06 per cell: plain float64 would underflow long before the end."""
     n = 64

@@ -12,20 +12,15 @@ import logging
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-from neuroplan.service.cspace import half_cells
 from neuroplan.service.cspace.cloud_cells import exact_cells
 from neuroplan.service.cspace.grid import Grid
 from neuroplan.service.cspace.obstacles import Obstacle, parse_obstacle
 from neuroplan.service.robot.chain import PlanningChain
 from neuroplan.service.robot.link_distance import LinkDistances
 from neuroplan.service.robot.self_collision import SelfPairs, fixed_link_spheres
-
-if TYPE_CHECKING:
-    from neuroplan.kernels.occupancy import OccupancyRaster
 
 log = logging.getLogger(__name__)
 
@@ -77,11 +72,20 @@ class CSpace:
         self._occupied: tuple[int, np.ndarray] | None = None  # (revision, occupancy)
 
     def _use_chain(self, chain: PlanningChain) -> None:
+        from neuroplan.kernels.occupancy import OccupancyRaster
+
         self.chain = chain
-        self.raster = half_cells.raster(self.grid, chain, split=1)
+        self.raster = OccupancyRaster(
+            self.grid.lower,
+            self.grid.widths,
+            self.grid.cells,
+            chain.origins,
+            chain.axes,
+            chain.sphere_segment,
+            chain.sphere_center,
+            chain.sphere_radius,
+        )
         self._own_cells = self._self_contacts()
-        self._half_raster: OccupancyRaster | None = None  # built when ``refine`` first needs it
-        self._refined: set[str] = set()  # obstacles whose cells the half cells decided
 
     def _self_contacts(self) -> np.ndarray:
         """Cells where the arm may touch itself: pairs of moving links, and moving links
@@ -182,52 +186,20 @@ class CSpace:
             return None
         return np.array([link in links for link in self.chain.sphere_link], dtype=bool)
 
-    def _rasterize_all(
-        self, obstacles: dict[str, Obstacle], raster: OccupancyRaster | None = None
-    ) -> dict[str, np.ndarray]:
-        """Each obstacle's cells (of ``raster``'s grid, by default the planner's), all
-        rasterized together: through its distance field where it has one, the field's band
-        then decided on its points (cspace/cloud_cells.py)."""
-        raster = raster or self.raster
+    def _rasterize(self, obstacle_id: str, obstacle: Obstacle) -> np.ndarray:
+        return self._rasterize_all({obstacle_id: obstacle})[obstacle_id]
+
+    def _rasterize_all(self, obstacles: dict[str, Obstacle]) -> dict[str, np.ndarray]:
+        """Each obstacle's cells, all rasterized together: through its distance field where it
+        has one, the field's band then decided on its points (cspace/cloud_cells.py)."""
         exclude = {k: self.excluded(k) for k in obstacles}
-        cells = raster.rasterize_many(
+        cells = self.raster.rasterize_many(
             [(o.raster_primitives, exclude[k], o.field) for k, o in obstacles.items()]
         )
         return {
-            k: exact_cells(raster, c, o, exclude[k])
+            k: exact_cells(self.raster, c, o, exclude[k])
             for (k, o), c in zip(obstacles.items(), cells, strict=True)
         }
-
-    def refine(self) -> CSpaceChange:
-        """The obstacles' cells decided again on half cells (``half_cells``), each obstacle
-        once until it is put again: a cell stays occupied by an obstacle only if the whole
-        cell's test and one of its 2^K half cells' tests say so. Each test is conservative for
-        every configuration it covers, so the guarantee holds, and the half cells' smaller
-        inflation reopens gaps the whole cells close. It costs about 2^K times the finest
-        level's work, so the planner asks for it only where the grid would refuse a plan."""
-        todo = {k: o for k, o in self.obstacles.items() if k not in self._refined}
-        if self.raw_grid or not todo:
-            return CSpaceChange()
-        t0 = time.perf_counter()
-        if self._half_raster is None:
-            self._half_raster = half_cells.raster(self.grid, self.chain, split=2)
-        fine = self._rasterize_all(todo, self._half_raster)
-        empty = np.empty(0, dtype=np.int64)
-        freed = [empty]
-        for k in todo:
-            kept = np.intersect1d(self._cells[k], half_cells.cells_of(fine[k], self.grid))
-            freed.append(np.setdiff1d(self._cells[k], kept, assume_unique=True))
-            self._cells[k] = kept
-        self._refined |= set(todo)
-        change = self._apply(empty, np.concatenate(freed))
-        change.seconds = time.perf_counter() - t0
-        log.info(
-            "%d obstacles decided on half cells: %d cells freed in %.0f ms",
-            len(todo),
-            change.freed.size,
-            change.seconds * 1e3,
-        )
-        return change
 
     def fixed_contacts(self, obstacle_id: str, obstacle: Obstacle) -> list[str]:
         allowed = self.allowed_contacts.get(obstacle_id, set())
@@ -257,7 +229,6 @@ class CSpace:
             np.concatenate([empty, *(np.setdiff1d(new[k], olds[k], True) for k in new)]),
             np.concatenate([empty, *gone, *(np.setdiff1d(olds[k], new[k], True) for k in new)]),
         )
-        self._refined -= set(drop) | set(new)
         for k in drop:
             del self.obstacles[k], self._cells[k]
             self.touching.pop(k, None)
@@ -286,7 +257,6 @@ class CSpace:
         old = self._cells.pop(obstacle_id)
         del self.obstacles[obstacle_id]
         self.touching.pop(obstacle_id, None)
-        self._refined.discard(obstacle_id)
         change = self._apply(np.empty(0, dtype=np.int64), old)
         change.seconds = time.perf_counter() - t0
         return change
@@ -309,7 +279,7 @@ class CSpace:
         before = self.count > 0
         self.count[:] = 0
         self.count[self._own_cells] += 1
-        self.obstacles, self._cells, self._refined = {}, {}, set()
+        self.obstacles, self._cells = {}, {}
         self.raw_grid = False
         self.revision += 1
         contacts = {}
@@ -350,7 +320,6 @@ class CSpace:
         self.count = after.astype(np.int32)
         self.obstacles = {}
         self._cells = {}
-        self._refined = set()
         self.touching = {}
         self.raw_grid = True
         self.revision += 1

@@ -4,17 +4,14 @@ A valid path proves it; where none has come, the free cells' connected component
 (labelling the whole grid, a few field iterations' time). Where the answer picks the goal's
 cell (a joined goal) or the carried joints' interval it is needed before the field evolves;
 otherwise it is asked only once the field has had ``LABEL_AFTER`` iterations since the change
-without a valid path, which most warm replans never reach. Before a plan is refused, the cells
-are decided once more on half cells, which can reopen a gap that whole cells close
-(``cspace/half_cells.py``).
+without a valid path, which most warm replans never reach.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-from neuroplan.service.cspace.occupancy import CSpace, CSpaceChange
+from neuroplan.service.cspace.occupancy import CSpace
 from neuroplan.service.planning.carried import CarriedJoints
 from neuroplan.service.planning.errors import Unreachable
 from neuroplan.service.planning.goal import GoalSet
@@ -26,30 +23,12 @@ LABEL_AFTER = 16  # a round number, not a tuned one
 
 
 def reachable(
-    field: ActivityField,
-    cspace: CSpace,
-    start_cell,
-    goal_cells: list[tuple[int, ...]],
-    refined: Callable[[CSpaceChange], object] | None = None,
+    field: ActivityField, cspace: CSpace, start_cell, goal_cells: list[tuple[int, ...]]
 ) -> bool:
     """Whether a target cell lies in the start cell's component of free cells: at once where
-    the field's ascent (through free cells) meets one, else by labelling them; where none
-    does, once more after the obstacles' cells are decided on half cells (``CSpace.refine``,
-    when ``refined`` is given: it applies that change of cells to the field)."""
+    the field's ascent (through free cells) meets one, else by labelling them."""
     if tuple(field.ascend_head(start_cell)[1]) in goal_cells:
         return True
-    if _labelled_together(cspace, start_cell, goal_cells):
-        return True
-    if refined is None:
-        return False
-    change = cspace.refine()
-    if change.empty:
-        return False
-    refined(change)
-    return _labelled_together(cspace, start_cell, goal_cells)
-
-
-def _labelled_together(cspace: CSpace, start_cell, goal_cells: list[tuple[int, ...]]) -> bool:
     labels = cspace.component_labels()
     mine = labels[tuple(start_cell)]
     return bool(mine != 0 and any(labels[c] == mine for c in goal_cells))

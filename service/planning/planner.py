@@ -8,7 +8,6 @@ from __future__ import annotations
 import logging
 import math
 import time
-from functools import partial
 
 import numpy as np
 
@@ -87,8 +86,9 @@ class Planner:
         meshes = LinkDistances(c.robot) if self_collision else None
         own = with_held(self._own_arm, c)
         self.cspace = CSpace(field_chain, self.grid, allowed_contacts, own, meshes)
-        self._recelled = partial(self._world_changed, bump=0)  # the same world, other cells
-        self.bases = BasisChoice(self.carried, self.cspace, basis, self._recelled)
+        self.bases = BasisChoice(
+            self.carried, self.cspace, basis, lambda c: self._world_changed(c, bump=0)
+        )
         self.joint_limits = joint_limits_of(c, joint_limits)
         p = self.params
         self.layout = layout = p.resolved_layout
@@ -194,8 +194,9 @@ class Planner:
 
     def lend_goal(self, goal) -> GoalLoan:
         """Target the field at another goal for a while (a plan query to its own goal); the
-        loan keeps the live goal, which ``end_loan`` gives back (even one a world change has
-        since put in an occupied cell). Nothing changes if ``goal`` is unusable."""
+        loan keeps the live goal, which ``end_loan`` gives the field back (even one that a
+        world change has since put in an occupied cell). Nothing changes if ``goal`` is
+        unusable."""
         loan = GoalLoan(self.goals.anchor)
         self.set_goal(goal)
         return loan
@@ -310,8 +311,7 @@ class Planner:
         return self.last_delta
 
     def reachable(self, start_cell) -> bool:  # ``connectivity.reachable`` to the targets
-        f, cs, refined = self.field, self.cspace, self._recelled
-        return connectivity.reachable(f, cs, start_cell, self.goal_cells, refined)
+        return connectivity.reachable(self.field, self.cspace, start_cell, self.goal_cells)
 
     def _error(self, head: np.ndarray) -> float:
         """The seed's e of the path head to its nearest target (``seed_rules.head_error``)."""

@@ -172,12 +172,13 @@ class CSpace:
         """One cell count added for each entry of ``add`` and taken for each of ``remove``
         (several obstacles' cells: an index may repeat); the cells whose occupancy flipped."""
         self.revision += 1
-        touched = np.union1d(add, remove)
-        before = self.count[touched] > 0
-        np.add.at(self.count, add, 1)
-        np.subtract.at(self.count, remove, 1)
-        after = self.count[touched] > 0
-        return CSpaceChange(touched[after & ~before], touched[before & ~after])
+        before = self.count > 0
+        n = self.count.size
+        self.count += (np.bincount(add, minlength=n) - np.bincount(remove, minlength=n)).astype(
+            self.count.dtype
+        )
+        after = self.count > 0
+        return CSpaceChange(np.flatnonzero(after & ~before), np.flatnonzero(before & ~after))
 
     def excluded(self, obstacle_id: str) -> np.ndarray | None:
         """Which spheres ``obstacle_id`` may touch (its allowed links), or None."""

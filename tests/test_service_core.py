@@ -207,6 +207,17 @@ def test_obstacle_puts_taken_together_are_one_change_with_an_outcome_each(core):
     fresh.replace_all({k: balls[k] for k in ("x", "a", "b")})
     np.testing.assert_array_equal(core.planner.occupied, fresh.occupied)
 
+    def refused(obstacles):
+        raise errors.InvalidObstacle("shape", "refused here")
+
+    core.planner.put_obstacles = refused  # the batch fails: each is tried alone, and says so
+    out = t.send(core.apply_puts(puts[1:3]))
+    assert [(m["ref"], m["outcome"]) for s, m in out if s == "outcomes"] == [
+        ("c/1", "rejected"),
+        ("c/2", "rejected"),
+    ]
+    assert core.planner.world_version == 4
+
 
 def test_consecutive_obstacle_puts_of_distinct_ids_run_together():
     ball = {"shape": "sphere", "center": [0.5, 0, 0.5], "radius": 0.1}

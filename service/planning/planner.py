@@ -381,8 +381,8 @@ class Planner:
         return start_anchor, goal
 
     def _check_connected(self, goal: GoalSet, start_cell: tuple[int, ...]) -> bool:
-        """Asked once ``LABEL_AFTER`` iterations since the change gave no valid path: whether
-        it was asked (Unreachable if the ends are not connected)."""
+        """Whether the ends' connection was checked: it is once ``LABEL_AFTER`` iterations
+        since the change gave no valid path, and Unreachable if they are not connected."""
         if self.iterations - self.changed_at < connectivity.LABEL_AFTER:
             return False
         if not self.reachable(start_cell):

@@ -160,41 +160,41 @@ class ServiceCore:
 
     def apply_puts(self, puts: list[tuple[PutObstacle, str, str | None]]) -> list[Output]:
         """Obstacle PUTs of distinct ids as one change (``Planner.put_obstacles``: one
-        rasterization, one change of the field, where one at a time pays each per PUT). Each
-        is checked as ``apply`` checks it and gets its own outcome, with the version it makes;
-        a refused one changes nothing."""
+        rasterization, one change of the field), each checked as ``apply`` checks it and given
+        its own outcome, with the version it makes; a refused one changes nothing."""
         arrived, p = time.perf_counter(), self.planner
         out: list[Output] = []
-        batch: dict[str, object] = {}
-        taken: list[tuple[str, str | None]] = []
+        taken: list[tuple[PutObstacle, str, str | None]] = []
         for command, source, ref in puts:
             try:
-                self._check_put(command.obstacle_id, len(set(batch) - set(p.cspace.obstacles)))
+                self._check_put(command.obstacle_id, {c.obstacle_id for c, _, _ in taken})
             except ProtocolError as exc:
                 out += self.rejected(source, ref, exc.code, exc.detail)
                 continue
-            batch[command.obstacle_id] = command.obstacle
-            taken.append((source, ref))
-        if not batch:
+            taken.append((command, source, ref))
+        if not taken:
             return out
         base = p.world_version
-        p.put_obstacles(batch)
-        self.world_changed(taken[-1][0], arrived)
+        try:
+            p.put_obstacles({c.obstacle_id: c.obstacle for c, _, _ in taken})
+        except (ProtocolError, PlanningError):  # nothing changed: one at a time says which
+            return out + [o for put in taken for o in self.apply(*put)]
+        self.world_changed(last := taken[-1][1], arrived)
         self._status_due = True
-        for n, (source, ref) in enumerate(taken, 1):
+        for n, (_, source, ref) in enumerate(taken, 1):
             out.append(self.outcome(source, ref, "accepted", world_version=base + n))
-        sources = {oid: source for oid, (source, _) in zip(batch, taken, strict=True)}
-        return out + self._fixed_contact_events(taken[-1][0], sources)
+        sources = {c.obstacle_id: source for c, source, _ in taken}
+        return out + self._fixed_contact_events(last, sources)
 
-    def _check_put(self, oid: str, adding: int = 0) -> None:
+    def _check_put(self, oid: str, with_ids: set[str] | None = None) -> None:
         """ProtocolError if obstacle ``oid`` may not be put: the arm holds it, or the world
-        (with ``adding`` new ids still to be put with it) is full."""
+        is full (with the ids of ``with_ids``, taken before it, put too)."""
         p = self.planner
         if oid in p.attached:
             raise ProtocolError(
                 "held", f"the arm holds {oid!r}: DELETE attached/{oid} to place it first"
             )
-        held = len(p.cspace.obstacles) + adding
+        held = len(p.cspace.obstacles.keys() | (with_ids or set()))
         if oid not in p.cspace.obstacles and held >= self.limits.max_obstacles:
             raise ProtocolError("too_large", f"the world already holds {held} obstacles, the limit")
 

@@ -216,20 +216,16 @@ class CSpace:
     ) -> CSpaceChange:
         """Add or replace these obstacles (and remove those of ``drop``) in one change,
         rasterized together: parsed first, so a bad one changes nothing; only their old and
-        new cells are touched, and one held with the same geometry keeps its cells (a sensor
-        publishing every obstacle each frame)."""
+        new cells are counted again (a cell in both nets out), and one held with the same
+        geometry keeps its cells (a sensor publishing every obstacle each frame)."""
         parsed = {
             k: o if isinstance(o, Obstacle) else parse_obstacle(o) for k, o in obstacles.items()
         }
         t0 = time.perf_counter()
         new = self._rasterize_all({k: o for k, o in parsed.items() if not self._holds(k, o)})
         empty = np.empty(0, dtype=np.int64)
-        olds = {k: self._cells.get(k, empty) for k in new}
-        gone = [self._cells[k] for k in drop]
-        change = self._apply(
-            np.concatenate([empty, *(np.setdiff1d(new[k], olds[k], True) for k in new)]),
-            np.concatenate([empty, *gone, *(np.setdiff1d(olds[k], new[k], True) for k in new)]),
-        )
+        old = [self._cells.get(k, empty) for k in (*new, *drop)]
+        change = self._apply(np.concatenate([empty, *new.values()]), np.concatenate([empty, *old]))
         for k in drop:
             del self.obstacles[k], self._cells[k]
             self.touching.pop(k, None)
@@ -254,13 +250,7 @@ class CSpace:
     def remove(self, obstacle_id: str) -> CSpaceChange:
         if obstacle_id not in self.obstacles:
             raise KeyError(obstacle_id)
-        t0 = time.perf_counter()
-        old = self._cells.pop(obstacle_id)
-        del self.obstacles[obstacle_id]
-        self.touching.pop(obstacle_id, None)
-        change = self._apply(np.empty(0, dtype=np.int64), old)
-        change.seconds = time.perf_counter() - t0
-        return change
+        return self.put_many({}, drop=(obstacle_id,))
 
     def replace_all(
         self, obstacles: dict[str, Obstacle | dict], reuse: bool = True

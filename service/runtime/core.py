@@ -45,6 +45,7 @@ from neuroplan.service.runtime.limits import Limits
 from neuroplan.service.runtime.plan_queries import PlanQueries
 from neuroplan.service.runtime.pose_goals import PoseGoals
 from neuroplan.service.runtime.settings import ServeSettings
+from neuroplan.service.runtime.status_reports import StatusReports
 from neuroplan.service.runtime.wire_errors import error_reply, wire_error
 
 log = logging.getLogger(__name__)
@@ -74,9 +75,7 @@ class ServiceCore:
     _last_input: str = "start-up"  # the key of the last input that changed what is planned
     _last_path: tuple | None = None
     _valid_for: tuple | None = None  # (world version, goal, start) of the last valid path
-    _last_status: tuple | None = None
-    _last_status_t: float = 0.0
-    _status_due: bool = False
+    status: StatusReports = field(init=False)
     plans: PlanQueries = field(init=False)
     poses: PoseGoals = field(init=False)
     contacts: FixedContactReports = field(default_factory=FixedContactReports)
@@ -90,6 +89,7 @@ class ServiceCore:
             self.tick_s,
         )
         self.poses = PoseGoals(self.planner)
+        self.status = StatusReports(self.status_period_s)
 
     @classmethod
     def from_settings(cls, planner: Planner, settings: ServeSettings, robot_id: str) -> ServiceCore:
@@ -154,7 +154,7 @@ class ServiceCore:
             self.world_changed(source, arrived)
         else:
             self._last_input, self.blocked = source, None  # a new state: look again
-        self._status_due = True  # one status at the end of the turn, however many inputs
+        self.status.due = True  # one status at the end of the turn, however many inputs
         accepted = self.outcome(source, ref, "accepted", detail=detail)
         return [accepted, *self._fixed_contact_events(source)]
 
@@ -180,7 +180,7 @@ class ServiceCore:
         except (ProtocolError, PlanningError):  # nothing changed: one at a time says which
             return out + [o for put in taken for o in self.apply(*put)]
         self.world_changed(last := taken[-1][1], arrived)
-        self._status_due = True
+        self.status.due = True
         for n, (_, source, ref) in enumerate(taken, 1):
             out.append(self.outcome(source, ref, "accepted", world_version=base + n))
         sources = {c.obstacle_id: source for c, source, _ in taken}
@@ -330,30 +330,7 @@ class ServiceCore:
 
     def status_outputs(self) -> list[Output]:
         """A status on change, after an accepted input, and at a low rate otherwise."""
-        p = self.planner
-        key = (self.state_name(), p.world_version, len(p.cspace.obstacles))
-        now = time.perf_counter()
-        if (
-            not self._status_due
-            and key == self._last_status
-            and now - self._last_status_t < self.status_period_s
-        ):
-            return []
-        self._last_status, self._last_status_t, self._status_due = key, now, False
-        reason = (
-            None
-            if self.blocked is None
-            else messages.Reason(code=self.blocked[0], detail=self.blocked[1])
-        )
-        status = messages.Status(
-            state=key[0],
-            world_version=p.world_version,
-            iteration=p.iterations,
-            mu=p.mu,
-            obstacles=key[2],
-            reason=reason,
-        )
-        return [("status", status)]
+        return self.status.outputs(self.state_name(), self.planner, self.blocked)
 
     @property
     def idle(self) -> bool:

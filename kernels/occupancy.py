@@ -59,6 +59,7 @@ def refine(
     child: ti.i32,
     ratio: ND(),
     steps: ND(),
+    reach_bound: ND(),
     axes: ND(),
     seg_start: ND(),
     sph: ND(),
@@ -122,17 +123,34 @@ def refine(
             # matrices across the sphere loop when the two are interleaved (a toy kernel
             # reproduced it), and the rasterizer-equals-brute-force tests catch it.
             frame = ti.Matrix.zero(ti.f64, K + 1, 12)  # rotation (row-major), translation
-            F = ti.Matrix.identity(ti.f64, 4)
+            # Rigid frames as rotation and translation: the table's bottom row is 0 0 0 1.
+            FR = ti.Matrix.identity(ti.f64, 3)
+            Ft = ti.Vector([0.0, 0.0, 0.0])
             for j in ti.static(range(K + 1)):
                 if ti.static(j > 0):  # the joint at the child's centre value, from the table
-                    M = ti.Matrix(
-                        [[steps[j - 1, coords[j - 1], r, c] for c in range(4)] for r in range(4)],
-                        dt=ti.f64,
+                    i = coords[j - 1]
+                    MR = ti.Matrix(
+                        [[steps[j - 1, i, r, c] for c in range(3)] for r in range(3)], dt=ti.f64
                     )
-                    F = F @ M
+                    Mt = ti.Vector([steps[j - 1, i, r, 3] for r in range(3)], dt=ti.f64)
+                    if ti.static(j == 1):
+                        FR, Ft = MR, Mt
+                    else:
+                        Ft = FR @ Mt + Ft
+                        FR = FR @ MR
                 for r in ti.static(range(3)):
-                    for c in ti.static(range(4)):
-                        frame[j, 3 * r + c if c < 3 else 9 + r] = F[r, c]
+                    for c in ti.static(range(3)):
+                        frame[j, 3 * r + c] = FR[r, c]
+                    frame[j, 9 + r] = Ft[r]
+            # Each joint's axis (a point on it and its direction), once a child, not once a
+            # sphere: joint i turns segment i about its axis, through that frame's origin.
+            axis_line = ti.Matrix.zero(ti.f64, K, 6)
+            for i in ti.static(range(K)):
+                Ri = ti.Matrix([[frame[i + 1, 3 * r + c] for c in range(3)] for r in range(3)])
+                direction = Ri @ ti.Vector([axes[i, 0], axes[i, 1], axes[i, 2]])
+                for r in ti.static(range(3)):
+                    axis_line[i, r] = frame[i + 1, 9 + r]
+                    axis_line[i, 3 + r] = direction[r]
             for j in ti.static(range(K + 1)):
                 R = ti.Matrix([[frame[j, 3 * r + c] for c in range(3)] for r in range(3)])
                 t = ti.Vector([frame[j, 9 + r] for r in range(3)])
@@ -143,15 +161,13 @@ def refine(
                         continue
                     centre = R @ ti.Vector([sph[s, 0], sph[s, 1], sph[s, 2]]) + t
                     d = primitives_distance(centre, prims, prim_start[o], prim_start[o + 1], field)
-                    # Joint i turns segment i about its axis: through that frame's origin.
+                    if d > sph[s, 3] + EPS + reach_bound[s]:
+                        continue  # beyond the largest reach any child could have
                     lever = ti.Vector([0.0] * K)
                     grow = 0.0  # how far the centre can move within the child
                     for i in ti.static(range(j)):
-                        Ri = ti.Matrix(
-                            [[frame[i + 1, 3 * r + c] for c in range(3)] for r in range(3)]
-                        )
-                        point = ti.Vector([frame[i + 1, 9 + r] for r in range(3)])
-                        direction = Ri @ ti.Vector([axes[i, 0], axes[i, 1], axes[i, 2]])
+                        point = ti.Vector([axis_line[i, r] for r in range(3)])
+                        direction = ti.Vector([axis_line[i, 3 + r] for r in range(3)])
                         lever[i] = axis_lever(centre, point, direction)
                         grow += lever[i] * half[i]
                     reach = grow
@@ -243,11 +259,31 @@ class OccupancyRaster:
         # block's centre value, so a test multiplies by a table entry instead of building the
         # rotation (trigonometry and a second matrix product) for every block of every obstacle.
         self._steps = {size: self._segment_table(size) for size in self.LEVELS}
+        self._reach_bounds = {size: self._reach_bound(size) for size in self.LEVELS}
 
     def _segment_table(self, size: int) -> np.ndarray:
         table = np.zeros((self.K, int(-(-self.cells.max() // size)), 4, 4))
         segment_table_kernel(self.K, self.lower, self.widths, size, self.origins, self.axes, table)
         return table
+
+    def _reach_bound(self, size: int) -> np.ndarray:
+        """Per sphere, at least the ``reach`` of ``refine``'s test in any child of ``size``
+        cells: its distance from joint i's axis is at most the lengths of the segments between
+        them plus its own offset (every step a rigid motion), whatever the joints' values. A
+        sphere farther from the obstacle than this misses without its levers computed."""
+        links = np.linalg.norm(self.origins[:, :3, 3], axis=1)
+        half, cell_half = self.widths * size / 2, self.widths / 2
+        bound = np.zeros(max(self.S, 1))
+        for s in range(self.S):
+            j = int(np.searchsorted(self.seg_start, s, side="right")) - 1
+            lever = [links[i + 1 : j].sum() + np.linalg.norm(self.sph[s, :3]) for i in range(j)]
+            grow = sum(lever[i] * half[i] for i in range(j))
+            extra = sum(
+                (lever[i] + sum(lever[k] * half[k] for k in range(i + 1, j))) * cell_half[i]
+                for i in range(j)
+            )
+            bound[s] = (grow + (extra if size > 1 else 0.0)) * (1 + 1e-9) + 1e-12
+        return bound
 
     def rasterize(
         self,
@@ -294,6 +330,7 @@ class OccupancyRaster:
                     size,
                     ratio,
                     self._steps[size],
+                    self._reach_bounds[size],
                     self.axes,
                     self.seg_start,
                     self.sph,

@@ -51,6 +51,45 @@ def axis_lever(c, point, direction):
     return (rel - rel.dot(direction) * direction).norm()
 
 
+@ti.func
+def centre_frames(K: ti.template(), steps: ND(), coords):
+    """Each segment's frame at the configuration of block ``coords``' centre: rotation
+    (row-major) then translation, a row per segment. Rigid frames as rotation and
+    translation: the table's bottom row is 0 0 0 1."""
+    frame = ti.Matrix.zero(ti.f64, K + 1, 12)
+    FR = ti.Matrix.identity(ti.f64, 3)
+    Ft = ti.Vector([0.0, 0.0, 0.0])
+    for j in ti.static(range(K + 1)):
+        if ti.static(j > 0):  # the joint at the child's centre value, from the table
+            i = coords[j - 1]
+            MR = ti.Matrix([[steps[j - 1, i, r, c] for c in range(3)] for r in range(3)], dt=ti.f64)
+            Mt = ti.Vector([steps[j - 1, i, r, 3] for r in range(3)], dt=ti.f64)
+            if ti.static(j == 1):
+                FR, Ft = MR, Mt
+            else:
+                Ft = FR @ Mt + Ft
+                FR = FR @ MR
+        for r in ti.static(range(3)):
+            for c in ti.static(range(3)):
+                frame[j, 3 * r + c] = FR[r, c]
+            frame[j, 9 + r] = Ft[r]
+    return frame
+
+
+@ti.func
+def axis_lines(K: ti.template(), axes: ND(), frame):
+    """Each joint's axis, a point on it and its direction, once a block and not once a
+    sphere: joint i turns segment i about its axis, through that frame's origin."""
+    axis_line = ti.Matrix.zero(ti.f64, K, 6)
+    for i in ti.static(range(K)):
+        Ri = ti.Matrix([[frame[i + 1, 3 * r + c] for c in range(3)] for r in range(3)])
+        direction = Ri @ ti.Vector([axes[i, 0], axes[i, 1], axes[i, 2]])
+        for r in ti.static(range(3)):
+            axis_line[i, r] = frame[i + 1, 9 + r]
+            axis_line[i, 3 + r] = direction[r]
+    return axis_line
+
+
 @ti.kernel
 def refine(
     K: ti.template(),
@@ -122,35 +161,8 @@ def refine(
             # any sphere is tested: Taichi 1.7's CFG optimisation mis-forwards stores to local
             # matrices across the sphere loop when the two are interleaved (a toy kernel
             # reproduced it), and the rasterizer-equals-brute-force tests catch it.
-            frame = ti.Matrix.zero(ti.f64, K + 1, 12)  # rotation (row-major), translation
-            # Rigid frames as rotation and translation: the table's bottom row is 0 0 0 1.
-            FR = ti.Matrix.identity(ti.f64, 3)
-            Ft = ti.Vector([0.0, 0.0, 0.0])
-            for j in ti.static(range(K + 1)):
-                if ti.static(j > 0):  # the joint at the child's centre value, from the table
-                    i = coords[j - 1]
-                    MR = ti.Matrix(
-                        [[steps[j - 1, i, r, c] for c in range(3)] for r in range(3)], dt=ti.f64
-                    )
-                    Mt = ti.Vector([steps[j - 1, i, r, 3] for r in range(3)], dt=ti.f64)
-                    if ti.static(j == 1):
-                        FR, Ft = MR, Mt
-                    else:
-                        Ft = FR @ Mt + Ft
-                        FR = FR @ MR
-                for r in ti.static(range(3)):
-                    for c in ti.static(range(3)):
-                        frame[j, 3 * r + c] = FR[r, c]
-                    frame[j, 9 + r] = Ft[r]
-            # Each joint's axis (a point on it and its direction), once a child, not once a
-            # sphere: joint i turns segment i about its axis, through that frame's origin.
-            axis_line = ti.Matrix.zero(ti.f64, K, 6)
-            for i in ti.static(range(K)):
-                Ri = ti.Matrix([[frame[i + 1, 3 * r + c] for c in range(3)] for r in range(3)])
-                direction = Ri @ ti.Vector([axes[i, 0], axes[i, 1], axes[i, 2]])
-                for r in ti.static(range(3)):
-                    axis_line[i, r] = frame[i + 1, 9 + r]
-                    axis_line[i, 3 + r] = direction[r]
+            frame = centre_frames(K, steps, coords)
+            axis_line = axis_lines(K, axes, frame)
             for j in ti.static(range(K + 1)):
                 R = ti.Matrix([[frame[j, 3 * r + c] for c in range(3)] for r in range(3)])
                 t = ti.Vector([frame[j, 9 + r] for r in range(3)])

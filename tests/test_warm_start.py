@@ -132,7 +132,8 @@ def test_predicted_stale_share_matches_the_invalidation(seed_pair):
             t: warm.field.predict_stale_share(roots, samples=DECISION_SAMPLES, decide_at=t) > t
             for t in (0.1, 0.3, 0.5)
         }
-        warm.put_obstacle(f"o{k}", o)  # warm_max_stale=1: always invalidates
+        warm.put_obstacle(f"o{k}", o)
+        warm.finish_change()  # warm_max_stale=1: always invalidates
         actual = warm.warm.last_invalidated / reached
         shares.append((full, actual))
         assert abs(full - actual) < 0.065, (k, shares[-1])
@@ -153,6 +154,7 @@ def test_big_change_restarts_cold_without_invalidating(seed_pair):
         warm.set_goal(sc.goal)
         warm.plan(sc.start, until="converged")
         warm.put_obstacle("wall", WALL)
+        warm.finish_change()
         assert (
             warm.warm.last_predicted_stale > warm.params.warm_max_stale
             and warm.warm.last_restarted_cold
@@ -191,6 +193,7 @@ def test_refill_cost_inputs_match_numpy_and_decide_the_restart(seed_pair):
             warm.plan(sc.start, until="converged")
             warm.warm.cold_blocks_to_valid = cold_blocks
             warm.put_obstacle("wall", WALL)
+            warm.finish_change()
             assert warm.warm.last_invalidated > 0 and warm.warm.last_restarted_cold == restarts
             if not restarts:  # the field as the estimate saw it: focused on the change
                 assert warm.field.focusing
@@ -421,6 +424,7 @@ def test_a_focused_refill_computes_only_the_change_and_converges_to_the_same_fie
             assert p.field.scheduled_blocks() > 0, "the field must still be converging"
             b0 = int(p.field.blocks_computed[None])
             p.put_obstacle("wall", WALL)
+            p.finish_change()
             assert p.field.focusing == focus and p.warm.last_invalidated > 0
             while not p.path_from(sc.start).reached:
                 waiting = p.field.state.pend.to_numpy().astype(bool)
@@ -446,3 +450,54 @@ def test_a_focused_refill_computes_only_the_change_and_converges_to_the_same_fie
     # equal to what the active set's quiet tolerance leaves (blocks stop computing under it)
     assert np.abs(fields[True] - fields[False])[positive].max() < 1e-3
     assert np.array_equal(paths[True], paths[False])
+
+
+def test_deferred_changes_invalidate_as_each_change_at_once(puma):
+    """Changes whose invalidation waited are invalidated as one: every cell any of them
+    occupied a root. No iteration in between, that resets exactly the cells invalidating each
+    change at once resets (the stale cells of a union of roots are the union of each's)."""
+    sc = seed_scenario(False)
+    params = FieldParams(warm_max_stale=1.0, warm_refill_check=False)
+    fields, reset = [], []
+    for at_once in (True, False):
+        with Planner(chain=puma, cells=32, params=params) as p:
+            p.set_goal(sc.goal)
+            p.plan(sc.start, until="converged")
+            n = 0
+            for k, o in (("small", SMALL_SPHERE), ("wall", WALL)):
+                p.put_obstacle(k, o)
+                if at_once:
+                    p.finish_change()
+                    n += p.warm.last_invalidated
+            assert p.warm.deferred != at_once
+            p.finish_change()
+            fields.append(p.field.encoded())
+            reset.append(n if at_once else p.warm.last_invalidated)
+    assert np.array_equal(fields[0], fields[1])
+    assert reset[0] == reset[1] > 0
+
+
+def test_a_change_that_leaves_the_ascent_clear_answers_before_its_invalidation(puma):
+    """A plan whose start's ascent a change left clear answers at once, the field untouched,
+    with the path the invalidated field gives; the next iteration invalidates first. A change
+    across the ascent is invalidated before the plan reads the field."""
+    sc = seed_scenario(False)
+    with Planner(chain=puma, cells=32, params=FieldParams(warm_max_stale=1.0)) as p:
+        p.set_goal(sc.goal)
+        p.plan(sc.start, until="converged")
+        p.put_obstacle("small", SMALL_SPHERE)  # off the path
+        before = p.field.encoded()
+        r = p.plan(sc.start)
+        assert r.reached and r.iterations_to_valid == 0 and p.warm.deferred
+        assert not any(p.occupied[tuple(c)] for c in r.cells)
+        assert np.array_equal(p.field.encoded(), before)
+        p.finish_change()
+        assert p.warm.last_invalidated > 0 and not p.warm.last_restarted_cold
+        assert np.array_equal(p.path_from(sc.start).cells, r.cells)
+        p.step()
+        p.plan(sc.start, until="converged")
+        p.put_obstacle("wall", WALL)
+        assert not p.field.chain_is_clear(p.start_cell(sc.start))
+        r = p.plan(sc.start)
+        assert r.reached and r.iterations_to_valid > 0 and not p.warm.deferred
+        assert not any(p.occupied[tuple(c)] for c in r.cells)

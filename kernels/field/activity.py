@@ -135,12 +135,12 @@ class ActivityField:
         if self._cold:
             self._unaim(cold=False)
 
-    def aim(self, start_cell, slack: int) -> None:
+    def aim(self, start_cell, slack: int | None) -> None:
         """Bound a cold wave to the blocks that can pass it on to ``start_cell`` by now
         (``wave_bound``); nothing once the targets moved within a warm field (the wave's age
-        no longer says where it can be)."""
+        no longer says where it can be) or without a ``slack``."""
         key = tuple(int(v) for v in start_cell)
-        if not self._cold or key == self._aimed or self._targets.size == 0:
+        if slack is None or not self._cold or key == self._aimed or self._targets.size == 0:
             return
         self._aimed = key
         targets = np.array(np.unravel_index(self._targets, self.cells)).T + 1
@@ -210,6 +210,9 @@ class ActivityField:
 
     def ascend(self, start_cell) -> np.ndarray:
         return self.ascent.ascend(start_cell)
+
+    def chain_is_clear(self, start_cell) -> bool:
+        return self.ascent.chain_is_clear(start_cell)
 
     def encoded_slice(self, first_index: int) -> np.ndarray:
         """The encoded state on the plane first joint = cell ``first_index``: a view without

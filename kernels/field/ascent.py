@@ -56,6 +56,37 @@ class Ascent:
         for k in ti.static(range(self.index.K)):
             out[k + 1] = cur[k] - 1
 
+    def chain_is_clear(self, start_cell) -> bool:
+        """Whether the ascent from ``start_cell`` into free cells is also its ascent through
+        any cell: no cell of it has an occupied neighbour with more activity than its step.
+        A cell just occupied holds the activity that reached past it until the warm start's
+        invalidation, so a clear ascent passes no cell the invalidation resets, and is the
+        very ascent the invalidated field gives (only those cells' activity drops)."""
+        start = np.asarray(start_cell, dtype=np.int32)
+        return bool(self._chain_is_clear(self.state.src, start, self.max_path))
+
+    @ti.kernel
+    def _chain_is_clear(
+        self, src: ti.template(), start: ti.types.ndarray(), max_steps: ti.i32
+    ) -> ti.i32:
+        cur = ti.Vector([0] * self.index.K)
+        for k in ti.static(range(self.index.K)):
+            cur[k] = start[k] + 1
+        clear = 1
+        n = 1
+        while n < max_steps:
+            if self.state.is_target(cur):
+                break
+            nxt = self.state.steepest(src, cur, True)
+            if (self.state.steepest(src, cur, False) != nxt).any():
+                clear = 0
+                break
+            if (nxt == cur).all():
+                break
+            cur = nxt
+            n += 1
+        return clear
+
     @ti.kernel
     def _copy_path(self, n: ti.i32, out: ti.types.ndarray()):
         for i in range(n):

@@ -100,12 +100,7 @@ class Planner:
         self.ends = EndAnchors(self.grid, self.cspace, self.carried, lambda: self.basis)
         self.goals = GoalEnds(self.ends, self.cspace, self.cspace.component_labels, self.params)
         self.extraction = Extraction(
-            self.grid,
-            self.cspace,
-            self.carried,
-            self.ends,
-            self.widths_unit,
-            p.refine_radius,
+            self.grid, self.cspace, self.carried, self.ends, self.widths_unit, p.refine_radius
         )
         self.mu = p.mu1
         self.iterations = 0
@@ -212,6 +207,8 @@ class Planner:
 
     def _retarget(self, r: Retarget) -> None:
         self.settling.changed()
+        if r.keep_warm:  # a restart would drop what the deferred changes made stale
+            self.finish_change()
         self.field.set_target(r.cells)
         if r.keep_warm:
             self._keep_warm()
@@ -228,13 +225,19 @@ class Planner:
         self.world_version += bump
         if change.empty:
             return change
-        if self.params.warm_start and self.warm.keep_after_change(
-            self.params, self.field, change.occupied, change.freed, self.grid.size
-        ):
+        if self.params.warm_start:
+            self.warm.defer(change.occupied, change.freed)  # ``finish_change`` decides
             self._keep_warm()
         else:
             self.restart()
         return change
+
+    def finish_change(self) -> None:
+        """The warm start's part of the world changes put off (``WarmStart.defer``): what
+        they made stale invalidated, or a cold restart where that costs less. Every field
+        iteration, a kept goal's move and a plan without a valid path at once call it."""
+        if self.warm.deferred and not self.warm.finish(self.params, self.field, self.grid.size):
+            self.restart()
 
     def _keep_warm(self) -> None:
         """The field keeps its activity through a change: only the change's cells refill."""
@@ -255,12 +258,6 @@ class Planner:
 
     def set_world(self, obstacles: dict) -> CSpaceChange:
         return self._world_changed(self.cspace.replace_all(obstacles))
-
-    def restore_world(self, obstacles: dict, world_version: int) -> CSpaceChange:
-        """A saved world back, its version continuing from the saved one (``--state-dir``)."""
-        change = self.set_world(obstacles)
-        self.world_version = int(world_version)
-        return change
 
     def load_occupancy(self, occupied: np.ndarray) -> CSpaceChange:
         """Plan on a raw occupancy grid instead of obstacles (mazes, benchmarks, tests)."""
@@ -305,6 +302,7 @@ class Planner:
 
     def step(self, n: int = 1) -> float:
         """Run n field iterations at the current mu."""
+        self.finish_change()
         for _ in range(n):
             self.last_delta = self.field.step(self.mu)
             self.iterations += 1
@@ -333,18 +331,18 @@ class Planner:
         )
         start_cell, deferred = start_anchor.cell, connectivity.deferred(self.carried, goal)
         self.warm.planning_from(self.field, start_cell)
-        if self.params.cold_wave_slack is not None:
-            self.field.aim(start_cell, self.params.cold_wave_slack)
+        if self.warm.deferred and not self.field.chain_is_clear(start_cell):
+            self.finish_change()  # the ascent crosses what the changes made stale
         limit = max_iterations or 4 * self.grid.size + 100
         deadline = math.inf if max_seconds is None else t0 + max_seconds
         first_valid, e_prev, evolve = None, None, 0
         while True:  # the path from the field as it is, then after each iteration
             _, head = self.field.ascend_head(start_cell)
             e = self._error(head)
+            valid = valid_head(head, goal.nearest(head).cell, e, self.widths_unit)
             if e_prev is not None:
                 self.mu = adapt_mu(self.mu, e - e_prev, self.params.d_mu, self.mu_max)
             e_prev = e
-            valid = valid_head(head, goal.nearest(head).cell, e, self.widths_unit)
             if not valid and deferred:
                 deferred = not self._check_connected(goal, start_cell)
             self.warm.iterated(self.field, valid, stepped=evolve > 0)
@@ -359,6 +357,7 @@ class Planner:
                 break
             if evolve >= limit or (evolve > 0 and time.perf_counter() >= deadline):
                 break
+            self.field.aim(start_cell, self.params.cold_wave_slack)  # a cold wave's bound
             self.step()
             evolve += 1
         t1 = time.perf_counter()

@@ -10,7 +10,7 @@ needed to its first valid path.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -48,8 +48,14 @@ class WarmStart:
     blocks_at_restart: int = 0
     had_path: bool = False  # a valid path since the last restart: a change's refill focuses
     focused_iterations: int = 0  # of the refill under way
+    # cells occupied and freed by world changes whose invalidation waits for the field's
+    # next iteration (``defer``)
+    deferred_occupied: list[np.ndarray] = field(default_factory=list)
+    deferred_freed: list[np.ndarray] = field(default_factory=list)
 
     def restarted(self, field: ActivityField) -> None:
+        self.deferred_occupied.clear()
+        self.deferred_freed.clear()
         self.cold_unrecorded = True
         self.had_path = False
         self.blocks_at_restart = int(field.blocks_computed[None])
@@ -79,6 +85,29 @@ class WarmStart:
         settled = stepped and field.last_step_blocks == 0
         if valid or settled or self.focused_iterations > FOCUS_ITERATIONS:
             field.focus(False)
+
+    def defer(self, occupied: np.ndarray, freed: np.ndarray) -> None:
+        """A world change's invalidation put off until the field must evolve: a start whose
+        ascent the change left clear (``ActivityField.chain_is_clear``) has the very path
+        the invalidated field would give, so its plan answers first. An ascent that merely
+        reaches the goal would not do: one through what went stale hugs the obstacle that
+        moved (a moving one then walks into the arm following it: ``test_warm_start``)."""
+        self.deferred_occupied.append(occupied)
+        self.deferred_freed.append(freed)
+
+    @property
+    def deferred(self) -> bool:
+        return bool(self.deferred_occupied)
+
+    def finish(self, params: FieldParams, field: ActivityField, grid_size: int) -> bool:
+        """The deferred changes as one (``keep_after_change``): every cell any of them
+        occupied is a root, one freed again since too (it still holds the activity that
+        reached past it). False: restart cold instead."""
+        occupied = np.unique(np.concatenate(self.deferred_occupied))
+        freed = np.unique(np.concatenate(self.deferred_freed))
+        self.deferred_occupied.clear()
+        self.deferred_freed.clear()
+        return self.keep_after_change(params, field, occupied, freed, grid_size)
 
     def kept(self) -> None:
         """The field was kept across a change: its next valid path is no cold start's."""

@@ -79,10 +79,8 @@ def restore(core: ServiceCore, saved: dict[str, Any]) -> None:
     except (RobotModelError, PlanningError) as exc:  # another robot or joints this time
         log.warning("saved attached objects not restored: %s", exc)
     obstacles = saved["obstacles"].items()
-    p.restore_world(
-        {k: parse_obstacle(o, core.limits.max_points) for k, o in obstacles},
-        int(saved["world_version"]),
-    )
+    p.set_world({k: parse_obstacle(o, core.limits.max_points) for k, o in obstacles})
+    p.world_version = int(saved["world_version"])  # continuing from the saved one
     if saved.get("goal") is not None:
         try:
             pose = saved.get("goal_pose")

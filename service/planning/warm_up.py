@@ -57,6 +57,7 @@ def exercise_kernels(
     for _ in range(3):
         field.step(mu)
         field.ascend(cell)
+        field.chain_is_clear(cell)
         field.predict_stale_share(flat)
         field.invalidate(flat)
         field.scheduled_blocks()

@@ -339,10 +339,10 @@ class Planner:
         while True:  # the path from the field as it is, then after each iteration
             _, head = self.field.ascend_head(start_cell)
             e = self._error(head)
-            valid = valid_head(head, goal.nearest(head).cell, e, self.widths_unit)
             if e_prev is not None:
                 self.mu = adapt_mu(self.mu, e - e_prev, self.params.d_mu, self.mu_max)
             e_prev = e
+            valid = valid_head(head, goal.nearest(head).cell, e, self.widths_unit)
             if not valid and deferred:
                 deferred = not self._check_connected(goal, start_cell)
             self.warm.iterated(self.field, valid, stepped=evolve > 0)

@@ -115,6 +115,7 @@ class Trio:
         # reset more than warm_max_stale (a goal move leaves these describing the last world
         # change: blank)
         w = self.warm
+        w.finish_change()  # a decision the plan deferred is made now, after the timings
         row["pred_stale"] = w.warm.last_predicted_stale if world_changed else None
         row["restarted"] = int(w.warm.last_restarted_cold) if world_changed else None
         row["decide_ms"] = w.warm.last_decide_s * 1e3 if world_changed else None

@@ -187,9 +187,6 @@ class CSpace:
             return None
         return np.array([link in links for link in self.chain.sphere_link], dtype=bool)
 
-    def _rasterize(self, obstacle_id: str, obstacle: Obstacle) -> np.ndarray:
-        return self._rasterize_all({obstacle_id: obstacle})[obstacle_id]
-
     def _rasterize_all(self, obstacles: dict[str, Obstacle]) -> dict[str, np.ndarray]:
         """Each obstacle's cells, all rasterized together: through its distance field where it
         has one, the field's band then decided on its points (cspace/cloud_cells.py)."""

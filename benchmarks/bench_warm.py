@@ -31,6 +31,24 @@ from tests.support.scenarios import WALL
 from .common import print_table, write_json
 
 REPEATS = 3  # for the single-change cases
+DECISION = ("pred_stale", "restarted", "decide_ms", "stale", "refill_est", "cold_ref")
+
+
+def decision(w: Planner) -> dict:
+    """The warm planner's decision on the last world change, made now if the plan deferred it
+    (after the timings): the predicted stale share (of the reached cells), what the
+    invalidation reset (of the reached cells, as pred_stale), or a cold restart when it would
+    have reset more than warm_max_stale; the refill's predicted blocks against the last cold
+    start's (restart when more). A goal move leaves these blank."""
+    w.finish_change()
+    return {
+        "pred_stale": w.warm.last_predicted_stale,
+        "restarted": int(w.warm.last_restarted_cold),
+        "decide_ms": w.warm.last_decide_s * 1e3,
+        "stale": w.warm.last_invalidated / max(1.0, w.field.last_reached_share * w.grid.size),
+        "refill_est": w.warm.last_refill_estimate,
+        "cold_ref": w.warm.cold_blocks_to_valid,
+    }
 
 
 class Trio:
@@ -110,23 +128,7 @@ class Trio:
             # less disturbed than wall time by whatever else this machine runs
             row[f"{label}_cpu_ms"] = statistics.median(cpu[label])
             row[f"{label}_blocks"] = statistics.median(blocks[label])
-        # the warm planner's decision on a world change: the predicted stale share (of the
-        # reached cells), what the invalidation reset, or a cold restart when it would have
-        # reset more than warm_max_stale (a goal move leaves these describing the last world
-        # change: blank)
-        w = self.warm
-        w.finish_change()  # a decision the plan deferred is made now, after the timings
-        row["pred_stale"] = w.warm.last_predicted_stale if world_changed else None
-        row["restarted"] = int(w.warm.last_restarted_cold) if world_changed else None
-        row["decide_ms"] = w.warm.last_decide_s * 1e3 if world_changed else None
-        row["stale"] = (
-            w.warm.last_invalidated / max(1.0, w.field.last_reached_share * w.grid.size)
-            if world_changed
-            else None
-        )  # of the reached cells, as pred_stale
-        # the refill's predicted blocks against the last cold start's (restart when more)
-        row["refill_est"] = w.warm.last_refill_estimate if world_changed else None
-        row["cold_ref"] = w.warm.cold_blocks_to_valid if world_changed else None
+        row.update(decision(self.warm) if world_changed else dict.fromkeys(DECISION))
         row["it_ratio"] = row["warm_it"] / max(row["cold_it"], 1)
         row["blocks_ratio"] = row["warm_blocks"] / max(row["cold_blocks"], 1)
         row["ms_ratio"] = row["warm_ms"] / row["cold_ms"]

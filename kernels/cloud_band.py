@@ -12,8 +12,9 @@ those of one ball a point.
 import numpy as np
 import taichi as ti
 
-from neuroplan.kernels.occupancy import EPS, OccupancyRaster, axis_lever, segment_step
+from neuroplan.kernels.occupancy import OccupancyRaster
 from neuroplan.kernels.primitives import ND, PRIM_FIELD, field_voxel, primitive_sdf
+from neuroplan.kernels.sphere_rows import EPS, axis_lever, segment_step
 
 CLEAR, HIT, UNDECIDED = 0, 1, 2
 

@@ -8,8 +8,9 @@ cells of flagged blocks are tested one by one, so the result is the cell test ev
 import numpy as np
 import taichi as ti
 
-from neuroplan.kernels.occupancy import EPS, OccupancyRaster, axis_lever, segment_step
+from neuroplan.kernels.occupancy import OccupancyRaster
 from neuroplan.kernels.primitives import ND
+from neuroplan.kernels.sphere_rows import EPS, axis_lever, segment_step
 
 SELF_BLOCK = 4  # cells a side of the blocks culled first
 

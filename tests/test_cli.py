@@ -135,8 +135,8 @@ def test_watch_ends_after_its_timeout_without_messages(puma):
 
 
 def test_a_late_outcome_is_no_failure_and_a_cloud_goes_by_file(puma, tmp_path):
-    """A world of 300 obstacles takes the 64^3 service seconds to rasterize, longer than the
-    0.5 s the command waits: it says the write may still apply (exit 5, not 'no service'), and
+    """A world of 300 obstacles takes the 64^3 service several times the 0.1 s the command
+    waits to rasterize: it says the write may still apply (exit 5, not 'no service'), and
     the world shows it applied. A 20,000-point camera frame goes by file and is accepted."""
     rng = np.random.default_rng(3)
     crowd = {
@@ -146,7 +146,7 @@ def test_a_late_outcome_is_no_failure_and_a_cloud_goes_by_file(puma, tmp_path):
     path = tmp_path / "crowd.json"
     path.write_text(json.dumps({"obstacles": crowd}))
     before = json.loads(neuroplan("world", "--json", *AT_PUMA).stdout)["world_version"]
-    out = neuroplan("world", "--file", str(path), "--timeout", "0.5", *AT_PUMA)
+    out = neuroplan("world", "--file", str(path), "--timeout", "0.1", *AT_PUMA)
     assert out.returncode == EXIT_TIMEOUT, out.stderr
     assert "it may still apply it" in out.stderr and "no neuroplan service" not in out.stderr
     deadline = time.monotonic() + 60

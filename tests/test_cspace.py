@@ -6,7 +6,7 @@ import pytest
 from neuroplan.kernels import primitives
 from neuroplan.service.cspace.grid import Grid, OutOfRangeError
 from neuroplan.service.cspace.obstacles import distance_function, parse_obstacle, primitive_sdf
-from neuroplan.service.cspace.occupancy import CSpace
+from neuroplan.service.cspace.occupancy import CSpace, table_bytes
 from neuroplan.service.planning.errors import InvalidObstacle
 from neuroplan.service.view.bullet_world import BulletWorld
 
@@ -48,6 +48,25 @@ def test_rasterizer_equals_brute_force_planar(planar):
     for obstacle in world.values():
         prims = parse_obstacle(obstacle).primitives
         want = np.flatnonzero(brute_force_occupancy(planar, grid, prims))
+        np.testing.assert_array_equal(cs.raster.rasterize(prims), want)
+
+
+def test_rasterizer_equals_brute_force_four_joints():
+    """Four grid joints: the tables of the arm (kernels/sphere_rows.py) hold three joints'
+    rows, and every level still gives the cell test's cells."""
+    import pybullet_data
+
+    from neuroplan.service.robot.chain import build_chain
+    from neuroplan.service.robot.urdf import load_robot
+
+    urdf = f"{pybullet_data.getDataPath()}/franka_panda/panda.urdf"
+    panda = build_chain(load_robot(urdf), planned=[f"panda_joint{i}" for i in range(1, 5)])
+    grid = Grid.for_chain(panda, (7, 6, 5, 6))
+    cs = CSpace(panda, grid)
+    for obstacle in SHAPES[:3]:
+        prims = parse_obstacle(obstacle).primitives
+        want = np.flatnonzero(brute_force_occupancy(panda, grid, prims))
+        assert 0 < want.size < grid.size
         np.testing.assert_array_equal(cs.raster.rasterize(prims), want)
 
 
@@ -246,7 +265,7 @@ def test_seed_preset_grid(puma):
         grid.cell_of(np.radians([179, 0, 150]))
 
 
-def test_a_grid_is_checked_against_the_memory_there_is():
+def test_a_grid_is_checked_against_the_memory_there_is(puma):
     from neuroplan.service.cspace.grid import BYTES_PER_CELL, GridTooLarge, check_fits
 
     check_fits((64, 64, 64), available=2**30)
@@ -256,6 +275,12 @@ def test_a_grid_is_checked_against_the_memory_there_is():
     assert f"room for about {room:.3g} cells" in str(err.value)
     assert "(64 per joint for 4 joints)" not in str(err.value)
     assert "about 2 GiB) does not fit in the 1 GiB" in str(err.value)
+    # what the rasterizer tabulates of the arm counts too, and is what the raster holds
+    with pytest.raises(GridTooLarge, match=r"about 1\.03 GiB"):
+        check_fits((64, 64, 64), available=2**30, fixed=2**30 - 2**20)
+    cs = CSpace(puma, Grid.for_chain(puma, (10, 9, 7)))
+    held = sum(t.nbytes for t in cs.raster._rows.values())
+    assert held == table_bytes((10, 9, 7), puma) > 0
 
 
 def _cloud(shape: str, n: int, rng) -> np.ndarray:

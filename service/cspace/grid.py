@@ -35,18 +35,19 @@ def available_memory() -> int:
     return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
 
 
-def check_fits(cells: tuple[int, ...], available: int | None = None) -> None:
-    """GridTooLarge unless a planner on this grid fits in the memory available."""
+def check_fits(cells: tuple[int, ...], available: int | None = None, fixed: int = 0) -> None:
+    """GridTooLarge unless a planner on this grid fits in the memory available; ``fixed``:
+    what it holds besides its cells (the rasterizer's tables of the arm)."""
     available = available_memory() if available is None else available
     n = math.prod(cells)
-    if n * BYTES_PER_CELL <= available:
+    if n * BYTES_PER_CELL + fixed <= available:
         return
-    room = available // BYTES_PER_CELL
+    room = max(available - fixed, 0) // BYTES_PER_CELL
     per_joint = int(room ** (1 / len(cells)))
     raise GridTooLarge(
         f"a grid of {' x '.join(map(str, cells))} cells ({n:.3g} cells, about "
-        f"{_bytes(n * BYTES_PER_CELL)}) does not fit in the {_bytes(available)} this machine "
-        f"has available, room for about {room:.3g} cells ({per_joint} per joint for "
+        f"{_bytes(n * BYTES_PER_CELL + fixed)}) does not fit in the {_bytes(available)} this "
+        f"machine has available, room for about {room:.3g} cells ({per_joint} per joint for "
         f"{len(cells)} joints): put fewer joints in 'grid_joints' (the others are carried "
         "along the path) or fewer 'cells'"
     )

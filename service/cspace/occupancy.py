@@ -38,6 +38,13 @@ class CSpaceChange:
         return self.occupied.size == 0 and self.freed.size == 0
 
 
+def table_bytes(cells: tuple[int, ...], chain: PlanningChain) -> int:
+    """What the rasterizer tabulates of ``chain`` on a grid of ``cells`` (``check_fits``)."""
+    from neuroplan.kernels.occupancy import OccupancyRaster
+
+    return OccupancyRaster.table_bytes(cells, len(chain.sphere_radius))
+
+
 class CSpace:
     """``allowed_contacts``: obstacle id -> links that obstacle may touch (ignored for it);
     ``own``: the link pairs of the arm checked against each other (their cells are occupied

@@ -12,7 +12,7 @@ import time
 import numpy as np
 
 from neuroplan.service.cspace.grid import DEFAULT_CELLS, Grid, check_fits
-from neuroplan.service.cspace.occupancy import CSpace, CSpaceChange
+from neuroplan.service.cspace.occupancy import CSpace, CSpaceChange, table_bytes
 from neuroplan.service.planning import connectivity
 from neuroplan.service.planning.basis import BasisChoice
 from neuroplan.service.planning.carried import CarriedJoints, CarryBasis
@@ -76,7 +76,8 @@ class Planner:
         )
         field_chain = self.carried.field_chain(basis)
         self.grid = grid or Grid.for_chain(field_chain, cells)
-        check_fits(self.grid.cells)  # before anything is allocated: a clear refusal, no crash
+        # before anything is allocated: a clear refusal, no crash
+        check_fits(self.grid.cells, fixed=table_bytes(self.grid.cells, field_chain))
         # each path joint's range: the grid's for grid joints, the URDF's for carried ones
         self.lower = self.carried.compose(self.grid.lower, self.carried.carried_part(c.lower))
         self.upper = self.carried.compose(self.grid.upper, self.carried.carried_part(c.upper))

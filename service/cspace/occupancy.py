@@ -180,12 +180,12 @@ class CSpace:
         (several obstacles' cells: an index may repeat); the cells whose occupancy flipped."""
         self.revision += 1
         before = self.count > 0
-        n = self.count.size
-        self.count += (np.bincount(add, minlength=n) - np.bincount(remove, minlength=n)).astype(
-            self.count.dtype
-        )
+        n, dtype = self.count.size, self.count.dtype
+        self.count += np.bincount(add, minlength=n).astype(dtype)
+        self.count -= np.bincount(remove, minlength=n).astype(dtype)
         after = self.count > 0
-        return CSpaceChange(np.flatnonzero(after & ~before), np.flatnonzero(before & ~after))
+        flipped = np.flatnonzero(after != before)
+        return CSpaceChange(flipped[after[flipped]], flipped[before[flipped]])
 
     def excluded(self, obstacle_id: str) -> np.ndarray | None:
         """Which spheres ``obstacle_id`` may touch (its allowed links), or None."""

@@ -42,16 +42,18 @@ def shortest_in_tube(
     at = np.ravel_multi_index(tuple((nodes + 1).T), padded)
     index = np.full(int(np.prod(padded)), -1, dtype=np.int64)
     index[at] = np.arange(len(nodes))
-    centre = int(np.ravel_multi_index((1,) * K, padded))
+    offsets = np.array([o for o in itertools.product((-1, 0, 1), repeat=K) if any(o)])
+    steps = np.ravel_multi_index(tuple((offsets + 1).T), padded) - np.ravel_multi_index(
+        (1,) * K, padded
+    )
+    lengths = [float(np.linalg.norm(o * widths)) for o in offsets]
     rows, cols, data = [], [], []
-    for off in itertools.product((-1, 0, 1), repeat=K):
-        if not any(off):
-            continue
-        j = index[at + int(np.ravel_multi_index(np.array(off) + 1, padded)) - centre]
+    for step, length in zip(steps, lengths, strict=True):
+        j = index[at + step]
         hit = np.flatnonzero(j >= 0)
         rows.append(hit)
         cols.append(j[hit])
-        data.append(np.full(hit.size, float(np.linalg.norm(np.array(off) * widths))))
+        data.append(np.full(hit.size, length))
     graph = coo_matrix(
         (np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))),
         shape=(len(nodes), len(nodes)),

@@ -48,7 +48,7 @@ def band_kernel(
     limit: ND(),
 ):
     for n in range(coords.shape[0]):
-        frame = ti.Matrix.zero(ti.f64, K + 1, 12)  # every frame first, as in refine
+        frame = ti.Matrix.zero(ti.f64, K + 1, 12)  # every frame first (row_table_kernel)
         F = ti.Matrix.identity(ti.f64, 4)
         for j in ti.static(range(K + 1)):
             if ti.static(j > 0):

@@ -54,8 +54,8 @@ def refine(
 
     ``shape``: the grid's cells per joint, then the ratio per joint; ``first_turn``: the first
     joint's step per block coordinate; ``rows``: this level's table (kernels/sphere_rows.py).
-    A block is a row of
-    ``parents`` or ``children``: its obstacle, its K coordinates, whether it is full.
+    A block is a row of ``parents`` or ``children``: its obstacle, its K coordinates, whether
+    it is full.
     """
     per_parent = 1
     for k in ti.static(range(K)):

@@ -36,7 +36,7 @@ def self_contact_kernel(
     between them (the later one's levers times the block's half widths) can close it, by
     the cell bound of service/robot/chain.py."""
     for n in range(out.shape[0]):
-        frame = ti.Matrix.zero(ti.f64, K + 1, 12)  # as in refine: all frames first
+        frame = ti.Matrix.zero(ti.f64, K + 1, 12)  # all frames first (row_table_kernel)
         F = ti.Matrix.identity(ti.f64, 4)
         for j in ti.static(range(K + 1)):
             if ti.static(j > 0):

@@ -91,7 +91,11 @@ def row_table_kernel(
             kk = K - 1 - k
             coords[kk] = rest % blocks[kk]
             rest = rest // blocks[kk]
-        frame = ti.Matrix.zero(ti.f64, K + 1, 12)  # every frame before any sphere (refine's note)
+        # Every segment's frame, all computed before any sphere is tested: Taichi 1.7's CFG
+        # optimisation mis-forwards stores to local matrices across the sphere loop when the
+        # two are interleaved (a toy kernel reproduced it); the rasterizer-equals-brute-force
+        # tests catch it.
+        frame = ti.Matrix.zero(ti.f64, K + 1, 12)
         FR = ti.Matrix.identity(ti.f64, 3)
         Ft = ti.Vector([0.0, 0.0, 0.0])
         for j in ti.static(range(K + 1)):

@@ -23,7 +23,6 @@ from neuroplan.kernels.sphere_rows import (
     row_table,
     segment_step,
     segment_table_kernel,
-    table_bytes,
 )
 
 
@@ -172,11 +171,6 @@ class OccupancyRaster:
             size: row_table(self.widths, self.cells, size, t, self.axes, self.seg_start, self.sph)
             for size, t in steps.items()
         }
-
-    @classmethod
-    def table_bytes(cls, cells, spheres: int) -> int:
-        """The memory of the tables a raster of ``spheres`` holds on a grid of ``cells``."""
-        return table_bytes(cells, spheres, cls.LEVELS)
 
     def _segment_table(self, size: int) -> np.ndarray:
         table = np.zeros((self.K, int(-(-self.cells.max() // size)), 4, 4))

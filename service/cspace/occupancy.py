@@ -41,8 +41,9 @@ class CSpaceChange:
 def table_bytes(cells: tuple[int, ...], chain: PlanningChain) -> int:
     """What the rasterizer tabulates of ``chain`` on a grid of ``cells`` (``check_fits``)."""
     from neuroplan.kernels.occupancy import OccupancyRaster
+    from neuroplan.kernels.sphere_rows import table_bytes as rows_bytes
 
-    return OccupancyRaster.table_bytes(cells, len(chain.sphere_radius))
+    return rows_bytes(cells, len(chain.sphere_radius), OccupancyRaster.LEVELS)
 
 
 class CSpace:

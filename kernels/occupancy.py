@@ -25,6 +25,11 @@ from neuroplan.kernels.sphere_rows import (
     segment_table_kernel,
 )
 
+# A block's state: no sphere may touch the obstacle in it; some may (its spheres' bits say
+# which); every configuration in it collides.
+BLOCK_FREE, BLOCK_TOUCHED, BLOCK_FULL = 0, 1, 2
+BLOCK_COLUMNS = 4  # besides a block's K coordinates: obstacle, state, first cell, hint
+
 
 @ti.kernel
 def refine(
@@ -46,64 +51,92 @@ def refine(
 
     A child gets a bit per sphere for which some cell in it may pass the cell test (tested only
     for the spheres its parent flagged; a cell's distance from an axis differs from the child
-    centre's by at most the later joints' motion), so the levels cull exactly; and ``full``
+    centre's by at most the later joints' motion), so the levels cull exactly; and is BLOCK_FULL
     when every cell in it surely collides: the SDF is 1-Lipschitz and no configuration of the
     child moves the centre further than the child's inflation, so d + that <= r settles them.
     With child = 1 the bit test is exactly the conservative cell test.
 
-    ``shape``: the grid's cells per joint, then the ratio per joint; ``first_turn``: the first
-    joint's step per block coordinate; ``rows``: this level's table (kernels/sphere_rows.py).
-    A block is a row of ``parents`` or ``children``: its obstacle, its K coordinates, whether
-    it is full.
+    ``shape``: per joint the grid's cells, the ratio, the stride of a child block's coordinate
+    in its level's table row, and the grid's C-order stride; ``first_turn``: the first joint's
+    step per block coordinate; ``rows``: this level's table (kernels/sphere_rows.py). A block
+    is a row of ``parents`` or ``children``: its obstacle, its K coordinates, its state
+    (BLOCK_FREE, BLOCK_TOUCHED, BLOCK_FULL) and the flat index of its first cell. One thread
+    takes a parent and steps through its children: no child's coordinates are divided out of a
+    slot number.
     """
     per_parent = 1
     for k in ti.static(range(K)):
         per_parent *= shape[1, k]
-    for slot in range(candidates.shape[0] * per_parent):
-        p = candidates[slot // per_parent]
+    for c in range(candidates.shape[0]):
+        p = candidates[c]
         o = parents[p, 0]
-        children[slot, 0] = o
-        rest = slot % per_parent
-        local = ti.Vector([0] * K)
-        for k in ti.static(range(K)):
-            kk = K - 1 - k
-            local[kk] = rest % shape[1, kk]
-            rest = rest // shape[1, kk]
-        coords = ti.Vector([0] * K)
-        inside = True
-        row = 0
-        for k in ti.static(range(K)):
-            coords[k] = parents[p, 1 + k] * shape[1, k] + local[k]
-            children[slot, 1 + k] = coords[k]
-            if coords[k] * child >= shape[0, k]:
-                inside = False
-            if ti.static(k > 0):
-                row = row * ((shape[0, k] + child - 1) // child) + coords[k]
+        inherited = parents[p, K + 1]
+        hint = parents[p, K + 3]
         any_parent = ti.u32(0)
         for w in range(out_mask.shape[1]):
-            out_mask[slot, w] = ti.u32(0)
             any_parent |= parent_mask[p, w]
-        full = 0
-        if inside:
-            full = parents[p, K + 1]
-        if inside and full == 0 and any_parent != 0:
-            i0 = coords[0]
-            R = ti.Matrix([[first_turn[i0, r, c] for c in range(3)] for r in range(3)], dt=ti.f64)
-            t = ti.Vector([first_turn[i0, r, 3] for r in range(3)], dt=ti.f64)
-            for s in range(rows.shape[1]):
-                if full == 1:
-                    break
-                if (parent_mask[p, s // 32] >> ti.u32(s % 32)) & ti.u32(1) == 0:
-                    continue
-                centre = R @ ti.Vector([rows[row, s, 0], rows[row, s, 1], rows[row, s, 2]]) + t
-                d = primitives_distance(centre, prims, prim_start[o], prim_start[o + 1], field)
-                if d <= rows[row, s, LIMIT]:
-                    out_mask[slot, s // 32] |= ti.u32(1) << ti.u32(s % 32)
-                    # Every configuration of the child collides: each of its cells too; a
-                    # single cell is occupied by its first hit (no finer level reads the bits).
-                    if d <= rows[row, s, FULL] or child == 1:
-                        full = 1
-        children[slot, K + 1] = full
+        local = ti.Vector([0] * K)
+        for n in range(per_parent):
+            slot = c * per_parent + n
+            coords = ti.Vector([0] * K)
+            inside = True
+            row = 0
+            flat = 0
+            for k in ti.static(range(K)):
+                coords[k] = parents[p, 1 + k] * shape[1, k] + local[k]
+                if coords[k] * child >= shape[0, k]:
+                    inside = False
+                row += coords[k] * shape[2, k]
+                flat += coords[k] * child * shape[3, k]
+            state = BLOCK_FREE
+            first = hint
+            for w in range(out_mask.shape[1]):
+                out_mask[slot, w] = ti.u32(0)
+            if inside:
+                state = inherited
+            if inside and state != BLOCK_FULL and any_parent != 0:
+                state = BLOCK_FREE
+                i0 = coords[0]
+                R = ti.Matrix(
+                    [[first_turn[i0, r, j] for j in range(3)] for r in range(3)], dt=ti.f64
+                )
+                t = ti.Vector([first_turn[i0, r, 3] for r in range(3)], dt=ti.f64)
+                deepest = 1e30
+                for i in range(rows.shape[1] + 1):  # the parent's deepest sphere first
+                    s = hint if i == 0 else i - 1
+                    if state == BLOCK_FULL:
+                        break
+                    if (i > 0 and s == hint) or (
+                        (parent_mask[p, s // 32] >> ti.u32(s % 32)) & ti.u32(1) == 0
+                    ):
+                        continue
+                    centre = R @ ti.Vector([rows[row, s, 0], rows[row, s, 1], rows[row, s, 2]]) + t
+                    d = primitives_distance(centre, prims, prim_start[o], prim_start[o + 1], field)
+                    if d <= rows[row, s, LIMIT]:
+                        out_mask[slot, s // 32] |= ti.u32(1) << ti.u32(s % 32)
+                        state = BLOCK_TOUCHED
+                        if d - rows[row, s, LIMIT] < deepest:
+                            deepest = d - rows[row, s, LIMIT]
+                            first = s
+                        # Every configuration of the child collides: each of its cells too; a
+                        # single cell is occupied by its first hit (no finer level reads the bits).
+                        if d <= rows[row, s, FULL] or child == 1:
+                            state = BLOCK_FULL
+            children[slot, 0] = o
+            for k in ti.static(range(K)):
+                children[slot, 1 + k] = coords[k]
+            children[slot, K + 1] = state
+            children[slot, K + 2] = flat
+            children[slot, K + 3] = first
+            carry = True  # the next child's local coordinates, the last joint's fastest
+            for k in ti.static(range(K)):
+                kk = K - 1 - k
+                if carry:
+                    local[kk] += 1
+                    if local[kk] == shape[1, kk]:
+                        local[kk] = 0
+                    else:
+                        carry = False
 
 
 @ti.kernel
@@ -171,6 +204,21 @@ class OccupancyRaster:
             size: row_table(self.widths, self.cells, size, t, self.axes, self.seg_start, self.sph)
             for size, t in steps.items()
         }
+        self._shapes = {
+            size: self._level_shape(size, parent)
+            for size, parent in zip(self.LEVELS, (None, *self.LEVELS[:-1]), strict=True)
+        }
+        self._cell_shape = self._level_shape(1, 1)  # a cell's own test (``cells_hit``)
+
+    def _level_shape(self, size: int, parent: int | None) -> np.ndarray:
+        """``refine``'s shape for children of ``size`` cells (from the whole grid when
+        ``parent`` is None): per joint the grid's cells, the children per parent, a child's
+        stride in its table's row (the first joint has none) and the grid's C-order stride."""
+        blocks = -(-self.cells // size)
+        ratio = blocks if parent is None else np.full(self.K, parent // size)
+        row_stride = [int(np.prod(blocks[k + 1 :])) if k else 0 for k in range(self.K)]
+        cell_stride = [int(np.prod(self.cells[k + 1 :])) for k in range(self.K)]
+        return np.stack([self.cells, ratio, row_stride, cell_stride]).astype(np.int32)
 
     def _segment_table(self, size: int) -> np.ndarray:
         table = np.zeros((self.K, int(-(-self.cells.max() // size)), 4, 4))
@@ -194,48 +242,75 @@ class OccupancyRaster:
         """``rasterize`` of each (primitives, exclude, field), all in one launch a level."""
         prims, prim_start, field = _stacked(obstacles)
         K, n_obstacles = self.K, len(obstacles)
-        blocks = np.zeros((n_obstacles, K + 2), dtype=np.int32)  # obstacle, coordinates, full
+        # obstacle, coordinates, state, first cell, the sphere its children test first
+        blocks = np.zeros((n_obstacles, K + BLOCK_COLUMNS), dtype=np.int32)
         blocks[:, 0] = np.arange(n_obstacles)
-        tested = np.ones((n_obstacles, self.words * 32), dtype=bool)  # the spheres it meets
+        mask = self._sphere_masks(obstacles)
+        candidates = np.flatnonzero(np.diff(prim_start) > 0).astype(np.int32)
+        for size, shape in self._shapes.items():
+            blocks, mask = self._refine(
+                size, shape, prims, prim_start, field, blocks, mask, candidates
+            )
+            candidates = np.flatnonzero(blocks[:, K + 1]).astype(np.int32)
+        # Children follow their parents in order, so each obstacle's cells are one run.
+        flat = blocks[candidates, K + 2].astype(np.int64)
+        bounds = np.searchsorted(blocks[candidates, 0], np.arange(n_obstacles + 1))
+        return [np.sort(flat[bounds[o] : bounds[o + 1]]) for o in range(n_obstacles)]
+
+    def cells_hit(
+        self,
+        coords: np.ndarray,
+        obstacles: list[tuple[np.ndarray, np.ndarray | None, np.ndarray | None]],
+    ) -> np.ndarray:
+        """Which of the cells ``coords`` (n, K) any of ``obstacles`` (as for ``rasterize_many``)
+        makes occupied: the cell test alone, for a few cells, with the same result as
+        rasterizing (every sphere tested where the levels test those they flagged)."""
+        prims, prim_start, field = _stacked(obstacles)
+        coords = np.asarray(coords, dtype=np.int32).reshape(-1, self.K)
+        n, K = coords.shape[0], self.K
+        blocks = np.zeros((n * len(obstacles), K + BLOCK_COLUMNS), dtype=np.int32)
+        blocks[:, 0] = np.repeat(np.arange(len(obstacles)), n)
+        blocks[:, 1 : K + 1] = np.tile(coords, (len(obstacles), 1))
+        mask = self._sphere_masks(obstacles)[blocks[:, 0]]
+        candidates = np.flatnonzero(np.diff(prim_start)[blocks[:, 0]] > 0).astype(np.int32)
+        children, _ = self._refine(
+            1, self._cell_shape, prims, prim_start, field, blocks, mask, candidates
+        )
+        hit = np.zeros(blocks.shape[0], dtype=bool)
+        hit[candidates] = children[:, K + 1] == BLOCK_FULL
+        return hit.reshape(len(obstacles), n).any(axis=0)
+
+    def _sphere_masks(self, obstacles) -> np.ndarray:
+        """Per obstacle, the bits of the spheres it is tested against (not those it may touch)."""
+        tested = np.ones((len(obstacles), self.words * 32), dtype=bool)
         tested[:, self.S :] = False
         for o, (_, exclude, _) in enumerate(obstacles):
             if exclude is not None:
                 tested[o, : self.S] &= ~np.asarray(exclude, dtype=bool)
-        mask = np.packbits(tested, axis=1, bitorder="little").view(np.uint32)
-        candidates = np.flatnonzero(np.diff(prim_start) > 0).astype(np.int32)
-        parent_size = None
-        for size in self.LEVELS:
-            if parent_size is None:
-                ratio = -(-self.cells // size)
-            else:
-                ratio = np.full(K, parent_size // size, dtype=np.int32)
-            shape = np.stack([self.cells, ratio]).astype(np.int32)
-            n = candidates.size * int(np.prod(ratio))
-            children = np.zeros((n, K + 2), dtype=np.int32)
-            out_mask = np.zeros((n, self.words), dtype=np.uint32)
-            if n:
-                refine(
-                    K,
-                    size,
-                    shape,
-                    self._first_turn[size],
-                    self._rows[size],
-                    prims,
-                    prim_start,
-                    field,
-                    blocks,
-                    mask,
-                    candidates,
-                    children,
-                    out_mask,
-                )
-            blocks, mask = children, out_mask
-            candidates = np.flatnonzero(blocks[:, K + 1] | mask.any(axis=1)).astype(np.int32)
-            parent_size = size
-        # Children follow their parents in order, so each obstacle's cells are one run.
-        flat = np.ravel_multi_index(tuple(blocks[candidates, 1 : K + 1].T), tuple(self.cells))
-        bounds = np.searchsorted(blocks[candidates, 0], np.arange(n_obstacles + 1))
-        return [np.sort(flat[bounds[o] : bounds[o + 1]]) for o in range(n_obstacles)]
+        return np.packbits(tested, axis=1, bitorder="little").view(np.uint32)
+
+    def _refine(self, size, shape, prims, prim_start, field, blocks, mask, candidates):
+        """``refine``'s children (blocks, sphere bits) of the ``candidates`` of ``blocks``."""
+        n = candidates.size * int(np.prod(shape[1]))
+        children = np.empty((n, self.K + BLOCK_COLUMNS), dtype=np.int32)
+        out_mask = np.empty((n, self.words), dtype=np.uint32)
+        if n:
+            refine(
+                self.K,
+                size,
+                shape,
+                self._first_turn[size],
+                self._rows[size],
+                prims,
+                prim_start,
+                field,
+                blocks,
+                mask,
+                candidates,
+                children,
+                out_mask,
+            )
+        return children, out_mask
 
     def sphere_centres(self, q: np.ndarray) -> np.ndarray:
         """Forward kinematics in Taichi: (N, S, 3) sphere centres for N configurations."""

@@ -41,6 +41,27 @@ def test_rasterizer_equals_brute_force_puma(puma, obstacle):
     np.testing.assert_array_equal(got, want)
 
 
+def test_cells_hit_equals_brute_force(puma):
+    """The cell test alone on chosen cells (what a kept path's cells are checked with) gives
+    the brute force's cells, for all the shapes together and with a link's spheres left out."""
+    grid = Grid.for_chain(puma, (10, 9, 7))
+    cs = CSpace(puma, grid)
+    prims = [parse_obstacle(o).primitives for o in SHAPES]
+    want = np.zeros(grid.size, dtype=bool)
+    for p in prims:
+        want |= brute_force_occupancy(puma, grid, p).ravel()
+    coords = np.stack(np.unravel_index(np.arange(grid.size), grid.cells), axis=1)
+    got = cs.raster.cells_hit(coords, [(p, None, None) for p in prims])
+    assert 0 < want.sum() < grid.size
+    np.testing.assert_array_equal(got, want)
+    last = np.array(puma.sphere_link) == puma.sphere_link[-1]
+    some = np.random.default_rng(1).permutation(grid.size)[:200]
+    alone = cs.raster.rasterize(prims[0], last)
+    np.testing.assert_array_equal(
+        cs.raster.cells_hit(coords[some], [(prims[0], last, None)]), np.isin(some, alone)
+    )
+
+
 def test_rasterizer_equals_brute_force_planar(planar):
     grid = Grid.for_chain(planar, (24, 20))
     cs = CSpace(planar, grid)

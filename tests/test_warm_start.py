@@ -486,6 +486,7 @@ def test_a_change_that_leaves_the_ascent_clear_answers_before_its_invalidation(p
         p.set_goal(sc.goal)
         p.plan(sc.start, until="converged")
         p.put_obstacle("small", SMALL_SPHERE)  # off the path
+        p.cspace.settle()  # its cells counted (not waiting for the answer: test_standing.py)
         before = p.field.encoded()
         r = p.plan(sc.start)
         assert r.reached and r.iterations_to_valid == 0 and p.warm.deferred

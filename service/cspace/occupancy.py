@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,6 +32,7 @@ class CSpaceChange:
     occupied: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
     freed: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
     seconds: float = 0.0
+    deferred: bool = False  # the obstacles are held, their cells wait (``CSpace.settle``)
 
     @property
     def empty(self) -> bool:
@@ -73,6 +74,9 @@ class CSpace:
         self.allowed_contacts = {k: set(v) for k, v in (allowed_contacts or {}).items()}
         self.obstacles: dict[str, Obstacle] = {}
         self._cells: dict[str, np.ndarray] = {}
+        self._stale: set[str] = set()  # obstacles put or removed, their cells not yet counted
+        self.unchecked = 0  # changes applied without a ``defer`` check (planning/standing.py)
+        self.on_settled: Callable[[CSpaceChange], object] | None = None  # what ``settle`` changed
         self.touching: dict[str, list[str]] = {}  # obstacle id -> fixed links it touches
         self.raw_grid = False  # loaded as cells (load_grid): no obstacle geometry behind it
         self.revision = 0  # counts every change; what caches of this world are keyed on
@@ -139,6 +143,10 @@ class CSpace:
         }
         return sorted(p for p in rigid if meshes.has(p[0]) and meshes.has(p[1]))
 
+    def close(self) -> None:
+        if self.meshes is not None:
+            self.meshes.close()
+
     @property
     def own_cells(self) -> int:
         """How many cells the arm's own links make occupied."""
@@ -160,6 +168,7 @@ class CSpace:
     def occupied(self) -> np.ndarray:
         """Boolean occupancy, shape grid.cells, C order; computed once a revision (every
         plan reads it several times), read-only."""
+        self.settle()
         if self._occupied is None or self._occupied[0] != self.revision:
             occupied = (self.count > 0).reshape(self.grid.cells)
             occupied.flags.writeable = False  # shared by every reader of this revision
@@ -169,6 +178,7 @@ class CSpace:
     def component_labels(self) -> np.ndarray:
         """The free cells' connected components (0: occupied), as the field's wave spreads:
         through faces, edges and corners."""
+        self.settle()
         if self._labels is None or self._labels[0] != self.revision:
             from scipy import ndimage
 
@@ -217,40 +227,78 @@ class CSpace:
         return self.put_many({obstacle_id: obstacle})
 
     def put_many(
-        self, obstacles: Mapping[str, Obstacle | dict], drop: tuple[str, ...] = ()
+        self,
+        obstacles: Mapping[str, Obstacle | dict],
+        drop: tuple[str, ...] = (),
+        defer: Callable[[dict[str, Obstacle]], bool] | None = None,
     ) -> CSpaceChange:
         """Add or replace these obstacles (and remove those of ``drop``) in one change,
         rasterized together: parsed first, so a bad one changes nothing; only their old and
         new cells are counted again (a cell in both nets out), and one held with the same
-        geometry keeps its cells (a sensor publishing every obstacle each frame)."""
+        geometry keeps its cells (a sensor publishing every obstacle each frame).
+
+        ``defer``: asked with the obstacles to rasterize; where it says so, the obstacles are
+        held at once and their cells wait for ``settle`` (an empty change, ``deferred``)."""
         parsed = {
             k: o if isinstance(o, Obstacle) else parse_obstacle(o) for k, o in obstacles.items()
         }
         t0 = time.perf_counter()
-        new = self._rasterize_all({k: o for k, o in parsed.items() if not self._holds(k, o)})
-        empty = np.empty(0, dtype=np.int64)
-        old = [self._cells.get(k, empty) for k in (*new, *drop)]
-        change = self._apply(np.concatenate([empty, *new.values()]), np.concatenate([empty, *old]))
+        moved = {k: o for k, o in parsed.items() if not self._holds(k, o)}
+        later = defer is not None and defer(moved)
         for k in drop:
-            del self.obstacles[k], self._cells[k]
+            del self.obstacles[k]
             self.touching.pop(k, None)
-        for k, cells in new.items():
-            self.obstacles[k] = parsed[k]
-            self._cells[k] = cells
-            touched = self.fixed_contacts(k, parsed[k])
+        for k, o in moved.items():
+            self.obstacles[k] = o
+            touched = self.fixed_contacts(k, o)
             self.touching.pop(k, None)
             if touched:
                 self.touching[k] = touched
+        self._stale |= {*drop, *moved}
+        if later:
+            self.revision += 1  # the obstacles changed (what reads them), not the cells yet
+            return CSpaceChange(deferred=True)
+        self.unchecked += bool(moved)  # a removal only frees cells
+        change = self._rasterize_stale()
         change.seconds = time.perf_counter() - t0
         log.debug(
-            "obstacles %s: %d cells, +%d -%d in %.1f ms",
-            ", ".join(new) or "(unchanged)",
-            sum(c.size for c in new.values()),
+            "obstacles %s: +%d -%d cells in %.1f ms",
+            ", ".join(moved) or "(unchanged)",
             change.occupied.size,
             change.freed.size,
             change.seconds * 1e3,
         )
         return change
+
+    @property
+    def pending(self) -> bool:
+        """Whether a deferred change's cells are still to be counted (``settle``)."""
+        return bool(self._stale)
+
+    def settle(self) -> None:
+        """Rasterize what deferred changes left (``put_many``'s ``defer``), the change to
+        ``on_settled``. Every reader of the cells settles first."""
+        if self._stale:
+            change = self._rasterize_stale()
+            if self.on_settled is not None:
+                self.on_settled(change)
+
+    def clear_of(self, cells: np.ndarray, obstacles: dict[str, Obstacle]) -> bool:
+        """Whether none of ``obstacles`` would make any of the flat ``cells`` occupied."""
+        if not obstacles or cells.size == 0:
+            return True
+        coords = np.stack(np.unravel_index(cells, self.grid.cells), axis=1)
+        items = [(o.raster_primitives, self.excluded(k), o.field) for k, o in obstacles.items()]
+        return not self.raster.cells_hit(coords, items).any()
+
+    def _rasterize_stale(self) -> CSpaceChange:
+        """The cells of every obstacle put or removed since they were last rasterized."""
+        stale, self._stale = self._stale, set()
+        new = self._rasterize_all({k: self.obstacles[k] for k in stale if k in self.obstacles})
+        empty = np.empty(0, dtype=np.int64)
+        old = [self._cells.pop(k, empty) for k in stale]
+        self._cells.update(new)
+        return self._apply(np.concatenate([empty, *new.values()]), np.concatenate([empty, *old]))
 
     def remove(self, obstacle_id: str) -> CSpaceChange:
         if obstacle_id not in self.obstacles:
@@ -258,24 +306,29 @@ class CSpace:
         return self.put_many({}, drop=(obstacle_id,))
 
     def replace_all(
-        self, obstacles: dict[str, Obstacle | dict], reuse: bool = True
+        self,
+        obstacles: dict[str, Obstacle | dict],
+        reuse: bool = True,
+        defer: Callable[[dict[str, Obstacle]], bool] | None = None,
     ) -> CSpaceChange:
         """Replace the whole world: parse everything first, so a bad entry changes nothing.
-        With ``reuse`` (off when the chain changed) it is one ``put_many``: an obstacle held
-        under the same id with the same geometry keeps its cells, so a world message where a
-        few obstacles moved rasterizes only those, all together, and touches only their
-        cells."""
+        With ``reuse`` (off when the chain changed) it is one ``put_many`` (``defer`` as
+        there): an obstacle held under the same id with the same geometry keeps its cells,
+        so a world message where a few obstacles moved rasterizes only those, all together,
+        and touches only their cells."""
         parsed = {
             k: o if isinstance(o, Obstacle) else parse_obstacle(o) for k, o in obstacles.items()
         }
         if reuse and not self.raw_grid:
-            return self.put_many(parsed, drop=tuple(k for k in self.obstacles if k not in parsed))
+            drop = tuple(k for k in self.obstacles if k not in parsed)
+            return self.put_many(parsed, drop=drop, defer=defer)
         t0 = time.perf_counter()
         fresh = self._rasterize_all(parsed)
         before = self.count > 0
         self.count[:] = 0
         self.count[self._own_cells] += 1
-        self.obstacles, self._cells = {}, {}
+        self.obstacles, self._cells, self._stale = {}, {}, set()
+        self.unchecked += 1
         self.raw_grid = False
         self.revision += 1
         contacts = {}
@@ -316,6 +369,8 @@ class CSpace:
         self.count = after.astype(np.int32)
         self.obstacles = {}
         self._cells = {}
+        self._stale = set()
+        self.unchecked += 1
         self.touching = {}
         self.raw_grid = True
         self.revision += 1

@@ -85,6 +85,11 @@ class CarriedJoints:
     def any(self) -> bool:
         return self.carried_index.size > 0
 
+    def middle_basis(self) -> CarryBasis | None:
+        """The carried joints held at the middle of their ranges (until a goal is set)."""
+        c = self.chain
+        return CarryBasis.at(self.carried_part((c.lower + c.upper) / 2)) if self.any else None
+
     def grid_part(self, q: np.ndarray) -> np.ndarray:
         return np.asarray(q, dtype=float)[..., self.grid_index]
 

@@ -27,6 +27,7 @@ def reachable(
 ) -> bool:
     """Whether a target cell lies in the start cell's component of free cells: at once where
     the field's ascent (through free cells) meets one, else by labelling them."""
+    cspace.settle()  # the field's cells too, before the ascent reads them
     if tuple(field.ascend_head(start_cell)[1]) in goal_cells:
         return True
     labels = cspace.component_labels()

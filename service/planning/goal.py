@@ -22,6 +22,7 @@ from neuroplan.service.planning.errors import (
     StartInCollision,
     Unreachable,
 )
+from neuroplan.service.planning.seed_rules import head_error
 from neuroplan.service.planning.settings import FieldParams
 
 # A pose goal's solutions past the first that meets the field: at most this many more become
@@ -108,6 +109,13 @@ class GoalEnds:
     @property
     def goal_cell(self) -> tuple[int, ...] | None:
         return None if self.anchor is None else self.anchor.anchors[0].cell
+
+    def error(self, head: np.ndarray) -> float:
+        """The seed's e of a path head to its nearest target (``seed_rules.head_error``)."""
+        assert self.anchor is not None
+        g = self.anchor.nearest(head)
+        target = self.ends.carried.grid_part(g.q if g.via is None else g.via)
+        return head_error(self.ends.grid.centre(head), target, self.params.unit)
 
     def start(self, q) -> Anchor:
         """A start's anchor; a joined start only in the goal's component (when set).

@@ -25,9 +25,10 @@ from neuroplan.service.planning.goal import GoalEnds, GoalLoan, GoalSet, PoseSol
 from neuroplan.service.planning.joint_limits import resolve as joint_limits_of
 from neuroplan.service.planning.paths import polyline_length
 from neuroplan.service.planning.result import PlanResult
-from neuroplan.service.planning.seed_rules import adapt_mu, head_error, valid_head
+from neuroplan.service.planning.seed_rules import adapt_mu, valid_head
 from neuroplan.service.planning.settings import FieldParams
 from neuroplan.service.planning.settling import SETTLE_EVERY, Settling
+from neuroplan.service.planning.standing import StandingPath
 from neuroplan.service.planning.trajectory import Trajectory, time_parametrize
 from neuroplan.service.planning.warm_start import WarmStart
 from neuroplan.service.robot.attached import Attached
@@ -68,12 +69,7 @@ class Planner:
         self.params = params or FieldParams()
         c = chain or build_chain(load_robot(robot), sphere_margin=sphere_margin)
         self.carried = CarriedJoints(c, grid_joints)
-        # the carried joints held at the middle of their ranges until a goal is set
-        basis = (
-            CarryBasis.at(self.carried.carried_part((c.lower + c.upper) / 2))
-            if self.carried.any
-            else None
-        )
+        basis = self.carried.middle_basis()
         field_chain = self.carried.field_chain(basis)
         self.grid = grid or Grid.for_chain(field_chain, cells)
         # before anything is allocated: a clear refusal, no crash
@@ -98,6 +94,8 @@ class Planner:
         self.widths_unit, self.mu_max, self.floor = model.widths_unit, model.mu_max, model.floor
         self.field.set_occupancy(self.cspace.occupied)
         self.world_version = 0
+        self.standing = StandingPath(self.grid, self.cspace, p.warm_start and not self.carried.any)
+        self.cspace.on_settled = lambda change: self._world_changed(change, bump=0)
         self.ends = EndAnchors(self.grid, self.cspace, self.carried, lambda: self.basis)
         self.goals = GoalEnds(self.ends, self.cspace, self.cspace.component_labels, self.params)
         self.extraction = Extraction(
@@ -136,8 +134,7 @@ class Planner:
         if self.field is not None:
             give_back(self.field, self.grid.cells, self.layout, self.params.block)
             self.field = None
-        if self.cspace.meshes is not None:
-            self.cspace.meshes.close()
+        self.cspace.close()
 
     def __enter__(self):
         return self
@@ -208,6 +205,7 @@ class Planner:
 
     def _retarget(self, r: Retarget) -> None:
         self.settling.changed()
+        self.standing.drop()
         if r.keep_warm:  # a restart would drop what the deferred changes made stale
             self.finish_change()
         self.field.set_target(r.cells)
@@ -224,6 +222,8 @@ class Planner:
         self.field.set_cells(change.occupied, 1)
         self.field.set_cells(change.freed, 0)
         self.world_version += bump
+        if change.deferred:  # not converged in the changed world, whose cells wait
+            self.last_delta = math.inf
         if change.empty:
             return change
         if self.params.warm_start:
@@ -234,9 +234,10 @@ class Planner:
         return change
 
     def finish_change(self) -> None:
-        """The warm start's part of the world changes put off (``WarmStart.defer``): what
-        they made stale invalidated, or a cold restart where that costs less. Every field
-        iteration, a kept goal's move and a plan without a valid path at once call it."""
+        """What the world changes put off: their cells (``CSpace.settle``), then what they made
+        stale invalidated, or a cold restart where that costs less (``WarmStart.defer``). Every
+        field iteration, a kept goal's move and a plan without a valid path at once call it."""
+        self.cspace.settle()
         if self.warm.deferred and not self.warm.finish(self.params, self.field, self.grid.size):
             self.restart()
 
@@ -252,13 +253,14 @@ class Planner:
     def put_obstacles(self, obstacles: dict) -> CSpaceChange:
         """Several obstacle PUTs as one change of cells and of the field (one rasterization,
         one invalidation), each counted in ``world_version``; nothing changes if one is bad."""
-        return self._world_changed(self.cspace.put_many(obstacles), bump=len(obstacles))
+        change = self.cspace.put_many(obstacles, defer=self.standing.admits)
+        return self._world_changed(change, bump=len(obstacles))
 
     def remove_obstacle(self, obstacle_id: str) -> CSpaceChange:
         return self._world_changed(self.cspace.remove(obstacle_id))
 
     def set_world(self, obstacles: dict) -> CSpaceChange:
-        return self._world_changed(self.cspace.replace_all(obstacles))
+        return self._world_changed(self.cspace.replace_all(obstacles, defer=self.standing.admits))
 
     def load_occupancy(self, occupied: np.ndarray) -> CSpaceChange:
         """Plan on a raw occupancy grid instead of obstacles (mazes, benchmarks, tests)."""
@@ -312,13 +314,6 @@ class Planner:
     def reachable(self, start_cell) -> bool:  # ``connectivity.reachable`` to the targets
         return connectivity.reachable(self.field, self.cspace, start_cell, self.goal_cells)
 
-    def _error(self, head: np.ndarray) -> float:
-        """The seed's e of the path head to its nearest target (``seed_rules.head_error``)."""
-        assert self.goals.anchor is not None
-        g = self.goals.anchor.nearest(head)
-        target = self.carried.grid_part(g.q if g.via is None else g.via)
-        return head_error(self.grid.centre(head), target, self.params.unit)
-
     def plan(self, start, until="valid", max_iterations=None, max_seconds=None) -> PlanResult:
         """Evolve the field until the ascent from ``start`` is a valid path (``until="valid"``)
         or the field has converged too (``until="converged"``), or for at most
@@ -327,6 +322,9 @@ class Planner:
             raise ValueError("until must be 'valid' or 'converged'")
         t0 = time.perf_counter()
         start = np.asarray(start, dtype=float)
+        if (kept := self.standing.answer(start, until, self.world_version)) is not None:
+            return kept  # a change away from the path: its cells wait (planning/standing.py)
+        self.cspace.settle()
         start_anchor, goal = self.bases.connect(
             start, self.goals.goal, lambda: self._ends_in_basis(start)
         )
@@ -339,7 +337,7 @@ class Planner:
         first_valid, e_prev, evolve = None, None, 0
         while True:  # the path from the field as it is, then after each iteration
             _, head = self.field.ascend_head(start_cell)
-            e = self._error(head)
+            e = self.goals.error(head)
             if e_prev is not None:
                 self.mu = adapt_mu(self.mu, e - e_prev, self.params.d_mu, self.mu_max)
             e_prev = e
@@ -400,10 +398,11 @@ class Planner:
     def path_from(self, start, start_anchor: Anchor | None = None) -> PlanResult:
         """The current field's ascent from ``start``, without evolving."""
         t0 = time.perf_counter()
+        self.cspace.settle()
         goals = self._live_goal()
         s = start_anchor or self.goals.start(start)
-        x = self.extraction.path(self.field, s, goals, self._error)
-        return PlanResult(
+        x = self.extraction.path(self.field, s, goals, self.goals.error)
+        result = PlanResult(
             x.waypoints,
             x.cells,
             x.reached,
@@ -418,3 +417,4 @@ class Planner:
             self.iterations - self.changed_at,
             goals.pose,
         )
+        return self.standing.kept(start, result)

@@ -1,0 +1,145 @@
+"""A change away from the kept path is answered before its cells are counted
+(planning/standing.py), and those cells follow before anything else reads the world."""
+
+import itertools
+
+import numpy as np
+import pytest
+
+from neuroplan.clients.motion import advance, polyline_length
+from neuroplan.clients.scenarios import seed_scenario
+from neuroplan.service import Planner
+from neuroplan.service.cspace.grid import Grid
+from neuroplan.service.cspace.obstacles import parse_obstacle
+from neuroplan.service.planning.standing import spanned_cells
+from neuroplan.service.view.bullet_world import BulletWorld
+
+# Spheres within the PUMA's reach, around the seed's obstacle-free path
+CANDIDATES = [
+    {"shape": "sphere", "center": list(c), "radius": 0.07}
+    for c in [(0.0, 0.5, 0.4), (-0.3, -0.4, 0.9), (0.4, -0.4, 0.3), (0.5, 0.2, 1.1)]
+]
+
+
+@pytest.fixture(scope="module")
+def converged(puma):
+    """A planner converged on the seed's obstacle-free problem, and that problem."""
+    sc = seed_scenario(False)
+    p = Planner(chain=puma, cells=64)
+    p.set_goal(sc.goal)
+    yield p, np.array(sc.start)
+    p.close()
+
+
+def _fresh(p: Planner, start: np.ndarray):
+    """The converged path of an empty world, planned again from the field's zero."""
+    p.set_world({})
+    p.restart()
+    return p.plan(start, until="converged")
+
+
+def _field_cells(p: Planner) -> np.ndarray:
+    occ = p.field.state.occ.to_numpy()
+    return occ[tuple(slice(1, c + 1) for c in p.grid.cells)].astype(bool)
+
+
+def _contacts(p: Planner, world: dict, waypoints: np.ndarray) -> int:
+    with BulletWorld(p.chain) as bullet:
+        for k, o in world.items():
+            bullet.put(k, o)
+        return bullet.path_contacts(waypoints)
+
+
+def test_a_change_away_from_the_path_is_answered_first_and_its_cells_follow(converged):
+    p, start = converged
+    before = _fresh(p, start)
+    spanned = spanned_cells(p.grid, before.waypoints)
+    clear = [
+        o
+        for o in CANDIDATES
+        if (cells := p.cspace.raster.rasterize(parse_obstacle(o).primitives)).size > 500
+        and not np.isin(cells, spanned).any()
+    ]
+    assert clear, "some candidate must occupy cells, none of them the path's"
+    world = {"away": clear[0]}
+    version = p.world_version
+    change = p.put_obstacles(world)
+    assert change.deferred and p.cspace.pending
+    answer = p.plan(start)
+    assert p.cspace.pending, "the answer did not wait for the cells"
+    np.testing.assert_array_equal(answer.waypoints, before.waypoints)
+    assert answer.reached and answer.world_version == version + 1
+    assert _contacts(p, world, answer.waypoints) == 0
+    p.step(1)  # the field's next iteration counts the cells first
+    assert not p.cspace.pending
+    with Planner(chain=p.chain, cells=64) as scratch:
+        scratch.set_world(world)
+        np.testing.assert_array_equal(p.occupied, scratch.occupied)
+    np.testing.assert_array_equal(_field_cells(p), p.occupied)
+    again = p.plan(start, until="converged")
+    assert again.reached and _contacts(p, world, again.waypoints) == 0
+
+
+def test_a_change_on_the_path_is_counted_before_the_answer(converged):
+    p, start = converged
+    before = _fresh(p, start)
+    middle = advance(before.waypoints, polyline_length(before.waypoints) / 2)
+    hand = p.chain.link_frames(middle)["flange"][:3, 3]
+    world = {"dropped": {"shape": "sphere", "center": hand.tolist(), "radius": 0.05}}
+    change = p.put_obstacles(world)
+    assert not change.deferred and not p.cspace.pending and change.occupied.size
+    after = p.plan(start)
+    assert after.reached and not any(p.occupied[tuple(c)] for c in after.cells)
+    assert _contacts(p, world, after.waypoints) == 0
+
+
+def test_an_unchecked_change_ends_the_kept_path(converged):
+    """A change that cut the path, put without a plan after it, leaves no path to answer
+    with: the next change is not checked against the old one, and waits for nothing."""
+    p, start = converged
+    before = _fresh(p, start)
+    middle = advance(before.waypoints, polyline_length(before.waypoints) / 2)
+    hand = p.chain.link_frames(middle)["flange"][:3, 3]
+    p.put_obstacles({"cut": {"shape": "sphere", "center": hand.tolist(), "radius": 0.05}})
+    assert not p.standing.admits({})
+    change = p.put_obstacles({"away": {"shape": "sphere", "center": [0, 0, 1.6], "radius": 0.05}})
+    assert not change.deferred and not p.cspace.pending
+    after = p.plan(start)
+    assert after.reached and not any(p.occupied[tuple(c)] for c in after.cells)
+
+
+def test_another_start_or_goal_waits_for_the_cells(converged):
+    p, start = converged
+    before = _fresh(p, start)
+    spanned = spanned_cells(p.grid, before.waypoints)
+    o = next(
+        o
+        for o in CANDIDATES
+        if not np.isin(p.cspace.raster.rasterize(parse_obstacle(o).primitives), spanned).any()
+    )
+    assert p.put_obstacles({"away": o}).deferred
+    other = p.plan(start + 0.05)
+    assert not p.cspace.pending and other.reached
+    np.testing.assert_allclose(other.waypoints[0], start + 0.05)
+    p.put_obstacles({"away": {**o, "radius": 0.06}})
+    p.set_goal(p.goal)  # the same goal set again still ends the kept path
+    assert not p.cspace.pending and not p.standing.admits({})
+
+
+def test_spanned_cells_are_every_box_between_consecutive_waypoints():
+    """Against the boxes enumerated cell by cell, for steps between neighbours, shortcuts and
+    long segments (a certified join)."""
+    grid = Grid(np.full(3, -np.pi), np.full(3, np.pi), (64, 64, 64))
+    rng = np.random.default_rng(0)
+    for trial in range(30):
+        w = np.cumsum(rng.normal(0, 0.12, (int(rng.integers(2, 30)), 3)), axis=0)
+        if trial % 3 == 0:
+            w[1] = w[0] + rng.choice([-1.0, 1.0], 3)  # many cells along every joint
+        w = np.clip(w, -np.pi, np.pi)
+        index = np.clip(np.floor((w - grid.lower) / grid.widths).astype(int), 0, 63)
+        want = {grid.flat(c) for c in index}
+        for a, b in itertools.pairwise(index):
+            lo, hi = np.minimum(a, b), np.maximum(a, b)
+            boxes = itertools.product(*(range(x, y + 1) for x, y in zip(lo, hi, strict=True)))
+            want |= {grid.flat(c) for c in boxes}
+        assert set(spanned_cells(grid, w).tolist()) == want

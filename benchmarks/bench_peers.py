@@ -106,21 +106,25 @@ def grid_optimum(p: Planner, start, goal) -> float:
     return float(inner + ends)
 
 
-def timed_plan(p: Planner, start, change) -> tuple[np.ndarray | None, float, str | None]:
+def timed_plan(p: Planner, start, change) -> tuple[np.ndarray | None, float, str | None, bool]:
+    """The path (None if refused), seconds, the refusal, and whether it was the kept path (a
+    change away from it, answered before its cells: planning/standing.py)."""
     t0 = time.perf_counter()
     try:
         change()
         r = p.plan(start)
     except PlanningError as exc:
-        return None, time.perf_counter() - t0, type(exc).__name__
-    return (r.waypoints if r.reached else None), time.perf_counter() - t0, None
+        return None, time.perf_counter() - t0, type(exc).__name__, False
+    return (r.waypoints if r.reached else None), time.perf_counter() - t0, None, r.kept
 
 
 def neuroplan(p: Planner, start, goal, world: dict) -> dict:
     """Cold to the first valid path, then converged, in the problem's world."""
     out: dict = {"ok": False}
     p.set_world({})  # every obstacle rasterized within the time (a held one keeps its cells)
-    first, first_s, refused = timed_plan(p, start, lambda: (p.set_world(world), p.set_goal(goal)))
+    first, first_s, refused, _ = timed_plan(
+        p, start, lambda: (p.set_world(world), p.set_goal(goal))
+    )
     if first is None:
         out["refused"] = refused or "not_reached"
         return out
@@ -144,7 +148,7 @@ def warm_changes(p: Planner, bullet: BulletWorld, start, goal, world, hand, rng)
         p.plan(start, until="converged")
         current, steps = dict(world), []
         for puts in change_steps(kind, world, hand, rng):
-            path, seconds, code = timed_plan(
+            path, seconds, code, kept = timed_plan(
                 p, start, partial(apply_change, p, kind, dict(current), puts)
             )
             current.update(puts)
@@ -152,7 +156,7 @@ def warm_changes(p: Planner, bullet: BulletWorld, start, goal, world, hand, rng)
             again, again_s = ompl(
                 bullet, p.grid.lower, p.grid.upper, start, goal, "rrt_connect", TIME_LIMIT
             )
-            step: dict = {"s": seconds, "ok": path is not None, "refused": code}
+            step: dict = {"s": seconds, "ok": path is not None, "refused": code, "kept": kept}
             step.update(rrt_ok=again is not None, rrt_s=again_s if again is not None else None)
             if path is not None:
                 step["contacts"] = contacts_along(bullet, path)
@@ -258,6 +262,9 @@ def summarize(rows: list[dict]) -> dict:
         out[f"{c}_median_ms"] = round(med(s["s"] for s in ss) * 1e3, 1) if ss else None
         out[f"{c}_over_rrt"] = ratio(ss, "s", "rrt_s")
         out[f"{c}_over_cold"] = ratio(ss, "s", "cold_s")
+        waited = [s for s in ss if not s.get("kept")]  # the kept path answers the others
+        out[f"{c}_kept"] = f"{len(ss) - len(waited)}/{len(ss)}"
+        out[f"{c}_rasterized_over_rrt"] = ratio(waited, "s", "rrt_s")
     return out
 
 

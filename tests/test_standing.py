@@ -68,7 +68,7 @@ def test_a_change_away_from_the_path_is_answered_first_and_its_cells_follow(conv
     answer = p.plan(start)
     assert p.cspace.pending, "the answer did not wait for the cells"
     np.testing.assert_array_equal(answer.waypoints, before.waypoints)
-    assert answer.reached and answer.world_version == version + 1
+    assert answer.reached and answer.kept and answer.world_version == version + 1
     assert _contacts(p, world, answer.waypoints) == 0
     p.step(1)  # the field's next iteration counts the cells first
     assert not p.cspace.pending
@@ -89,7 +89,8 @@ def test_a_change_on_the_path_is_counted_before_the_answer(converged):
     change = p.put_obstacles(world)
     assert not change.deferred and not p.cspace.pending and change.occupied.size
     after = p.plan(start)
-    assert after.reached and not any(p.occupied[tuple(c)] for c in after.cells)
+    assert after.reached and not after.kept
+    assert not any(p.occupied[tuple(c)] for c in after.cells)
     assert _contacts(p, world, after.waypoints) == 0
 
 

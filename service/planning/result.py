@@ -22,3 +22,4 @@ class PlanResult:
     timings: dict[str, float] = field(default_factory=dict)  # seconds
     iterations_since_change: int = 0  # field iterations since the last world or goal change
     goal_pose: dict | None = None  # the pose request ``goal`` solves, for a pose goal
+    kept: bool = False  # the last path, which the changes since left valid (planning/standing.py)

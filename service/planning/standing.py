@@ -103,4 +103,5 @@ class StandingPath:
             converged=False,
             iterations_since_change=0,
             timings={"evolve": 0.0, "extract": 0.0},
+            kept=True,
         )

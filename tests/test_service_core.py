@@ -119,6 +119,28 @@ def test_a_goal_and_a_state_give_a_path_from_the_state_to_the_goal(core):
     assert "reason" not in t.stream("status")[-1]  # only while something blocks the arm
 
 
+def test_a_change_away_from_the_path_gets_the_kept_path_at_once_and_its_cells_next(core):
+    """The path message for the changed world comes in the same tick, with the path and the
+    timing it had (not timed again); the tick after counts the change's cells."""
+    t = Transport(core)
+    t.put(KEYS.goal, {"q": GOAL})
+    t.put(KEYS.state, {"q": START})
+    tick_until(t, lambda: t.stream("status") and t.stream("status")[-1]["state"] == "converged")
+    before = t.stream("path")[-1]
+    timed, untimed = [], core.planner.trajectory
+    core.planner.trajectory = lambda *a, **k: timed.append(a) or untimed(*a, **k)
+    away = {"shape": "sphere", "center": [0.0, 0.0, 3.0], "radius": 0.1}  # beyond reach
+    t.put(KEYS.obstacle("away"), away)
+    assert core.planner.cspace.pending
+    t.tick()
+    after = t.stream("path")[-1]
+    assert after["world_version"] == before["world_version"] + 1 and after["seq"] > before["seq"]
+    assert after["waypoints"] == before["waypoints"]
+    assert after["trajectory"] == before["trajectory"] and not timed
+    t.tick()
+    assert not core.planner.cspace.pending and "away" in core.planner.cspace.obstacles
+
+
 def test_a_refused_write_changes_nothing_and_names_what_was_wrong(core):
     t = Transport(core)
     t.put(KEYS.goal, {"q": GOAL})

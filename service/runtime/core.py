@@ -20,6 +20,7 @@ from neuroplan.clients.protocol import ProtocolError
 from neuroplan.service.planning.errors import PlanningError
 from neuroplan.service.planning.planner import Planner
 from neuroplan.service.planning.result import PlanResult
+from neuroplan.service.planning.trajectory import Trajectory
 from neuroplan.service.runtime import holding, messages, snapshot
 from neuroplan.service.runtime.commands import (
     Attach,
@@ -75,6 +76,7 @@ class ServiceCore:
     _last_input: str = "start-up"  # the key of the last input that changed what is planned
     _last_path: tuple | None = None
     _valid_for: tuple | None = None  # (world version, goal, start) of the last valid path
+    _timed: tuple[tuple, Trajectory] | None = None  # the last path's timing, and its key
     status: StatusReports = field(init=False)
     plans: PlanQueries = field(init=False)
     poses: PoseGoals = field(init=False)
@@ -301,7 +303,7 @@ class ServiceCore:
         sequence number of its own, and ``planned_ms`` counts from ``since`` (the change, or
         the query's arrival)."""
         self.seq += 1
-        trajectory = self.planner.trajectory(r.waypoints, start_velocity)
+        trajectory = self._timing(r.waypoints, start_velocity)
         return messages.Path(
             seq=self.seq,
             world_version=r.world_version,
@@ -318,6 +320,20 @@ class ServiceCore:
             planned_ms=(time.perf_counter() - since) * 1e3,
             goal_pose=r.goal_pose,
         )
+
+    def _timing(self, waypoints: np.ndarray, start_velocity) -> Trajectory:
+        """The path's trajectory; the last one again for the same path from the same velocity
+        and carried interval (a kept path, planning/standing.py), which would time the same."""
+        basis = self.planner.basis
+        key = (
+            waypoints.shape,
+            waypoints.tobytes(),
+            None if start_velocity is None else np.asarray(start_velocity, float).tobytes(),
+            None if basis is None else (basis.lower.tobytes(), basis.upper.tobytes()),
+        )
+        if self._timed is None or self._timed[0] != key:
+            self._timed = (key, self.planner.trajectory(waypoints, start_velocity))
+        return self._timed[1]
 
     def state_name(self) -> str:
         if self.live_goal is None:

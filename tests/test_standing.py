@@ -127,20 +127,31 @@ def test_another_start_or_goal_waits_for_the_cells(converged):
     assert not p.cspace.pending and not p.standing.admits({})
 
 
-def test_spanned_cells_are_every_box_between_consecutive_waypoints():
-    """Against the boxes enumerated cell by cell, for steps between neighbours, shortcuts and
-    long segments (a certified join)."""
+def test_spanned_cells_hold_every_point_of_the_path_and_no_more_between_centres():
+    """Every point sampled along every segment (ends, faces and corners included) lies in a
+    spanned cell, for steps between touching cells' centres, shortcuts and long segments (a
+    certified join); a path from centre to centre spans its own cells only."""
     grid = Grid(np.full(3, -np.pi), np.full(3, np.pi), (64, 64, 64))
     rng = np.random.default_rng(0)
     for trial in range(30):
-        w = np.cumsum(rng.normal(0, 0.12, (int(rng.integers(2, 30)), 3)), axis=0)
+        cells = np.cumsum(rng.integers(-1, 2, (int(rng.integers(2, 30)), 3)), axis=0) + 32
+        w = grid.centre(cells)
         if trial % 3 == 0:
-            w[1] = w[0] + rng.choice([-1.0, 1.0], 3)  # many cells along every joint
+            np.testing.assert_array_equal(
+                spanned_cells(grid, w), np.unique([grid.flat(c) for c in cells])
+            )
+        w[0] += rng.uniform(-0.5, 0.5, 3) * grid.widths  # an exact start in its cell
+        if trial % 3 == 1:
+            w[-1] = w[-2] + rng.choice([-1.0, 1.0], 3)  # a long segment to the goal
         w = np.clip(w, -np.pi, np.pi)
-        index = np.clip(np.floor((w - grid.lower) / grid.widths).astype(int), 0, 63)
-        want = {grid.flat(c) for c in index}
-        for a, b in itertools.pairwise(index):
-            lo, hi = np.minimum(a, b), np.maximum(a, b)
-            boxes = itertools.product(*(range(x, y + 1) for x, y in zip(lo, hi, strict=True)))
-            want |= {grid.flat(c) for c in boxes}
-        assert set(spanned_cells(grid, w).tolist()) == want
+        spanned = set(spanned_cells(grid, w).tolist())
+        for a, b in itertools.pairwise(w):
+            x = (a + np.linspace(0, 1, 401)[:, None] * (b - a) - grid.lower) / grid.widths
+            # each point's closed cells (several on a face, an edge or a corner): one spanned
+            lows = np.clip(np.floor(x - 1e-9).astype(int), 0, 63)
+            highs = np.clip(np.floor(x + 1e-9).astype(int), 0, 63)
+            for low, high in zip(lows, highs, strict=True):
+                around = itertools.product(
+                    *(range(i, j + 1) for i, j in zip(low, high, strict=True))
+                )
+                assert any(grid.flat(c) in spanned for c in around)

@@ -28,18 +28,22 @@ SMALL_BOX = 4  # cells a side up to which the boxes are spanned all at once
 
 
 def spanned_cells(grid: Grid, waypoints: np.ndarray) -> np.ndarray:
-    """Flat indices of every cell in the box of cells between each two consecutive waypoints:
-    a segment lies in the box its ends span, and so in those cells."""
+    """Flat indices of the closed cells every segment between consecutive waypoints lies in:
+    for a step between the centres of two touching cells, those two (it meets any other only
+    at their shared face, edge or corner); for any other segment, the box of cells its ends
+    span."""
     top = np.array(grid.cells) - 1
     index = np.clip(np.floor((waypoints - grid.lower) / grid.widths).astype(int), 0, top)
     lo, hi = np.minimum(index[:-1], index[1:]), np.maximum(index[:-1], index[1:])
-    small = np.all(hi - lo < SMALL_BOX, axis=1)  # a step between neighbours, or a shortcut
+    centred = np.all(waypoints == grid.centre(index), axis=1)
+    boxed = ~(centred[:-1] & centred[1:] & np.all(hi - lo <= 1, axis=1))
+    small = boxed & np.all(hi - lo < SMALL_BOX, axis=1)  # a shortcut, an exact end's segment
     offsets = np.indices((SMALL_BOX,) * grid.dof).reshape(grid.dof, -1).T
     boxes = lo[small, None, :] + offsets
     parts = [index, boxes[np.all(boxes <= hi[small, None, :], axis=-1)]]
     parts += [  # the rest (a long certified join), box by box
         np.stack(np.meshgrid(*map(np.arange, a, b + 1), indexing="ij"), -1).reshape(-1, grid.dof)
-        for a, b in zip(lo[~small], hi[~small], strict=True)
+        for a, b in zip(lo[boxed & ~small], hi[boxed & ~small], strict=True)
     ]
     return np.unique(np.ravel_multi_index(tuple(np.concatenate(parts).T), grid.cells))
 

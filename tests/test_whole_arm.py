@@ -153,6 +153,51 @@ def test_free_cells_of_the_panda_hold_no_contact_of_the_arm_with_itself():
             assert sum(bullet.in_collision(q) for q in qs) == 0
 
 
+def test_a_change_away_from_a_seven_joint_path_is_answered_with_it(kuka):
+    """The kept path (planning/standing.py) with four joints carried: a change that leaves
+    the cells it spans free, and its joins (where carried joints leave the cells' interval)
+    clear in the sphere model, gets it at once; PyBullet finds it clear of the changed world,
+    and the cells follow."""
+    kuka.set_world(WORLD)
+    rng = np.random.default_rng(5)
+    with BulletWorld(kuka.chain, own=kuka.own) as bullet:
+        for name, o in WORLD.items():
+            bullet.put(name, o)
+
+        def free():
+            while True:
+                q = rng.uniform(kuka.lower, kuka.upper)
+                if not bullet.in_collision(q) and kuka.ends.model().contact(q) is None:
+                    return q
+
+        answered = 0
+        for _ in range(6):
+            start, goal = free(), free()
+            try:
+                kuka.set_goal(goal)
+                kuka.plan(start, until="converged")
+            except PlanningError:
+                continue
+            for _ in range(20):
+                centre = rng.uniform([-0.7, -0.7, 0.1], [0.7, 0.7, 1.2])
+                o = {"shape": "sphere", "center": centre.tolist(), "radius": 0.06}
+                some = kuka.cspace.raster.rasterize(parse_obstacle(o).primitives).size > 0
+                if some and kuka.standing.admits({"new": parse_obstacle(o)}):
+                    break
+            else:
+                continue
+            assert kuka.put_obstacles({"new": o}).deferred
+            r = kuka.plan(start)
+            assert r.kept and kuka.cspace.pending
+            bullet.put("new", o)
+            assert contacts_along(bullet, r.waypoints) == 0
+            bullet.remove("new")
+            kuka.remove_obstacle("new")
+            assert not kuka.cspace.pending
+            answered += 1
+    assert answered >= 2
+
+
 def test_a_corner_where_a_held_joint_turns_is_passed_at_rest(kuka):
     """A carried joint held on the grid's side turns only along its certified join: the
     trajectory does not blend that corner, it stops there."""

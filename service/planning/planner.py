@@ -94,7 +94,7 @@ class Planner:
         self.widths_unit, self.mu_max, self.floor = model.widths_unit, model.mu_max, model.floor
         self.field.set_occupancy(self.cspace.occupied)
         self.world_version = 0
-        self.standing = StandingPath(self.grid, self.cspace, p.warm_start and not self.carried.any)
+        self.standing = StandingPath(self.grid, self.cspace, self.carried, self.bases, p.warm_start)
         self.cspace.on_settled = lambda change: self._world_changed(change, bump=0)
         self.ends = EndAnchors(self.grid, self.cspace, self.carried, lambda: self.basis)
         self.goals = GoalEnds(self.ends, self.cspace, self.cspace.component_labels, self.params)

@@ -8,8 +8,9 @@ obstacles over the whole grid. Such a change is held at once with its cells left
 (``CSpace.settle``), and a plan from the same start to the same goal before then answers with
 the kept path: what a client waits for is the answer, and the rasterization follows it.
 
-Only where no joint is carried: a carried joint's motion along a path may leave the interval
-the cells hold it in (planning/carried.py), so its cells would not cover the path.
+A segment along which a carried joint leaves the interval the cells hold it in (a join to an
+exact end, planning/carried.py), where the cells say nothing, is checked as it was certified:
+by the sphere model, against the obstacles put.
 """
 
 from __future__ import annotations
@@ -22,25 +23,30 @@ import numpy as np
 from neuroplan.service.cspace.grid import Grid
 from neuroplan.service.cspace.obstacles import Obstacle
 from neuroplan.service.cspace.occupancy import CSpace
+from neuroplan.service.planning.basis import BasisChoice
+from neuroplan.service.planning.carried import CarriedJoints
+from neuroplan.service.planning.ends import SphereModel
 from neuroplan.service.planning.result import PlanResult
 
 SMALL_BOX = 4  # cells a side up to which the boxes are spanned all at once
 
 
-def spanned_cells(grid: Grid, waypoints: np.ndarray) -> np.ndarray:
-    """Flat indices of the closed cells every segment between consecutive waypoints lies in:
-    for a step between the centres of two touching cells, those two (it meets any other only
-    at their shared face, edge or corner); for any other segment, the box of cells its ends
-    span."""
+def spanned_cells(grid: Grid, waypoints: np.ndarray, spans: np.ndarray | None = None) -> np.ndarray:
+    """Flat indices of the closed cells each segment between consecutive waypoints (those
+    ``spans`` flags, default all) lies in: for a step between the centres of two touching
+    cells, those two (it meets any other only at their shared face, edge or corner); for any
+    other segment, the box of cells its ends span."""
     top = np.array(grid.cells) - 1
     index = np.clip(np.floor((waypoints - grid.lower) / grid.widths).astype(int), 0, top)
+    spans = np.ones(len(index) - 1, dtype=bool) if spans is None else spans
     lo, hi = np.minimum(index[:-1], index[1:]), np.maximum(index[:-1], index[1:])
     centred = np.all(waypoints == grid.centre(index), axis=1)
-    boxed = ~(centred[:-1] & centred[1:] & np.all(hi - lo <= 1, axis=1))
+    boxed = spans & ~(centred[:-1] & centred[1:] & np.all(hi - lo <= 1, axis=1))
     small = boxed & np.all(hi - lo < SMALL_BOX, axis=1)  # a shortcut, an exact end's segment
     offsets = np.indices((SMALL_BOX,) * grid.dof).reshape(grid.dof, -1).T
     boxes = lo[small, None, :] + offsets
-    parts = [index, boxes[np.all(boxes <= hi[small, None, :], axis=-1)]]
+    ends = np.concatenate([index[:-1][spans], index[1:][spans], np.empty((0, grid.dof), int)])
+    parts = [ends, boxes[np.all(boxes <= hi[small, None, :], axis=-1)]]
     parts += [  # the rest (a long certified join), box by box
         np.stack(np.meshgrid(*map(np.arange, a, b + 1), indexing="ij"), -1).reshape(-1, grid.dof)
         for a, b in zip(lo[boxed & ~small], hi[boxed & ~small], strict=True)
@@ -54,11 +60,14 @@ class StandingPath:
 
     grid: Grid
     cspace: CSpace
+    carried: CarriedJoints
+    bases: BasisChoice  # its ``current``: the carried joints' interval the cells hold
     enabled: bool
     start: np.ndarray | None = None
     result: PlanResult | None = None
     _unchecked: int = -1  # ``cspace.unchecked`` when the path was kept
-    _support: np.ndarray | None = field(default=None, repr=False)
+    # the cells the path's segments lie in, and the segments the cells do not hold (joins)
+    _support: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
 
     def kept(self, start: np.ndarray, result: PlanResult) -> PlanResult:
         """``result``, planned from ``start``, is the path a change must leave clear."""
@@ -88,8 +97,26 @@ class StandingPath:
             return False
         assert self.result is not None
         if self._support is None:
-            self._support = spanned_cells(self.grid, self.result.waypoints)
-        return self.cspace.clear_of(self._support, obstacles)
+            self._support = self._support_of(self.result.waypoints)
+        cells, joins = self._support
+        if not self.cspace.clear_of(cells, obstacles):
+            return False
+        if len(joins) == 0 or not obstacles:
+            return True
+        allowed = self.cspace.allowed_contacts
+        model = SphereModel(self.carried.chain, obstacles, allowed_contacts=allowed)
+        return all(model.segment_free(a, b) for a, b in joins)
+
+    def _support_of(self, waypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The cells of the segments whose carried joints stay in the cells' interval, and
+        the other segments (pairs of waypoints)."""
+        basis, carried = self.bases.current, self.carried.carried_part(waypoints)
+        inside = np.ones(len(waypoints), dtype=bool)
+        if basis is not None:
+            inside = np.all((carried >= basis.lower) & (carried <= basis.upper), axis=1)
+        held = inside[:-1] & inside[1:]
+        cells = spanned_cells(self.grid, self.carried.grid_part(waypoints), held)
+        return cells, np.stack([waypoints[:-1][~held], waypoints[1:][~held]], axis=1)
 
     def answer(self, start: np.ndarray, until: str, world_version: int) -> PlanResult | None:
         """The kept path as the plan from ``start`` in the world of ``world_version``, while

@@ -155,3 +155,16 @@ def test_spanned_cells_hold_every_point_of_the_path_and_no_more_between_centres(
                     *(range(i, j + 1) for i, j in zip(low, high, strict=True))
                 )
                 assert any(grid.flat(c) in spanned for c in around)
+
+
+def test_the_same_world_again_leaves_nothing_waiting(converged):
+    """A sensor publishing the world it published: no change is deferred (the field is not
+    told of a change with no cells to wait for)."""
+    p, start = converged
+    _fresh(p, start)
+    world = {"far": {"shape": "sphere", "center": [0.0, 0.0, 3.0], "radius": 0.1}}
+    p.set_world(world)
+    p.plan(start, until="converged")
+    assert p.standing.admits({})
+    change = p.set_world(world)
+    assert change.empty and not change.deferred and not p.cspace.pending

@@ -244,7 +244,7 @@ class CSpace:
         }
         t0 = time.perf_counter()
         moved = {k: o for k, o in parsed.items() if not self._holds(k, o)}
-        later = defer is not None and defer(moved)
+        later = defer is not None and bool(moved or drop) and defer(moved)
         for k in drop:
             del self.obstacles[k]
             self.touching.pop(k, None)

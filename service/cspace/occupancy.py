@@ -3,7 +3,9 @@
 Each obstacle is rasterized on its own and remembered as the set of cells it occupies, with a
 per-cell count of obstacles. Putting, moving or removing one obstacle then touches only the cells
 of that obstacle, and the grid equals a rasterization from scratch (tested). Every change reports
-which cells became occupied and which became free: the warm start needs exactly that.
+which cells became occupied and which became free: the warm start needs exactly that. A change
+may wait for its cells (``put_many``'s ``defer``, planning/standing.py): its obstacles are held
+at once, and every reader of the cells has them counted first (``settle``).
 """
 
 from __future__ import annotations

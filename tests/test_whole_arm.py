@@ -97,6 +97,15 @@ def test_cells_hold_for_carried_joints_anywhere_in_their_interval():
     assert hits == 0
 
 
+def free(p: Planner, bullet: BulletWorld, rng: np.random.Generator) -> np.ndarray:
+    """A configuration clear of the world and of the arm itself, in PyBullet and in the
+    planner's sphere model."""
+    while True:
+        q = rng.uniform(p.lower, p.upper)
+        if not bullet.in_collision(q) and p.ends.model().contact(q) is None:
+            return q
+
+
 def test_seven_joint_paths_run_exactly_from_start_to_goal_without_contacts(kuka):
     """Random 7-joint problems in a world with a floor: every path starts and ends exactly,
     stays within the limits, and PyBullet finds no contact of the arm with the world or
@@ -108,14 +117,8 @@ def test_seven_joint_paths_run_exactly_from_start_to_goal_without_contacts(kuka)
         for name, o in WORLD.items():
             bullet.put(name, o)
 
-        def free():
-            while True:
-                q = rng.uniform(kuka.lower, kuka.upper)
-                if not bullet.in_collision(q) and kuka.ends.model().contact(q) is None:
-                    return q
-
         for _ in range(5):
-            start, goal = free(), free()
+            start, goal = free(kuka, bullet, rng), free(kuka, bullet, rng)
             try:
                 kuka.set_goal(goal)
                 r = kuka.plan(start)
@@ -164,15 +167,9 @@ def test_a_change_away_from_a_seven_joint_path_is_answered_with_it(kuka):
         for name, o in WORLD.items():
             bullet.put(name, o)
 
-        def free():
-            while True:
-                q = rng.uniform(kuka.lower, kuka.upper)
-                if not bullet.in_collision(q) and kuka.ends.model().contact(q) is None:
-                    return q
-
         answered = 0
         for _ in range(6):
-            start, goal = free(), free()
+            start, goal = free(kuka, bullet, rng), free(kuka, bullet, rng)
             try:
                 kuka.set_goal(goal)
                 kuka.plan(start, until="converged")

@@ -259,6 +259,7 @@ class CSpace:
         self._stale |= {*drop, *moved}
         if later:
             self.revision += 1  # the obstacles changed (what reads them), not the cells yet
+            log.debug("obstacles %s: held, their cells wait", ", ".join(moved) or "(removed)")
             return CSpaceChange(deferred=True)
         self.unchecked += bool(moved)  # a removal only frees cells
         change = self._rasterize_stale()
@@ -281,7 +282,14 @@ class CSpace:
         """Rasterize what deferred changes left (``put_many``'s ``defer``), the change to
         ``on_settled``. Every reader of the cells settles first."""
         if self._stale:
+            t0 = time.perf_counter()
             change = self._rasterize_stale()
+            log.debug(
+                "waiting cells counted: +%d -%d in %.1f ms",
+                change.occupied.size,
+                change.freed.size,
+                (time.perf_counter() - t0) * 1e3,
+            )
             if self.on_settled is not None:
                 self.on_settled(change)
 

@@ -23,7 +23,8 @@ CANDIDATES = [
 
 @pytest.fixture(scope="module")
 def converged(puma):
-    """A planner converged on the seed's obstacle-free problem, and that problem."""
+    """A planner with the seed's obstacle-free goal, and the seed's start (each test plans
+    from a field at zero: ``_fresh``)."""
     sc = seed_scenario(False)
     p = Planner(chain=puma, cells=64)
     p.set_goal(sc.goal)

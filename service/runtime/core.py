@@ -20,7 +20,6 @@ from neuroplan.clients.protocol import ProtocolError
 from neuroplan.service.planning.errors import PlanningError
 from neuroplan.service.planning.planner import Planner
 from neuroplan.service.planning.result import PlanResult
-from neuroplan.service.planning.trajectory import Trajectory
 from neuroplan.service.runtime import holding, messages, snapshot
 from neuroplan.service.runtime.commands import (
     Attach,
@@ -43,6 +42,7 @@ from neuroplan.service.runtime.commands import (
 )
 from neuroplan.service.runtime.fixed_contacts import FixedContactReports
 from neuroplan.service.runtime.limits import Limits
+from neuroplan.service.runtime.path_messages import PathMessages
 from neuroplan.service.runtime.plan_queries import PlanQueries
 from neuroplan.service.runtime.pose_goals import PoseGoals
 from neuroplan.service.runtime.settings import ServeSettings
@@ -68,7 +68,6 @@ class ServiceCore:
     state: np.ndarray | None = None
     state_velocity: np.ndarray | None = None  # what the arm reported with its state
     goal_id: str | None = None
-    seq: int = 0  # of the last path payload, published or replied
     # Why the arm's state cannot reach the goal now (code, detail); planning resumes by itself
     # once a later input changes that.
     blocked: tuple[str, str] | None = None
@@ -76,16 +75,17 @@ class ServiceCore:
     _last_input: str = "start-up"  # the key of the last input that changed what is planned
     _last_path: tuple | None = None
     _valid_for: tuple | None = None  # (world version, goal, start) of the last valid path
-    _timed: tuple[tuple, Trajectory] | None = None  # the last path's timing, and its key
     status: StatusReports = field(init=False)
+    paths: PathMessages = field(init=False)
     plans: PlanQueries = field(init=False)
     poses: PoseGoals = field(init=False)
     contacts: FixedContactReports = field(default_factory=FixedContactReports)
 
     def __post_init__(self) -> None:
+        self.paths = PathMessages(self.planner)
         self.plans = PlanQueries(
             self.planner,
-            self._path_message,
+            self.paths.message,
             self.tick_iterations,
             self.plan_timeout_s,
             self.tick_s,
@@ -296,45 +296,6 @@ class ServiceCore:
         return self.plans.live_goal
 
     # ------------------------------------------------------------------ loop
-    def _path_message(
-        self, r: PlanResult, start, since: float, goal_id: str | None, start_velocity=None
-    ) -> messages.Path:
-        """A path message with its trajectory; every one, published or replied, gets a
-        sequence number of its own, and ``planned_ms`` counts from ``since`` (the change, or
-        the query's arrival)."""
-        self.seq += 1
-        trajectory = self._timing(r.waypoints, start_velocity)
-        return messages.Path(
-            seq=self.seq,
-            world_version=r.world_version,
-            goal=r.goal.tolist(),
-            goal_id=goal_id,
-            start=list(map(float, start)),
-            waypoints=r.waypoints.tolist(),
-            length=r.length,
-            iterations=r.iterations,
-            iterations_since_change=r.iterations_since_change,
-            converged=r.converged,
-            trajectory=trajectory.to_message(),
-            duration=trajectory.duration,
-            planned_ms=(time.perf_counter() - since) * 1e3,
-            goal_pose=r.goal_pose,
-        )
-
-    def _timing(self, waypoints: np.ndarray, start_velocity) -> Trajectory:
-        """The path's trajectory; the last one again for the same path from the same velocity
-        and carried interval (a kept path, planning/standing.py), which would time the same."""
-        basis = self.planner.basis
-        key = (
-            waypoints.shape,
-            waypoints.tobytes(),
-            None if start_velocity is None else np.asarray(start_velocity, float).tobytes(),
-            None if basis is None else (basis.lower.tobytes(), basis.upper.tobytes()),
-        )
-        if self._timed is None or self._timed[0] != key:
-            self._timed = (key, self.planner.trajectory(waypoints, start_velocity))
-        return self._timed[1]
-
     def state_name(self) -> str:
         if self.live_goal is None:
             return "no_goal"
@@ -410,4 +371,4 @@ class ServiceCore:
             return []
         self._last_path = key
         qd = self.state_velocity if start is self.state else None
-        return [("path", self._path_message(r, start, self._changed_at, self.goal_id, qd))]
+        return [("path", self.paths.message(r, start, self._changed_at, self.goal_id, qd))]

@@ -2,9 +2,9 @@
 
 A world change cannot make a path invalid when no obstacle it puts may occupy a cell the
 path's segments lie in: the path was valid in the world before, the obstacles the change
-keeps are the same, and those it removes only free cells. Testing the few hundred cells a path
-spans is the cell test alone (``OccupancyRaster.cells_hit``), a small part of rasterizing the
-obstacles over the whole grid. Such a change is held at once with its cells left for later
+keeps are the same, and those it removes only free cells. Testing the cells a path spans is
+the cell test alone (``OccupancyRaster.cells_hit``), a small part of rasterizing the obstacles
+over the whole grid. Such a change is held at once with its cells left for later
 (``CSpace.settle``), and a plan from the same start to the same goal before then answers with
 the kept path: what a client waits for is the answer, and the rasterization follows it.
 

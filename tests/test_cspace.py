@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from neuroplan.kernels import primitives
-from neuroplan.service.cspace.grid import Grid, OutOfRangeError
+from neuroplan.service.cspace.grid import Grid, OutOfRangeError, unique_cells
 from neuroplan.service.cspace.obstacles import distance_function, parse_obstacle, primitive_sdf
 from neuroplan.service.cspace.occupancy import CSpace, table_bytes
 from neuroplan.service.planning.errors import InvalidObstacle
@@ -60,6 +60,14 @@ def test_cells_hit_equals_brute_force(puma):
     np.testing.assert_array_equal(
         cs.raster.cells_hit(coords[some], [(prims[0], last, None)]), np.isin(some, alone)
     )
+
+
+def test_unique_cells_equals_numpy_unique():
+    rng = np.random.default_rng(3)
+    for n in (0, 1, 2, 7, 5000):
+        flat = rng.integers(0, 64**3, n)
+        np.testing.assert_array_equal(unique_cells(flat), np.unique(flat))
+        np.testing.assert_array_equal(unique_cells(np.sort(flat)[::-1]), np.unique(flat))
 
 
 def test_rasterizer_equals_brute_force_planar(planar):

@@ -14,6 +14,14 @@ DEFAULT_CELLS = 64  # per grid joint: the seed's 64^3
 BYTES_PER_CELL = 128
 
 
+def unique_cells(flat: np.ndarray) -> np.ndarray:
+    """The distinct flat cell indices of ``flat``, sorted: ``np.unique`` by sorting, since
+    NumPy 2 finds the distinct values of an integer array by hashing, which is several times
+    slower on a change's cells (docs/performance.md, sets of cells)."""
+    s = np.sort(np.asarray(flat).ravel())
+    return s[np.concatenate(([True], s[1:] != s[:-1]))] if s.size else s
+
+
 class OutOfRangeError(ValueError):
     """A configuration lies outside the grid's joint ranges."""
 

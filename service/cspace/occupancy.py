@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from neuroplan.service.cspace.cloud_cells import exact_cells
-from neuroplan.service.cspace.grid import Grid
+from neuroplan.service.cspace.grid import Grid, unique_cells
 from neuroplan.service.cspace.obstacles import Obstacle, parse_obstacle
 from neuroplan.service.robot.chain import PlanningChain
 from neuroplan.service.robot.link_distance import LinkDistances
@@ -127,7 +127,7 @@ class CSpace:
             checked = self.own.against_fixed(chain, link)
             if checked.any():
                 parts.append(self.raster.rasterize(fixed_link_spheres(chain, link), ~checked))
-        return np.unique(np.concatenate(parts))
+        return unique_cells(np.concatenate(parts))
 
     def _rigid_pairs(self, pairs: np.ndarray) -> list[tuple[str, str]]:
         """The robot link pairs among the sphere ``pairs`` and the unresolved ones that no

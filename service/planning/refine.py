@@ -15,6 +15,8 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from neuroplan.service.cspace.grid import unique_cells
+
 
 def shortest_in_tube(
     occupied: np.ndarray, cells: np.ndarray, widths: np.ndarray, radius: int = 2
@@ -31,7 +33,7 @@ def shortest_in_tube(
     ball = np.array(list(itertools.product(range(-radius, radius + 1), repeat=K)))
     around = (cells[:, None, :] + ball[None]).reshape(-1, K)
     around = around[np.all((around >= 0) & (around < shape), axis=1)]
-    flat = np.unique(np.ravel_multi_index(tuple(around.T), occupied.shape))
+    flat = unique_cells(np.ravel_multi_index(tuple(around.T), occupied.shape))
     on_path = np.ravel_multi_index(tuple(cells.T), occupied.shape)
     # the ascent's own cells are free by construction
     flat = flat[~occupied.reshape(-1)[flat] | np.isin(flat, on_path)]

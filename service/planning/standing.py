@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from neuroplan.service.cspace.grid import Grid
+from neuroplan.service.cspace.grid import Grid, unique_cells
 from neuroplan.service.cspace.obstacles import Obstacle
 from neuroplan.service.cspace.occupancy import CSpace
 from neuroplan.service.planning.basis import BasisChoice
@@ -51,7 +51,7 @@ def spanned_cells(grid: Grid, waypoints: np.ndarray, spans: np.ndarray | None = 
         np.stack(np.meshgrid(*map(np.arange, a, b + 1), indexing="ij"), -1).reshape(-1, grid.dof)
         for a, b in zip(lo[boxed & ~small], hi[boxed & ~small], strict=True)
     ]
-    return np.unique(np.ravel_multi_index(tuple(np.concatenate(parts).T), grid.cells))
+    return unique_cells(np.ravel_multi_index(tuple(np.concatenate(parts).T), grid.cells))
 
 
 @dataclass

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from neuroplan.service.cspace.grid import unique_cells
 from neuroplan.service.planning.settings import FieldParams
 
 if TYPE_CHECKING:
@@ -103,8 +104,8 @@ class WarmStart:
         """The deferred changes as one (``keep_after_change``): every cell any of them
         occupied is a root, one freed again since too (it still holds the activity that
         reached past it). False: restart cold instead."""
-        occupied = np.unique(np.concatenate(self.deferred_occupied))
-        freed = np.unique(np.concatenate(self.deferred_freed))
+        occupied = unique_cells(np.concatenate(self.deferred_occupied))
+        freed = unique_cells(np.concatenate(self.deferred_freed))
         self.deferred_occupied.clear()
         self.deferred_freed.clear()
         return self.keep_after_change(params, field, occupied, freed, grid_size)

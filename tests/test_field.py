@@ -138,6 +138,28 @@ def test_sparse_touches_only_the_reached_region():
         assert 1 < p.field.active_blocks() <= 27 < total
 
 
+def test_a_cold_wave_spreads_a_ring_an_iteration_and_the_ascent_waits_for_it(puma):
+    """After t iterations from zero, activity lies within t - 1 cells (Chebyshev) of the
+    target: the ascent from a start it cannot have reached stays there, which
+    ``ActivityField.ascend_head`` answers without a kernel; it equals the kernel's ascent."""
+    from .support.oracles import random_world
+
+    with Planner(chain=puma, cells=32) as p:
+        p.set_world(random_world(np.random.default_rng(6), 6))
+        free = np.argwhere(~p.occupied)
+        p.set_goal(p.grid.centre(free[len(free) // 2]))
+        cells = np.indices(p.grid.cells).reshape(3, -1).T
+        ring = np.abs(cells - np.array(p.goal_cell)).max(axis=1).reshape(p.grid.cells)
+        starts = [tuple(c) for c in free[:: len(free) // 7]]
+        for t in range(1, 40):
+            p.step(1)
+            assert ring[p.field.encoded() > 0].max(initial=0) <= t - 1
+            for c in starts:
+                n, head = p.field.ascend_head(c)
+                m, kernel_head = p.field.ascent.ascend_head(c)
+                assert n == m and np.array_equal(head, kernel_head), (t, c)
+
+
 def test_random_worlds_agree_with_dijkstra_and_pybullet(puma):
     from .support.oracles import random_world
 

@@ -20,6 +20,10 @@ from .state import FieldState
 from .stencil import Stencil
 from .wave_bound import focal_bounds
 
+# Iterations by which a cold wave may be thought further than a cell an iteration: a margin,
+# not a measured one (the spread is exactly one ring an iteration: test_field)
+UNREACHED_MARGIN = 3
+
 
 @ti.data_oriented
 class ActivityField:
@@ -55,10 +59,12 @@ class ActivityField:
         self.cells = self.index.cells
         self.K = self.index.K
         self._targets = np.empty(0, dtype=np.int64)  # flat indices of the target cells
+        self._target_cells = np.empty((0, self.K), dtype=np.int64)  # and their coordinates
         # the wave started from these targets at the last reset (so ``aim`` may bound it), and
         # the start cell it is bounded for
         self._cold = False
         self._aimed: tuple[int, ...] | None = None
+        self._age = 0  # iterations since the last reset (the cold wave's age, on the host)
 
     def destroy(self) -> None:
         """Free the field's memory and its SNode tree; the field is unusable afterwards."""
@@ -95,6 +101,7 @@ class ActivityField:
             dtype=np.int64,
         )
         s.mark_target(self._targets, 1)
+        self._target_cells = np.array(np.unravel_index(self._targets, self.cells)).T
         self._unaim(cold=False)
         s.has_target[None] = int(self._targets.size > 0)
         if self._targets.size:
@@ -122,6 +129,7 @@ class ActivityField:
         going negative in blocks the wave has not reached; [x]+ and paths are the same)."""
         self.state.clear_activity()
         self._unaim(cold=True)
+        self._age = 0
         if self.state.has_target[None]:
             self.active_set.reach_target()
 
@@ -143,7 +151,7 @@ class ActivityField:
         if slack is None or not self._cold or key == self._aimed or self._targets.size == 0:
             return
         self._aimed = key
-        targets = np.array(np.unravel_index(self._targets, self.cells)).T + 1
+        targets = self._target_cells + 1
         start = np.array(key) + 1
         ix = self.index
         self.active_set.set_bound(focal_bounds(targets, start, ix.nb, ix.block, slack))
@@ -157,6 +165,7 @@ class ActivityField:
         iterations (log units; 1e30 where a cell changed sign)."""
         if self.state.every_block:
             self.active_set.touch_all()
+        self._age += 1
         return self.stencil.step(mu)
 
     def focus(self, on: bool) -> None:
@@ -206,6 +215,14 @@ class ActivityField:
         return self.sampling.last_reached_share
 
     def ascend_head(self, start_cell) -> tuple[int, np.ndarray]:
+        """The ascent's length and last cell; without a kernel while a cold wave cannot have
+        reached the start's neighbours (activity spreads a cell an iteration): the ascent
+        then stays at the start. A cold plan asks every iteration from the first."""
+        start = np.asarray(start_cell, dtype=np.int32)
+        if self._cold and self._targets.size:
+            reach = int(np.abs(self._target_cells - start).max(axis=1).min())  # the nearest's
+            if self._age + UNREACHED_MARGIN < reach:
+                return 1, start.copy()
         return self.ascent.ascend_head(start_cell)
 
     def ascend(self, start_cell) -> np.ndarray:

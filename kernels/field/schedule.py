@@ -74,8 +74,9 @@ class ActiveSet:
         again. While a field that already had its path refills after a change, most of it is
         still converging: without a focus every iteration would compute all of it, though
         only the blocks around the change can make the start's path valid sooner."""
-        if not (on and self.state.focusing[None]):
+        if not (on and self.state.host_focusing):
             self._set_focus(int(on))
+            self.state.host_focusing = on
 
     @ti.kernel
     def _set_focus(self, on: ti.i32):
@@ -88,7 +89,7 @@ class ActiveSet:
 
     @property
     def focusing(self) -> bool:
-        return bool(self.state.focusing[None])
+        return self.state.host_focusing
 
     @ti.func
     def _outside_focus(self, B) -> bool:

@@ -55,6 +55,9 @@ class FieldState:
         # or touched, and blocks the wave reaches meanwhile.
         self.focus = ti.field(ti.u8, shape=nb)
         self.focusing = ti.field(ti.i32, shape=())
+        # ``focusing`` as the host last set it (only the host does): the plan loop asks every
+        # iteration, and reading a Taichi field from Python costs a kernel launch
+        self.host_focusing = False
         # The cold wave's bound (``wave_bound``): a block the wave reaches is activated once
         # wave_age (iterations since the cold start) reaches its bound; until then it is held
         # (still wanted), and pending once let in.
@@ -104,6 +107,7 @@ class FieldState:
         self.wanted.fill(0)
         self.focus.fill(0)
         self.focusing[None] = 0
+        self.host_focusing = False
         self.held.fill(0)
         self.wave_age[None] = 0
 

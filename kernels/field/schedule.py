@@ -97,14 +97,15 @@ class ActiveSet:
         compute: they keep the activity the refill grows from, and read it as they are."""
         return self.state.focusing[None] != 0 and self.state.focus[B] == 0
 
-    @ti.kernel
+    @ti.func
     def schedule(self, src: ti.template()):
         """todo = the blocks next to a pending one (information moves one cell per iteration,
         so no farther), after activating the blocks the last step's wave reached. Flag
         passes over the blocks, and 27 writes for each pending one only; on a CPU they run on
         one thread below SERIAL_BLOCKS blocks: a parallel loop costs ~60 us to dispatch here,
         a serial pass over 17^3 flags ~10 us (measured; the passes are ndrange loops because
-        struct-fors over the flag fields took 3x as long)."""
+        struct-fors over the flag fields took 3x as long). The step's kernel runs these passes
+        first (``Stencil._step``): one launch an iteration, not two."""
         self.state.wave_age[None] += 1
         ti.loop_config(serialize=ti.static(self.serial_schedule))
         for B in ti.grouped(ti.ndrange(*self.index.nb)):

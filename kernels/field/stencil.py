@@ -68,7 +68,6 @@ class Stencil:
         schedule lists; the largest change of any cell over the last two iterations."""
         s = self.state
         c, d = s.current, 1 - s.current
-        self.active_set.schedule(s.buffers[c])
         delta = self._step(
             s.buffers[c],
             s.buffers[d],
@@ -172,7 +171,9 @@ class Stencil:
         """One Jacobi iteration over the listed blocks. Where a block's neighbourhood is narrow
         (``fast``) a free cell costs one log: with R the neighbourhood's reference,
         x' / e^R = own (1 - mu (a + S)) + mu b acc, own and acc from the scaled tile. The step
-        also writes the block scaling of dst, so the next iteration needs no exp per cell."""
+        also writes the block scaling of dst, so the next iteration needs no exp per cell.
+        The schedule's passes come first, in the same launch."""
+        self.active_set.schedule(src)
         self.delta[None] = 0.0
         floor, fast_range = self.state.model[PAR_FLOOR], self.state.model[PAR_FAST_RANGE]
         blk = ti.static(self.index.block)

@@ -172,16 +172,14 @@ class Invalidation:
                 top = src[F]
                 for j in range(self.index.n_offsets):
                     I = self.index.neighbour(F, j)
-                    if (
-                        tail <= limit
-                        and self.index.interior(I)
-                        and self.stale[I] == 0
-                        and 0 < src[I] < top
-                        and self._ascent_step(src, I, epoch) == f
-                    ):
-                        self.stale[I] = ti.u8(1)
-                        self.queue[tail] = self.index.ravel(I, self.index.padded)
-                        tail += 1
+                    # nested, not one ``and``: Taichi evaluates both sides of an ``and``, and the
+                    # ascent step (26 reads) is only needed for a lower, unmarked neighbour
+                    if tail <= limit and self.index.interior(I):  # noqa: SIM102 (see above)
+                        if self.stale[I] == 0 and 0 < src[I] < top:  # noqa: SIM102
+                            if self._ascent_step(src, I, epoch) == f:
+                                self.stale[I] = ti.u8(1)
+                                self.queue[tail] = self.index.ravel(I, self.index.padded)
+                                tail += 1
         return tail
 
     @ti.func

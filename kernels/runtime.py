@@ -7,6 +7,8 @@ from pathlib import Path
 
 import taichi as ti
 
+from neuroplan.kernels.source_excerpts import memoize_source_excerpts
+
 HOST_ARCHS = ("cpu", "x64", "arm64")  # "cpu" is Taichi's name for whichever the host is
 # The archs the field may ask Taichi for. Not opengl or gles: Taichi 1.7.4 crashes the process
 # (SIGSEGV) starting either on a machine without them, as it does for its "gpu" list (measured).
@@ -66,6 +68,7 @@ def init(arch: str | None = None, threads: int | None = None, debug: bool = Fals
         kwargs["advanced_optimization"] = False
     cache = default_cache_dir()
     cache.mkdir(parents=True, exist_ok=True)
+    memoize_source_excerpts()
     ti.init(
         arch=arch_obj,
         default_fp=ti.f64,

@@ -4,7 +4,7 @@ Taichi 1.7.4's frontend formats an excerpt of the kernel's source (the line, a c
 node, each wrapped to 80 columns by ``textwrap``) for every statement and expression it turns
 into IR, eagerly, in case that node raises. It does so again wherever a ``ti.func`` is inlined,
 and again in every process, because the offline cache is looked up only after the frontend has
-run. That formatting was most of a warm start's time (docs/performance.md, "Start-up").
+run. That formatting was a large share of a warm start's time (docs/performance.md, "Start-up").
 
 An excerpt depends only on the function's source and the node's place in it, so one excerpt
 for each place gives the same text as before: the same IR, the same offline cache entries and
@@ -14,6 +14,7 @@ the same compile errors.
 from __future__ import annotations
 
 import ast
+import functools
 from collections.abc import Callable
 from typing import Any
 
@@ -33,6 +34,7 @@ def memoize_source_excerpts() -> None:
 def _memoized(excerpt: Callable[[Any, ast.AST], str]) -> Callable[[Any, ast.AST], str]:
     excerpts: dict[_Key, str] = {}
 
+    @functools.wraps(excerpt)  # Taichi's own stays reachable as ``__wrapped__``
     def get_pos_info(ctx: Any, node: ast.AST) -> str:
         key = _place(ctx, node)
         text = excerpts.get(key)

@@ -41,7 +41,7 @@ def test_memoized_excerpts_equal_taichis_own_on_every_node(monkeypatch):
     memoized = context.get_pos_info
     assert getattr(memoized, "memoized", False)  # installed by runtime.init
     # Taichi's own formatting, unwrapped from the memo, beside the memoized one on each call
-    taichis = memoized.__closure__[0].cell_contents
+    taichis = memoized.__wrapped__
     compared = []
 
     def both(ctx, node):

@@ -102,10 +102,10 @@ class ActiveSet:
         """todo = the blocks next to a pending one (information moves one cell per iteration,
         so no farther), after activating the blocks the last step's wave reached. Flag
         passes over the blocks, and 27 writes for each pending one only; on a CPU they run on
-        one thread below SERIAL_BLOCKS blocks: a parallel loop costs ~60 us to dispatch here,
-        a serial pass over 17^3 flags ~10 us (measured; the passes are ndrange loops because
-        struct-fors over the flag fields took 3x as long). The step's kernel runs these passes
-        first (``Stencil._step``): one launch an iteration, not two."""
+        one thread below SERIAL_BLOCKS blocks, where dispatching a parallel loop costs more
+        than a serial pass over the flags (docs/design.md, Taichi facts). The passes are
+        ndrange loops: struct-fors over the flag fields were slower. The step's kernel runs
+        these passes first (``Stencil._step``): one launch an iteration, not two."""
         self.state.wave_age[None] += 1
         ti.loop_config(serialize=ti.static(self.serial_schedule))
         for B in ti.grouped(ti.ndrange(*self.index.nb)):

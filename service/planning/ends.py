@@ -135,6 +135,17 @@ class SphereModel:
                 found = Contact(outer, inner, float(-gaps[p]), True)
         return found
 
+    def clear_at(self, qs: np.ndarray) -> bool:
+        """Whether every configuration of ``qs`` is clear of the obstacles (the arm's own
+        pairs aside), with one distance query an obstacle for all of them: a cheap refusal
+        before ``segment_free`` certifies the motion through them."""
+        centres = np.stack([self.chain.sphere_centers(q) for q in qs])  # (n, S, 3)
+        for k, distance in enumerate(self.distance):
+            d = distance(centres) - self.radius
+            if np.any((d <= 0) & ~self.ignored[:, k]):
+                return False
+        return True
+
     def segment_free(self, a: np.ndarray, b: np.ndarray) -> bool:
         """Whether the straight motion from a to b is collision-free, certified: each step
         advances by what the smallest clearance allows under the axis-distance bound (a pair

@@ -9,11 +9,12 @@ the first target it reaches, so the path ends at the solution the wave found nea
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from neuroplan.service.cspace.occupancy import CSpace
+from neuroplan.service.planning.crossing import Crossings
 from neuroplan.service.planning.ends import JOIN_TRIES, Anchor, EndAnchors
 from neuroplan.service.planning.errors import (
     GoalInCollision,
@@ -100,6 +101,7 @@ class GoalEnds:
         self.cspace = cspace
         self.component_labels = component_labels
         self.params = params
+        self.crossings = Crossings(ends, params.refine_radius)
         self.anchor: GoalSet | None = None  # the goal's
 
     @property
@@ -186,15 +188,32 @@ class GoalEnds:
             raise NoGoal("no goal is set")
         if g.revision == self.cspace.revision and start_label is None:
             return g, None
-        component = None
-        if start_label is not None:
-            label = start_label
-            component = self._component(lambda _: label)
-        new = self.goal_set(g.solutions, g.pose, component)
+        new = (
+            self.goal_set(g.solutions, g.pose)
+            if start_label is None
+            else self._into(g, start_label)
+        )
         if new.cells == g.cells:
             self.anchor = new  # same targets: the field is untouched
             return new, None
         return new, self.retarget(new)
+
+    def _into(self, g: GoalSet, label: int) -> GoalSet:
+        """The goal's anchors with one in the start's component ``label`` where it can be:
+        joined to one of its free cells, else over a crossing (planning/crossing.py)."""
+        try:
+            new = self.goal_set(g.solutions, g.pose, self._component(lambda _: label))
+        except Unreachable:  # no join into it: anchored in their own components
+            new = self.goal_set(g.solutions, g.pose)
+        labels = self.component_labels()
+        if any(labels[a.cell] == label for a in new.anchors):
+            return new
+        for k, a in enumerate(new.anchors):
+            crossed = self.crossings.join(a, labels, label)
+            if crossed is not None:
+                rest = new.anchors[:k] + new.anchors[k + 1 :]
+                return replace(new, anchors=(crossed, *rest))
+        return new
 
     def retarget(self, goal: GoalSet | None) -> Retarget:
         """Make ``goal`` the goal; how the field follows."""

@@ -342,8 +342,12 @@ class Planner:
                 self.mu = adapt_mu(self.mu, e - e_prev, self.params.d_mu, self.mu_max)
             e_prev = e
             valid = valid_head(head, goal.nearest(head).cell, e, self.widths_unit)
-            if not valid and deferred:
-                deferred = not self._check_connected(goal, start_cell)
+            if (
+                not valid
+                and deferred
+                and self.iterations - self.changed_at >= connectivity.LABEL_AFTER
+            ):
+                goal, deferred = self._connected(goal, start_cell), False  # asked at last
             self.warm.iterated(self.field, valid, stepped=evolve > 0)
             if valid and first_valid is None:
                 first_valid = self.iterations - self.changed_at
@@ -369,24 +373,20 @@ class Planner:
         goal = self._live_goal()
         start_anchor = self.goals.start(start)
         start_cell = start_anchor.cell
-        if connectivity.deferred(self.carried, goal):  # asked by ``_check_connected``
+        if connectivity.deferred(self.carried, goal):  # asked after ``LABEL_AFTER``
             return start_anchor, goal
-        if not self.reachable(start_cell) and any(a.via is not None for a in goal.anchors):
-            # A joined goal may have another free cell in the start's component.
-            goal = self._live_goal(start_label=int(self.cspace.component_labels()[start_cell]))
-        if not self.reachable(start_cell):
-            raise connectivity.unreachable(goal, start_cell)
-        return start_anchor, goal
+        return start_anchor, self._connected(goal, start_cell)
 
-    def _check_connected(self, goal: GoalSet, start_cell: tuple[int, ...]) -> bool:
-        """Whether the ends' connection was checked: it is once ``LABEL_AFTER`` iterations
-        since the change gave no valid path, and Unreachable if they are not connected."""
-        if self.iterations - self.changed_at < connectivity.LABEL_AFTER:
-            return False
+    def _connected(self, goal: GoalSet, start_cell: tuple[int, ...]) -> GoalSet:
+        """The goal, anchored into the start's component when it lies outside it (joined to
+        another free cell, or over a crossing); Unreachable if it cannot be."""
+        if self.reachable(start_cell):
+            return goal
+        goal = self._live_goal(start_label=int(self.cspace.component_labels()[start_cell]))
         if not self.reachable(start_cell):
             self.field.release()
             raise connectivity.unreachable(goal, start_cell)
-        return True
+        return goal
 
     def trajectory(self, waypoints: np.ndarray, start_velocity=None) -> Trajectory:
         """A path's timing within the joint limits, never leaving its free cells (nor the

@@ -1,0 +1,156 @@
+"""Crossings: a certified straight motion over the occupied cells between two components.
+
+A cell is occupied when any configuration in it may collide, and half a cell of the first
+joints moves the wrist by centimetres. So where the arm passes between obstacles closely, the
+cells can wall off a passage the collision model itself leaves open: the start's and the
+goal's components of free cells fall apart although the arm could pass. When they do, pairs of
+their boundary cells nearest each other in joint space are tried, each a straight motion
+between the two cells' centres, certified in the planner's sphere model (margin included) by
+the conservative advancement that certifies an exact end's join (planning/ends.py). The first
+that holds joins the goal to the start's component: the goal's anchor moves to the crossing's
+cell on the start's side, and its join runs back over the crossing and along the shortest
+chain of free cells through the goal's own component to the goal. The field then plans to
+that cell as to any joined goal, and every part of the path is certified: the free cells, the
+crossing and the goal's own join.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage, sparse
+from scipy.sparse import csgraph
+from scipy.spatial import cKDTree
+
+from neuroplan.service.cspace.grid import Grid
+from neuroplan.service.cspace.occupancy import CSpace
+from neuroplan.service.planning.carried import CarriedJoints
+from neuroplan.service.planning.ends import Anchor, EndAnchors, SphereModel
+from neuroplan.service.planning.paths import waypoints_along
+
+CROSSING_TRIES = 48  # pairs certified before the components count as apart
+CROSSING_SPREAD = 2  # cells (Chebyshev) around a tried pair's start-side cell not tried again
+MAX_CROSSING = 16  # cells: the longest crossing tried (in the grid's widest step)
+PRECHECK_STEP = 0.5  # cells between the configurations tested before a crossing is certified
+
+
+def boundary_cells(labels: np.ndarray, label: int) -> np.ndarray:
+    """(n, dof) the cells of component ``label`` that touch an occupied cell."""
+    wall = ndimage.binary_dilation(labels == 0, structure=np.ones((3,) * labels.ndim, bool))
+    return np.argwhere((labels == label) & wall)
+
+
+def candidate_pairs(grid: Grid, labels: np.ndarray, near: int, far: int) -> np.ndarray:
+    """(n, 2, dof) pairs of boundary cells, one of component ``near`` and its nearest of
+    ``far`` (joint space, at most ``MAX_CROSSING`` cells apart), nearest pairs first."""
+    mine, theirs = boundary_cells(labels, near), boundary_cells(labels, far)
+    if not len(mine) or not len(theirs):
+        return np.empty((0, 2, grid.dof), dtype=int)
+    bound = MAX_CROSSING * float(np.max(grid.widths))
+    d, j = cKDTree(grid.centre(theirs)).query(grid.centre(mine), distance_upper_bound=bound)
+    found = np.isfinite(d)
+    order = np.argsort(d[found], kind="stable")
+    return np.stack([mine[found][order], theirs[j[found]][order]], axis=1)
+
+
+def shortest_chain(grid: Grid, inside: np.ndarray, source, target) -> np.ndarray:
+    """(n, dof) the shortest chain of touching cells (faces, edges, corners; joint-space
+    lengths) from ``source`` to ``target`` through the cells ``inside`` marks; both must be
+    among them and connected."""
+    index = np.full(inside.shape, -1, dtype=np.int64)
+    cells = np.argwhere(inside)
+    index[tuple(cells.T)] = np.arange(len(cells))
+    rows, cols, weights = [], [], []
+    for offset in np.ndindex(*(3,) * grid.dof):
+        step = np.array(offset) - 1
+        if tuple(step) <= (0,) * grid.dof:  # each undirected edge once
+            continue
+        there = cells + step
+        ok = np.all((there >= 0) & (there < np.array(grid.cells)), axis=1)
+        k = index[tuple(there[ok].T)]
+        linked = k >= 0
+        rows.append(np.flatnonzero(ok)[linked])
+        cols.append(k[linked])
+        weights.append(np.full(int(linked.sum()), float(np.linalg.norm(step * grid.widths))))
+    n = len(cells)
+    graph = sparse.csr_matrix(
+        (np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)
+    )
+    s, t = int(index[tuple(source)]), int(index[tuple(target)])
+    _, before = csgraph.dijkstra(graph, directed=False, indices=s, return_predecessors=True)
+    chain = [t]
+    while chain[-1] != s:
+        chain.append(int(before[chain[-1]]))
+    return cells[chain[::-1]]
+
+
+class Crossings:
+    """Finds a certified crossing for a goal outside the start's component and joins the goal
+    to the start's component through it; remembers where none was found, until the
+    configuration space changes."""
+
+    def __init__(self, ends: EndAnchors, refine_radius: int):
+        self.ends = ends
+        self.grid: Grid = ends.grid
+        self.cspace: CSpace = ends.cspace
+        self.carried: CarriedJoints = ends.carried
+        self.refine_radius = refine_radius
+        self._apart: set[tuple] = set()  # (revision, start label, goal cell, goal) found apart
+
+    def _prechecked(self, model: SphereModel, a: np.ndarray, b: np.ndarray) -> bool:
+        """Whether configurations every ``PRECHECK_STEP`` cells along a to b are clear: a
+        cheap refusal of most pairs before the certification."""
+        cells = np.max(np.abs(self.carried.grid_part(b - a)) / self.grid.widths)
+        n = max(2, int(np.ceil(cells / PRECHECK_STEP)) + 1)
+        return model.clear_at(a + (b - a) * np.linspace(0, 1, n)[1:-1, None])
+
+    def find(
+        self, labels: np.ndarray, near: int, far: int, held: np.ndarray
+    ) -> tuple[tuple[int, ...], tuple[int, ...]] | None:
+        """The first certified pair (a cell of component ``near``, one of ``far``), the
+        carried joints at ``held``; None after ``CROSSING_TRIES`` pairs."""
+        model = self.ends.model()
+        tried: list[np.ndarray] = []
+        for mine, theirs in candidate_pairs(self.grid, labels, near, far):
+            if any(np.max(np.abs(mine - t)) <= CROSSING_SPREAD for t in tried):
+                continue
+            tried.append(mine)
+            a, b = (self.carried.compose(self.grid.centre(c), held) for c in (mine, theirs))
+            if self._prechecked(model, a, b) and model.segment_free(a, b):
+                return tuple(int(v) for v in mine), tuple(int(v) for v in theirs)
+            if len(tried) >= CROSSING_TRIES:
+                break
+        return None
+
+    def join(self, goal: Anchor, labels: np.ndarray, start_label: int) -> Anchor | None:
+        """``goal`` (anchored in its own component) joined into the start's component over a
+        crossing, or None when none is found."""
+        key = (self.cspace.revision, start_label, goal.cell, goal.q.tobytes())
+        if self.cspace.raw_grid or key in self._apart:  # no geometry: the cells are all
+            return None
+        self._apart = {k for k in self._apart if k[0] == self.cspace.revision}
+        full = goal.q if goal.via is None else goal.via
+        held = self.carried.carried_part(full)
+        far_label = int(labels[goal.cell])
+        pair = self.find(labels, start_label, far_label, held)
+        if pair is None:
+            self._apart.add(key)
+            return None
+        near, far = pair
+        chain = shortest_chain(self.grid, labels == far_label, goal.cell, far)
+        back, _ = waypoints_along(
+            self.cspace.occupied,
+            self.grid,
+            chain,
+            self.carried.grid_part(full),
+            self.grid.centre(far),
+            far,
+            True,
+            self.refine_radius,
+        )
+        through = (
+            *goal.through,
+            *([] if goal.via is None else [goal.via]),
+            *(self.carried.compose(p, held) for p in back[1:]),
+        )
+        via = self.carried.compose(self.grid.centre(near), held)
+        return Anchor(goal.q, near, via, self.cspace.revision, through)

@@ -58,8 +58,9 @@ def contacts_along(bullet: BulletWorld, waypoints: np.ndarray) -> int:
     return hits
 
 
-def ompl(bullet: BulletWorld, lower, upper, start, goal, planner: str, limit: float):
-    """(path or None, seconds): RRTConnect + simplifier, or BIT* for ``limit`` seconds."""
+def ompl(bullet: BulletWorld, lower, upper, start, goal, planner: str, limit: float, valid=None):
+    """(path or None, seconds): RRTConnect + simplifier, or BIT* for ``limit`` seconds;
+    ``valid(bullet, q)``: the state validity (default ``fast_valid``, as its users write it)."""
     from ompl import base as ob
     from ompl import geometric as og
 
@@ -71,7 +72,8 @@ def ompl(bullet: BulletWorld, lower, upper, start, goal, planner: str, limit: fl
         bounds.setHigh(k, float(upper[k]))
     space.setBounds(bounds)
     ss = og.SimpleSetup(space)
-    ss.setStateValidityChecker(lambda s: fast_valid(bullet, np.array([s[k] for k in range(dof)])))
+    valid = valid or fast_valid
+    ss.setStateValidityChecker(lambda s: valid(bullet, np.array([s[k] for k in range(dof)])))
     si = ss.getSpaceInformation()
     si.setStateValidityCheckingResolution(MOTION_STEP / space.getMaximumExtent())
     a, b = space.allocState(), space.allocState()
@@ -158,7 +160,9 @@ def warm_changes(p: Planner, bullet: BulletWorld, start, goal, world, hand, rng)
             )
             step: dict = {"s": seconds, "ok": path is not None, "refused": code, "kept": kept}
             step.update(rrt_ok=again is not None, rrt_s=again_s if again is not None else None)
-            if path is not None:
+            if path is None:
+                step["obstacles"] = dict(current)  # the refused world, to plan again
+            else:
                 step["contacts"] = contacts_along(bullet, path)
                 step["length"] = polyline_length(path)
                 step["cold_s"] = cold_plan(p, start, goal, current)  # the next step goes on warm
@@ -199,6 +203,8 @@ def run_problem(p: Planner, bullet: BulletWorld, world: dict, start, goal, rng) 
         "rrt_contacts": contacts_along(bullet, rrt) if rrt is not None else None,
         "ours_ok": ours["ok"],
         "ours_refused": ours.get("refused"),
+        "start": start.tolist(),  # with the row's world: the problem, to plan again
+        "goal": goal.tolist(),
     }
     if not ours["ok"]:
         return row
@@ -303,7 +309,7 @@ def main() -> None:
                     assert ends is not None
                     start, goal = ends
                     problem = run_problem(p, bullet, world, start, goal, rng)
-                    row = {"family": family, "world": w, **problem}
+                    row = {"family": family, "world": w, "obstacles": world, **problem}
                     rows.append(row)
                     print(
                         f"{family} world {w} problem {k}: RRTConnect "

@@ -72,7 +72,9 @@ def fast_valid(bullet: BulletWorld, q: np.ndarray) -> bool:
     return not bullet.in_self_contact()
 
 
-def clear(bullet: BulletWorld, q: np.ndarray) -> bool:
+def clear(bullet: BulletWorld, q: np.ndarray, clearance: float = CLEARANCE) -> bool:
+    """Whether q keeps ``clearance`` from every obstacle (the base aside) and its own links
+    do not touch."""
     bullet.set_configuration(q)
     if bullet.in_self_contact():
         return False
@@ -80,7 +82,7 @@ def clear(bullet: BulletWorld, q: np.ndarray) -> bool:
         pt[3] not in bullet.fixed_links
         for bodies in bullet.bodies.values()
         for b in bodies
-        for pt in pb.getClosestPoints(bullet.robot, b, CLEARANCE, physicsClientId=bullet.client)
+        for pt in pb.getClosestPoints(bullet.robot, b, clearance, physicsClientId=bullet.client)
     )
 
 

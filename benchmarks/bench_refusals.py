@@ -1,0 +1,97 @@
+"""How close to the obstacles the problems neuroplan refuses make the arm pass: RRTConnect
+again on each, its validity asking for a clearance from every obstacle.
+
+    python -m benchmarks.bench_refusals [--limit 10] [--tries 2]
+
+Reads ``benchmarks/results/bench_peers.json`` (a run that stores its problems): every cold
+problem and change step that RRTConnect solved and neuroplan refused. neuroplan keeps its
+spheres' margin (``sphere_margin``, 1 cm by default) from every obstacle, and the spheres cover
+the links with some room of their own, so a problem whose every path passes closer than that is
+one it refuses by design. Per problem and clearance on the URDF's geometry in PyBullet (0 is
+``bench_peers``' own check), how many of ``--tries`` RRTConnect runs of ``--limit`` seconds
+found a path; and neuroplan's answer, planned again from scratch.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from functools import partial
+
+import numpy as np
+
+from neuroplan.service import Planner, PlanningError
+from neuroplan.service.view.bullet_world import BulletWorld
+
+from .bench_peers import mirror, ompl
+from .common import RESULTS, print_table, write_json
+from .peers_arms import clear
+
+CLEARANCES = (0.0, 0.005, 0.01, 0.013, 0.02)  # metres
+
+
+def refused(rows: list[dict]) -> list[dict]:
+    """The problems RRTConnect solved and neuroplan refused: cold ones, then change steps."""
+    out = []
+
+    def add(what: str, r: dict, obstacles: dict, code: str) -> None:
+        ends = {"start": r["start"], "goal": r["goal"]}
+        out.append({"what": f"{r['family']} {r['world']} {what}", "obstacles": obstacles,
+                    **ends, "refused": code})  # fmt: skip
+
+    for r in rows:
+        if r["rrt_ok"] and not r["ours_ok"]:
+            add("cold", r, r["obstacles"], r["ours_refused"])
+        for kind, steps in r.get("changes", {}).items():
+            for i, s in enumerate(steps):
+                if s["rrt_ok"] and not s["ok"]:
+                    add(f"{kind} {i}", r, s["obstacles"], s["refused"])
+    return out
+
+
+def ours(p: Planner, problem: dict) -> str:
+    p.clear_goal()
+    p.set_world({})
+    try:
+        p.set_world(problem["obstacles"])
+        p.set_goal(np.array(problem["goal"]))
+        return "solved" if p.plan(np.array(problem["start"])).reached else "not reached"
+    except PlanningError as exc:
+        return type(exc).__name__
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--limit", type=float, default=10.0, help="seconds a RRTConnect run")
+    ap.add_argument("--tries", type=int, default=2, help="RRTConnect runs per clearance")
+    args = ap.parse_args()
+    from ompl import util as ou
+
+    ou.setLogLevel(ou.LOG_NONE)
+    peers = json.loads((RESULTS / "bench_peers.json").read_text())
+    if not all("start" in r for r in peers["rows"]):
+        raise SystemExit("bench_peers.json stores no problems: run benchmarks.bench_peers first")
+    problems = refused(peers["rows"])
+    rows = []
+    with Planner("puma560", cells=peers["args"]["cells"]) as p, BulletWorld(p.chain) as bullet:
+        for problem in problems:
+            mirror(bullet, problem["obstacles"])
+            start, goal = np.array(problem["start"]), np.array(problem["goal"])
+            row = {"problem": problem["what"], "refused": problem["refused"]}
+            for c in CLEARANCES:
+                valid = partial(clear, clearance=c) if c > 0 else None
+                found = sum(
+                    ompl(bullet, p.grid.lower, p.grid.upper, start, goal, "rrt_connect",
+                         args.limit, valid)[0] is not None
+                    for _ in range(args.tries)
+                )  # fmt: skip
+                row[f"{c * 1e3:g} mm"] = f"{found}/{args.tries}"
+            row["again"] = ours(p, problem)
+            rows.append(row)
+            print(row, flush=True)
+    print_table("RRTConnect on the refused problems, per clearance kept from every obstacle", rows)
+    write_json("bench_refusals", {"args": vars(args), "rows": rows})
+
+
+if __name__ == "__main__":
+    main()

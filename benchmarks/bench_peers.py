@@ -19,7 +19,8 @@ Every path of every planner is checked the same way, every 0.25 degrees per join
 Lengths are joint-space polylines in radians, also against the grid optimum (Dijkstra over the
 free cells between the ends' cells, plus the straight joins of the exact ends). OMPL needs
 ``pip install ompl`` (the ``peers`` extra). ``--arm panda|kuka``: the 7-joint arms instead
-(benchmarks/peers_arms.py).
+(benchmarks/peers_arms.py). ``--sphere-margin``: the planner with another margin, written to
+its own JSON file.
 """
 
 from __future__ import annotations
@@ -281,6 +282,9 @@ def main() -> None:
     ap.add_argument("--families", nargs="+", choices=FAMILIES, default=list(FAMILIES))
     ap.add_argument("--cells", type=int, default=64)
     ap.add_argument("--seed", type=int, default=1912)
+    ap.add_argument(
+        "--sphere-margin", type=float, help="metres (default the planner's); its own JSON file"
+    )
     ap.add_argument("--arm", choices=sorted(ARMS), help="the 7-joint comparison instead")
     ap.add_argument(
         "--grid-joints", type=int, nargs="+", help="with --arm: the grid's joints, 1-based"
@@ -294,7 +298,8 @@ def main() -> None:
     ou.setLogLevel(ou.LOG_WARN)
     rng = np.random.default_rng(args.seed)
     rows = []
-    with Planner("puma560", cells=args.cells) as p, BulletWorld(p.chain) as bullet:
+    margin = {} if args.sphere_margin is None else {"sphere_margin": args.sphere_margin}
+    with Planner("puma560", cells=args.cells, **margin) as p, BulletWorld(p.chain) as bullet:
         warm_up(p)
         forearm = 2 * float(p.chain.sphere_radius[p.chain.sphere_segment == p.dof].max())
         for family in args.families:
@@ -323,7 +328,8 @@ def main() -> None:
     metrics = dict.fromkeys(k for s in summaries.values() for k in s)
     table = [{"metric": k, **{f: s.get(k) for f, s in summaries.items()}} for k in metrics]
     print_table("neuroplan against OMPL RRTConnect + simplifier, per world family", table)
-    write_json("bench_peers", {"args": vars(args), "rows": rows, "summary": summaries})
+    name = "bench_peers" if not margin else f"bench_peers_margin{args.sphere_margin * 1e3:g}mm"
+    write_json(name, {"args": vars(args), "rows": rows, "summary": summaries})
 
 
 def draw_ends(p: Planner, bullet: BulletWorld, rng) -> tuple[np.ndarray, np.ndarray] | None:

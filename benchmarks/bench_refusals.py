@@ -9,18 +9,20 @@ spheres' margin (``sphere_margin``, 1 cm by default) from every obstacle, and th
 the links with some room of their own, so a problem whose every path passes closer than that is
 one it refuses by design. Per problem and clearance on the URDF's geometry in PyBullet (0 is
 ``bench_peers``' own check), how many of ``--tries`` RRTConnect runs of ``--limit`` seconds
-found a path; and neuroplan's answer, planned again from scratch.
+found a path; and neuroplan's answer planned again from scratch, with its time.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import time
 from functools import partial
 
 import numpy as np
 
 from neuroplan.service import Planner, PlanningError
+from neuroplan.service.planning.warm_up import warm_up
 from neuroplan.service.view.bullet_world import BulletWorld
 
 from .bench_peers import mirror, ompl
@@ -49,15 +51,19 @@ def refused(rows: list[dict]) -> list[dict]:
     return out
 
 
-def ours(p: Planner, problem: dict) -> str:
+def ours(p: Planner, problem: dict) -> tuple[str, float]:
+    """Our answer from an empty world and no goal (as ``bench_peers`` plans cold), and its
+    seconds: the rasterization, the labels and the crossings tried included."""
     p.clear_goal()
     p.set_world({})
+    t0 = time.perf_counter()
     try:
         p.set_world(problem["obstacles"])
         p.set_goal(np.array(problem["goal"]))
-        return "solved" if p.plan(np.array(problem["start"])).reached else "not reached"
+        answer = "solved" if p.plan(np.array(problem["start"])).reached else "not reached"
     except PlanningError as exc:
-        return type(exc).__name__
+        answer = type(exc).__name__
+    return answer, time.perf_counter() - t0
 
 
 def main() -> None:
@@ -74,6 +80,7 @@ def main() -> None:
     problems = refused(peers["rows"])
     rows = []
     with Planner("puma560", cells=peers["args"]["cells"]) as p, BulletWorld(p.chain) as bullet:
+        warm_up(p)
         for problem in problems:
             mirror(bullet, problem["obstacles"])
             start, goal = np.array(problem["start"]), np.array(problem["goal"])
@@ -86,7 +93,8 @@ def main() -> None:
                     for _ in range(args.tries)
                 )  # fmt: skip
                 row[f"{c * 1e3:g} mm"] = f"{found}/{args.tries}"
-            row["again"] = ours(p, problem)
+            answer, seconds = ours(p, problem)
+            row.update(again=answer, again_ms=round(seconds * 1e3))
             rows.append(row)
             print(row, flush=True)
     print_table("RRTConnect on the refused problems, per clearance kept from every obstacle", rows)

@@ -109,15 +109,18 @@ class Crossings:
         """The first certified pair (a cell of component ``near``, one of ``far``), the
         carried joints at ``held``; None after ``CROSSING_TRIES`` pairs."""
         model = self.ends.model()
-        tried: list[np.ndarray] = []
+        near_tried = np.zeros(labels.shape, dtype=bool)  # within the spread of a tried pair
+        tries = 0
         for mine, theirs in candidate_pairs(self.grid, labels, near, far):
-            if any(np.max(np.abs(mine - t)) <= CROSSING_SPREAD for t in tried):
+            if near_tried[tuple(mine)]:
                 continue
-            tried.append(mine)
+            lo, hi = np.maximum(mine - CROSSING_SPREAD, 0), mine + CROSSING_SPREAD + 1
+            near_tried[tuple(slice(x, y) for x, y in zip(lo, hi, strict=True))] = True
             a, b = (self.carried.compose(self.grid.centre(c), held) for c in (mine, theirs))
             if self._prechecked(model, a, b) and model.segment_free(a, b):
                 return tuple(int(v) for v in mine), tuple(int(v) for v in theirs)
-            if len(tried) >= CROSSING_TRIES:
+            tries += 1
+            if tries >= CROSSING_TRIES:
                 break
         return None
 

@@ -8,6 +8,7 @@ import numpy as np
 
 from neuroplan.service import Planner, Unreachable
 from neuroplan.service.planning.crossing import shortest_chain
+from neuroplan.service.planning.paths import box_free
 from neuroplan.service.view.bullet_world import BulletWorld
 
 from .support.oracles import dijkstra_length
@@ -67,12 +68,9 @@ START = np.array([-0.5759, 1.9967, -1.7153])
 GOAL = np.array([-1.6515, 0.6774, 1.8484])
 
 
-def _box_free(occupied: np.ndarray, grid, a: np.ndarray, b: np.ndarray) -> bool:
-    lo, hi = (
-        np.minimum(grid.cell_of(a), grid.cell_of(b)),
-        np.maximum(grid.cell_of(a), grid.cell_of(b)),
-    )
-    return not occupied[tuple(slice(x, y + 1) for x, y in zip(lo, hi, strict=True))].any()
+def _in_free_cells(occupied: np.ndarray, grid, a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether the segment's box of cells is free (``paths.box_free``)."""
+    return box_free(occupied, grid.cell_of(a), grid.cell_of(b))
 
 
 def test_a_goal_the_cells_wall_off_is_reached_over_a_certified_crossing(puma):
@@ -95,7 +93,7 @@ def test_a_goal_the_cells_wall_off_is_reached_over_a_certified_crossing(puma):
         over = [
             (a, b)
             for a, b in itertools.pairwise(r.waypoints)
-            if not _box_free(p.occupied, p.grid, a, b)
+            if not _in_free_cells(p.occupied, p.grid, a, b)
         ]
         assert over
         model = p.ends.model()
@@ -113,7 +111,7 @@ def test_a_crossing_is_not_taken_once_an_obstacle_stands_on_it(puma):
         crossing = next(
             (a, b)
             for a, b in itertools.pairwise(first.waypoints)
-            if not _box_free(p.occupied, p.grid, a, b)
+            if not _in_free_cells(p.occupied, p.grid, a, b)
         )
         mid = (crossing[0] + crossing[1]) / 2
         elbow = p.chain.link_frames(mid)["link3"][:3, 3]

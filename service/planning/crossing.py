@@ -128,7 +128,7 @@ class Crossings:
         """``goal`` (anchored in its own component) joined into the start's component over a
         crossing, or None when none is found."""
         key = (self.cspace.revision, start_label, goal.cell, goal.q.tobytes())
-        if self.cspace.raw_grid or key in self._apart:  # no geometry: the cells are all
+        if self.cspace.raw_grid or key in self._apart:  # no geometry: the cells are all there is
             return None
         self._apart = {k for k in self._apart if k[0] == self.cspace.revision}
         full = goal.q if goal.via is None else goal.via

@@ -17,8 +17,7 @@ crossing and the goal's own join.
 from __future__ import annotations
 
 import numpy as np
-from scipy import ndimage, sparse
-from scipy.sparse import csgraph
+from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from neuroplan.service.cspace.grid import Grid
@@ -26,6 +25,7 @@ from neuroplan.service.cspace.occupancy import CSpace
 from neuroplan.service.planning.carried import CarriedJoints
 from neuroplan.service.planning.ends import Anchor, EndAnchors, SphereModel
 from neuroplan.service.planning.paths import waypoints_along
+from neuroplan.service.planning.refine import shortest_among
 
 CROSSING_TRIES = 48  # pairs certified before the components count as apart
 CROSSING_SPREAD = 2  # cells (Chebyshev) around a tried pair's start-side cell not tried again
@@ -56,31 +56,12 @@ def shortest_chain(grid: Grid, inside: np.ndarray, source, target) -> np.ndarray
     """(n, dof) the shortest chain of touching cells (faces, edges, corners; joint-space
     lengths) from ``source`` to ``target`` through the cells ``inside`` marks; both must be
     among them and connected."""
-    index = np.full(inside.shape, -1, dtype=np.int64)
-    cells = np.argwhere(inside)
-    index[tuple(cells.T)] = np.arange(len(cells))
-    rows, cols, weights = [], [], []
-    for offset in np.ndindex(*(3,) * grid.dof):
-        step = np.array(offset) - 1
-        if tuple(step) <= (0,) * grid.dof:  # each undirected edge once
-            continue
-        there = cells + step
-        ok = np.all((there >= 0) & (there < np.array(grid.cells)), axis=1)
-        k = index[tuple(there[ok].T)]
-        linked = k >= 0
-        rows.append(np.flatnonzero(ok)[linked])
-        cols.append(k[linked])
-        weights.append(np.full(int(linked.sum()), float(np.linalg.norm(step * grid.widths))))
-    n = len(cells)
-    graph = sparse.csr_matrix(
-        (np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)
-    )
-    s, t = int(index[tuple(source)]), int(index[tuple(target)])
-    _, before = csgraph.dijkstra(graph, directed=False, indices=s, return_predecessors=True)
-    chain = [t]
-    while chain[-1] != s:
-        chain.append(int(before[chain[-1]]))
-    return cells[chain[::-1]]
+    flat = np.flatnonzero(inside)
+    ends = (np.ravel_multi_index(tuple(c), grid.cells) for c in (source, target))
+    found = shortest_among(flat, tuple(grid.cells), grid.widths, *ends)
+    if found is None:
+        raise ValueError(f"cells {list(source)} and {list(target)} are not connected")
+    return found[0]
 
 
 class Crossings:

@@ -37,10 +37,26 @@ def shortest_in_tube(
     on_path = np.ravel_multi_index(tuple(cells.T), occupied.shape)
     # the ascent's own cells are free by construction
     flat = flat[~occupied.reshape(-1)[flat] | np.isin(flat, on_path)]
-    nodes = np.column_stack(np.unravel_index(flat, occupied.shape))
+    found = shortest_among(flat, occupied.shape, widths, on_path[0], on_path[-1])
+    if found is None:
+        return cells
+    refined, length = found
+    old = float(np.linalg.norm(np.diff(cells, axis=0) * widths, axis=1).sum())
+    return refined if length < old - 1e-12 else cells
+
+
+def shortest_among(
+    flat: np.ndarray, shape: tuple[int, ...], widths: np.ndarray, source: int, target: int
+) -> tuple[np.ndarray, float] | None:
+    """The shortest 3^K-1-connected path (joint-space lengths) from cell ``source`` to cell
+    ``target`` through the cells ``flat`` (sorted flat indices of a grid of ``shape``, both
+    ends among them): its cells and length, or None when they are not connected."""
+    dims = np.array(shape)
+    K = len(dims)
+    nodes = np.column_stack(np.unravel_index(flat, shape))
     # each node's index at its cell of the grid padded by one cell a side: neighbours are
-    # then fixed flat offsets, and the padding (-1) ends the tube at the grid's edge
-    padded = tuple(shape + 2)
+    # then fixed flat offsets, and the padding (-1) ends the cells at the grid's edge
+    padded = tuple(dims + 2)
     at = np.ravel_multi_index(tuple((nodes + 1).T), padded)
     index = np.full(int(np.prod(padded)), -1, dtype=np.int64)
     index[at] = np.arange(len(nodes))
@@ -60,13 +76,11 @@ def shortest_in_tube(
         (np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))),
         shape=(len(nodes), len(nodes)),
     ).tocsr()
-    s, g = np.searchsorted(flat, on_path[[0, -1]])
+    s, g = np.searchsorted(flat, [source, target])
     dist, pred = dijkstra(graph, indices=s, return_predecessors=True)
     if not np.isfinite(dist[g]):
-        return cells
+        return None
     out = [g]
     while out[-1] != s:
         out.append(pred[out[-1]])
-    refined = nodes[out[::-1]]
-    old = float(np.linalg.norm(np.diff(cells, axis=0) * widths, axis=1).sum())
-    return refined if dist[g] < old - 1e-12 else cells
+    return nodes[out[::-1]], float(dist[g])

@@ -19,8 +19,9 @@ Every path of every planner is checked the same way, every 0.25 degrees per join
 Lengths are joint-space polylines in radians, also against the grid optimum (Dijkstra over the
 free cells between the ends' cells, plus the straight joins of the exact ends). OMPL needs
 ``pip install ompl`` (the ``peers`` extra). ``--arm panda|kuka``: the 7-joint arms instead
-(benchmarks/peers_arms.py). ``--sphere-margin``: the planner with another margin, written to
-its own JSON file.
+(benchmarks/peers_arms.py). ``--sphere-margin``, ``--min-clearance``: the planner with another
+margin or clearance floor, written to its own JSON file; ``ours_closer_than_margin`` counts
+the answers that passed closer than the margin.
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ from functools import partial
 import numpy as np
 
 from neuroplan.clients.motion import advance, polyline_length
-from neuroplan.service import Planner, PlanningError
+from neuroplan.service import Planner, PlanningError, PlanResult
 from neuroplan.service.planning.warm_up import warm_up
 from neuroplan.service.view.bullet_world import BulletWorld
 from tests.support.oracles import dijkstra_length
@@ -109,32 +110,30 @@ def grid_optimum(p: Planner, start, goal) -> float:
     return float(inner + ends)
 
 
-def timed_plan(p: Planner, start, change) -> tuple[np.ndarray | None, float, str | None, bool]:
-    """The path (None if refused), seconds, the refusal, and whether it was the kept path (a
-    change away from it, answered before its cells: planning/standing.py)."""
+def timed_plan(p: Planner, start, change) -> tuple[PlanResult | None, float, str | None]:
+    """The plan reaching the goal (None if refused), seconds, and the refusal."""
     t0 = time.perf_counter()
     try:
         change()
         r = p.plan(start)
     except PlanningError as exc:
-        return None, time.perf_counter() - t0, type(exc).__name__, False
-    return (r.waypoints if r.reached else None), time.perf_counter() - t0, None, r.kept
+        return None, time.perf_counter() - t0, type(exc).__name__
+    return (r if r.reached else None), time.perf_counter() - t0, None
 
 
 def neuroplan(p: Planner, start, goal, world: dict) -> dict:
     """Cold to the first valid path, then converged, in the problem's world."""
     out: dict = {"ok": False}
     p.set_world({})  # every obstacle rasterized within the time (a held one keeps its cells)
-    first, first_s, refused, _ = timed_plan(
-        p, start, lambda: (p.set_world(world), p.set_goal(goal))
-    )
+    first, first_s, refused = timed_plan(p, start, lambda: (p.set_world(world), p.set_goal(goal)))
     if first is None:
         out["refused"] = refused or "not_reached"
         return out
     t0 = time.perf_counter()
     r = p.plan(start, until="converged")
     out.update(
-        ok=True, first_s=first_s, first=first, converged=r.waypoints,
+        ok=True, first_s=first_s, first=first.waypoints, converged=r.waypoints,
+        clearance=first.clearance,
         converged_s=first_s + time.perf_counter() - t0, grid_optimum=grid_optimum(p, start, goal),
     )  # fmt: skip
     out["cold_again_s"] = cold_plan(p, start, goal, world)  # the control: cold against cold
@@ -151,9 +150,10 @@ def warm_changes(p: Planner, bullet: BulletWorld, start, goal, world, hand, rng)
         p.plan(start, until="converged")
         current, steps = dict(world), []
         for puts in change_steps(kind, world, hand, rng):
-            path, seconds, code, kept = timed_plan(
+            r, seconds, code = timed_plan(
                 p, start, partial(apply_change, p, kind, dict(current), puts)
             )
+            path, kept = (None, False) if r is None else (r.waypoints, r.kept)
             current.update(puts)
             mirror(bullet, current)
             again, again_s = ompl(
@@ -166,6 +166,7 @@ def warm_changes(p: Planner, bullet: BulletWorld, start, goal, world, hand, rng)
             else:
                 step["contacts"] = contacts_along(bullet, path)
                 step["length"] = polyline_length(path)
+                step["clearance"] = r.clearance
                 step["cold_s"] = cold_plan(p, start, goal, current)  # the next step goes on warm
             steps.append(step)
         out[kind] = steps
@@ -221,6 +222,7 @@ def run_problem(p: Planner, bullet: BulletWorld, world: dict, start, goal, rng) 
         first_length=polyline_length(ours["first"]),
         converged_length=polyline_length(ours["converged"]),
         grid_optimum=ours["grid_optimum"],
+        ours_clearance=ours["clearance"],
         ours_contacts=contacts_along(bullet, ours["first"])
         + contacts_along(bullet, ours["converged"]),
     )
@@ -230,7 +232,9 @@ def run_problem(p: Planner, bullet: BulletWorld, world: dict, start, goal, rng) 
     return row
 
 
-def summarize(rows: list[dict]) -> dict:
+def summarize(rows: list[dict], margin: float) -> dict:
+    """One family's figures; ``margin``: the planner's, which answers passing closer (down to
+    its ``min_clearance``) are counted against."""
     both = [r for r in rows if r["rrt_ok"] and r["ours_ok"]]
     med = statistics.median
 
@@ -249,6 +253,8 @@ def summarize(rows: list[dict]) -> dict:
         "invalid_paths_bit": sum(bool(r.get("bit_contacts")) for r in rows if r.get("bit_ok")),
         "invalid_paths_ours": sum(bool(r.get("ours_contacts")) for r in rows)
         + sum(bool(s.get("contacts")) for ss in steps.values() for s in ss),
+        "ours_closer_than_margin": sum(r.get("ours_clearance", margin) < margin for r in rows)
+        + sum(s.get("clearance", margin) < margin for ss in steps.values() for s in ss),
     }
     if both:
         out.update(
@@ -285,6 +291,9 @@ def main() -> None:
     ap.add_argument(
         "--sphere-margin", type=float, help="metres (default the planner's); its own JSON file"
     )
+    ap.add_argument(
+        "--min-clearance", type=float, help="metres (default the planner's); its own JSON file"
+    )
     ap.add_argument("--arm", choices=sorted(ARMS), help="the 7-joint comparison instead")
     ap.add_argument(
         "--grid-joints", type=int, nargs="+", help="with --arm: the grid's joints, 1-based"
@@ -298,9 +307,11 @@ def main() -> None:
     ou.setLogLevel(ou.LOG_WARN)
     rng = np.random.default_rng(args.seed)
     rows = []
-    margin = {} if args.sphere_margin is None else {"sphere_margin": args.sphere_margin}
-    with Planner("puma560", cells=args.cells, **margin) as p, BulletWorld(p.chain) as bullet:
+    chosen = {"sphere_margin": args.sphere_margin, "min_clearance": args.min_clearance}
+    settings = {k: v for k, v in chosen.items() if v is not None}
+    with Planner("puma560", cells=args.cells, **settings) as p, BulletWorld(p.chain) as bullet:
         warm_up(p)
+        margin = p.chain.sphere_margin
         forearm = 2 * float(p.chain.sphere_radius[p.chain.sphere_segment == p.dof].max())
         for family in args.families:
             w = 0
@@ -324,11 +335,12 @@ def main() -> None:
                         flush=True,
                     )
                 w += 1
-    summaries = {f: summarize([r for r in rows if r["family"] == f]) for f in args.families}
+    summaries = {f: summarize([r for r in rows if r["family"] == f], margin) for f in args.families}
     metrics = dict.fromkeys(k for s in summaries.values() for k in s)
     table = [{"metric": k, **{f: s.get(k) for f, s in summaries.items()}} for k in metrics]
     print_table("neuroplan against OMPL RRTConnect + simplifier, per world family", table)
-    name = "bench_peers" if not margin else f"bench_peers_margin{args.sphere_margin * 1e3:g}mm"
+    tags = {"sphere_margin": "margin", "min_clearance": "min"}
+    name = "bench_peers" + "".join(f"_{tags[k]}{v * 1e3:g}mm" for k, v in settings.items())
     write_json(name, {"args": vars(args), "rows": rows, "summary": summaries})
 
 

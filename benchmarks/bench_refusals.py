@@ -9,7 +9,10 @@ spheres' margin (``sphere_margin``, 1 cm by default) from every obstacle, and th
 the links with some room of their own, so a problem whose every path passes closer than that is
 one it refuses by design. Per problem and clearance on the URDF's geometry in PyBullet (0 is
 ``bench_peers``' own check), how many of ``--tries`` RRTConnect runs of ``--limit`` seconds
-found a path; and neuroplan's answer planned again from scratch, with its time.
+found a path. Then the same on neuroplan's own collision model, its spheres with and without
+the margin (``model`` and ``model, no margin``): whether a path exists in the model the cells are
+built from, so that finer cells or crossings could find it, or only closer than the model lets
+the arm come. Last, neuroplan's answer planned again from scratch, with its time.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from functools import partial
 import numpy as np
 
 from neuroplan.service import Planner, PlanningError
+from neuroplan.service.planning.ends import SphereModel
 from neuroplan.service.planning.warm_up import warm_up
 from neuroplan.service.view.bullet_world import BulletWorld
 
@@ -49,6 +53,27 @@ def refused(rows: list[dict]) -> list[dict]:
                 if s["rrt_ok"] and not s["ok"]:
                     add(f"{kind} {i}", r, s["obstacles"], s["refused"])
     return out
+
+
+def in_model(p: Planner, margin: bool):
+    """A validity for ``ompl``: the configuration clear in the planner's sphere model of its
+    current world (without the spheres' margin unless ``margin``), the arm's own pairs
+    included; PyBullet's world is not asked."""
+    cs = p.cspace
+    shrink = 0.0 if margin else p.chain.sphere_margin
+    model = SphereModel(p.chain, cs.obstacles, shrink, cs.allowed_contacts, p.own, cs.meshes)
+    return lambda _bullet, q: model.contact(q) is None
+
+
+def successes(bullet, p: Planner, start, goal, limit: float, tries: int, valid) -> str:
+    """How many of ``tries`` RRTConnect runs found a path with ``valid`` (None: PyBullet
+    contacts, ``bench_peers``' own check)."""
+    lower, upper = p.grid.lower, p.grid.upper
+    n = sum(
+        ompl(bullet, lower, upper, start, goal, "rrt_connect", limit, valid)[0] is not None
+        for _ in range(tries)
+    )
+    return f"{n}/{tries}"
 
 
 def ours(p: Planner, problem: dict) -> tuple[str, float]:
@@ -85,14 +110,12 @@ def main() -> None:
             mirror(bullet, problem["obstacles"])
             start, goal = np.array(problem["start"]), np.array(problem["goal"])
             row = {"problem": problem["what"], "refused": problem["refused"]}
+            found = partial(successes, bullet, p, start, goal, args.limit, args.tries)
             for c in CLEARANCES:
-                valid = partial(clear, clearance=c) if c > 0 else None
-                found = sum(
-                    ompl(bullet, p.grid.lower, p.grid.upper, start, goal, "rrt_connect",
-                         args.limit, valid)[0] is not None
-                    for _ in range(args.tries)
-                )  # fmt: skip
-                row[f"{c * 1e3:g} mm"] = f"{found}/{args.tries}"
+                row[f"{c * 1e3:g} mm"] = found(partial(clear, clearance=c) if c > 0 else None)
+            p.set_world(problem["obstacles"])
+            row["model"] = found(in_model(p, margin=True))
+            row["model, no margin"] = found(in_model(p, margin=False))
             answer, seconds = ours(p, problem)
             row.update(again=answer, again_ms=round(seconds * 1e3))
             rows.append(row)

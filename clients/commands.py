@@ -68,11 +68,13 @@ def _print_path(msg: dict, args) -> None:
     if args.json:
         print(json.dumps(msg))
         return
+    clearance = msg.get("clearance")  # absent from services before it was reported
+    kept = "" if clearance is None else f", at least {clearance * 1e3:g} mm clear"
     print(
         f"path seq {msg.get('seq')} world v{msg['world_version']}: {len(msg['waypoints'])} "
         f"waypoints, length {msg['length']:.3f} rad, {msg['iterations']} iterations, "
         f"{'converged' if msg['converged'] else 'improving'}, "
-        f"planned in {msg['planned_ms']:.1f} ms"
+        f"planned in {msg['planned_ms']:.1f} ms{kept}"
     )
     for w in msg["waypoints"]:
         print("  " + _fmt(w, args.deg))
@@ -302,4 +304,9 @@ def cmd_config(args) -> int:
     if cfg.get("hold"):
         held = ", ".join(f"{k} = {v:g}" for k, v in cfg["hold"].items())
         print(f"held (radians or metres): {held}")
+    if cfg.get("sphere_margin") is not None:
+        print(
+            f"clearance from obstacles: {cfg['sphere_margin'] * 1e3:g} mm where a path can keep "
+            f"it, {cfg['min_clearance'] * 1e3:g} mm at the least"
+        )
     return 0

@@ -122,6 +122,7 @@ def test_config_shows_what_a_user_needs_to_send_joint_values(planar):
     assert "joints, in the order every q is given (deg" in lines[1]
     assert lines[2].startswith("  joint1: ") and "velocity" in lines[2]
     assert lines[2].endswith("on the grid")
+    assert "clearance from obstacles: 10 mm where a path can keep it, 2 mm at the least" in lines
 
 
 def test_watch_ends_after_its_timeout_without_messages(puma):

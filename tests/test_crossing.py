@@ -5,10 +5,14 @@ on the URDF."""
 import itertools
 
 import numpy as np
+import pybullet as pb
+import pytest
 
 from neuroplan.service import Planner, Unreachable
 from neuroplan.service.planning.crossing import shortest_chain
+from neuroplan.service.planning.ends import DEFAULT_MIN_CLEARANCE
 from neuroplan.service.planning.paths import box_free
+from neuroplan.service.robot.chain import build_chain
 from neuroplan.service.view.bullet_world import BulletWorld
 
 from .support.oracles import dijkstra_length
@@ -127,6 +131,55 @@ def test_a_crossing_is_not_taken_once_an_obstacle_stands_on_it(puma):
         assert not any(
             np.allclose(a, crossing[0]) and np.allclose(b, crossing[1])
             for a, b in itertools.pairwise(again.waypoints)
+        )
+
+
+def _exact_clearance(bullet: BulletWorld, waypoints: np.ndarray, step: float) -> float:
+    """The least distance PyBullet finds between the arm's moving links and the obstacles,
+    every ``step`` radians along the polyline."""
+    least = np.inf
+    for a, b in itertools.pairwise(waypoints):
+        for t in np.linspace(0, 1, max(2, int(np.ceil(np.abs(b - a).max() / step)) + 1)):
+            bullet.set_configuration(a + (b - a) * t)
+            for body in itertools.chain(*bullet.bodies.values()):
+                for pt in pb.getClosestPoints(
+                    bullet.robot, body, 0.05, physicsClientId=bullet.client
+                ):
+                    if pt[3] not in bullet.fixed_links:
+                        least = min(least, pt[8])
+    return least
+
+
+def test_a_passage_only_closer_than_the_margin_is_crossed_keeping_min_clearance(puma):
+    """With a 3 cm margin no crossing of the walled-off world keeps it: strictly (the margin as
+    ``min_clearance``) the goal is unreachable; by default the crossing keeps 2 mm, the path
+    says so, and PyBullet finds the arm at least that far from every obstacle."""
+    margin = 0.03
+    chain = build_chain(puma.robot, sphere_margin=margin)
+    with Planner(chain=chain, cells=32, min_clearance=margin) as strict:
+        strict.set_world(WALLED)
+        strict.set_goal(GOAL)
+        with pytest.raises(Unreachable):
+            strict.plan(START)
+    with Planner(chain=chain, cells=32) as p, BulletWorld(chain) as bullet:
+        for k, v in WALLED.items():
+            bullet.put(k, v)
+        p.set_world(WALLED)
+        p.set_goal(GOAL)
+        r = p.plan(START, until="converged")
+        assert r.reached and r.clearance == pytest.approx(DEFAULT_MIN_CLEARANCE)
+        over = [
+            (a, b)
+            for a, b in itertools.pairwise(r.waypoints)
+            if not _in_free_cells(p.occupied, p.grid, a, b)
+        ]
+        close = p.ends.close_model()
+        assert all(close.segment_free(a, b) for a, b in over)
+        assert not all(p.ends.model().segment_free(a, b) for a, b in over)
+        assert bullet.path_contacts(p.trajectory(r.waypoints).q) == 0
+        # PyBullet's convex solver reports distances to about a millimetre
+        assert (
+            _exact_clearance(bullet, r.waypoints, np.radians(0.25)) > DEFAULT_MIN_CLEARANCE - 1e-3
         )
 
 

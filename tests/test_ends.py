@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from neuroplan.service import Planner
-from neuroplan.service.planning.ends import END_CLEARANCE, SphereModel
+from neuroplan.service.planning.ends import DEFAULT_MIN_CLEARANCE, SphereModel
 from neuroplan.service.planning.errors import GoalInCollision, StartInCollision
+from neuroplan.service.robot.chain import build_chain
 from neuroplan.service.view.bullet_world import BulletWorld
 
 from .support.scenarios import SEED_GOAL
@@ -155,14 +156,15 @@ def test_a_state_inside_the_margin_may_leave(world, puma):
 
 
 def test_an_end_within_the_kept_clearance_is_refused(world, puma):
-    """Closer than the margin, an end still keeps END_CLEARANCE: where the bare spheres clear
-    every obstacle by less (PyBullet's hulls and the covering differ by about a millimetre),
-    the start is refused, naming the obstacle; just outside it, it is planned from."""
+    """Closer than the margin, an end still keeps ``min_clearance`` (by default
+    DEFAULT_MIN_CLEARANCE): where the bare spheres clear every obstacle by less (PyBullet's
+    hulls and the covering differ by about a millimetre), the start is refused, naming the
+    obstacle; just outside it, it is planned from."""
     p, _, _, _ = world
     p.set_goal(SEED_GOAL)
     rng = np.random.default_rng(21)
     bare = SphereModel(puma, p.cspace.obstacles, shrink=puma.sphere_margin)
-    kept = SphereModel(puma, p.cspace.obstacles, shrink=puma.sphere_margin - END_CLEARANCE)
+    kept = SphereModel(puma, p.cspace.obstacles, shrink=puma.sphere_margin - DEFAULT_MIN_CLEARANCE)
     seen = {"refused": 0, "planned": 0}
     for q in rng.uniform(p.grid.lower, p.grid.upper, (20000, puma.dof)):
         if bare.contact(q) is not None:
@@ -183,3 +185,11 @@ def model_depth(p, q) -> float:
     """How far the margin-grown spheres reach into an obstacle at q (0: clear)."""
     c = p.ends.model().contact(q)
     return 0.0 if c is None else c.depth
+
+
+def test_a_min_clearance_beyond_the_margin_is_refused_naming_it(puma):
+    with pytest.raises(ValueError, match="min_clearance must lie within"):
+        Planner(chain=puma, cells=8, min_clearance=puma.sphere_margin + 0.001)
+    thin = build_chain(puma.robot, sphere_margin=0.001)
+    with Planner(chain=thin, cells=8) as p:
+        assert p.ends.min_clearance == 0.001  # the default, kept within the margin

@@ -115,6 +115,7 @@ def test_a_goal_and_a_state_give_a_path_from_the_state_to_the_goal(core):
     np.testing.assert_allclose(path["waypoints"][0], START)
     np.testing.assert_allclose(path["waypoints"][-1], GOAL)
     assert path["trajectory"]["q"][-1] == pytest.approx(GOAL)
+    assert path["clearance"] == 0.01  # an empty world: the margin everywhere
     tick_until(t, lambda: t.stream("status") and t.stream("status")[-1]["state"] == "converged")
     assert "reason" not in t.stream("status")[-1]  # only while something blocks the arm
 
@@ -257,6 +258,7 @@ def test_queries_are_answered_from_the_core(core):
     t.get(KEYS.config)
     config = t.replies[-1][1]
     assert config["cells"] == list(CELLS) and config["robot"] == "puma560"
+    assert (config["sphere_margin"], config["min_clearance"]) == (0.01, 0.002)
     t.get(KEYS.cspace)
     assert t.replies[-1][1]["shape"] == list(CELLS)
     out = core.answer(PlanQuery(tuple(START)), t.reply, KEYS.plan)

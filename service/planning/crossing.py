@@ -6,12 +6,14 @@ cells can wall off a passage the collision model itself leaves open: the start's
 goal's components of free cells fall apart although the arm could pass. When they do, pairs of
 their boundary cells nearest each other in joint space are tried, each a straight motion
 between the two cells' centres, certified in the planner's sphere model (margin included) by
-the conservative advancement that certifies an exact end's join (planning/ends.py). The first
-that holds joins the goal to the start's component: the goal's anchor moves to the crossing's
-cell on the start's side, and its join runs back over the crossing and along the shortest
-chain of free cells through the goal's own component to the goal. The field then plans to
-that cell as to any joined goal, and every part of the path is certified: the free cells, the
-crossing and the goal's own join.
+the conservative advancement that certifies an exact end's join (planning/ends.py). Where no
+pair holds with the margin, they are tried again keeping only the planner's ``min_clearance``,
+as an end that lies that close is joined (the path then says so: ``PlanResult.clearance``).
+The first that holds joins the goal to the start's component: the goal's anchor moves to the
+crossing's cell on the start's side, and its join runs back over the crossing and along the
+shortest chain of free cells through the goal's own component to the goal. The field then
+plans to that cell as to any joined goal, and every part of the path is certified: the free
+cells, the crossing and the goal's own join.
 """
 
 from __future__ import annotations
@@ -85,11 +87,10 @@ class Crossings:
         return model.clear_at(a + (b - a) * np.linspace(0, 1, n)[1:-1, None])
 
     def find(
-        self, labels: np.ndarray, near: int, far: int, held: np.ndarray
+        self, labels: np.ndarray, near: int, far: int, held: np.ndarray, model: SphereModel
     ) -> tuple[tuple[int, ...], tuple[int, ...]] | None:
-        """The first certified pair (a cell of component ``near``, one of ``far``), the
-        carried joints at ``held``; None after ``CROSSING_TRIES`` pairs."""
-        model = self.ends.model()
+        """The first pair certified in ``model`` (a cell of component ``near``, one of
+        ``far``), the carried joints at ``held``; None after ``CROSSING_TRIES`` pairs."""
         near_tried = np.zeros(labels.shape, dtype=bool)  # within the spread of a tried pair
         tries = 0
         for mine, theirs in candidate_pairs(self.grid, labels, near, far):
@@ -115,7 +116,12 @@ class Crossings:
         full = goal.q if goal.via is None else goal.via
         held = self.carried.carried_part(full)
         far_label = int(labels[goal.cell])
-        pair = self.find(labels, start_label, far_label, held)
+        strict, close = self.ends.model(), self.ends.close_model()
+        pair = None
+        for model in [strict] if close is strict else [strict, close]:
+            pair = self.find(labels, start_label, far_label, held, model)
+            if pair is not None:
+                break
         if pair is None:
             self._apart.add(key)
             return None
@@ -137,4 +143,6 @@ class Crossings:
             *(self.carried.compose(p, held) for p in back[1:]),
         )
         via = self.carried.compose(self.grid.centre(near), held)
-        return Anchor(goal.q, near, via, self.cspace.revision, through)
+        kept = (goal.clearance, None if model is strict else model.clearance)
+        clearance = min((c for c in kept if c is not None), default=None)
+        return Anchor(goal.q, near, via, self.cspace.revision, through, clearance)

@@ -2,7 +2,8 @@
 
 Cells are conservative, so a configuration the arm can really hold may lie in an occupied cell.
 Such a configuration is checked in the planner's own geometric model (the spheres covering the
-URDF, with only END_CLEARANCE of the margin when it lies that close) and, when free, joined to
+URDF, keeping only the planner's ``min_clearance`` when it lies closer than the margin) and,
+when free, joined to
 a nearby free cell by a straight joint-space motion (or, turning carried joints, one joint at a
 time) certified collision-free by conservative advancement: from x, every sphere's centre moves
 by at most sum_j r_j(x) |dq_j| (service/robot/chain.py), so a step that keeps that below the
@@ -28,10 +29,11 @@ from neuroplan.service.robot.self_collision import SelfPairs, fixed_link_spheres
 JOIN_RADIUS = 6  # cells (Chebyshev) searched around an end for a free cell to join
 JOIN_TRIES = 48  # the nearest free candidates whose segment is tried
 MIN_CLEARANCE = 1e-4  # metres: closer than this counts as touching (advancement would crawl)
-# Metres of the margin an end closer than the margin still keeps, its joins too: PyBullet's
-# geometry and the covering's differ by about a millimetre (docs/performance.md), so touching
-# is not decided at the spheres' own surface.
-END_CLEARANCE = 2e-3
+# Metres of clearance a path still keeps where it passes closer than the margin (an end that
+# lies that close, a passage no path with the margin reaches): PyBullet's geometry and the
+# covering's differ by about a millimetre (docs/performance.md), so touching is not decided at
+# the spheres' own surface.
+DEFAULT_MIN_CLEARANCE = 2e-3
 MAX_STEPS = 4000
 
 
@@ -46,6 +48,9 @@ class Anchor:
     revision: int = -1  # the configuration space's revision it was anchored in
     # corners of the certified join between q and via, when it is not one straight motion
     through: tuple[np.ndarray, ...] = ()
+    # metres from every obstacle (beyond the covering spheres) its join was certified to keep,
+    # where less than the margin; None: the margin
+    clearance: float | None = None
 
 
 @dataclass(frozen=True)
@@ -97,6 +102,7 @@ class SphereModel:
                     ignored.append(~checked)
         self.own_gaps = SelfGaps(chain, pairs, meshes, unresolved)
         self.radius = chain.sphere_radius - shrink
+        self.clearance = chain.sphere_margin - shrink  # metres beyond the covering spheres
         # (S, obstacles): the pairs whose contact is allowed never count
         self.ignored = np.array(ignored).T.reshape(len(links), len(self.ids))
 
@@ -232,11 +238,28 @@ class EndAnchors:
     outside it turns along the certified join."""
 
     def __init__(
-        self, grid, cspace, carried: CarriedJoints, basis: Callable[[], CarryBasis | None]
+        self,
+        grid,
+        cspace,
+        carried: CarriedJoints,
+        basis: Callable[[], CarryBasis | None],
+        min_clearance: float | None = None,
     ):
+        """``min_clearance``: metres an end closer than the margin, or a crossing where none
+        keeps it (planning/crossing.py), still keeps; the margin itself: never closer; None:
+        ``DEFAULT_MIN_CLEARANCE`` (the margin where that is less)."""
+        margin = carried.chain.sphere_margin
+        if min_clearance is None:
+            min_clearance = min(DEFAULT_MIN_CLEARANCE, margin)
+        if not isinstance(min_clearance, int | float) or not 0.0 <= min_clearance <= margin:
+            raise ValueError(
+                f"min_clearance must lie within [0, sphere_margin = {margin:g}] metres, "
+                f"not {min_clearance!r}"
+            )
         self.grid, self.cspace = grid, cspace
         self.carried, self.basis = carried, basis
-        self._model: SphereModel | None = None
+        self.min_clearance = min_clearance
+        self._models: dict[float, SphereModel] = {}  # by shrink, for one revision
         self._revision = -1
 
     @property
@@ -250,16 +273,26 @@ class EndAnchors:
         return self.cspace.own
 
     def model(self) -> SphereModel:
-        if self._model is None or self._revision != self.cspace.revision:
-            self._model = SphereModel(
+        """The sphere model of the current world, margin included."""
+        return self._sphere_model(0.0)
+
+    def close_model(self) -> SphereModel:
+        """The sphere model keeping only ``min_clearance``: where a path may pass closer."""
+        return self._sphere_model(max(self.chain.sphere_margin - self.min_clearance, 0.0))
+
+    def _sphere_model(self, shrink: float) -> SphereModel:
+        if self._revision != self.cspace.revision:
+            self._models, self._revision = {}, self.cspace.revision
+        if shrink not in self._models:
+            self._models[shrink] = SphereModel(
                 self.chain,
                 self.cspace.obstacles,
-                allowed_contacts=self.cspace.allowed_contacts,
-                own=self.own,
-                meshes=self.cspace.meshes,
+                shrink,
+                self.cspace.allowed_contacts,
+                self.own,
+                self.cspace.meshes,
             )
-            self._revision = self.cspace.revision
-        return self._model
+        return self._models[shrink]
 
     def cell_of(self, q: np.ndarray, what: str) -> tuple[int, ...]:
         """q's grid cell; OutOfRange when q has the wrong length or lies outside the grid's
@@ -307,25 +340,18 @@ class EndAnchors:
 
     def clear(self, q: np.ndarray, what: str, error: type[PlanningError]) -> SphereModel:
         """``error`` unless q itself is clear of the world and the arm; the sphere model its
-        joins are certified in (with only END_CLEARANCE of the margin when q lies that close)."""
+        joins are certified in (keeping only ``min_clearance`` when q lies closer than the
+        margin)."""
         model = self.model()
         contact = model.contact(q)
         margin = self.chain.sphere_margin
-        shrink = max(margin - END_CLEARANCE, 0.0)
-        if contact is not None and contact.depth < shrink - MIN_CLEARANCE:
-            model = SphereModel(
-                self.chain,
-                self.cspace.obstacles,
-                shrink,
-                self.cspace.allowed_contacts,
-                self.own,
-                self.cspace.meshes,
-            )
-            contact = None
+        if contact is not None and contact.depth < margin - self.min_clearance - MIN_CLEARANCE:
+            model, contact = self.close_model(), None
         if contact is not None:
             raise error(
                 f"{what} {np.round(q, 4).tolist()} rad collides: {contact.describe()} (the "
-                f"planner's spheres, {margin * 1e3:g} mm margin included)"
+                f"planner's spheres, {margin * 1e3:g} mm margin included, "
+                f"{self.min_clearance * 1e3:g} mm kept at the least)"
             )
         return model
 
@@ -343,8 +369,8 @@ class EndAnchors:
 
         An end closer to an obstacle than the margin is not refused: an obstacle that came
         that close does not freeze the arm where it would be hit next, and a grasp lies close
-        to its table. It is joined by a segment certified against the spheres without the
-        margin, which still cover the links."""
+        to its table. It is joined by a segment certified against the spheres keeping only
+        ``min_clearance``, which still cover the links."""
         q = np.asarray(q, dtype=float)
         cell = self.cell_of(q, what)
         basis = self.basis()
@@ -365,15 +391,16 @@ class EndAnchors:
             (c, self.grid.centre(c))
             for c in join_candidates(occupied, self.grid, grid_q, labels, label, tries)
         ]
+        close = model.clearance if model.clearance < self.chain.sphere_margin else None
         for c, point in vias:
             via = self.carried.compose(point, inside)
             if model.segment_free(q, via):
-                return Anchor(q, c, via, self.cspace.revision)
+                return Anchor(q, c, via, self.cspace.revision, clearance=close)
         if turns and not occupied[cell]:
             via = self.carried.compose(grid_q, inside)
             through = self._joint_by_joint(model, q, via)
             if through is not None:
-                return Anchor(q, cell, via, self.cspace.revision, through)
+                return Anchor(q, cell, via, self.cspace.revision, through, close)
         within = " in the other end's component" if label is not None else ""
         turning = " with the carried joints turned into the field's interval" if turns else ""
         raise Unreachable(

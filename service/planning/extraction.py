@@ -31,6 +31,7 @@ class Extracted:
     cells: np.ndarray  # the grid cells the waypoints follow
     reached: bool  # the ascent meets a target (else the path so far, ending at its head)
     goal: Anchor  # the target the ascent reached, or the one nearest its head
+    clearance: float  # metres it keeps beyond the covering spheres: the margin, or its ends' less
 
 
 @dataclass(frozen=True)
@@ -76,4 +77,6 @@ class Extraction:
         c_goal = self.carried.carried_part(goal_full if reached else start_full)
         waypoints = self.carried.lift(waypoints, self.carried.carried_part(start_full), c_goal)
         waypoints = join_ends(self.ends.model(), waypoints, start, goal if reached else None)
-        return Extracted(waypoints, cells, reached, goal)
+        kept = (start.clearance, goal.clearance if reached else None)
+        clearance = min((c for c in kept if c is not None), default=self.ends.chain.sphere_margin)
+        return Extracted(waypoints, cells, reached, goal, clearance)

@@ -5,7 +5,6 @@ This is the pure core the service wraps: no transport, no viewer. Joint values a
 
 from __future__ import annotations
 
-import logging
 import math
 import time
 
@@ -37,8 +36,6 @@ from neuroplan.service.robot.link_distance import LinkDistances
 from neuroplan.service.robot.self_collision import SelfPairs, self_pairs, with_held
 from neuroplan.service.robot.urdf import DEFAULT_ROBOT, load_robot
 
-log = logging.getLogger(__name__)
-
 SELF_COLLISION_FROM = 3  # path joints beyond which the arm is checked against itself by default
 
 __all__ = ["PlanResult", "Planner", "PlanningError", "Unreachable"]
@@ -60,9 +57,10 @@ class Planner:
         allowed_contacts: dict[str, list[str]] | None = None,
         grid_joints: tuple[str, ...] | None = None,
         self_collision: bool | None = None,
+        min_clearance: float | None = None,
     ):
-        """``chain``: every joint a path moves; ``grid_joints`` the 2-4 of them on the field's
-        grid (None: the service chooses, planning.carried), the others carried along."""
+        """``chain``: every joint a path moves; ``grid_joints``: the 2-4 of them on the field's
+        grid (None: chosen, planning.carried); ``min_clearance``: as ``EndAnchors`` takes it."""
         from neuroplan.kernels import runtime
 
         runtime.init(arch)  # None: the arch Taichi already runs on in this process, else cpu
@@ -86,6 +84,9 @@ class Planner:
         self.bases = BasisChoice(
             self.carried, self.cspace, basis, lambda c: self._world_changed(c, bump=0)
         )
+        self.ends = EndAnchors(
+            self.grid, self.cspace, self.carried, lambda: self.basis, min_clearance
+        )
         self.joint_limits = joint_limits_of(c, joint_limits)
         p = self.params
         self.layout = layout = p.resolved_layout
@@ -96,7 +97,6 @@ class Planner:
         self.world_version = 0
         self.standing = StandingPath(self.grid, self.cspace, self.carried, self.bases, p.warm_start)
         self.cspace.on_settled = lambda change: self._world_changed(change, bump=0)
-        self.ends = EndAnchors(self.grid, self.cspace, self.carried, lambda: self.basis)
         self.goals = GoalEnds(self.ends, self.cspace, self.cspace.component_labels, self.params)
         self.extraction = Extraction(
             self.grid, self.cspace, self.carried, self.ends, self.widths_unit, p.refine_radius
@@ -157,8 +157,7 @@ class Planner:
         return [] if self.goals.anchor is None else self.goals.anchor.cells
 
     def start_cell(self, q) -> tuple[int, ...]:
-        """The cell a start configuration plans from: its own free cell or a joined one;
-        OutOfRange, StartInCollision or Unreachable if unusable."""
+        """The cell ``q`` plans from, its own or a joined one; a PlanningError if unusable."""
         return self.goals.start(q).cell
 
     def set_goal(self, goal) -> None:
@@ -416,5 +415,6 @@ class Planner:
             {"extract": time.perf_counter() - t0},
             self.iterations - self.changed_at,
             goals.pose,
+            clearance=x.clearance,
         )
         return self.standing.kept(start, result)

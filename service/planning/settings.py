@@ -88,6 +88,10 @@ class PlannerSettings:
     cells: int | tuple[int, ...] = DEFAULT_CELLS  # per planned joint
     arch: str | None = None  # Taichi arch; None: the one already running, else cpu
     sphere_margin: float = DEFAULT_SPHERE_MARGIN  # metres added to every covering sphere
+    # metres a path still keeps where it passes closer than the margin: an end that lies that
+    # close, a crossing no path with the margin has (planning/ends.py); None: its default,
+    # the margin itself: never closer
+    min_clearance: float | None = None
     params: FieldParams = field(default_factory=FieldParams)
     # per planned joint {"velocity": v, "acceleration": a}, either optional: overrides the
     # URDF's velocity limit and the default acceleration (planning.trajectory)
@@ -131,6 +135,7 @@ class PlannerSettings:
             allowed_contacts=self.allowed_contacts,
             grid_joints=self.grid_joints,
             self_collision=self.self_collision,
+            min_clearance=self.min_clearance,
         )
 
     @classmethod

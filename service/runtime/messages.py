@@ -60,6 +60,9 @@ class Path(Message):
     duration: float
     planned_ms: float
     goal_pose: dict[str, Any] | None = None  # the pose request ``goal`` solves (a pose goal)
+    # metres it keeps from every obstacle beyond the covering spheres: the margin, or less
+    # (``min_clearance`` at the least) where it passes closer
+    clearance: float | None = None
 
 
 class World(Message):
@@ -81,6 +84,8 @@ class Config(Message):
     cells: list[int]  # per grid joint
     params: dict[str, Any]
     joint_limits: dict[str, dict[str, float]]
+    sphere_margin: float | None = None  # metres the planner keeps from obstacles where it can
+    min_clearance: float | None = None  # metres it keeps at the least (closer ends, passages)
 
 
 class CSpace(Message):

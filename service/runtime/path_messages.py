@@ -47,6 +47,7 @@ class PathMessages:
             duration=trajectory.duration,
             planned_ms=(time.perf_counter() - since) * 1e3,
             goal_pose=r.goal_pose,
+            clearance=round(r.clearance, 6),  # metres: a micrometre is plenty
         )
 
     def _timing(self, waypoints: np.ndarray, start_velocity) -> Trajectory:

@@ -42,6 +42,8 @@ def config(p: Planner, robot_id: str) -> messages.Config:
         cells=list(p.grid.cells),
         params={**p.params.__dict__},
         joint_limits=p.joint_limits.to_message(),
+        sphere_margin=p.chain.sphere_margin,
+        min_clearance=p.ends.min_clearance,
     )
 
 

@@ -324,7 +324,10 @@ def main() -> None:
                 for k, ends in enumerate(drawn):
                     assert ends is not None
                     start, goal = ends
-                    problem = run_problem(p, bullet, world, start, goal, rng)
+                    # its changes drawn apart: the worlds after it do not depend on whether
+                    # it was solved (a refused problem has no changes to draw)
+                    changes_rng = np.random.default_rng([args.seed, FAMILIES.index(family), w, k])
+                    problem = run_problem(p, bullet, world, start, goal, changes_rng)
                     row = {"family": family, "world": w, "obstacles": world, **problem}
                     rows.append(row)
                     print(

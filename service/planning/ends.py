@@ -3,11 +3,11 @@
 Cells are conservative, so a configuration the arm can really hold may lie in an occupied cell.
 Such a configuration is checked in the planner's own geometric model (the spheres covering the
 URDF, keeping only the planner's ``min_clearance`` when it lies closer than the margin) and,
-when free, joined to
-a nearby free cell by a straight joint-space motion (or, turning carried joints, one joint at a
-time) certified collision-free by conservative advancement: from x, every sphere's centre moves
-by at most sum_j r_j(x) |dq_j| (service/robot/chain.py), so a step that keeps that below the
-sphere's clearance cannot touch anything. The field then plans from and to the joined cell.
+when free, joined to a nearby free cell by a straight joint-space motion (or, turning carried
+joints, one joint at a time) certified collision-free by conservative advancement: from x,
+every sphere's centre moves by at most sum_j r_j(x) |dq_j| (service/robot/chain.py), so a step
+that keeps that below the sphere's clearance cannot touch anything. The field then plans from
+and to the joined cell.
 """
 
 from __future__ import annotations

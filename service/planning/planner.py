@@ -412,9 +412,9 @@ class Planner:
             self.mu,
             self.world_version,
             x.goal.q.copy(),
+            x.clearance,
             {"extract": time.perf_counter() - t0},
             self.iterations - self.changed_at,
             goals.pose,
-            clearance=x.clearance,
         )
         return self.standing.kept(start, result)

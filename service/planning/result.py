@@ -19,10 +19,10 @@ class PlanResult:
     mu: float
     world_version: int
     goal: np.ndarray
+    # metres the path keeps from every obstacle beyond the covering spheres: the margin, or
+    # ``min_clearance`` where an end or a crossing passes closer (planning/ends.py)
+    clearance: float
     timings: dict[str, float] = field(default_factory=dict)  # seconds
     iterations_since_change: int = 0  # field iterations since the last world or goal change
     goal_pose: dict | None = None  # the pose request ``goal`` solves, for a pose goal
     kept: bool = False  # the last path, which the changes since left valid (planning/standing.py)
-    # metres the path keeps from every obstacle beyond the covering spheres: the margin, or
-    # ``min_clearance`` where an end or a crossing passes closer (planning/ends.py)
-    clearance: float = 0.0

@@ -1,9 +1,11 @@
 """How close to the obstacles the problems neuroplan refuses make the arm pass: RRTConnect
 again on each, its validity asking for a clearance from every obstacle.
 
-    python -m benchmarks.bench_refusals [--limit 10] [--tries 2]
+    python -m benchmarks.bench_refusals [--limit 10] [--tries 2] [--peers FILE]
+                                        [--min-clearance M]
 
-Reads ``benchmarks/results/bench_peers.json`` (a run that stores its problems): every cold
+Reads ``benchmarks/results/bench_peers.json`` or ``--peers`` (a run that stores its problems):
+every cold
 problem and change step that RRTConnect solved and neuroplan refused. neuroplan keeps its
 spheres' margin (``sphere_margin``, 1 cm by default) from every obstacle, and the spheres cover
 the links with some room of their own, so a problem whose every path passes closer than that is
@@ -12,7 +14,8 @@ one it refuses by design. Per problem and clearance on the URDF's geometry in Py
 found a path. Then the same on neuroplan's own collision model, its spheres with and without
 the margin (``model`` and ``model, no margin``): whether a path exists in the model the cells are
 built from, so that finer cells or crossings could find it, or only closer than the model lets
-the arm come. Last, neuroplan's answer planned again from scratch, with its time.
+the arm come. Last, neuroplan's answer planned again from scratch (with ``--min-clearance``
+where given), with its time and the clearance the path keeps; ``--tries 0``: only that.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import argparse
 import json
 import time
 from functools import partial
+from pathlib import Path
 
 import numpy as np
 
@@ -85,7 +89,8 @@ def ours(p: Planner, problem: dict) -> tuple[str, float]:
     try:
         p.set_world(problem["obstacles"])
         p.set_goal(np.array(problem["goal"]))
-        answer = "solved" if p.plan(np.array(problem["start"])).reached else "not reached"
+        r = p.plan(np.array(problem["start"]))
+        answer = f"solved, {r.clearance * 1e3:g} mm" if r.reached else "not reached"
     except PlanningError as exc:
         answer = type(exc).__name__
     return answer, time.perf_counter() - t0
@@ -95,27 +100,34 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--limit", type=float, default=10.0, help="seconds a RRTConnect run")
     ap.add_argument("--tries", type=int, default=2, help="RRTConnect runs per clearance")
+    ap.add_argument("--peers", default=str(RESULTS / "bench_peers.json"), help="its problems")
+    ap.add_argument("--min-clearance", type=float, help="metres, for neuroplan's answer")
     args = ap.parse_args()
     from ompl import util as ou
 
     ou.setLogLevel(ou.LOG_NONE)
-    peers = json.loads((RESULTS / "bench_peers.json").read_text())
+    peers = json.loads(Path(args.peers).read_text())
     if not all("start" in r for r in peers["rows"]):
-        raise SystemExit("bench_peers.json stores no problems: run benchmarks.bench_peers first")
+        raise SystemExit(f"{args.peers} stores no problems: run benchmarks.bench_peers first")
     problems = refused(peers["rows"])
     rows = []
-    with Planner("puma560", cells=peers["args"]["cells"]) as p, BulletWorld(p.chain) as bullet:
+    cells = peers["args"]["cells"]
+    with (
+        Planner("puma560", cells=cells, min_clearance=args.min_clearance) as p,
+        BulletWorld(p.chain) as bullet,
+    ):
         warm_up(p)
         for problem in problems:
             mirror(bullet, problem["obstacles"])
             start, goal = np.array(problem["start"]), np.array(problem["goal"])
             row = {"problem": problem["what"], "refused": problem["refused"]}
-            found = partial(successes, bullet, p, start, goal, args.limit, args.tries)
-            for c in CLEARANCES:
-                row[f"{c * 1e3:g} mm"] = found(partial(clear, clearance=c) if c > 0 else None)
-            p.set_world(problem["obstacles"])
-            row["model"] = found(in_model(p, margin=True))
-            row["model, no margin"] = found(in_model(p, margin=False))
+            if args.tries > 0:
+                found = partial(successes, bullet, p, start, goal, args.limit, args.tries)
+                for c in CLEARANCES:
+                    row[f"{c * 1e3:g} mm"] = found(partial(clear, clearance=c) if c else None)
+                p.set_world(problem["obstacles"])
+                row["model"] = found(in_model(p, margin=True))
+                row["model, no margin"] = found(in_model(p, margin=False))
             answer, seconds = ours(p, problem)
             row.update(again=answer, again_ms=round(seconds * 1e3))
             rows.append(row)

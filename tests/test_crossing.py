@@ -134,6 +134,55 @@ def test_a_crossing_is_not_taken_once_an_obstacle_stands_on_it(puma):
         )
 
 
+# A sweep step of bench_peers' first world (today's family): the sweeping sphere came so close
+# to the start that no straight motion joins it to the goal's free cells; it does join a
+# pocket of its own, walled off from the goal's component.
+POCKETED = {
+    "o0": {
+        "shape": "capsule",
+        "p0": [-0.1035, 0.7654, 0.4833],
+        "p1": [-0.3977, 0.5845, 0.7137],
+        "radius": 0.0255,
+    },
+    "o1": {"shape": "sphere", "center": [-0.1927, 0.763, 0.9627], "radius": 0.1408},
+    "o2": {
+        "shape": "box",
+        "center": [-0.2796, -1.0377, 0.5828],
+        "half_extents": [0.0812, 0.1016, 0.1089],
+        "quat": [0.8496, -0.2086, 0.2936, 0.3853],
+    },
+    "o3": {"shape": "sphere", "center": [-1.1997, 0.3189, 0.8283], "radius": 0.1232},
+    "o4": {
+        "shape": "box",
+        "center": [-0.6846, -0.5494, 1.0108],
+        "half_extents": [0.0492, 0.1247, 0.0787],
+        "quat": [-0.1554, -0.5698, 0.5232, -0.6144],
+    },
+    "o5": {"shape": "sphere", "center": [0.2219, 0.4911, 0.7077], "radius": 0.0641},
+    "sweeper": {"shape": "sphere", "center": [-0.1364, -0.1585, 0.9351], "radius": 0.12},
+}
+POCKETED_START = np.array([1.592, -0.6798, -0.1348])
+POCKETED_GOAL = np.array([-0.8955, 3.1254, 1.3594])
+
+
+def test_a_start_in_a_pocket_of_its_own_crosses_to_the_goal(puma):
+    """The start joins the free cells of its own pocket, and the plan crosses from there to
+    the goal's component, keeping the margin, with 0 contacts in PyBullet."""
+    with Planner(chain=puma, cells=32) as p, BulletWorld(puma) as bullet:
+        for k, v in POCKETED.items():
+            bullet.put(k, v)
+        p.set_world(POCKETED)
+        p.set_goal(POCKETED_GOAL)
+        labels = p.cspace.component_labels()
+        assert p.occupied[p.grid.cell_of(POCKETED_START)]
+        assert labels[p.start_cell(POCKETED_START)] != labels[p.goal_cell]  # apart
+        r = p.plan(POCKETED_START, until="converged")
+        assert r.reached and r.clearance == puma.sphere_margin
+        np.testing.assert_allclose(r.waypoints[[0, -1]], [POCKETED_START, POCKETED_GOAL])
+        assert bullet.path_contacts(r.waypoints) == 0
+        assert bullet.path_contacts(p.trajectory(r.waypoints).q) == 0
+
+
 def _exact_clearance(bullet: BulletWorld, waypoints: np.ndarray, step: float) -> float:
     """The least distance PyBullet finds between the arm's moving links and the obstacles,
     every ``step`` radians along the polyline."""

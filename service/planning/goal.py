@@ -120,14 +120,19 @@ class GoalEnds:
         return head_error(self.ends.grid.centre(head), target, self.params.unit)
 
     def start(self, q) -> Anchor:
-        """A start's anchor; a joined start only in the goal's component (when set).
-        OutOfRange, StartInCollision or Unreachable if unusable."""
+        """A start's anchor: a joined start in the goal's component where it can be (when the
+        goal is set), else in the free cells of its own pocket, from which the plan crosses
+        to the goal's (planning/crossing.py) or finds it unreachable. OutOfRange,
+        StartInCollision or Unreachable if unusable."""
         q = np.asarray(q, dtype=float)
         goal_cell = self.goal_cell
-        component = None
-        if goal_cell is not None and not self.cspace.occupied[goal_cell]:
-            component = self._component(lambda labels: int(labels[goal_cell]))
-        return self.ends.anchor(q, "start", StartInCollision, component)
+        if goal_cell is None or self.cspace.occupied[goal_cell]:
+            return self.ends.anchor(q, "start", StartInCollision)
+        component = self._component(lambda labels: int(labels[goal_cell]))
+        try:
+            return self.ends.anchor(q, "start", StartInCollision, component)
+        except Unreachable:  # no join into the goal's free cells: into its own
+            return self.ends.anchor(q, "start", StartInCollision)
 
     def _component(self, label_of: Callable[[np.ndarray], int]):
         """Labels and one label, computed only if an anchor needs them."""

@@ -95,7 +95,7 @@ def main() -> None:
 
 
 def _self_contact_shares(p: Planner, rng: np.random.Generator) -> dict:
-    from neuroplan.service.planning.ends import SphereModel
+    from neuroplan.service.planning.sphere_model import SphereModel
     from neuroplan.service.view.bullet_world import BulletWorld
 
     model = SphereModel(p.chain, {}, own=p.own)

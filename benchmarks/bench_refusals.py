@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from neuroplan.service import Planner, PlanningError
-from neuroplan.service.planning.ends import SphereModel
+from neuroplan.service.planning.sphere_model import SphereModel
 from neuroplan.service.planning.warm_up import warm_up
 from neuroplan.service.view.bullet_world import BulletWorld
 

@@ -17,7 +17,7 @@ from neuroplan.clients import protocol as proto
 from neuroplan.service.cli import build_parser
 from neuroplan.service.cspace.grid import Grid
 from neuroplan.service.cspace.obstacles import parse_obstacle
-from neuroplan.service.planning.ends import SphereModel
+from neuroplan.service.planning.sphere_model import SphereModel
 from neuroplan.service.robot.chain import build_chain
 from neuroplan.service.robot.urdf import load_robot
 

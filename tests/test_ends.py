@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from neuroplan.service import Planner
-from neuroplan.service.planning.ends import DEFAULT_MIN_CLEARANCE, SphereModel
+from neuroplan.service.planning.ends import DEFAULT_MIN_CLEARANCE
 from neuroplan.service.planning.errors import GoalInCollision, StartInCollision
+from neuroplan.service.planning.sphere_model import SphereModel
 from neuroplan.service.robot.chain import build_chain
 from neuroplan.service.view.bullet_world import BulletWorld
 

@@ -12,7 +12,7 @@ import pytest
 from neuroplan.service.cspace.grid import Grid
 from neuroplan.service.cspace.occupancy import CSpace
 from neuroplan.service.planning.carried import CarriedJoints, CarryBasis
-from neuroplan.service.planning.ends import SphereModel
+from neuroplan.service.planning.sphere_model import SphereModel
 from neuroplan.service.robot.chain import build_chain
 from neuroplan.service.robot.link_distance import LinkDistances
 from neuroplan.service.robot.self_collision import self_pairs

@@ -14,8 +14,8 @@ from neuroplan.service.cspace.grid import Grid
 from neuroplan.service.cspace.obstacles import parse_obstacle
 from neuroplan.service.cspace.occupancy import CSpace
 from neuroplan.service.planning.carried import CarriedJoints, CarryBasis
-from neuroplan.service.planning.ends import SphereModel
 from neuroplan.service.planning.errors import PlanningError
+from neuroplan.service.planning.sphere_model import SphereModel
 from neuroplan.service.planning.trajectory import stops, time_parametrize
 from neuroplan.service.robot.chain import build_chain
 from neuroplan.service.robot.urdf import RobotModelError, load_robot

@@ -6,7 +6,7 @@ cells can wall off a passage the collision model itself leaves open: the start's
 goal's components of free cells fall apart although the arm could pass. When they do, pairs of
 their boundary cells nearest each other in joint space are tried, each a straight motion
 between the two cells' centres, certified in the planner's sphere model (margin included) by
-the conservative advancement that certifies an exact end's join (planning/ends.py). Where no
+the conservative advancement that certifies an exact end's join (planning/sphere_model.py). Where no
 pair holds with the margin, they are tried again keeping only the planner's ``min_clearance``,
 as an end that lies that close is joined (the path then says so: ``PlanResult.clearance``).
 The first that holds joins the goal to the start's component: the goal's anchor moves to the
@@ -25,9 +25,10 @@ from scipy.spatial import cKDTree
 from neuroplan.service.cspace.grid import Grid
 from neuroplan.service.cspace.occupancy import CSpace
 from neuroplan.service.planning.carried import CarriedJoints
-from neuroplan.service.planning.ends import Anchor, EndAnchors, SphereModel
+from neuroplan.service.planning.ends import Anchor, EndAnchors
 from neuroplan.service.planning.paths import waypoints_along
 from neuroplan.service.planning.refine import shortest_among
+from neuroplan.service.planning.sphere_model import SphereModel
 
 CROSSING_TRIES = 48  # pairs certified before the components count as apart
 CROSSING_SPREAD = 2  # cells (Chebyshev) around a tried pair's start-side cell not tried again

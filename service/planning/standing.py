@@ -25,8 +25,8 @@ from neuroplan.service.cspace.obstacles import Obstacle
 from neuroplan.service.cspace.occupancy import CSpace
 from neuroplan.service.planning.basis import BasisChoice
 from neuroplan.service.planning.carried import CarriedJoints
-from neuroplan.service.planning.ends import SphereModel
 from neuroplan.service.planning.result import PlanResult
+from neuroplan.service.planning.sphere_model import SphereModel
 
 SMALL_BOX = 4  # cells a side up to which the boxes are spanned all at once
 

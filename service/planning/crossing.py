@@ -36,16 +36,12 @@ MAX_CROSSING = 16  # cells: the longest crossing tried (in the grid's widest ste
 PRECHECK_STEP = 0.5  # cells between the configurations tested before a crossing is certified
 
 
-def boundary_cells(labels: np.ndarray, label: int) -> np.ndarray:
-    """(n, dof) the cells of component ``label`` that touch an occupied cell."""
-    wall = ndimage.binary_dilation(labels == 0, structure=np.ones((3,) * labels.ndim, bool))
-    return np.argwhere((labels == label) & wall)
-
-
 def candidate_pairs(grid: Grid, labels: np.ndarray, near: int, far: int) -> np.ndarray:
-    """(n, 2, dof) pairs of boundary cells, one of component ``near`` and its nearest of
-    ``far`` (joint space, at most ``MAX_CROSSING`` cells apart), nearest pairs first."""
-    mine, theirs = boundary_cells(labels, near), boundary_cells(labels, far)
+    """(n, 2, dof) pairs of boundary cells (touching an occupied one), one of component
+    ``near`` and its nearest of ``far`` (joint space, at most ``MAX_CROSSING`` cells apart),
+    nearest pairs first."""
+    wall = ndimage.binary_dilation(labels == 0, structure=np.ones((3,) * labels.ndim, bool))
+    mine, theirs = (np.argwhere((labels == k) & wall) for k in (near, far))
     if not len(mine) or not len(theirs):
         return np.empty((0, 2, grid.dof), dtype=int)
     bound = MAX_CROSSING * float(np.max(grid.widths))
@@ -88,13 +84,13 @@ class Crossings:
         return model.clear_at(a + (b - a) * np.linspace(0, 1, n)[1:-1, None])
 
     def find(
-        self, labels: np.ndarray, near: int, far: int, held: np.ndarray, model: SphereModel
+        self, pairs: np.ndarray, held: np.ndarray, model: SphereModel
     ) -> tuple[tuple[int, ...], tuple[int, ...]] | None:
-        """The first pair certified in ``model`` (a cell of component ``near``, one of
-        ``far``), the carried joints at ``held``; None after ``CROSSING_TRIES`` pairs."""
-        near_tried = np.zeros(labels.shape, dtype=bool)  # within the spread of a tried pair
+        """The first of ``pairs`` (``candidate_pairs``) certified in ``model``, the carried
+        joints at ``held``; None after ``CROSSING_TRIES`` pairs."""
+        near_tried = np.zeros(tuple(self.grid.cells), dtype=bool)  # near a tried pair
         tries = 0
-        for mine, theirs in candidate_pairs(self.grid, labels, near, far):
+        for mine, theirs in pairs:
             if near_tried[tuple(mine)]:
                 continue
             lo, hi = np.maximum(mine - CROSSING_SPREAD, 0), mine + CROSSING_SPREAD + 1
@@ -118,9 +114,10 @@ class Crossings:
         held = self.carried.carried_part(full)
         far_label = int(labels[goal.cell])
         strict, close = self.ends.model(), self.ends.close_model()
+        pairs = candidate_pairs(self.grid, labels, start_label, far_label)
         pair = None
         for model in [strict] if close is strict else [strict, close]:
-            pair = self.find(labels, start_label, far_label, held, model)
+            pair = self.find(pairs, held, model)
             if pair is not None:
                 break
         if pair is None:

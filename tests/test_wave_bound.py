@@ -64,3 +64,30 @@ def test_a_bounded_cold_plan_computes_fewer_blocks_for_the_same_path(puma):
 def test_a_bad_slack_is_refused(slack):
     with pytest.raises(ValueError, match="cold_wave_slack"):
         FieldParams(cold_wave_slack=slack)
+
+
+def test_targets_set_on_a_field_just_reset_seed_the_same_bounded_wave(puma):
+    """A warm change that restarts cold and then re-anchors the goal (``Planner._retarget``)
+    sets the targets after the reset: the wave must be the cold start's, bound included."""
+    rng = np.random.default_rng(5)
+    occ = rng.random((32, 32, 32)) < 0.06
+    start_cell, goal_cell = (4, 5, 6), (27, 25, 22)
+    occ[start_cell] = occ[goal_cell] = False
+    with Planner(chain=puma, cells=32) as p:
+        p.load_occupancy(occ)
+        f, runs = p.field, []
+        for target_first in (True, False):
+            if target_first:
+                f.set_target(goal_cell)
+                f.reset()
+            else:
+                f.reset()
+                f.set_target(goal_cell)
+            before = int(f.blocks_computed[None])
+            for _ in range(30):
+                f.aim(start_cell, 4)
+                f.step(p.params.mu1)
+            runs.append((int(f.blocks_computed[None]) - before, f.encoded().copy()))
+    (blocks_a, field_a), (blocks_b, field_b) = runs
+    assert blocks_b == blocks_a
+    np.testing.assert_array_equal(field_b, field_a)

@@ -89,7 +89,10 @@ class ActivityField:
 
     def set_target(self, cells) -> None:
         """The field's targets: a cell, a list of cells (each gets the external input E, and
-        the ascent stops at the first it meets), or None."""
+        the ascent stops at the first it meets), or None. On a field reset and not stepped
+        since, the new targets seed the cold wave (still bounded by ``aim``), and only their
+        blocks compute: every other cell holds 0 and has no activity next to it."""
+        fresh = self._cold and self._age == 0
         s = self.state
         s.mark_target(self._targets, 0)  # every old one first: two may share a block
         if cells is None:
@@ -102,12 +105,13 @@ class ActivityField:
         )
         s.mark_target(self._targets, 1)
         self._target_cells = np.array(np.unravel_index(self._targets, self.cells)).T
-        self._unaim(cold=False)
+        self._unaim(cold=fresh)
         s.has_target[None] = int(self._targets.size > 0)
         if self._targets.size:
             self.active_set.reach_target()
         self.active_set.focus(False)  # a new target: every block computes what it must
-        self.active_set.touch_all()
+        if not fresh:
+            self.active_set.touch_all()
 
     def set_occupancy(self, occupied: np.ndarray) -> None:
         padded = np.zeros(self.index.padded, dtype=np.uint8)

@@ -10,7 +10,7 @@ from neuroplan.service import (
     StartInCollision,
     Unreachable,
 )
-from neuroplan.service.planning.connectivity import LABEL_AFTER
+from neuroplan.service.planning.connectivity import LABEL_AFTER, label_after
 from neuroplan.service.planning.seed_rules import adapt_mu
 from neuroplan.service.view.bullet_world import BulletWorld
 
@@ -201,29 +201,34 @@ def test_enclosed_goal_is_reported_unreachable(planar):
         p.set_goal(p.grid.centre((12, 12)))
         with pytest.raises(Unreachable, match="not connected"):
             p.plan(p.grid.centre((2, 2)))
-        assert p.iterations == LABEL_AFTER  # asked once the field had its iterations
+        # asked once the field had its iterations: past the distance any wave needs
+        assert p.iterations == label_after((2, 2), [(12, 12)]) == LABEL_AFTER + 10
 
 
 def test_a_valid_path_proves_the_ends_connected_without_labelling_the_grid(planar):
-    """A replan whose field gives a valid path before ``LABEL_AFTER`` iterations never
+    """A replan whose field gives a valid path before ``label_after`` iterations never
     labels the free cells; one that needs longer does, once."""
     with Planner(chain=planar, cells=(30, 30)) as p:
         occ = np.zeros((30, 30), dtype=bool)
-        occ[5:25, 14:16] = True  # a wall between the ends
+        for k, col in enumerate((6, 12, 18, 24)):  # walls the path snakes between
+            rows = slice(2, 30) if k % 2 == 0 else slice(0, 28)
+            occ[rows, col] = True
         p.load_occupancy(occ)
-        p.set_goal(p.grid.centre((15, 27)))
-        start = p.grid.centre((15, 2))
+        start_cell, goal_cell = (15, 2), (15, 27)
+        p.set_goal(p.grid.centre(goal_cell))
+        start = p.grid.centre(start_cell)
         p.plan(start, until="converged")
         labelled = []
         inner = p.cspace.component_labels
         p.cspace.component_labels = lambda: labelled.append(1) or inner()
-        occ[27, 27] = True  # far from the path: the field stays valid
+        occ[29, 29] = True  # far from the path: the field stays valid
         p.load_occupancy(occ)
+        ask_at = label_after(start_cell, [goal_cell])
         r = p.plan(start)
-        assert r.reached and r.iterations_since_change < LABEL_AFTER and not labelled
-        p.restart()  # a cold wave needs more than LABEL_AFTER iterations to cross
+        assert r.reached and r.iterations_since_change < ask_at and not labelled
+        p.restart()  # the cold wave snakes for more than that many iterations
         r = p.plan(start)
-        assert r.reached and r.iterations_since_change >= LABEL_AFTER and len(labelled) == 1
+        assert r.reached and r.iterations_since_change >= ask_at and len(labelled) == 1
 
 
 def test_serpentine_maze_of_over_1000_cells(planar):

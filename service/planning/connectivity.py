@@ -4,12 +4,15 @@ A valid path proves it; where none has come, the free cells' connected component
 (labelling the whole grid, a few field iterations' time). Where the answer picks the goal's
 cell (a joined goal) or the carried joints' interval it is needed before the field evolves;
 otherwise it is asked only once the field has had ``LABEL_AFTER`` iterations since the change
-without a valid path, which most warm replans never reach.
+without a valid path, past the fewest any wave needs to reach the start (``label_after``): most
+warm replans, and most cold plans, never reach that.
 """
 
 from __future__ import annotations
 
 from typing import TYPE_CHECKING
+
+import numpy as np
 
 from neuroplan.service.cspace.occupancy import CSpace
 from neuroplan.service.planning.carried import CarriedJoints
@@ -33,6 +36,14 @@ def reachable(
     labels = cspace.component_labels()
     mine = labels[tuple(start_cell)]
     return bool(mine != 0 and any(labels[c] == mine for c in goal_cells))
+
+
+def label_after(start_cell, goal_cells: list[tuple[int, ...]]) -> int:
+    """Iterations since the change after which a plan without a valid path labels the cells:
+    ``LABEL_AFTER`` past the start's Chebyshev distance to the nearest target, since activity
+    moves one cell an iteration and no cold wave can give a path sooner than that."""
+    start = np.asarray(start_cell)
+    return LABEL_AFTER + int(np.abs(np.asarray(goal_cells) - start).max(axis=1).min())
 
 
 def deferred(carried: CarriedJoints, goal: GoalSet) -> bool:

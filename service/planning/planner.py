@@ -328,6 +328,7 @@ class Planner:
             start, self.goals.goal, lambda: self._ends_in_basis(start)
         )
         start_cell, deferred = start_anchor.cell, connectivity.deferred(self.carried, goal)
+        label_after = connectivity.label_after(start_cell, goal.cells)
         self.warm.planning_from(self.field, start_cell)
         if self.warm.deferred and not self.field.chain_is_clear(start_cell):
             self.finish_change()  # the ascent crosses what the changes made stale
@@ -341,11 +342,7 @@ class Planner:
                 self.mu = adapt_mu(self.mu, e - e_prev, self.params.d_mu, self.mu_max)
             e_prev = e
             valid = valid_head(head, goal.nearest(head).cell, e, self.widths_unit)
-            if (
-                not valid
-                and deferred
-                and self.iterations - self.changed_at >= connectivity.LABEL_AFTER
-            ):
+            if not valid and deferred and self.iterations - self.changed_at >= label_after:
                 goal, deferred = self._connected(goal, start_cell), False  # asked at last
             self.warm.iterated(self.field, valid, stepped=evolve > 0)
             if valid and first_valid is None:
@@ -372,7 +369,7 @@ class Planner:
         goal = self._live_goal()
         start_anchor = self.goals.start(start)
         start_cell = start_anchor.cell
-        if connectivity.deferred(self.carried, goal):  # asked after ``LABEL_AFTER``
+        if connectivity.deferred(self.carried, goal):  # asked after ``label_after``
             return start_anchor, goal
         return start_anchor, self._connected(goal, start_cell)
 

@@ -199,9 +199,12 @@ def test_refill_cost_inputs_match_numpy_and_decide_the_restart(seed_pair):
                 assert warm.field.focusing
                 pend = warm.field.state.pend.to_numpy().astype(bool)
                 in_focus = warm.field.state.focus.to_numpy().astype(bool)
-                near = around(pend & in_focus) & in_focus
-                blocks = warm.field.scheduled_blocks()
-                assert blocks == near.sum() > 0 and not in_focus.all()
+                # the estimate counts the focus's blocks before the refill's bound holds some
+                blocks = (around(pend & in_focus) & in_focus).sum()
+                assert blocks > 0 and not in_focus.all()
+                let_in = in_focus & (warm.field.state.bound.to_numpy() == 0)
+                near = around(pend & let_in) & let_in
+                assert warm.field.scheduled_blocks() == near.sum() < blocks
                 assert (warm.field.state.pend.to_numpy().astype(bool) == pend).all()  # left so
                 reached = np.argwhere(warm.field.encoded() > 0)
                 distance = np.abs(reached - np.array(start)).max(axis=1).min()
@@ -450,6 +453,38 @@ def test_a_focused_refill_computes_only_the_change_and_converges_to_the_same_fie
     # equal to what the active set's quiet tolerance leaves (blocks stop computing under it)
     assert np.abs(fields[True] - fields[False])[positive].max() < 1e-3
     assert np.array_equal(paths[True], paths[False])
+
+
+def test_the_refill_bound_computes_near_the_start_first_and_converges_to_the_same_field(puma):
+    """With ``warm_refill_slack``, a focused refill after a wall across the converged seed
+    path holds the blocks farther from the start than its age (beyond the slack): fewer blocks
+    to a valid path than the focus alone, and, once the bound is gone with the focus, the same
+    converged field and path."""
+    sc = seed_scenario(False)
+    fields, paths, blocks = {}, {}, {}
+    for slack in (2, None):
+        params = FieldParams(warm_max_stale=1.0, warm_refill_check=False, warm_refill_slack=slack)
+        with Planner(chain=puma, cells=32, params=params) as p:
+            p.set_goal(sc.goal)
+            p.plan(sc.start, until="converged")
+            b0 = int(p.field.blocks_computed[None])
+            p.put_obstacle("wall", WALL)
+            first = p.plan(sc.start)
+            assert first.reached and not p.field.focusing
+            assert not any(p.occupied[tuple(c)] for c in first.cells)
+            blocks[slack] = int(p.field.blocks_computed[None]) - b0
+            assert not p.field.state.bound.to_numpy().any()  # every block let in
+            for _ in range(5000):
+                if p.step() < p.params.converge_tol:
+                    break
+            last = p.path_from(sc.start)
+            assert last.reached
+            fields[slack], paths[slack] = p.field.encoded(), last.cells
+    assert blocks[2] < blocks[None]
+    positive = fields[None] > 0
+    assert ((fields[2] > 0) == positive).all()
+    assert np.abs(fields[2] - fields[None])[positive].max() < 1e-3
+    assert np.array_equal(paths[2], paths[None])
 
 
 def test_deferred_changes_invalidate_as_each_change_at_once(puma):

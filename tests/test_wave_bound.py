@@ -6,7 +6,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from neuroplan.kernels.field.wave_bound import cheb_to_blocks, focal_bounds
+from neuroplan.kernels.field.wave_bound import cheb_to_blocks, focal_bounds, refill_bounds
 from neuroplan.service import FieldParams, Planner
 
 
@@ -36,6 +36,12 @@ def test_block_distances_and_bounds_against_every_cell():
             assert np.all(bound <= through)
             assert np.all(bound[through <= direct + slack] == 0)
             assert (bound > 0).any()
+        # a refill's: a block is held until the age reaches its nearest cell's distance from
+        # the start, unless that is within the start's reach plus the slack
+        away = _per_block(to_start.reshape(padded), nb, block)
+        reach = int(rng.integers(0, 6))
+        held = refill_bounds(start, nb, block, reach, 3)
+        np.testing.assert_array_equal(held, np.where(away <= reach + 3, 0, away))
 
 
 def test_a_bounded_cold_plan_computes_fewer_blocks_for_the_same_path(puma):
@@ -60,10 +66,11 @@ def test_a_bounded_cold_plan_computes_fewer_blocks_for_the_same_path(puma):
     assert n_bounded < 0.8 * n_free
 
 
+@pytest.mark.parametrize("name", ["cold_wave_slack", "warm_refill_slack"])
 @pytest.mark.parametrize("slack", [-1, 2.5, "4"])
-def test_a_bad_slack_is_refused(slack):
-    with pytest.raises(ValueError, match="cold_wave_slack"):
-        FieldParams(cold_wave_slack=slack)
+def test_a_bad_slack_is_refused(name, slack):
+    with pytest.raises(ValueError, match=name):
+        FieldParams(**{name: slack})
 
 
 def test_targets_set_on_a_field_just_reset_seed_the_same_bounded_wave(puma):

@@ -18,7 +18,7 @@ from .sampling import StaleSampling
 from .schedule import ActiveSet
 from .state import FieldState
 from .stencil import Stencil
-from .wave_bound import focal_bounds
+from .wave_bound import focal_bounds, refill_bounds
 
 # Iterations by which a cold wave may be thought further than a cell an iteration: a margin,
 # not a measured one (the spread is exactly one ring an iteration: test_field)
@@ -173,8 +173,22 @@ class ActivityField:
         return self.stencil.step(mu)
 
     def focus(self, on: bool) -> None:
-        """``ActiveSet.focus``: refill only around what the coming change touches, or stop."""
+        """``ActiveSet.focus``: refill only around what the coming change touches, or stop
+        (every block the refill's bound held is let in)."""
+        if not on and self.active_set.focusing and not self._cold:
+            self.active_set.set_bound(None)
         self.active_set.focus(on)
+
+    def bound_refill(self, start_cell, reach: int, slack: int) -> None:
+        """While the focused refill runs, a block farther than ``reach + slack`` cells from
+        ``start_cell`` is computed only once the refill's age reaches its distance from it
+        (``wave_bound.refill_bounds``; ``reach``: the start's distance to the nearest reached
+        cell). Activity moves one cell an iteration, so such a block cannot have changed the
+        start's path sooner; the focus's end lets every block in."""
+        if self.active_set.focusing and not self._cold:
+            start = np.array([int(v) for v in start_cell]) + 1
+            ix = self.index
+            self.active_set.set_bound(refill_bounds(start, ix.nb, ix.block, reach, slack), age=0)
 
     @property
     def focusing(self) -> bool:

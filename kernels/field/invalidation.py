@@ -41,12 +41,11 @@ class Invalidation:
         (the caller restarts cold instead: refilling most of the grid costs more).
 
         ``method`` "search" walks the forest down from the roots, one thread, stopping at the
-        limit, and computes the ascent step only of the cells it meets: on 2 CPU cores at 64^3
-        0.8-1.2 ms for a change that stales 0.7% of the grid and 20-24 ms for 60%, against
-        19-33 ms for either with "jump", which computes every cell's step, then pointer-jumps
-        in log2(chain length) parallel rounds: what a GPU wants (benchmarks/
-        bench_invalidation.py). The default follows the schedule; both reset exactly the same
-        cells (tested)."""
+        limit, and computes the ascent step only of the cells it meets, so its cost follows
+        the stale region; "jump" computes every cell's step, then pointer-jumps in log2(chain
+        length) parallel rounds, a cost that follows the grid: what a GPU wants (benchmarks/
+        bench_invalidation.py measures both, docs/performance.md). The default follows the
+        schedule; both reset exactly the same cells (tested)."""
         if roots.size == 0:
             return 0
         method = method or self.method
@@ -223,9 +222,15 @@ class Invalidation:
         (0: the cell itself has some), ``radius + 1`` when none is that close. After an
         invalidation, a refill wave moves one cell per iteration: the start's ascent is
         valid again after about this many iterations, minus one (measured in the random
-        world's crossing, 5-7 iterations at distances 6-8)."""
+        world's crossing). Cubes of doubling radius are scanned until one holds such a cell
+        (the scan costs the cube's volume, and the start is often a few cells away)."""
         at = np.asarray(cell, dtype=np.int32)
-        return int(self._reach_distance(self.state.src, at, int(radius)))
+        r = 1
+        while True:
+            r = min(2 * r, int(radius))
+            found = int(self._reach_distance(self.state.src, at, r))
+            if found <= r or r == int(radius):
+                return found if found <= r else int(radius) + 1
 
     @ti.kernel
     def _reach_distance(self, src: ti.template(), cell: ti.types.ndarray(), r: ti.i32) -> ti.i32:

@@ -31,12 +31,15 @@ class ActiveSet:
         self.serial_schedule = on_host and ix.n_blocks <= SERIAL_BLOCKS
         self.dirty = ti.field(ti.u8, shape=ix.nb)  # next to a pending block: listed in todo
 
-    def set_bound(self, bound: np.ndarray | None) -> None:
-        """The wave's per-block bound (``wave_bound.focal_bounds``), or None: none."""
+    def set_bound(self, bound: np.ndarray | None, age: int | None = None) -> None:
+        """The wave's per-block bound (``wave_bound``), or None: none; ``age``: the wave's age
+        from now (a refill's bound counts from its start)."""
         if bound is None:
             self.state.bound.fill(0)
         else:
             self.state.bound.from_numpy(bound)
+        if age is not None:
+            self.state.wave_age[None] = age
 
     def touch_all(self) -> None:
         """Make every block compute at the next iteration (after any change)."""
@@ -93,9 +96,11 @@ class ActiveSet:
 
     @ti.func
     def _outside_focus(self, B) -> bool:
-        """While focusing: B is not in the focus. The blocks around the focus need not
-        compute: they keep the activity the refill grows from, and read it as they are."""
-        return self.state.focusing[None] != 0 and self.state.focus[B] == 0
+        """While focusing: B is not in the focus, or the refill's bound holds it still. The
+        blocks around the focus need not compute: they keep the activity the refill grows
+        from, and read it as they are."""
+        s = self.state
+        return s.focusing[None] != 0 and (s.focus[B] == 0 or s.bound[B] > s.wave_age[None])
 
     @ti.func
     def schedule(self, src: ti.template()):

@@ -60,7 +60,8 @@ class FieldState:
         self.host_focusing = False
         # The cold wave's bound (``wave_bound``): a block the wave reaches is activated once
         # wave_age (iterations since the cold start) reaches its bound; until then it is held
-        # (still wanted), and pending once let in.
+        # (still wanted), and pending once let in. While a refill is focused, its bound
+        # (age: iterations since the refill began) also keeps a block out of the focus.
         self.bound = ti.field(ti.i32, shape=nb)
         self.held = ti.field(ti.u8, shape=nb)
         self.wave_age = ti.field(ti.i32, shape=())

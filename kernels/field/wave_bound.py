@@ -6,6 +6,10 @@ the wave's age reaches that sum for a block, the block can only matter through a
 cold plan whose path runs near the straight line then computes a thin region around it, not
 the whole ball the wave would fill. Blocks whose sum is within ``slack`` of the ends' own
 distance are admitted at once (the straight path's neighbourhood computes as without a bound).
+
+A warm refill after an invalidation grows from every reached cell next to the stale ones, so
+only the start's side of the sum is known: a block farther from the start than the refill's
+age cannot have changed the start's path yet (``refill_bounds``).
 """
 
 import numpy as np
@@ -33,3 +37,13 @@ def focal_bounds(
     through = cheb_to_blocks(targets, nb, block) + cheb_to_blocks(start[None], nb, block)
     direct = int(np.abs(targets - start[None]).max(axis=1).min())
     return np.where(through <= direct + slack, 0, through).astype(np.int32)
+
+
+def refill_bounds(
+    start: np.ndarray, nb: tuple[int, ...], block: int, reach: int, slack: int
+) -> np.ndarray:
+    """Per block, the refill age from which it is computed: 0 within ``reach + slack`` cells
+    of ``start`` (its distance to the nearest reached cell, and a slack), else its distance
+    from the start (int32, shape nb; ``start`` in padded cell coordinates)."""
+    away = cheb_to_blocks(start[None], nb, block)
+    return np.where(away <= reach + slack, 0, away).astype(np.int32)

@@ -55,6 +55,10 @@ class FieldParams:
     # After a change to a field that had its path, compute only around the change until the
     # path is valid again (warm_start.WarmStart.changing); the rest of the field waits.
     warm_focus: bool = True
+    # While it is focused, the refill computes a block farther than this many cells beyond
+    # the start's distance to the reached cells only once its age reaches the block's own
+    # distance from the start (kernels/field/wave_bound.py); None: every block in the focus.
+    warm_refill_slack: int | None = 4
     # Goal moves up to this many cells (Chebyshev) keep the field; farther ones restart cold.
     warm_goal_cells: int = 2
     # A cold wave computes only the blocks that could pass it on to the start by its age,
@@ -67,9 +71,10 @@ class FieldParams:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
-        slack = self.cold_wave_slack
-        if slack is not None and not (isinstance(slack, int) and slack >= 0):
-            raise ValueError(f"cold_wave_slack must be None or an int >= 0, not {slack!r}")
+        for name in ("cold_wave_slack", "warm_refill_slack"):
+            slack = getattr(self, name)
+            if slack is not None and not (isinstance(slack, int) and slack >= 0):
+                raise ValueError(f"{name} must be None or an int >= 0, not {slack!r}")
         if self.unit not in ("deg", "rad"):
             raise ValueError("unit must be 'deg' or 'rad'")
         if self.layout not in ("auto", "sparse", "dense"):

@@ -43,6 +43,7 @@ class WarmStart:
     last_predicted_stale: float = 0.0  # of the reached cells, at the last world change
     last_restarted_cold: bool = False  # the last world change restarted the field
     last_refill_estimate: int | None = None  # blocks, at the last warm world change
+    last_reach: int | None = None  # cells from the start to the reached ones, after it
     cold_blocks_to_valid: int | None = None  # what the last cold start cost
     last_start_cell: tuple[int, ...] | None = None  # of the last plan
     cold_unrecorded: bool = True  # a cold start whose cost to a valid path is not known yet
@@ -69,9 +70,12 @@ class WarmStart:
             self.focused_iterations = 0
 
     def planning_from(self, field: ActivityField, start_cell: tuple[int, ...]) -> None:
-        """A plan from ``start_cell``: a refill focused for another start ends (its cells may
-        lie where the focus keeps the field still)."""
-        if field.focusing and start_cell != self.last_start_cell:
+        """A plan from ``start_cell``: a refill focused for a start elsewhere ends (its cells
+        may lie where the focus keeps the field still). A start anchored into a cell next to
+        the last one (an exact start joined anew after the change) keeps it."""
+        last = self.last_start_cell
+        moved = last is None or int(np.abs(np.subtract(start_cell, last)).max()) > 1
+        if field.focusing and moved:
             field.focus(False)
         self.last_start_cell = start_cell
 
@@ -139,7 +143,7 @@ class WarmStart:
         reached = field.last_reached_share * grid_size
         limit = int(1.5 * p.warm_max_stale * reached) + occupied.size
         reset = None
-        self.last_refill_estimate = None
+        self.last_refill_estimate = self.last_reach = None
         if self.last_predicted_stale <= p.warm_max_stale:
             reset = field.invalidate(occupied, limit=limit)
         self.last_invalidated = reset or 0
@@ -147,6 +151,8 @@ class WarmStart:
             field.zero_cells(freed)
             if self.refill_costs_more(params, field):
                 reset = None
+            else:
+                self.bound_refill(params, field)
         self.last_restarted_cold = reset is None
         self.last_decide_s = time.perf_counter() - t0
         return reset is not None
@@ -166,5 +172,17 @@ class WarmStart:
         per_iteration = max(field.scheduled_blocks(), 1)
         most = self.cold_blocks_to_valid // per_iteration + 1  # iterations cold can afford
         distance = field.reach_distance(self.last_start_cell, min(most + 1, REFILL_SEARCH_RADIUS))
+        self.last_reach = distance
         self.last_refill_estimate = max(distance - 1, 0) * per_iteration
         return self.last_refill_estimate > self.cold_blocks_to_valid
+
+    def bound_refill(self, params: FieldParams, field: ActivityField) -> None:
+        """A focused refill computes near the last start first (``ActivityField.bound_refill``):
+        after a change on a long path most stale cells lie far from it, and every iteration
+        would compute them though only the start's neighbourhood can make its path valid."""
+        slack, start = params.warm_refill_slack, self.last_start_cell
+        if slack is None or start is None or not field.focusing:
+            return
+        if self.last_reach is None:
+            self.last_reach = field.reach_distance(start, REFILL_SEARCH_RADIUS)
+        field.bound_refill(start, self.last_reach, slack)

@@ -3,11 +3,14 @@
     python -m benchmarks.bench_invalidation [--cells 64] [--repeats 7]
 
 Changes to the converged seed field, from under 1% of the grid stale to all of it: a sphere
-off the path, spheres on the flange's way, and the wall across the path. Each is timed for both
-methods from the same converged field, alternating so that drift hits both alike: "search",
-the CPU default, a one-thread walk down the ascent forest that computes the ascent step of the
-cells it meets; "jump", the GPU default, every cell's step in one parallel pass, then pointer
-jumping. The same field is restored before every call, so every call resets the same cells.
+off the path, spheres on the flange's way, and the wall across the path. Each is timed for every
+method from the same converged field, alternating so that drift hits all alike: "search", the
+CPU default for a field still moving, a one-thread walk down the ascent forest that computes
+the ascent step of the cells it meets; "jump", the GPU default, every cell's step in one
+parallel pass, then pointer jumping; "forest", the default for a converged field, the roots'
+subtrees read off the forest numbered when it converged (``numbering_ms``: that numbering,
+paid once per convergence, not per change). The same field is restored before every call, so
+every call resets the same cells.
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ from neuroplan.service.planning.warm_up import warm_up
 from .bench_warm import OFF_PATH, WALL
 from .common import print_table, write_json
 
-METHODS = ("search", "jump")
+METHODS = ("search", "jump", "forest")
 
 
 def changes(planner: Planner, path: np.ndarray) -> dict[str, dict]:
@@ -62,17 +65,23 @@ def main() -> None:
     rows = []
     for name, obstacle in changes(planner, path).items():
         roots = planner.cspace.raster.rasterize(parse_obstacle(obstacle).primitives)
-        times: dict[str, list[float]] = {m: [] for m in METHODS}
+        times: dict[str, list[float]] = {m: [] for m in (*METHODS, "numbering")}
         reset = {}
         for rep in range(args.repeats + 1):  # the first round loads the kernels
             for method in METHODS:
                 planner.restart()
                 planner.plan(start, until="converged")  # deterministic: the same field
+                if method == "forest":  # the same activity numbered again, timed
+                    field.state.version += 1
+                    t0 = time.perf_counter()
+                    field.index_forest()
+                    if rep:
+                        times["numbering"].append((time.perf_counter() - t0) * 1e3)
                 t0 = time.perf_counter()
                 reset[method] = field.invalidate(roots, method=method)
                 if rep:
                     times[method].append((time.perf_counter() - t0) * 1e3)
-        if reset["search"] != reset["jump"]:
+        if len(set(reset.values())) != 1:
             raise RuntimeError(f"{name}: the methods reset {reset} cells")
         row = {
             "change": name,
@@ -80,9 +89,10 @@ def main() -> None:
             "stale_cells": reset["search"],
             "stale_share": reset["search"] / planner.grid.size,
         }
-        for method in METHODS:
+        for method in (*METHODS, "numbering"):
             row[f"{method}_ms"] = statistics.median(times[method])
         row["jump/search"] = row["jump_ms"] / row["search_ms"]
+        row["forest/search"] = row["forest_ms"] / row["search_ms"]
         rows.append(row)
     planner.close()
     print_table(f"invalidation, seed field {args.cells}^3 (medians of {args.repeats})", rows)

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from neuroplan.clients.scenarios import seed_crossing, seed_scenario
+from neuroplan.kernels.field.wave_bound import cheb_to_blocks
 from neuroplan.service import FieldParams, Planner
 from neuroplan.service.cspace.obstacles import parse_obstacle
 from neuroplan.service.planning.warm_start import DECISION_SAMPLES
@@ -71,10 +72,11 @@ def _stale_cases(warm, sc) -> list[dict]:
     ]
 
 
-def test_search_and_pointer_jumping_reset_the_same_cells(seed_pair):
-    """The one-thread walk down the ascent forest (CPU default) and parallel pointer jumping
-    (GPU default) are two algorithms for one set; each is the other's oracle. Over the limit,
-    both leave the field untouched."""
+def test_search_pointer_jumping_and_the_numbered_forest_reset_the_same_cells(seed_pair):
+    """The one-thread walk down the ascent forest (CPU default), parallel pointer jumping (GPU
+    default) and the subtrees of the forest numbered once the field converged are three
+    algorithms for one set; each is the others' oracle. Over the limit, all leave the field
+    untouched."""
     warm, _ = seed_pair
     sc = seed_scenario(False)
     obstacles = _stale_cases(warm, sc)
@@ -89,9 +91,10 @@ def test_search_and_pointer_jumping_reset_the_same_cells(seed_pair):
         if warm.grid.flat(warm.goal_cell) in set(roots.tolist()):
             continue  # covers the goal: not a case for this check
         resets = {}
-        for method in ("search", "jump"):
+        for method in ("search", "jump", "forest"):
             warm.restart()
             warm.plan(sc.start, until="converged")  # deterministic: the same field each time
+            assert warm.field.forest_current  # numbered once converged
             before = warm.field.encoded()
             n = warm.field.invalidate(roots, method=method)
             after = warm.field.encoded()
@@ -103,11 +106,38 @@ def test_search_and_pointer_jumping_reset_the_same_cells(seed_pair):
                 before = warm.field.encoded()
                 assert warm.field.invalidate(roots, limit=n // 2, method=method) is None
                 np.testing.assert_array_equal(warm.field.encoded(), before)
-        (n_s, reset_s), (n_j, reset_j) = resets["search"], resets["jump"]
-        assert n_s == n_j and np.array_equal(reset_s, reset_j)
+        (n_s, reset_s), (n_j, reset_j), (n_f, reset_f) = resets.values()
+        assert n_s == n_j == n_f and np.array_equal(reset_s, reset_j)
+        assert np.array_equal(reset_s, reset_f)
         shares.append(n_s / warm.grid.size)
     warm.restart()
     assert len(shares) >= 3 and max(shares) > 0.3 and min(shares) < 0.05, shares
+
+
+def test_the_numbered_forest_holds_only_while_the_activity_stands_still(seed_pair):
+    """A converged field numbers its ascent forest; any iteration or reset makes the numbering
+    stale, so the decision samples again and an explicit "forest" invalidation is refused,
+    changing nothing."""
+    warm, _ = seed_pair
+    sc = seed_scenario(False)
+    warm.set_world({})
+    warm.set_goal(sc.goal)
+    warm.plan(sc.start, until="converged")
+    roots = warm.cspace.raster.rasterize(parse_obstacle(WALL).primitives)
+    assert warm.field.forest_current
+    warm.field.step(warm.mu)  # an iteration of its own (the planner numbers what converged)
+    assert not warm.field.forest_current
+    before = warm.field.encoded()
+    with pytest.raises(ValueError, match="changed since"):
+        warm.field.invalidate(roots, method="forest")
+    np.testing.assert_array_equal(warm.field.encoded(), before)
+    share = warm.field.predict_stale_share(roots, samples=256)
+    assert warm.field.last_reached_share == warm.field.sampling.last_reached_share
+    warm.field.index_forest()
+    assert warm.field.forest_current
+    assert abs(warm.field.predict_stale_share(roots) - share) < 0.15  # the sample's error
+    warm.restart()
+    assert not warm.field.forest_current
 
 
 def test_predicted_stale_share_matches_the_invalidation(seed_pair):
@@ -127,16 +157,21 @@ def test_predicted_stale_share_matches_the_invalidation(seed_pair):
         warm.set_world({})
         warm.plan(sc.start, until="converged")
         reached = int((warm.field.encoded() > 0).sum())
-        full = warm.field.predict_stale_share(roots)
+        sampling = warm.field.sampling  # the converged field's forest would answer exactly
+        full = sampling.predict_stale_share(roots)
         sides = {
-            t: warm.field.predict_stale_share(roots, samples=DECISION_SAMPLES, decide_at=t) > t
+            t: sampling.predict_stale_share(roots, samples=DECISION_SAMPLES, decide_at=t) > t
             for t in (0.1, 0.3, 0.5)
         }
+        exact = warm.field.predict_stale_share(roots)
+        assert warm.field.last_reached_share == reached / warm.grid.size
         warm.put_obstacle(f"o{k}", o)
         warm.finish_change()  # warm_max_stale=1: always invalidates
         actual = warm.warm.last_invalidated / reached
         shares.append((full, actual))
         assert abs(full - actual) < 0.065, (k, shares[-1])
+        # the roots no activity had reached are reset too, and counted only there
+        assert exact <= actual < exact + 0.01
         for t, above in sides.items():
             if abs(actual - t) > 0.08:
                 assert above == (actual > t), (k, t, actual)
@@ -199,19 +234,23 @@ def test_refill_cost_inputs_match_numpy_and_decide_the_restart(seed_pair):
                 assert warm.field.focusing
                 pend = warm.field.state.pend.to_numpy().astype(bool)
                 in_focus = warm.field.state.focus.to_numpy().astype(bool)
-                # the estimate counts the focus's blocks before the refill's bound holds some
-                blocks = (around(pend & in_focus) & in_focus).sum()
-                assert blocks > 0 and not in_focus.all()
+                scheduled = around(pend & in_focus) & in_focus
+                assert scheduled.any() and not in_focus.all()
+                # the refill's bound, set since, lets in those near the start
                 let_in = in_focus & (warm.field.state.bound.to_numpy() == 0)
                 near = around(pend & let_in) & let_in
-                assert warm.field.scheduled_blocks() == near.sum() < blocks
+                assert warm.field.scheduled_blocks() == near.sum() < scheduled.sum()
                 assert (warm.field.state.pend.to_numpy().astype(bool) == pend).all()  # left so
                 reached = np.argwhere(warm.field.encoded() > 0)
                 distance = np.abs(reached - np.array(start)).max(axis=1).min()
                 assert distance > 1, "the wall must leave the start stale"
                 assert warm.field.reach_distance(start, 40) == distance
                 assert warm.field.reach_distance(start, distance - 1) == distance  # none
-                assert warm.warm.last_refill_estimate == (distance - 1) * blocks
+                # each refill iteration: the scheduled blocks the bound lets in meanwhile
+                ix = warm.field.index
+                away = cheb_to_blocks(np.array(start)[None] + 1, ix.nb, ix.block)
+                within = scheduled & (away <= distance + warm.params.warm_refill_slack)
+                assert warm.warm.last_refill_estimate == (distance - 1) * within.sum()
             b0 = int(warm.field.blocks_computed[None])
             r = warm.plan(sc.start)
             assert r.reached and not any(warm.occupied[tuple(c)] for c in r.cells)

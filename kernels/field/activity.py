@@ -65,6 +65,7 @@ class ActivityField:
         self._cold = False
         self._aimed: tuple[int, ...] | None = None
         self._age = 0  # iterations since the last reset (the cold wave's age, on the host)
+        self._reached_share: float | None = None  # exact, from the forest (predict_stale_share)
 
     def destroy(self) -> None:
         """Free the field's memory and its SNode tree; the field is unusable afterwards."""
@@ -170,6 +171,7 @@ class ActivityField:
         if self.state.every_block:
             self.active_set.touch_all()
         self._age += 1
+        self.state.version += 1
         return self.stencil.step(mu)
 
     def focus(self, on: bool) -> None:
@@ -204,8 +206,10 @@ class ActivityField:
         """Blocks computed by all steps so far (a 0-d Taichi field)."""
         return self.stencil.blocks_computed
 
-    def scheduled_blocks(self) -> int:
-        return self.active_set.scheduled_blocks()
+    def scheduled_blocks(self, near_cell=None, within: int = 0) -> int:
+        """``ActiveSet.scheduled_blocks``; ``near_cell`` in cell coordinates."""
+        near = None if near_cell is None else np.array([int(v) for v in near_cell]) + 1
+        return self.active_set.scheduled_blocks(near, within)
 
     def active_blocks(self) -> int:
         return self.active_set.active_blocks()
@@ -222,14 +226,35 @@ class ActivityField:
     def reach_distance(self, cell, radius: int) -> int:
         return self.invalidation.reach_distance(cell, radius)
 
+    def index_forest(self) -> None:
+        """Number the ascent forest of the activity as it stands (``forest.AscentForest``):
+        until the activity changes, a change's stale cells are counted and reset without a
+        walk. For a field that has converged and waits for the next change."""
+        self.invalidation.index_forest()
+
+    @property
+    def forest_current(self) -> bool:
+        return self.invalidation.forest.current
+
     def predict_stale_share(
         self, roots: np.ndarray, samples: int = 1024, decide_at: float | None = None
     ) -> float:
-        """``StaleSampling.predict_stale_share``: the share ``invalidate(roots)`` would reset."""
-        return self.sampling.predict_stale_share(roots, samples, decide_at)
+        """The share of the reached cells ``invalidate(roots)`` would reset: exact from the
+        numbered forest where it is current, else ``StaleSampling.predict_stale_share``."""
+        forest = self.invalidation.forest
+        if not forest.current:
+            self._reached_share = None
+            return self.sampling.predict_stale_share(roots, samples, decide_at)
+        self._reached_share = forest.cells / self.index.n_cells
+        if roots.size == 0:
+            return 0.0
+        return forest.stale(roots)[0].size / max(forest.cells, 1)
 
     @property
     def last_reached_share(self) -> float:
+        """Of the grid, at the last ``predict_stale_share``."""
+        if self._reached_share is not None:
+            return self._reached_share
         return self.sampling.last_reached_share
 
     def ascend_head(self, start_cell) -> tuple[int, np.ndarray]:

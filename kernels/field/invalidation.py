@@ -1,15 +1,18 @@
 """The warm start's invalidation: zero the activity that reached cells only through cells that
 just became occupied (D* Lite's RAISE wave over the field's ascent forest).
 
-Two methods reset the same cells (tested): "search" walks the forest down from the new obstacle
-cells on one thread and computes the ascent step only of the cells it meets (what a CPU wants);
-"jump" computes every cell's step and pointer-jumps in log2(chain length) parallel rounds (what
-a GPU wants). ``benchmarks/bench_invalidation.py`` measures both.
+Three methods reset the same cells (tested): "search" walks the forest down from the new
+obstacle cells on one thread and computes the ascent step only of the cells it meets (what a CPU
+wants); "jump" computes every cell's step and pointer-jumps in log2(chain length) parallel
+rounds (what a GPU wants); "forest" reads the roots' subtrees off the forest numbered while the
+field stood still (``forest.AscentForest``), where that numbering is current.
+``benchmarks/bench_invalidation.py`` measures them.
 """
 
 import numpy as np
 import taichi as ti
 
+from .forest import AscentForest
 from .indexing import flat_cells
 from .state import FieldState
 
@@ -31,6 +34,13 @@ class Invalidation:
         self.epoch = 0
         self.stale = ti.field(ti.u8, shape=padded)
         self.queue = ti.field(ti.i32, shape=int(np.prod(padded)))  # stale cells, flat, in order
+        self.forest = AscentForest(state, self.parent, self.queue)
+
+    def index_forest(self) -> None:
+        """Number the forest of the activity as it stands, unless it already is."""
+        if not self.forest.current:
+            self._mark_parents(self.state.src)
+            self.forest.build()
 
     def invalidate(
         self, roots: np.ndarray, limit: int | None = None, method: str | None = None
@@ -44,17 +54,32 @@ class Invalidation:
         limit, and computes the ascent step only of the cells it meets, so its cost follows
         the stale region; "jump" computes every cell's step, then pointer-jumps in log2(chain
         length) parallel rounds, a cost that follows the grid: what a GPU wants (benchmarks/
-        bench_invalidation.py measures both, docs/performance.md). The default follows the
-        schedule; both reset exactly the same cells (tested)."""
+        bench_invalidation.py measures both, docs/performance.md). "forest" takes the roots'
+        subtrees from the numbered forest (``index_forest``) while the activity has not changed
+        since: the default then, else the one that follows the schedule. All reset exactly
+        the same cells (tested)."""
         if roots.size == 0:
             return 0
-        method = method or self.method
-        if method not in ("search", "jump"):
-            raise ValueError("method must be 'search' or 'jump'")
+        method = method or ("forest" if self.forest.current else self.method)
+        if method not in ("search", "jump", "forest"):
+            raise ValueError("method must be 'search', 'jump' or 'forest'")
+        if method == "forest" and not self.forest.current:
+            raise ValueError("the forest was numbered for activity that has changed since")
         limit = self.index.n_cells + 1 if limit is None else int(limit)
         src = self.state.src
         roots = flat_cells(roots)
-        if method == "search":
+        if method == "forest":  # what the decision may have asked already
+            numbers, outside = self.forest.stale(roots)
+            if numbers.size + outside.size > limit:
+                return None
+        self.state.version += 1
+        if method == "forest":
+            n = numbers.size + outside.size
+            if numbers.size:
+                self._reset_numbered(*self.state.buffers, numbers)
+            if outside.size:
+                self._reset_padded(*self.state.buffers, outside)
+        elif method == "search":
             self.epoch += 1
             if self.epoch == 2**31 - 1:
                 self.parent_epoch.fill(0)
@@ -62,6 +87,7 @@ class Invalidation:
             n = int(self._search_stale(src, roots, min(limit, self.queue.shape[0] - 1), self.epoch))
             if n > limit:
                 self._unmark_queued(n)
+                self.state.version -= 1
                 return None
             self._reset_queued(*self.state.buffers, n)
         else:
@@ -72,6 +98,7 @@ class Invalidation:
                     break
             if int(self._count_stale()) > limit:
                 self.stale.fill(0)
+                self.state.version -= 1
                 return None
             n = int(self._clear_stale(*self.state.buffers))
         if not (self.state.layout == "dense" and self.state.every_block):
@@ -190,6 +217,17 @@ class Invalidation:
         return self.parent[I]
 
     @ti.kernel
+    def _reset_numbered(self, a: ti.template(), b: ti.template(), numbers: ti.types.ndarray()):
+        for i in range(numbers.shape[0]):
+            f = self.forest.order[numbers[i]]
+            self._zero_cell(a, b, self.index.unravel(f, self.index.padded))
+
+    @ti.kernel
+    def _reset_padded(self, a: ti.template(), b: ti.template(), flat: ti.types.ndarray()):
+        for i in range(flat.shape[0]):
+            self._zero_cell(a, b, self.index.unravel(flat[i], self.index.padded))
+
+    @ti.kernel
     def _reset_queued(self, a: ti.template(), b: ti.template(), n: ti.i32):
         for i in range(n):
             self._zero_cell(a, b, self.index.unravel(self.queue[i], self.index.padded))
@@ -210,6 +248,7 @@ class Invalidation:
     def zero_cells(self, flat: np.ndarray) -> None:
         """Reset cells to x = 0 in both buffers (freed cells drop their obstacle activity)."""
         if flat.size:
+            self.state.version += 1
             self._zero_listed(*self.state.buffers, flat_cells(flat))
 
     @ti.kernel

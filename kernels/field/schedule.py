@@ -12,6 +12,7 @@ import taichi as ti
 
 from .indexing import flat_cells
 from .state import FieldState
+from .wave_bound import cheb_to_blocks
 
 # Up to this many blocks, a CPU runs the flag passes on one thread: a parallel loop costs more
 # to dispatch than a serial pass over that many flags.
@@ -155,24 +156,34 @@ class ActiveSet:
                     if self.index.block_in_range(J):
                         self.dirty[J] = ti.u8(1)
 
-    def scheduled_blocks(self) -> int:
+    def scheduled_blocks(self, near=None, within: int = 0) -> int:
         """The blocks the next iteration computes: what each refill iteration costs while the
-        change's stale cells are still pending."""
+        change's stale cells are still pending; with ``near`` (a padded cell), only those
+        within ``within`` cells (Chebyshev) of it."""
+        if near is None:
+            near, within = [0] * self.index.K, 1 << 30
+        near = np.asarray(near, dtype=np.int32)
         if self.state.every_block:
-            return self.index.n_blocks
-        return int(self._count_scheduled())
+            ix = self.index
+            return int((cheb_to_blocks(near[None], ix.nb, ix.block) <= within).sum())
+        return int(self._count_scheduled(near, int(within)))
 
     @ti.kernel
-    def _count_scheduled(self) -> ti.i32:
+    def _count_scheduled(self, near: ti.types.ndarray(), within: ti.i32) -> ti.i32:
         """``schedule``'s todo count, leaving pend as it was (dirty is all zero between
-        iterations and is left so)."""
+        iterations and is left so); only blocks within ``within`` cells of ``near``."""
         self._dirty_around_pending(False)
         n = 0
         ti.loop_config(serialize=ti.static(self.serial_schedule))
         for B in ti.grouped(ti.ndrange(*self.index.nb)):
             if self.dirty[B] != 0:
                 self.dirty[B] = ti.u8(0)
-                if not self._outside_focus(B):
+                away = 0
+                for k in ti.static(range(self.index.K)):
+                    lo = B[k] * self.index.block
+                    gap = ti.max(lo - near[k], near[k] - (lo + self.index.block - 1), 0)
+                    away = ti.max(away, gap)
+                if not self._outside_focus(B) and away <= within:
                     n += 1
         return n
 

@@ -66,6 +66,9 @@ class FieldState:
         self.held = ti.field(ti.u8, shape=nb)
         self.wave_age = ti.field(ti.i32, shape=())
         self.current = 0  # which buffer holds the state
+        # bumped by every change of the activity: what was computed from it (the ascent
+        # forest's numbering, ``forest``) holds while it is unchanged
+        self.version = 0
         self.every_block = False  # quiet < 0: the active set is off, every block computes
 
     def _allocate_buffers(self) -> None:
@@ -104,6 +107,7 @@ class FieldState:
             self.refs[i].fill(-1e300)
             self.narrows[i].fill(1)
         self.current = 0
+        self.version += 1
         self.pend.fill(0)
         self.wanted.fill(0)
         self.focus.fill(0)

@@ -308,6 +308,7 @@ class Planner:
         for _ in range(n):
             self.last_delta = self.field.step(self.mu)
             self.iterations += 1
+        self.warm.standing_still(self.params, self.field, self.converged)
         return self.last_delta
 
     def reachable(self, start_cell) -> bool:  # ``connectivity.reachable`` to the targets
@@ -395,6 +396,7 @@ class Planner:
         """The current field's ascent from ``start``, without evolving."""
         t0 = time.perf_counter()
         self.cspace.settle()
+        self.warm.standing_still(self.params, self.field, self.converged)
         goals = self._live_goal()
         s = start_anchor or self.goals.start(start)
         x = self.extraction.path(self.field, s, goals, self.goals.error)

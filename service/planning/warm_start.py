@@ -91,6 +91,13 @@ class WarmStart:
         if valid or settled or self.focused_iterations > FOCUS_ITERATIONS:
             field.focus(False)
 
+    def standing_still(self, params: FieldParams, field: ActivityField, converged: bool) -> None:
+        """A converged field stands still until the next change: its ascent forest is
+        numbered now (``ActivityField.index_forest``), so that change's stale share is exact
+        and its invalidation reads the stale cells off the numbering instead of walking."""
+        if params.warm_start and converged:
+            field.index_forest()
+
     def defer(self, occupied: np.ndarray, freed: np.ndarray) -> None:
         """A world change's invalidation put off until the field must evolve: a start whose
         ascent the change left clear (``ActivityField.chain_is_clear``) has the very path
@@ -160,19 +167,18 @@ class WarmStart:
     def refill_costs_more(self, params: FieldParams, field: ActivityField) -> bool:
         """After an invalidation: would refilling reach the last start's path with more blocks
         than the last cold start needed? A share under warm_max_stale can still cost more when
-        the stale cells lie scattered over most blocks of a field that has not settled. Each
-        refill iteration computes about the blocks now scheduled, and it takes about the
-        start's distance to the nearest reached cell, less one, iterations."""
-        if (
-            not params.warm_refill_check
-            or self.last_start_cell is None
-            or self.cold_blocks_to_valid is None
-        ):
+        the stale cells lie scattered over most blocks of a field that has not settled. A
+        refill takes about the start's distance to the nearest reached cell, less one,
+        iterations, and each computes about the blocks now scheduled that its bound lets in
+        meanwhile: those within that distance plus ``warm_refill_slack`` of the start."""
+        start = self.last_start_cell
+        if not params.warm_refill_check or start is None or self.cold_blocks_to_valid is None:
             return False
-        per_iteration = max(field.scheduled_blocks(), 1)
-        most = self.cold_blocks_to_valid // per_iteration + 1  # iterations cold can afford
-        distance = field.reach_distance(self.last_start_cell, min(most + 1, REFILL_SEARCH_RADIUS))
+        distance = field.reach_distance(start, REFILL_SEARCH_RADIUS)
         self.last_reach = distance
+        slack = params.warm_refill_slack
+        within = 1 << 30 if slack is None else distance + slack
+        per_iteration = field.scheduled_blocks(start, within)
         self.last_refill_estimate = max(distance - 1, 0) * per_iteration
         return self.last_refill_estimate > self.cold_blocks_to_valid
 

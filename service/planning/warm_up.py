@@ -60,7 +60,11 @@ def exercise_kernels(
         field.chain_is_clear(cell)
         field.predict_stale_share(flat)
         field.invalidate(flat)
-        field.scheduled_blocks()
+        field.index_forest()  # and the same through the numbered forest, with a root
+        beside = np.array([grid.flat(cell), 0])  # the first cell: one no activity reached
+        field.predict_stale_share(beside)
+        field.invalidate(beside)
+        field.scheduled_blocks(cell, 1)
         field.reach_distance(cell, 1)
         field.zero_cells(flat)
         field.encoded_slice(cell[0])

@@ -37,8 +37,10 @@ class Invalidation:
         self.forest = AscentForest(state, self.parent, self.queue)
 
     def index_forest(self) -> None:
-        """Number the forest of the activity as it stands, unless it already is."""
-        if not self.forest.current:
+        """Number the forest of the activity as it stands, unless it already is. Only where
+        the walk is the default: the numbering runs on one thread, which a device's pointer
+        jumping, parallel already, would not gain from."""
+        if self.method == "search" and not self.forest.current:
             self._mark_parents(self.state.src)
             self.forest.build()
 
@@ -68,13 +70,11 @@ class Invalidation:
         limit = self.index.n_cells + 1 if limit is None else int(limit)
         src = self.state.src
         roots = flat_cells(roots)
-        if method == "forest":  # what the decision may have asked already
-            numbers, outside = self.forest.stale(roots)
-            if numbers.size + outside.size > limit:
-                return None
-        self.state.version += 1
         if method == "forest":
+            numbers, outside = self.forest.stale(roots)  # as the decision may have asked
             n = numbers.size + outside.size
+            if n > limit:
+                return None
             if numbers.size:
                 self._reset_numbered(*self.state.buffers, numbers)
             if outside.size:
@@ -87,7 +87,6 @@ class Invalidation:
             n = int(self._search_stale(src, roots, min(limit, self.queue.shape[0] - 1), self.epoch))
             if n > limit:
                 self._unmark_queued(n)
-                self.state.version -= 1
                 return None
             self._reset_queued(*self.state.buffers, n)
         else:
@@ -98,9 +97,9 @@ class Invalidation:
                     break
             if int(self._count_stale()) > limit:
                 self.stale.fill(0)
-                self.state.version -= 1
                 return None
             n = int(self._clear_stale(*self.state.buffers))
+        self.state.version += 1
         if not (self.state.layout == "dense" and self.state.every_block):
             self._drop_empty_blocks(*self.state.buffers)
         return n

@@ -29,7 +29,6 @@ from pathlib import Path
 import numpy as np
 
 from neuroplan.service import Planner, PlanningError
-from neuroplan.service.planning.sphere_model import SphereModel
 from neuroplan.service.planning.warm_up import warm_up
 from neuroplan.service.view.bullet_world import BulletWorld
 
@@ -63,9 +62,7 @@ def in_model(p: Planner, margin: bool):
     """A validity for ``ompl``: the configuration clear in the planner's sphere model of its
     current world (without the spheres' margin unless ``margin``), the arm's own pairs
     included; PyBullet's world is not asked."""
-    cs = p.cspace
-    shrink = 0.0 if margin else p.chain.sphere_margin
-    model = SphereModel(p.chain, cs.obstacles, shrink, cs.allowed_contacts, p.own, cs.meshes)
+    model = p.ends.sphere_model(0.0 if margin else p.chain.sphere_margin)
     return lambda _bullet, q: model.contact(q) is None
 
 

@@ -25,7 +25,7 @@ from scipy.spatial import cKDTree
 from neuroplan.service.cspace.grid import Grid
 from neuroplan.service.cspace.occupancy import CSpace
 from neuroplan.service.planning.carried import CarriedJoints
-from neuroplan.service.planning.ends import Anchor, EndAnchors
+from neuroplan.service.planning.ends import Anchor, EndAnchors, least_clearance
 from neuroplan.service.planning.paths import waypoints_along
 from neuroplan.service.planning.refine import shortest_among
 from neuroplan.service.planning.sphere_model import SphereModel
@@ -141,6 +141,5 @@ class Crossings:
             *(self.carried.compose(p, held) for p in back[1:]),
         )
         via = self.carried.compose(self.grid.centre(near), held)
-        kept = (goal.clearance, None if model is strict else model.clearance)
-        clearance = min((c for c in kept if c is not None), default=None)
+        clearance = least_clearance(goal.clearance, None if model is strict else model.clearance)
         return Anchor(goal.q, near, via, self.cspace.revision, through, clearance)

@@ -49,6 +49,12 @@ class Anchor:
     clearance: float | None = None
 
 
+def least_clearance(*kept: float | None) -> float | None:
+    """The least of the clearances given (None among them: the margin, kept); None when all
+    keep the margin."""
+    return min((c for c in kept if c is not None), default=None)
+
+
 def join_candidates(
     occupied: np.ndarray, grid, q: np.ndarray, labels=None, label=None, tries: int = JOIN_TRIES
 ):
@@ -143,13 +149,15 @@ class EndAnchors:
 
     def model(self) -> SphereModel:
         """The sphere model of the current world, margin included."""
-        return self._sphere_model(0.0)
+        return self.sphere_model(0.0)
 
     def close_model(self) -> SphereModel:
         """The sphere model keeping only ``min_clearance``: where a path may pass closer."""
-        return self._sphere_model(max(self.chain.sphere_margin - self.min_clearance, 0.0))
+        return self.sphere_model(max(self.chain.sphere_margin - self.min_clearance, 0.0))
 
-    def _sphere_model(self, shrink: float) -> SphereModel:
+    def sphere_model(self, shrink: float) -> SphereModel:
+        """The sphere model of the current world, its spheres ``shrink`` metres smaller (the
+        margin is part of their radii), built once for each revision of the world."""
         if self._revision != self.cspace.revision:
             self._models, self._revision = {}, self.cspace.revision
         if shrink not in self._models:

@@ -16,7 +16,7 @@ import numpy as np
 from neuroplan.service.cspace.grid import Grid
 from neuroplan.service.cspace.occupancy import CSpace
 from neuroplan.service.planning.carried import CarriedJoints
-from neuroplan.service.planning.ends import Anchor, EndAnchors, join_ends
+from neuroplan.service.planning.ends import Anchor, EndAnchors, join_ends, least_clearance
 from neuroplan.service.planning.goal import GoalSet
 from neuroplan.service.planning.paths import waypoints_along
 from neuroplan.service.planning.seed_rules import valid_head
@@ -77,6 +77,6 @@ class Extraction:
         c_goal = self.carried.carried_part(goal_full if reached else start_full)
         waypoints = self.carried.lift(waypoints, self.carried.carried_part(start_full), c_goal)
         waypoints = join_ends(self.ends.model(), waypoints, start, goal if reached else None)
-        kept = (start.clearance, goal.clearance if reached else None)
-        clearance = min((c for c in kept if c is not None), default=self.ends.chain.sphere_margin)
+        least = least_clearance(start.clearance, goal.clearance if reached else None)
+        clearance = self.ends.chain.sphere_margin if least is None else least
         return Extracted(waypoints, cells, reached, goal, clearance)

@@ -6,9 +6,10 @@ no mesh geometry is at hand), and pairs of the robot's links measured on their m
 lower bound elsewhere. Conservative advancement (planning/sphere_model.py) needs, for each, a
 bound on how fast a straight joint motion closes it: the sum of the two spheres' speeds for a
 sphere pair; for a link pair, the speed of the outer link's points relative to the inner one,
-through the joints between them only (those above both turn the pair rigidly), each point within its
-sphere's radius of a centre the chain's axis distances bound (service/robot/chain.py). A link
-pair steps by the longer of what its measured gap and what its sphere pairs certify.
+through the joints between them only (those above both turn the pair rigidly), each point
+within its sphere's radius of a centre the chain's axis distances bound (service/robot/
+chain.py). A link pair steps by the longer of what its measured gap and what its sphere pairs
+certify.
 """
 
 from __future__ import annotations
